@@ -1,0 +1,1 @@
+"""The ``planner`` command line (typer). Each command lives in its own module here."""

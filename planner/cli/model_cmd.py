@@ -1,0 +1,108 @@
+"""``planner model``: print a machine description."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from planner.cli.common import cli_errors, write_json
+from planner.machines import ArmModel, Quantity, load_model
+from planner.machines.schema import VehicleModel
+
+__all__ = ["arm_summary", "register"]
+
+
+def arm_summary(arm: ArmModel) -> dict[str, Any]:
+    """The JSON summary of an arm: name, joints with limits and motor constants (SI)."""
+    return {
+        "name": arm.name,
+        "kind": arm.kind,
+        "joints": [
+            {
+                "name": j.name,
+                "type": j.type,
+                "unit": j.unit,
+                "lower": j.lower.v,
+                "upper": j.upper.v,
+                "continuous": j.continuous,
+                "motor_rad_per_joint_unit": j.motor_rad_per_joint_unit,
+                "motor": {
+                    "model": j.motor.model,
+                    "Km": j.motor.Km_Nm_per_A.v,
+                    "Kb": j.motor.Kb_V_s_per_rad.v,
+                    "Ra": j.motor.Ra_ohm.v,
+                    "La": j.motor.La_H.v,
+                    "V_max": j.motor.V_max_V.v,
+                    "I_peak": j.motor.I_peak_A.v,
+                    "I_cont": j.motor.I_cont_A,
+                },
+                "friction": {k: q.v for k, q in j.friction},
+            }
+            for j in arm.joints
+        ],
+        "payload_capacity_kg": arm.payload.capacity_kg.v,
+        "tool": arm.tool.name,
+    }
+
+
+def _flat(prefix: str, obj: Any, rows: list[tuple[str, str, str, str]]) -> None:
+    if isinstance(obj, Quantity):
+        val = obj.value if isinstance(obj.value, list) else f"{obj.v:.6g}"
+        rows.append(
+            (
+                prefix,
+                str(val),
+                obj.unit or "",
+                obj.source + (f" [{obj.given}]" if obj.given else ""),
+            )
+        )
+    elif hasattr(obj, "model_fields"):
+        for key in type(obj).model_fields:
+            _flat(f"{prefix}.{key}" if prefix else key, getattr(obj, key), rows)
+    elif isinstance(obj, list):
+        for k, item in enumerate(obj):
+            name = getattr(item, "name", str(k))
+            _flat(f"{prefix}.{name}", item, rows)
+    elif isinstance(obj, dict):
+        for key, item in obj.items():
+            _flat(f"{prefix}.{key}", item, rows)
+
+
+def register(app: typer.Typer) -> None:
+    """Add the command to ``app``."""
+
+    @app.command("model")
+    @cli_errors
+    def model(
+        name_or_path: Annotated[str, typer.Argument(help="bundled name or path to a model YAML")],
+        json_out: Annotated[
+            bool, typer.Option("--json", help="print JSON instead of a table")
+        ] = False,
+        full: Annotated[
+            bool, typer.Option("--full", help="with --json: every field and source")
+        ] = False,
+        out: Annotated[Path | None, typer.Option("--out", help="also write the JSON here")] = None,
+    ) -> None:
+        """Print a machine description: every value in SI with its source."""
+        m = load_model(name_or_path)
+        if json_out:
+            if full or isinstance(m, VehicleModel):
+                data: dict[str, Any] = m.model_dump()
+            else:
+                data = arm_summary(m)
+            typer.echo(write_json(data, out))
+            return
+        rows: list[tuple[str, str, str, str]] = []
+        _flat("", m, rows)
+        table = Table(title=f"{m.name} ({m.kind})", show_lines=False)
+        for col in ("field", "value (SI)", "unit", "source"):
+            table.add_column(col, overflow="fold")
+        for r in rows:
+            table.add_row(*r)
+        Console(width=200).print(table)
+        if out is not None:
+            write_json(m.model_dump(), out)

@@ -1,0 +1,253 @@
+"""Loading machine descriptions: bundled names, user files, and overrides.
+
+A user changes any value without editing the bundled files, in one of two ways:
+
+- an override mapping, ``{"joints.shoulder.motor.Ra_ohm": 1.6}`` (dotted path; list items by
+  ``name`` or index; a plain number is taken as SI, a mapping may give ``value``, ``unit`` and
+  ``source``);
+- a file of their own that starts from a bundled model::
+
+      extends: trailer_arm          # a bundled name or a path relative to this file
+      name: my_trailer_arm
+      overrides:
+        joints.shoulder.link.mass_kg: {value: 70, source: "weighed 2026-03-02"}
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import yaml
+from pydantic import ValidationError
+
+from planner.errors import ModelFileError
+from planner.machines.schema import ArmModel, VehicleModel
+
+__all__ = [
+    "apply_overrides",
+    "bundled_models",
+    "format_validation_error",
+    "load_arm",
+    "load_model",
+    "load_vehicle",
+    "models_dir",
+    "read_yaml",
+    "repo_root",
+]
+
+MachineModel = ArmModel | VehicleModel
+
+
+def repo_root() -> Path:
+    """The project folder that holds ``models/``, ``missions/`` and ``config/``."""
+    return Path(__file__).resolve().parents[2]
+
+
+def models_dir() -> Path:
+    """Folder of the bundled machine descriptions (``$PLANNER_MODELS_DIR`` overrides it)."""
+    env = os.environ.get("PLANNER_MODELS_DIR")
+    return Path(env) if env else repo_root() / "models"
+
+
+def bundled_models() -> list[str]:
+    """Names of the bundled machine descriptions."""
+    return sorted(p.stem for p in models_dir().glob("*.yaml"))
+
+
+def read_yaml(path: Path) -> Any:
+    """Read a YAML file; syntax errors name the line and column.
+
+    Raises:
+        ModelFileError: the file is missing or is not valid YAML.
+    """
+    if not path.is_file():
+        raise ModelFileError(str(path), "", "no such file")
+    try:
+        with path.open(encoding="utf-8") as fh:
+            return yaml.safe_load(fh)
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark
+        where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else "unknown place"
+        raise ModelFileError(str(path), "", f"YAML syntax error at {where}: {exc.problem}") from exc
+    except yaml.YAMLError as exc:
+        raise ModelFileError(str(path), "", f"YAML error: {exc}") from exc
+
+
+def _resolve(name_or_path: str | Path, relative_to: Path | None = None) -> Path:
+    text = str(name_or_path)
+    candidate = Path(text)
+    if relative_to is not None and not candidate.is_absolute():
+        rel = relative_to / candidate
+        if rel.is_file():
+            return rel
+    if candidate.is_file():
+        return candidate
+    bundled = models_dir() / f"{text}.yaml"
+    if bundled.is_file():
+        return bundled
+    raise ModelFileError(
+        text,
+        "",
+        "no such model file or bundled model",
+        f"bundled models are: {', '.join(bundled_models())}; or give a path to a .yaml file",
+    )
+
+
+def _wrap_override(value: Any) -> Any:
+    if isinstance(value, bool):
+        return value
+    if isinstance(value, int | float):
+        return {"value": float(value), "source": "user override"}
+    if isinstance(value, list) and all(isinstance(x, int | float) for x in value):
+        return {"value": [float(x) for x in value], "source": "user override"}
+    if isinstance(value, Mapping) and "value" in value:
+        out = dict(value)
+        out.setdefault("source", "user override")
+        return out
+    return copy.deepcopy(value)
+
+
+def apply_overrides(
+    data: dict[str, Any], overrides: Mapping[str, Any], origin: str
+) -> dict[str, Any]:
+    """Return a copy of the raw model ``data`` with ``overrides`` applied.
+
+    Raises:
+        ModelFileError: an override path that does not exist (naming the keys that do).
+    """
+    out = copy.deepcopy(data)
+    for path, value in overrides.items():
+        parts = str(path).split(".")
+        node: Any = out
+        for i, part in enumerate(parts):
+            last = i == len(parts) - 1
+            here = ".".join(parts[: i + 1])
+            if isinstance(node, list):
+                idx = _list_index(node, part)
+                if idx is None:
+                    names = [
+                        str(x.get("name", k)) for k, x in enumerate(node) if isinstance(x, dict)
+                    ]
+                    raise ModelFileError(
+                        origin, str(path), f"no item {part!r} at {here}", f"items are {names}"
+                    )
+                if last:
+                    node[idx] = _wrap_override(value)
+                else:
+                    node = node[idx]
+            elif isinstance(node, dict):
+                if part not in node:
+                    raise ModelFileError(
+                        origin,
+                        str(path),
+                        f"unknown key {part!r} at {here}",
+                        f"keys there are {sorted(node)}",
+                    )
+                if last:
+                    node[part] = _merge_quantity(node[part], value)
+                else:
+                    node = node[part]
+            else:
+                raise ModelFileError(origin, str(path), f"{here} is a value, not a mapping")
+    return out
+
+
+def _merge_quantity(old: Any, value: Any) -> Any:
+    new = _wrap_override(value)
+    # An override of a number keeps nothing of the old provenance but says it was overridden.
+    if isinstance(old, dict) and "value" in old and isinstance(new, dict) and "value" in new:
+        src = new.get("source", "user override")
+        if src == "user override" and "source" in old:
+            new["source"] = f"user override (was {old.get('value')}: {old['source']})"
+    return new
+
+
+def _list_index(items: list[Any], key: str) -> int | None:
+    for k, item in enumerate(items):
+        if isinstance(item, dict) and item.get("name") == key:
+            return k
+    if key.isdigit() and int(key) < len(items):
+        return int(key)
+    return None
+
+
+def format_validation_error(exc: ValidationError) -> str:
+    """One line per problem: ``dotted.path: message``."""
+    lines = []
+    for err in exc.errors():
+        loc = ".".join(str(p) for p in err["loc"])
+        msg = err["msg"].removeprefix("Value error, ")
+        lines.append(f"{loc or '(top level)'}: {msg}")
+    return "; ".join(lines)
+
+
+def _raw(
+    name_or_path: str | Path, relative_to: Path | None, depth: int
+) -> tuple[dict[str, Any], str]:
+    if depth > 8:
+        raise ModelFileError(str(name_or_path), "extends", "too many levels of 'extends'")
+    path = _resolve(name_or_path, relative_to)
+    data = read_yaml(path)
+    if not isinstance(data, dict):
+        raise ModelFileError(str(path), "", "a model file must be a mapping at the top level")
+    if "extends" in data:
+        base, _ = _raw(data["extends"], path.parent, depth + 1)
+        extra = data.get("overrides") or {}
+        if not isinstance(extra, dict):
+            raise ModelFileError(str(path), "overrides", "must be a mapping of dotted paths")
+        merged = apply_overrides(base, extra, str(path))
+        for key, value in data.items():
+            if key not in ("extends", "overrides"):
+                merged[key] = value
+        return merged, str(path)
+    return data, str(path)
+
+
+def load_model(
+    name_or_path: str | Path, overrides: Mapping[str, Any] | None = None
+) -> MachineModel:
+    """Load a machine description by bundled name (``trailer_arm``, ``auger_arm``,
+    ``guide_vehicle``) or path, apply ``overrides``, validate it.
+
+    Raises:
+        ModelFileError: the file is missing, malformed or invalid, naming the field.
+    """
+    data, origin = _raw(name_or_path, None, 0)
+    if overrides:
+        data = apply_overrides(data, overrides, origin)
+    kind = data.get("kind")
+    cls: type[ArmModel] | type[VehicleModel]
+    if kind == "arm":
+        cls = ArmModel
+    elif kind == "vehicle":
+        cls = VehicleModel
+    else:
+        raise ModelFileError(origin, "kind", f"unknown kind {kind!r}", "use 'arm' or 'vehicle'")
+    try:
+        return cls.model_validate(data)
+    except ValidationError as exc:
+        raise ModelFileError(origin, "", format_validation_error(exc)) from exc
+
+
+def load_arm(name_or_path: str | Path, overrides: Mapping[str, Any] | None = None) -> ArmModel:
+    """Load an arm description (see :func:`load_model`)."""
+    model = load_model(name_or_path, overrides)
+    if not isinstance(model, ArmModel):
+        raise ModelFileError(str(name_or_path), "kind", f"is a {model.kind}, an arm was expected")
+    return model
+
+
+def load_vehicle(
+    name_or_path: str | Path, overrides: Mapping[str, Any] | None = None
+) -> VehicleModel:
+    """Load a vehicle description (see :func:`load_model`)."""
+    model = load_model(name_or_path, overrides)
+    if not isinstance(model, VehicleModel):
+        raise ModelFileError(
+            str(name_or_path), "kind", f"is a {model.kind}, a vehicle was expected"
+        )
+    return model
