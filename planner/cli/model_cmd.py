@@ -6,6 +6,7 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import typer
+from pydantic import BaseModel
 from rich.console import Console
 from rich.table import Table
 
@@ -60,7 +61,7 @@ def _flat(prefix: str, obj: Any, rows: list[tuple[str, str, str, str]]) -> None:
                 obj.source + (f" [{obj.given}]" if obj.given else ""),
             )
         )
-    elif hasattr(obj, "model_fields"):
+    elif isinstance(obj, BaseModel):
         for key in type(obj).model_fields:
             _flat(f"{prefix}.{key}" if prefix else key, getattr(obj, key), rows)
     elif isinstance(obj, list):

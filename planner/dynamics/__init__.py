@@ -2,12 +2,50 @@
 CasADi, and the integrated DC-motor/transmission/friction model."""
 
 from planner.dynamics.actuator import ActuatorSet, MotorState
+from planner.dynamics.closed_form import (
+    ClosedFormDynamics,
+    ClosedFormParams,
+    LinkParameters,
+    casadi_dynamics,
+    closed_form_params,
+    composite_last_link,
+)
+from planner.dynamics.kinematics import (
+    ForwardKinematics,
+    IKSolution,
+    JointLimitError,
+    KinematicsError,
+    UnreachableTargetError,
+    auger_spindle_angle,
+    forward_kinematics,
+    inverse_kinematics,
+    jacobian,
+    kinematic_structure,
+    tool_positions,
+)
 from planner.dynamics.rigid_body import RigidBody, dh_transform, inertia_matrix
 
 __all__ = [
     "ActuatorSet",
+    "ClosedFormDynamics",
+    "ClosedFormParams",
+    "ForwardKinematics",
+    "IKSolution",
+    "JointLimitError",
+    "KinematicsError",
+    "LinkParameters",
     "MotorState",
     "RigidBody",
+    "UnreachableTargetError",
+    "auger_spindle_angle",
+    "casadi_dynamics",
+    "closed_form_params",
+    "composite_last_link",
     "dh_transform",
+    "forward_kinematics",
     "inertia_matrix",
+    "inverse_kinematics",
+    "jacobian",
+    "kinematic_structure",
+    "tool_positions",
 ]

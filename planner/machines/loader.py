@@ -119,7 +119,7 @@ def apply_overrides(
     Raises:
         ModelFileError: an override path that does not exist (naming the keys that do).
     """
-    out = copy.deepcopy(data)
+    out = _tree_copy(data)
     for path, value in overrides.items():
         parts = str(path).split(".")
         node: Any = out
@@ -156,6 +156,16 @@ def apply_overrides(
     return out
 
 
+def _tree_copy(obj: Any) -> Any:
+    # Not copy.deepcopy: YAML anchors/aliases (``motor: *E0644``) load as one shared object, and
+    # deepcopy keeps the sharing, so an override of one joint's motor would change them all.
+    if isinstance(obj, dict):
+        return {k: _tree_copy(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_tree_copy(v) for v in obj]
+    return copy.deepcopy(obj)
+
+
 def _merge_quantity(old: Any, value: Any) -> Any:
     new = _wrap_override(value)
     # An override of a number keeps nothing of the old provenance but says it was overridden.
@@ -175,11 +185,29 @@ def _list_index(items: list[Any], key: str) -> int | None:
     return None
 
 
-def format_validation_error(exc: ValidationError) -> str:
-    """One line per problem: ``dotted.path: message``."""
+def format_validation_error(exc: ValidationError, data: Any = None) -> str:
+    """One line per problem: ``dotted.path: message``.
+
+    With the raw ``data``, list indices in the path become item names where the items have one
+    (``joints.forearm.motor`` rather than ``joints.2.motor``).
+    """
     lines = []
     for err in exc.errors():
-        loc = ".".join(str(p) for p in err["loc"])
+        parts: list[str] = []
+        node = data
+        for p in err["loc"]:
+            label = str(p)
+            if isinstance(node, list) and isinstance(p, int) and p < len(node):
+                item = node[p]
+                if isinstance(item, dict) and isinstance(item.get("name"), str):
+                    label = item["name"]
+                node = item
+            elif isinstance(node, dict):
+                node = node.get(p)
+            else:
+                node = None
+            parts.append(label)
+        loc = ".".join(parts)
         msg = err["msg"].removeprefix("Value error, ")
         lines.append(f"{loc or '(top level)'}: {msg}")
     return "; ".join(lines)
@@ -230,7 +258,7 @@ def load_model(
     try:
         return cls.model_validate(data)
     except ValidationError as exc:
-        raise ModelFileError(origin, "", format_validation_error(exc)) from exc
+        raise ModelFileError(origin, "", format_validation_error(exc, data)) from exc
 
 
 def load_arm(name_or_path: str | Path, overrides: Mapping[str, Any] | None = None) -> ArmModel:

@@ -411,6 +411,9 @@ class FieldTestPoint(_Strict):
 
 class VehicleLimits(_Strict):
     max_speed_m_per_s: Speed
+    max_reverse_speed_m_per_s: Speed = Field(
+        description="top speed in reverse, m/s (routing caps reverse legs with it)"
+    )
     max_grade_rad: PosAngle
     max_side_slope_rad: PosAngle
     max_lateral_accel_m_per_s2: Accel

@@ -150,11 +150,14 @@ def to_si(value: float, unit: str, dimension: str) -> float:
     """
     if unit not in UNITS:
         known = ", ".join(sorted(u for u, (d, _) in UNITS.items() if d == dimension))
-        raise UnitError(f"unknown unit {unit!r}; for a {dimension} use one of: {known}")
+        raise UnitError(
+            f"unknown unit {unit!r}; for a field of dimension {dimension} use one of: {known}"
+        )
     dim, factor = UNITS[unit]
     if dim != dimension:
         known = ", ".join(sorted(u for u, (d, _) in UNITS.items() if d == dimension))
         raise UnitError(
-            f"unit {unit!r} measures {dim}, but this field is a {dimension}; use one of: {known}"
+            f"unit {unit!r} measures {dim}, but this field is of dimension {dimension}; "
+            f"use one of: {known}"
         )
     return value * factor
