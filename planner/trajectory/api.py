@@ -1,0 +1,521 @@
+"""Library API: plan one arm move, time-optimally under the motor limits, and verify it.
+
+``plan_move`` is what the CLI, the mission planner and controllers call. Every move is
+rest-to-rest. Methods:
+
+- ``toppra``: time-optimal along a joint-space path (straight line, or a natural spline through
+  ``via`` points), exact motor model with the √x convexification of
+  :mod:`planner.trajectory.constraints`.
+- ``ocp``: the minimum-time optimal control problem of :mod:`planner.trajectory.ocp` (path free
+  between the endpoints), warm-started from toppra.
+- ``ruckig``: the online jerk-limited generator of :mod:`planner.trajectory.online`.
+- ``compare``: toppra and the OCP; the result is toppra's plan with both durations in ``extra``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import NDArray
+
+from planner.dynamics import ActuatorSet, RigidBody
+from planner.errors import InfeasibleError, InputError
+from planner.machines.loader import load_arm
+from planner.machines.schema import ArmModel
+from planner.trajectory.constraints import ExternalLoad, PlanningLimits, ToolForce
+from planner.trajectory.path import (
+    JointPath,
+    as_joint_vector,
+    check_joint_limits,
+    joint_path,
+    joints_for_tool_points,
+)
+from planner.trajectory.result import CSV_RATE_HZ, Binding, JointTrajectory, MoveResult
+from planner.trajectory.toppra_backend import sample_profile, solve_toppra
+from planner.trajectory.verify import TRACKING_TOLERANCE_M, verify_trajectory
+
+__all__ = [
+    "METHODS",
+    "MoveCache",
+    "inverse_model",
+    "plan_move",
+    "plan_tool_move",
+    "resolve_arm",
+]
+
+FloatArray = NDArray[np.float64]
+JointInput = Sequence[float] | FloatArray
+
+METHODS = ("toppra", "ocp", "ruckig", "compare")
+BINDING_THRESHOLD = 0.98
+"""A limit counts as active where a quantity is within 2 % of its planning limit."""
+
+
+def resolve_arm(arm: ArmModel | str | Path) -> ArmModel:
+    """An :class:`ArmModel` from a model, a bundled name or a model file path."""
+    return arm if isinstance(arm, ArmModel) else load_arm(arm)
+
+
+def inverse_model(
+    rigid: RigidBody,
+    act: ActuatorSet,
+    time_s: FloatArray,
+    q: FloatArray,
+    qd: FloatArray,
+    qdd: FloatArray,
+    external_load: ExternalLoad | None = None,
+    tool_force: ToolForce | None = None,
+) -> tuple[FloatArray, FloatArray]:
+    """Terminal voltage and current (each (T, n), V and A) a sampled motion needs.
+
+    Rigid body (pinocchio RNEA, links + tool + payload) → joint forces, minus the environment's
+    loads → :meth:`ActuatorSet.voltage_for` (motor inertia, friction of the sense of motion,
+    Ra·i + Kb·θ̇m). Inputs (T,), (T, n) ×3 in joint units.
+    """
+    model = rigid.pinocchio_model
+    data = model.createData()
+    tau = np.empty_like(q)
+    for k in range(q.shape[0]):
+        tau[k] = np.array(pin.rnea(model, data, q[k], qd[k], qdd[k]))
+        if external_load is not None:
+            tau[k] -= np.asarray(external_load(float(time_s[k]), q[k], qd[k]), dtype=float)
+        if tool_force is not None:
+            J = rigid.tool_jacobian(q[k])
+            f = tool_force(float(time_s[k]), rigid.p_tool_in_base_m(q[k]), J @ qd[k])
+            tau[k] -= J.T @ np.asarray(f, dtype=float)
+    st = act.voltage_for(qd, qdd, tau)
+    return st.voltage_V, st.current_A
+
+
+def _check_holding(
+    rigid: RigidBody,
+    act: ActuatorSet,
+    q: FloatArray,
+    where: str,
+    external_load: ExternalLoad | None,
+    tool_force: ToolForce | None,
+) -> None:
+    """Raise if a motor cannot hold the arm still at ``q`` (gravity and loads beyond what
+    stiction and the peak current together hold)."""
+    z = np.zeros_like(q)
+    tau = rigid.gravity(q)
+    if external_load is not None:
+        tau = tau - np.asarray(external_load(0.0, q, z), dtype=float)
+    if tool_force is not None:
+        J = rigid.tool_jacobian(q)
+        tau = tau - J.T @ np.asarray(tool_force(0.0, rigid.p_tool_in_base_m(q), J @ z))
+    tau_m = np.abs(tau) / (act.n * act.efficiency)
+    need_A = np.maximum(tau_m - act.stiction_Nm, 0.0) / act.Km
+    limit_A = np.minimum(act.I_peak_A, act.V_max_V / act.Ra)
+    for j in np.nonzero(need_A > limit_A)[0]:
+        raise InfeasibleError(
+            "current",
+            f"joint {act.names[j]} at {where}",
+            f"holding the arm against gravity and loads needs {need_A[j]:.3g} A, the motor "
+            f"gives at most {limit_A[j]:.3g} A",
+            "lighten the payload or loads, or use a stronger motor or a lower gear ratio",
+        )
+
+
+def _bindings(
+    time_s: FloatArray,
+    ratios: dict[str, FloatArray],
+    names: list[str],
+    duration_s: float,
+) -> list[Binding]:
+    """Active limits from per-sample ratios (quantity / planning limit, each (T, n))."""
+    if duration_s <= 0.0 or time_s.size < 2:
+        return []
+    kinds = list(ratios)
+    stack = np.stack([ratios[k] for k in kinds])  # (K, T, n)
+    K, T, n = stack.shape
+    flat = stack.transpose(1, 0, 2).reshape(T, K * n)
+    best = np.argmax(flat, axis=1)
+    active = flat[np.arange(T), best] >= BINDING_THRESHOLD
+    dt = np.gradient(time_s)
+    out = []
+    for idx in np.unique(best[active]):
+        mask = active & (best == idx)
+        k, j = divmod(int(idx), n)
+        tt = time_s[mask]
+        out.append(
+            Binding(
+                constraint=kinds[k],
+                joint=names[j],
+                time_s=float(tt[0]),
+                until_s=float(tt[-1]),
+                share=float(np.sum(dt[mask]) / duration_s),
+            )
+        )
+    return sorted(out, key=lambda b: -b.share)
+
+
+def _trajectory(
+    rigid: RigidBody,
+    act: ActuatorSet,
+    t: FloatArray,
+    q: FloatArray,
+    qd: FloatArray,
+    qdd: FloatArray,
+    external_load: ExternalLoad | None,
+    tool_force: ToolForce | None,
+) -> JointTrajectory:
+    v, i = inverse_model(rigid, act, t, q, qd, qdd, external_load, tool_force)
+    return JointTrajectory(time_s=t, q=q, qd=qd, qdd=qdd, voltage_V=v, current_A=i)
+
+
+def _toppra_trajectory(
+    rigid: RigidBody,
+    act: ActuatorSet,
+    path: JointPath,
+    limits: PlanningLimits,
+    grid_points: int,
+    external_load: ExternalLoad | None,
+    tool_force: ToolForce | None,
+) -> tuple[JointTrajectory, int, float]:
+    sol = solve_toppra(rigid, act, path, limits, grid_points, external_load, tool_force)
+    smp = sample_profile(path, sol, CSV_RATE_HZ)
+    tr = _trajectory(rigid, act, smp.time_s, smp.q, smp.qd, smp.qdd, external_load, tool_force)
+    return tr, sol.iterations, sol.duration_s
+
+
+def _ocp_trajectory(
+    arm: ArmModel,
+    rigid: RigidBody,
+    act: ActuatorSet,
+    q0: FloatArray,
+    q1: FloatArray,
+    warm: JointTrajectory | None,
+    external_load: ExternalLoad | None,
+    tool_force: ToolForce | None,
+) -> tuple[JointTrajectory, int, float]:
+    from planner.trajectory import ocp
+
+    if external_load is not None or tool_force is not None:
+        raise InputError(
+            "method 'ocp' does not model external loads",
+            "use method 'toppra' for moves with soil or contact loads",
+        )
+    sol = ocp.solve_ocp(arm, q0, q1, payload_kg=rigid.payload_kg, warm_start=warm)
+    t, q, qd, qdd = sol.sample(CSV_RATE_HZ)
+    tr = _trajectory(rigid, act, t, q, qd, qdd, None, None)
+    return tr, int(sol.iterations), float(sol.duration_s)
+
+
+def _ruckig_trajectory(
+    arm: ArmModel,
+    rigid: RigidBody,
+    act: ActuatorSet,
+    q0: FloatArray,
+    q1: FloatArray,
+    external_load: ExternalLoad | None,
+    tool_force: ToolForce | None,
+) -> tuple[JointTrajectory, int, float]:
+    try:
+        from planner.trajectory import online
+    except ImportError as exc:
+        raise InputError(
+            "method 'ruckig' is not available in this build (planner.trajectory.online is missing)",
+            "use --method toppra",
+        ) from exc
+    fn = getattr(online, "plan_online_move", None)
+    if fn is None:
+        raise InputError(
+            "method 'ruckig' is not available: planner.trajectory.online has no plan_online_move()",
+            "use --method toppra",
+        )
+    t, q, qd, qdd = fn(arm, q0, q1, payload_kg=rigid.payload_kg, rate_hz=CSV_RATE_HZ)
+    tr = _trajectory(
+        rigid,
+        act,
+        np.asarray(t, dtype=float),
+        np.asarray(q, dtype=float),
+        np.asarray(qd, dtype=float),
+        np.asarray(qdd, dtype=float),
+        external_load,
+        tool_force,
+    )
+    return tr, 1, float(tr.duration_s)
+
+
+def plan_move(
+    arm: ArmModel | str | Path,
+    q_from: JointInput,
+    q_to: JointInput,
+    via: Sequence[JointInput] | FloatArray | None = None,
+    method: str = "toppra",
+    payload_kg: float | None = None,
+    verify: bool = True,
+    external_load: ExternalLoad | None = None,
+    tool_force: ToolForce | None = None,
+    *,
+    grid_points: int = 100,
+    voltage_headroom: float = 0.0,
+    current_headroom: float = 0.05,
+    controller: object | None = None,
+    tracking_tolerance_m: float = TRACKING_TOLERANCE_M,
+) -> MoveResult:
+    """Plan a rest-to-rest move and (by default) verify it by forward simulation.
+
+    Args:
+        arm: the arm (model, bundled name or model file).
+        q_from, q_to: start and goal joint positions, shape (n,), m|rad, joint order.
+        via: joint via points, shape (V, n), m|rad (toppra only).
+        method: one of :data:`METHODS`.
+        payload_kg: point mass at the tool tip, kg (default: the model's default payload).
+        verify: simulate the plan with the realistic controller (``verified`` stays False and
+            ``simulated`` False when off).
+        external_load: joint-side loads of the environment (soil torque/thrust): (t_s, q, qd)
+            -> (n,), N|N·m along +q. The planner evaluates them at the planned speed; the
+            simulation at the simulated state.
+        tool_force: force of the environment on the tool tip: (t_s, p (3,), v (3,)) -> (3,), N.
+        grid_points: toppra segments N.
+        voltage_headroom, current_headroom: fraction of V_max / I_peak kept free for the
+            feedback controller (default 0 and 5 %: at V_max the cruise runs saturated and still
+            tracks; the current needs room for the PD's corrections while braking).
+        controller: ``planner.sim.ControllerConfig`` for the verification (default gains).
+        tracking_tolerance_m: tool-tip error a verified plan may have, m.
+
+    Returns:
+        The :class:`MoveResult`; a zero-length move gives a zero-duration, one-sample trajectory.
+
+    Raises:
+        InputError: bad method, joint vector, travel limit, payload (exit code 2).
+        InfeasibleError: the motors cannot make the move at all (exit code 1).
+    """
+    t_start = time.perf_counter()
+    if method not in METHODS:
+        raise InputError(f"unknown method {method!r}", f"choose one of {', '.join(METHODS)}")
+    model = resolve_arm(arm)
+    rigid = RigidBody(model, payload_kg=payload_kg)
+    act = ActuatorSet(model)
+    limits = PlanningLimits.from_actuators(act, voltage_headroom, current_headroom)
+    names = list(act.names)
+    q0 = as_joint_vector(model, q_from, "from")
+    q1 = as_joint_vector(model, q_to, "to")
+    check_joint_limits(model, q0, "from")
+    check_joint_limits(model, q1, "to")
+    if via is not None and len(via) > 0 and method != "toppra":
+        raise InputError(
+            f"method {method!r} plans its own path between the endpoints; via points need "
+            "method 'toppra'"
+        )
+    _check_holding(rigid, act, q0, "the start", external_load, tool_force)
+    _check_holding(rigid, act, q1, "the goal", external_load, tool_force)
+    has_via = via is not None and len(via) > 0
+    extra: dict[str, Any] = {}
+    if not has_via and np.all(np.abs(q1 - q0) <= 1e-12):
+        t = np.zeros(1)
+        z = np.zeros((1, q0.size))
+        tr = _trajectory(rigid, act, t, q0[None, :], z, z.copy(), external_load, tool_force)
+        iterations = 0
+        used = method
+    else:
+        path = joint_path(model, q0, q1, via if has_via else None, limits.speed)
+        used = method
+        if method in ("toppra", "compare"):
+            tr, iterations, _ = _toppra_trajectory(
+                rigid, act, path, limits, grid_points, external_load, tool_force
+            )
+            if method == "compare":
+                t_ocp = time.perf_counter()
+                ocp_tr, _, ocp_T = _ocp_trajectory(
+                    model, rigid, act, q0, q1, tr, external_load, tool_force
+                )
+                extra["toppra_duration_s"] = tr.duration_s
+                extra["ocp_duration_s"] = ocp_T
+                extra["toppra_over_ocp"] = tr.duration_s / ocp_T if ocp_T > 0 else float("nan")
+                extra["ocp_compute_time_s"] = time.perf_counter() - t_ocp
+                extra["_ocp_trajectory"] = ocp_tr
+        elif method == "ocp":
+            warm, _, _ = _toppra_trajectory(
+                rigid, act, path, limits, grid_points, external_load, tool_force
+            )
+            tr, iterations, _ = _ocp_trajectory(
+                model, rigid, act, q0, q1, warm, external_load, tool_force
+            )
+        else:
+            tr, iterations, _ = _ruckig_trajectory(
+                model, rigid, act, q0, q1, external_load, tool_force
+            )
+    compute_s = time.perf_counter() - t_start
+
+    speed = np.abs(tr.qd) / limits.speed
+    ratios = {
+        "voltage": np.abs(tr.voltage_V) / limits.voltage_V,
+        "current": np.abs(tr.current_A) / limits.current_A,
+        "speed": speed,
+    }
+    bindings = _bindings(tr.time_s, ratios, names, tr.duration_s)
+    ocp_tr = extra.pop("_ocp_trajectory", None)
+    nan = np.full(len(names), np.nan)
+    max_v = np.max(np.abs(tr.voltage_V), axis=0)
+    max_i = np.max(np.abs(tr.current_A), axis=0)
+    rms_i = np.sqrt(np.mean(tr.current_A**2, axis=0))
+    track, joint_err = float("nan"), nan
+    verified, simulated, violations, verify_s = False, False, [], 0.0
+    if verify and tr.duration_s > 0.0:
+        chk = verify_trajectory(
+            model,
+            tr,
+            rigid.payload_kg,
+            external_load,
+            tool_force,
+            controller,
+            tracking_tolerance_m,
+        )
+        verified, simulated, violations = chk.verified, True, list(chk.violations)
+        max_v, max_i, rms_i = chk.max_voltage_V, chk.max_current_A, chk.rms_current_A
+        track, joint_err, verify_s = chk.max_tracking_error_m, chk.max_joint_error, chk.time_s
+        extra["saturated_share"] = [float(x) for x in chk.saturated_share]
+        if isinstance(ocp_tr, JointTrajectory):
+            ocp_chk = verify_trajectory(
+                model, ocp_tr, rigid.payload_kg, None, None, controller, tracking_tolerance_m
+            )
+            extra["ocp_verified"] = ocp_chk.verified
+            extra["ocp_violations"] = [v.to_json() for v in ocp_chk.violations]
+            verified = verified and ocp_chk.verified
+    elif tr.duration_s == 0.0:
+        verified = bool(np.all(np.abs(tr.current_A[0]) <= act.I_peak_A)) and bool(
+            np.all(np.abs(tr.voltage_V[0]) <= act.V_max_V)
+        )
+        track, joint_err = 0.0, np.zeros(len(names))
+    return MoveResult(
+        duration_s=tr.duration_s,
+        method=used,
+        verified=verified,
+        trajectory=tr,
+        joint_names=names,
+        max_voltage_V=max_v,
+        max_current_A=max_i,
+        rms_current_A=rms_i,
+        continuous_current_A=act.I_cont_A.copy(),
+        max_tracking_error_m=track,
+        max_joint_error=joint_err,
+        binding=bindings[0] if bindings else None,
+        bindings=bindings,
+        compute_time_s=compute_s,
+        verify_time_s=verify_s,
+        violations=violations,
+        iterations=iterations,
+        voltage_limit_V=limits.voltage_V,
+        current_limit_A=limits.current_A,
+        simulated=simulated,
+        extra=extra,
+    )
+
+
+def plan_tool_move(
+    arm: ArmModel | str | Path,
+    q_from: JointInput,
+    p_tool_to_m: Sequence[float] | FloatArray,
+    p_tool_via_m: Sequence[Sequence[float]] | FloatArray | None = None,
+    **kwargs: Any,
+) -> MoveResult:
+    """Like :func:`plan_move` with the goal and via points given as tool-tip positions (base
+    frame, m, shapes (3,) and (V, 3)); each is turned into joints by inverse kinematics, staying
+    on the elbow branch nearest to the previous point."""
+    model = resolve_arm(arm)
+    q0 = as_joint_vector(model, q_from, "from")
+    pts = [] if p_tool_via_m is None else [np.asarray(p, dtype=float) for p in p_tool_via_m]
+    pts.append(np.asarray(p_tool_to_m, dtype=float))
+    qs = joints_for_tool_points(model, np.vstack(pts), q0)
+    return plan_move(model, q0, qs[-1], via=qs[:-1] if len(qs) > 1 else None, **kwargs)
+
+
+class MoveCache:
+    """Plans each distinct move once: identical (machine, start, goal, via, method, payload,
+    load) requests return the same :class:`MoveResult`.
+
+    Loads are callables and cannot be compared, so a caller that passes loads also passes a
+    ``load_key`` string that identifies them (e.g. ``"soil=rocky,depth=0.14"``).
+    """
+
+    def __init__(self) -> None:
+        self._store: dict[str, MoveResult] = {}
+        self.hits = 0
+        self.misses = 0
+
+    @staticmethod
+    def key(
+        arm: ArmModel,
+        q_from: JointInput,
+        q_to: JointInput,
+        via: Sequence[JointInput] | FloatArray | None,
+        method: str,
+        payload_kg: float | None,
+        load_key: str,
+        options: dict[str, Any],
+    ) -> str:
+        """A digest of everything that determines a plan (positions rounded to 1e-9)."""
+
+        def r(x: Any) -> list[float]:
+            return [round(float(v), 9) for v in np.asarray(x, dtype=float).reshape(-1)]
+
+        doc = {
+            "arm": arm.model_dump(mode="json"),
+            "from": r(q_from),
+            "to": r(q_to),
+            "via": [] if via is None else [r(v) for v in via],
+            "method": method,
+            "payload": None if payload_kg is None else float(payload_kg),
+            "load": load_key,
+            "options": {k: repr(v) for k, v in sorted(options.items())},
+        }
+        return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()
+
+    def plan_move(
+        self,
+        arm: ArmModel | str | Path,
+        q_from: JointInput,
+        q_to: JointInput,
+        via: Sequence[JointInput] | FloatArray | None = None,
+        method: str = "toppra",
+        payload_kg: float | None = None,
+        verify: bool = True,
+        external_load: ExternalLoad | None = None,
+        tool_force: ToolForce | None = None,
+        *,
+        load_key: str = "",
+        **options: Any,
+    ) -> MoveResult:
+        """:func:`plan_move`, cached.
+
+        Raises:
+            InputError: loads given without a ``load_key``.
+        """
+        model = resolve_arm(arm)
+        if (external_load is not None or tool_force is not None) and not load_key:
+            raise InputError("a cached move with loads needs a load_key that names the loads")
+        k = self.key(
+            model, q_from, q_to, via, method, payload_kg, load_key, {"verify": verify, **options}
+        )
+        hit = self._store.get(k)
+        if hit is not None:
+            self.hits += 1
+            return hit
+        self.misses += 1
+        res = plan_move(
+            model,
+            q_from,
+            q_to,
+            via,
+            method,
+            payload_kg,
+            verify,
+            external_load,
+            tool_force,
+            **options,
+        )
+        self._store[k] = res
+        return res
+
+    def __len__(self) -> int:
+        return len(self._store)

@@ -1,0 +1,386 @@
+"""DC-motor limits along a path as toppra constraints: terminal voltage with back-EMF, friction
+and gravity; peak current; no-load speed.
+
+Along a path q(s) with u = s̈ and x = ṡ² (toppra's variables), q̇ = q'·√x and q̈ = q'·u + q''·x.
+Per joint (motor rad per joint unit n, efficiency η, motor inertia Jm, the rigid body without
+armature giving M, C, g) the motor current is
+
+    i = [ (M q')/(nη) + Jm n q' ] u / Km            (α_i · u)
+      + [ (M q'' + C(q, q')q')/(nη) + Jm n q'' ] x / Km   (β_i · x)
+      + [ (g − τ_ext)/(nη) + f_c ] / Km              (γ_i)
+      + [ f_v n q' ] √x / Km                         (δ_i · √x)
+
+with f_c the Coulomb friction of the sense of motion (sign of q'; stiction at the first grid
+point, where the move starts from rest: the larger of stiction and that sense's Coulomb
+value) and f_v the viscous coefficient of that sense. The
+terminal voltage is V = Ra·i + Kb·n·q'·√x, i.e. (α, β, γ, δ)_V = Ra·(α, β, γ, δ)_i + (0, 0, 0,
+Kb·n·q'). The limits are |V| ≤ V_lim, |i| ≤ I_lim and |q'|·√x ≤ q̇_lim (the no-load speed: an
+upper bound on x, toppra's ``xbound``).
+
+**Convexification of the √x terms.** Each limit gives two rows σ·(α u + β x + γ + δ√x) ≤ L,
+σ = ±1. The term σδ√x is not linear in (u, x); it is replaced by a linear function of x that is
+never smaller, so every point the linear rows allow is allowed by the exact model (the rows are
+conservative):
+
+- σδ ≥ 0 (√x makes the row harder, e.g. back-EMF while driving): √x is concave, so its tangent
+  at a reference x_r, √x ≤ √x_r/2 + x/(2√x_r), is an upper bound for *every* x ≥ 0. One row.
+- σδ < 0 (√x helps, e.g. back-EMF while braking): a lower bound of √x is needed. Chords of the
+  concave √x lie below it on their interval, and the piecewise-linear interpolant through the
+  breakpoints {0, x_r, X_max} equals the *minimum* of the two chord lines on [0, X_max]; with
+  σδ < 0 the row "for every chord line" (two rows) is therefore exactly the interpolant's row,
+  valid for all 0 ≤ x ≤ X_max, and X_max (the no-load-speed bound) is imposed as ``xbound``.
+
+Both bounds are exact at x = x_r. The iteration (:mod:`planner.trajectory.toppra_backend`)
+starts from a cruise-speed guess x_r (the steady speed at which each joint's voltage reaches its
+limit), solves, sets x_r to the solution x at every grid point (floored at 1e-6·X_max so the
+tangent stays finite where the move is at rest) and solves again, until the duration changes by
+less than ``tol``. Since both bounds are exact at the previous solution, the previous solution
+stays feasible for the next problem, so the duration never grows (a convex–concave procedure);
+it converges in a few iterations. The discretisation is toppra's "interpolation" scheme: the rows
+hold at both ends of each segment with that segment's u, and the backend then checks the exact
+model at every segment midpoint and tightens the limits locally where it is exceeded.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import NDArray
+from toppra.constraint import DiscretizationType, LinearConstraint
+from toppra.constraint.linear_constraint import canlinear_colloc_to_interpolate
+
+from planner.dynamics import ActuatorSet, RigidBody
+from planner.errors import InputError
+from planner.trajectory.path import JointPath
+
+__all__ = [
+    "ExternalLoad",
+    "MotorLimitConstraint",
+    "PathDynamics",
+    "PlanningLimits",
+    "ToolForce",
+    "sqrt_bound_line",
+]
+
+FloatArray = NDArray[np.float64]
+ExternalLoad = Callable[[float, FloatArray, FloatArray], FloatArray]
+"""(t_s, q (n,), qd (n,)) -> joint-side force/torque of the environment, (n,), N|N·m, along +q."""
+ToolForce = Callable[[float, FloatArray, FloatArray], FloatArray]
+"""(t_s, p_tool_in_base_m (3,), v_tool_in_base_m_per_s (3,)) -> force on the tool tip, (3,), N."""
+
+
+@dataclass(frozen=True)
+class PlanningLimits:
+    """The limits a plan is made to, each shape (n,).
+
+    Attributes:
+        voltage_V: terminal-voltage limit, V (V_max less the feedback headroom).
+        current_A: current limit, A (I_peak less the headroom).
+        speed: joint speed limit, m/s|rad/s (the no-load speed at the joint).
+        voltage_max_V: the motors' V_max, V.
+        current_max_A: the motors' I_peak, A.
+        control_period_s: the controller's zero-order-hold period, s (see :class:`PathDynamics`).
+    """
+
+    voltage_V: FloatArray
+    current_A: FloatArray
+    speed: FloatArray
+    voltage_max_V: FloatArray
+    current_max_A: FloatArray
+    control_period_s: float = 1e-3
+
+    @classmethod
+    def from_actuators(
+        cls,
+        act: ActuatorSet,
+        voltage_headroom: float = 0.0,
+        current_headroom: float = 0.0,
+        control_period_s: float = 1e-3,
+    ) -> PlanningLimits:
+        """Limits with a fraction of V_max and I_peak kept for the feedback controller.
+
+        Raises:
+            InputError: a headroom outside [0, 0.5).
+        """
+        for name, h in (
+            ("voltage_headroom", voltage_headroom),
+            ("current_headroom", current_headroom),
+        ):
+            if not 0.0 <= h < 0.5:
+                raise InputError(f"{name} must be in [0, 0.5), got {h}")
+        return cls(
+            voltage_V=act.V_max_V * (1.0 - voltage_headroom),
+            current_A=act.I_peak_A * (1.0 - current_headroom),
+            speed=act.joint_speed_limit(),
+            voltage_max_V=act.V_max_V.copy(),
+            current_max_A=act.I_peak_A.copy(),
+            control_period_s=float(control_period_s),
+        )
+
+
+def sqrt_bound_line(b_lo: FloatArray, b_hi: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Line p + r·x through (b_lo, √b_lo) and (b_hi, √b_hi) (a chord; the tangent if equal).
+
+    r = 1/(√b_lo + √b_hi) (stable for b_lo = b_hi), p = √b_lo − r·b_lo. A chord is ≤ √x on
+    [b_lo, b_hi] and ≥ √x outside; the tangent is ≥ √x everywhere. Shapes broadcast.
+    """
+    r = 1.0 / (np.sqrt(b_lo) + np.sqrt(b_hi))
+    return np.sqrt(b_lo) - r * b_lo, r
+
+
+class PathDynamics:
+    """Motor current and voltage along a path, affine in (u, x, √x), at path points ``s``.
+
+    Args:
+        rigid: the arm's rigid body (links, tool, payload; without armature).
+        act: its actuators.
+        path: the joint path.
+        s: path points, shape (P,).
+        stiction_at_start: use stiction instead of Coulomb friction at ``s == 0`` (the move
+            starts from rest there).
+
+    Attributes (shape (P, n) unless said): ``q``, ``dq`` (q'), ``ddq`` (q''); ``Ia``, ``Ib``,
+    ``Ig`` the α, β and gravity part of γ of the current (A per unit); ``emf`` = Kb·n·q'
+    (V per unit √x); ``visc`` = n·q'/Km (A per N·m·s/rad per unit √x); ``x_max`` (P,) the
+    no-load-speed bound on x; ``ripple_a``, ``ripple_b`` the zero-order-hold current ripple
+    per unit u and x (A).
+    """
+
+    def __init__(
+        self,
+        rigid: RigidBody,
+        act: ActuatorSet,
+        path: JointPath,
+        s: FloatArray,
+        speed_limit: FloatArray,
+        stiction_at_start: bool = True,
+        control_period_s: float = 1e-3,
+    ) -> None:
+        self.act = act
+        self.rigid = rigid
+        self.s = np.asarray(s, dtype=float)
+        self.q = path(self.s, 0)
+        self.dq = path(self.s, 1)
+        self.ddq = path(self.s, 2)
+        P, n = self.q.shape
+        model = rigid.pinocchio_model
+        data = model.createData()
+        Mdq = np.empty((P, n))
+        h = np.empty((P, n))
+        g = np.empty((P, n))
+        zero = np.zeros(n)
+        for k in range(P):
+            qk = self.q[k]
+            gk = np.array(pin.rnea(model, data, qk, zero, zero))
+            g[k] = gk
+            h[k] = np.array(pin.rnea(model, data, qk, self.dq[k], self.ddq[k])) - gk
+            Mdq[k] = np.array(pin.rnea(model, data, qk, zero, self.dq[k])) - gk
+        ne = act.n * act.efficiency
+        self.Ia = (Mdq / ne + act.J_motor_kg_m2 * act.n * self.dq) / act.Km
+        self.Ib = (h / ne + act.J_motor_kg_m2 * act.n * self.ddq) / act.Km
+        self.Ig = g / ne / act.Km
+        self.emf = act.Kb * act.n * self.dq
+        self.visc = act.n * self.dq / act.Km
+        # The controller holds V over a period T while the back-EMF follows the motor speed, so
+        # inside the period the current strays from its mid-period value by up to
+        # Kb·n·|q̈|·T/(2·Ra), and q̈ = q'·u + q''·x is linear in (u, x).
+        rip = act.Kb * act.n * 0.5 * control_period_s / act.Ra
+        self.ripple_a = rip * self.dq
+        self.ripple_b = rip * self.ddq
+        self.direction = np.sign(self.dq)
+        self.at_rest = np.isclose(self.s, 0.0) if stiction_at_start else np.zeros(P, dtype=bool)
+        with np.errstate(divide="ignore"):
+            bound = np.where(np.abs(self.dq) > 0.0, speed_limit / np.abs(self.dq), np.inf)
+        self.x_max = np.minimum(np.min(bound, axis=1) ** 2, 1e8)
+
+    def load_current_A(
+        self,
+        x_ref: FloatArray,
+        t_ref: FloatArray,
+        external_load: ExternalLoad | None,
+        tool_force: ToolForce | None,
+    ) -> FloatArray:
+        """Current (P, n), A, the motors need for the environment's loads, evaluated at the
+        reference speed ṡ = √x_ref and time t_ref (both shape (P,))."""
+        P, n = self.q.shape
+        tau = np.zeros((P, n))
+        if external_load is None and tool_force is None:
+            return tau
+        sd = np.sqrt(np.maximum(x_ref, 0.0))
+        for k in range(P):
+            qd = self.dq[k] * sd[k]
+            if external_load is not None:
+                tau[k] -= np.asarray(external_load(float(t_ref[k]), self.q[k], qd), dtype=float)
+            if tool_force is not None:
+                J = self.rigid.tool_jacobian(self.q[k])
+                p = self.rigid.p_tool_in_base_m(self.q[k])
+                f = np.asarray(tool_force(float(t_ref[k]), p, J @ qd), dtype=float)
+                tau[k] -= J.T @ f
+        return tau / (self.act.n * self.act.efficiency) / self.act.Km
+
+    def coefficients(
+        self, direction: FloatArray, load_A: FloatArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+        """(α, β, γ, δ) of the current with friction of sense ``direction`` (P, n) ∈ {−1, 0, 1},
+        plus γ and δ of the voltage (α, β of the voltage are Ra·α, Ra·β). Each (P, n).
+
+        Viscous friction is counted only where ``direction`` is the sense of q' at that point
+        (elsewhere the joint is reversing and its speed is near zero).
+        """
+        a = self.act
+        d = np.asarray(direction)
+        stick = self.at_rest[:, None]
+        # Breaking away from rest needs the larger of stiction and the sliding friction of that
+        # sense (table 7.1 has senses where stiction is the smaller one).
+        brk_pos = np.maximum(a.stiction_Nm, a.coulomb_pos_Nm)
+        brk_neg = -np.maximum(a.stiction_Nm, -a.coulomb_neg_Nm)
+        coul = np.where(
+            d > 0,
+            np.where(stick, brk_pos, a.coulomb_pos_Nm),
+            np.where(d < 0, np.where(stick, brk_neg, a.coulomb_neg_Nm), 0.0),
+        )
+        vcoef = np.where(d > 0, a.viscous_pos, np.where(d < 0, a.viscous_neg, 0.0))
+        vcoef = np.where(d == self.direction, vcoef, 0.0)
+        gam_i = self.Ig + load_A + coul / a.Km
+        del_i = vcoef * self.visc
+        return self.Ia, self.Ib, gam_i, del_i, a.Ra * gam_i, a.Ra * del_i + self.emf
+
+    def exact(
+        self, u: FloatArray, x: FloatArray, load_A: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
+        """Exact current and voltage (each (P, n), A and V) for u, x (each (P,)), with friction of
+        the sense of motion at each point."""
+        al, be, gi, di, gv, dv = self.coefficients(self.direction, load_A)
+        u2, x2 = u[:, None], np.maximum(x, 0.0)[:, None]
+        i = al * u2 + be * x2 + gi + di * np.sqrt(x2)
+        v = self.act.Ra * (al * u2 + be * x2) + gv + dv * np.sqrt(x2)
+        return i, v
+
+    def ripple_A(self, u: FloatArray, x: FloatArray) -> FloatArray:
+        """Zero-order-hold current ripple |Kb·n·q̈|·T/(2Ra), (P, n), A, for u, x (each (P,))."""
+        return np.abs(self.ripple_a * u[:, None] + self.ripple_b * x[:, None])
+
+
+class MotorLimitConstraint(LinearConstraint):
+    """Voltage, current and no-load-speed limits of every joint as one toppra constraint.
+
+    The rows are linear in (u, x) after the √x convexification described in the module
+    docstring, around the reference ``x_ref`` set with :meth:`set_reference`. Rows have the form
+    a·u + b·x + c ≤ 0 (toppra's v = a u + b x + c with F = I, g = 0), with the interpolation
+    discretisation.
+
+    The current rows are |i ± ripple| ≤ I_lim (the zero-order-hold ripple of
+    :class:`PathDynamics`), i.e. four rows per joint.
+
+    Args:
+        dyn: the path dynamics at the grid points.
+        limits: the limits.
+        voltage_rows: False drops the voltage limit — a constant peak-torque (current) limit
+            with the no-load speed as a velocity limit, as planners without a motor model do;
+            only for comparisons.
+    """
+
+    def __init__(
+        self, dyn: PathDynamics, limits: PlanningLimits, voltage_rows: bool = True
+    ) -> None:
+        super().__init__()
+        self.dyn = dyn
+        self.limits = limits
+        self.voltage_rows = voltage_rows
+        self.set_discretization_type(DiscretizationType.Interpolation)
+        self.identical = True
+        P, n = dyn.q.shape
+        # Friction senses to cover at each grid point: the senses of q' here and at the
+        # neighbours (a joint that reverses between grid points meets both).
+        d = dyn.direction
+        prev = np.vstack([d[:1], d[:-1]])
+        nxt = np.vstack([d[1:], d[-1:]])
+        stack = np.stack([prev, d, nxt])
+        self.d_lo = np.min(stack, axis=0)
+        self.d_hi = np.max(stack, axis=0)
+        self.x_ref = np.full(P, 1.0)
+        self.load_A = np.zeros((P, n))
+        self.scale_V = np.ones((P, n))
+        self.scale_I = np.ones((P, n))
+        self._format_string = "    Kind: DC motor voltage/current/speed limits\n"
+
+    def set_reference(
+        self,
+        x_ref: FloatArray,
+        load_A: FloatArray | None = None,
+        scale_V: FloatArray | None = None,
+        scale_I: FloatArray | None = None,
+    ) -> None:
+        """Linearise around ``x_ref`` (P,); set the load current (P, n) and local limit scales
+        (P, n) in (0, 1] (the midpoint tightening)."""
+        floor = np.maximum(1e-6 * np.minimum(self.dyn.x_max, 1e4), 1e-12)
+        self.x_ref = np.clip(np.asarray(x_ref, dtype=float), floor, self.dyn.x_max)
+        if load_A is not None:
+            self.load_A = load_A
+        if scale_V is not None:
+            self.scale_V = scale_V
+        if scale_I is not None:
+            self.scale_I = scale_I
+
+    def rows(self) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """a, b, c of the rows a·u + b·x + c ≤ 0 at the grid points, each shape (P, m)."""
+        dyn, lim = self.dyn, self.limits
+        xr = self.x_ref
+        xm = np.maximum(dyn.x_max, xr)
+        lines = [sqrt_bound_line(xr, xr), sqrt_bound_line(0.0 * xr, xr), sqrt_bound_line(xr, xm)]
+        a_out, b_out, c_out = [], [], []
+        # A second friction sense only where a joint reverses (never on a straight line).
+        senses = (self.d_lo, self.d_hi) if np.any(self.d_lo != self.d_hi) else (self.d_lo,)
+        Ra = dyn.act.Ra
+        for d in senses:
+            al, be, gi, di, gv, dv = dyn.coefficients(d, self.load_A)
+            ra, rb = dyn.ripple_a, dyn.ripple_b
+            rows = [
+                (al + ra, be + rb, gi, di, lim.current_A * self.scale_I),
+                (al - ra, be - rb, gi, di, lim.current_A * self.scale_I),
+            ]
+            if self.voltage_rows:
+                rows.append((Ra * al, Ra * be, gv, dv, lim.voltage_V * self.scale_V))
+            for A, B, G, D, L in rows:
+                # The row with σ = sign(δ) (σδ ≥ 0) takes the tangent, the other the two chords.
+                sg = np.where(D >= 0.0, 1.0, -1.0)
+                p, r = lines[0][0][:, None], lines[0][1][:, None]
+                a_out.append(sg * A)
+                b_out.append(sg * (B + D * r))
+                c_out.append(sg * (G + D * p) - L)
+                for k in (1, 2):
+                    p, r = lines[k][0][:, None], lines[k][1][:, None]
+                    a_out.append(-sg * A)
+                    b_out.append(-sg * (B + D * r))
+                    c_out.append(-sg * (G + D * p) - L)
+        a = np.concatenate(a_out, axis=1)
+        b = np.concatenate(b_out, axis=1)
+        c = np.concatenate(c_out, axis=1)
+        return a, b, c
+
+    def compute_constraint_params(
+        self, path: JointPath, gridpoints: FloatArray, *args: object, **kwargs: object
+    ) -> tuple[object, ...]:
+        """toppra's hook: the rows at the grid points (interpolation scheme) and the speed bound."""
+        a, b, c = self.rows()
+        m = a.shape[1]
+        F = np.eye(m)
+        g = np.zeros(m)
+        xbound = np.column_stack([np.zeros_like(self.dyn.x_max), self.dyn.x_max])
+        return tuple(
+            canlinear_colloc_to_interpolate(
+                # its 6th/7th arguments come back in the same places: (ubound, xbound) here
+                a,
+                b,
+                c,
+                F,
+                g,
+                None,
+                xbound,
+                np.asarray(gridpoints),
+                identical=True,
+            )
+        )

@@ -1,0 +1,256 @@
+"""Time-optimal path parametrisation with toppra under the DC-motor limits.
+
+The √x terms of back-EMF and viscous friction are convexified around a reference profile and the
+reference is moved to each solution until the duration settles (see
+:mod:`planner.trajectory.constraints` for exactly how, and why it is conservative). After it
+settles, the exact model is evaluated at every segment midpoint; where it exceeds a limit, that
+joint's limit is tightened at the two ends of the segment and the iteration resumes.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from toppra.algorithm import TOPPRA
+
+from planner.dynamics import ActuatorSet, RigidBody
+from planner.errors import InfeasibleError
+from planner.trajectory.constraints import (
+    ExternalLoad,
+    MotorLimitConstraint,
+    PathDynamics,
+    PlanningLimits,
+    ToolForce,
+)
+from planner.trajectory.path import JointPath
+
+__all__ = ["ProfileSamples", "ToppraSolution", "sample_profile", "solve_toppra"]
+
+FloatArray = NDArray[np.float64]
+
+# toppra logs a warning for every failed attempt; failures are reported here as exceptions.
+logging.getLogger("toppra").setLevel(logging.ERROR)
+
+
+@dataclass(frozen=True)
+class ToppraSolution:
+    """A path-velocity profile on a grid, with constant path acceleration on each segment.
+
+    Attributes:
+        s: grid points, shape (N+1,).
+        x: ṡ² at the grid points, shape (N+1,).
+        u: s̈ on each segment, shape (N,).
+        t: time at the grid points, shape (N+1,), s.
+        duration_s: t[-1].
+        iterations: toppra solves made (convexification and midpoint tightening).
+        durations_s: duration after each solve (non-increasing within a convexification run).
+        current_ratio: exact (|i| + ZOH ripple) / current limit at the grid points, (N+1, n).
+        voltage_ratio: exact |V| / voltage limit at the grid points, shape (N+1, n).
+        speed_ratio: |q̇| / speed limit at the grid points, shape (N+1, n).
+        midpoint_voltage_ratio: max over midpoints of exact |V| / voltage limit, per joint (n,).
+    """
+
+    s: FloatArray
+    x: FloatArray
+    u: FloatArray
+    t: FloatArray
+    duration_s: float
+    iterations: int
+    durations_s: list[float]
+    current_ratio: FloatArray
+    voltage_ratio: FloatArray
+    speed_ratio: FloatArray
+    midpoint_voltage_ratio: FloatArray
+
+
+def _times(s: FloatArray, x: FloatArray) -> FloatArray:
+    sd = np.sqrt(np.maximum(x, 0.0))
+    dt = 2.0 * np.diff(s) / (sd[:-1] + sd[1:])
+    return np.concatenate([[0.0], np.cumsum(dt)])
+
+
+def _diagnose(
+    dyn: PathDynamics, limits: PlanningLimits, names: list[str], load_A: FloatArray
+) -> InfeasibleError:
+    """Why no profile exists: the first grid point where standing still (or barely moving)
+    already needs more than a limit."""
+    i, v = dyn.exact(np.zeros(dyn.s.size), np.zeros(dyn.s.size), load_A)
+    ri = np.abs(i) / limits.current_A
+    rv = np.abs(v) / limits.voltage_V
+    worst = np.maximum(ri, rv)
+    k, j = np.unravel_index(int(np.argmax(worst)), worst.shape)
+    frac = 100.0 * dyn.s[k] / max(dyn.s[-1], 1e-12)
+    if worst[k, j] > 1.0:
+        which = "current" if ri[k, j] >= rv[k, j] else "voltage"
+        val, lim, unit = (
+            (abs(i[k, j]), limits.current_A[j], "A")
+            if which == "current"
+            else (abs(v[k, j]), limits.voltage_V[j], "V")
+        )
+        return InfeasibleError(
+            which,
+            f"joint {names[j]}, {frac:.0f} % along the path",
+            f"holding against gravity, friction and loads there needs {val:.3g} {unit}, "
+            f"above the planning limit {lim:.3g} {unit}",
+            "lighten the payload or load, or use a stronger motor / lower gear ratio",
+        )
+    return InfeasibleError(
+        "voltage",
+        "the whole path",
+        "toppra found no feasible velocity profile under the motor limits",
+        "check the loads and the motor model; try fewer via points",
+    )
+
+
+def solve_toppra(
+    rigid: RigidBody,
+    act: ActuatorSet,
+    path: JointPath,
+    limits: PlanningLimits,
+    grid_points: int = 100,
+    external_load: ExternalLoad | None = None,
+    tool_force: ToolForce | None = None,
+    tol: float = 1e-3,
+    max_iter: int = 15,
+    max_tighten: int = 4,
+    voltage_rows: bool = True,
+) -> ToppraSolution:
+    """Rest-to-rest time-optimal profile along ``path`` under ``limits``.
+
+    Args:
+        grid_points: number of segments N.
+        external_load, tool_force: loads of the environment, evaluated at the reference
+            profile of each iteration (so at the planned speed once it has converged).
+        tol: relative change of duration at which the convexification stops.
+        max_iter: most toppra solves per convexification run.
+        max_tighten: most midpoint-tightening rounds.
+        voltage_rows: False plans with the current (torque) limit alone, no back-EMF: the
+            constant-torque baseline, only for comparisons.
+
+    Raises:
+        InfeasibleError: no profile satisfies the limits (naming the joint and limit).
+    """
+    names = list(act.names)
+    s = np.linspace(0.0, path.length_s, grid_points + 1)
+    s_mid = 0.5 * (s[:-1] + s[1:])
+    T_c = limits.control_period_s
+    dyn = PathDynamics(rigid, act, path, s, limits.speed, True, T_c)
+    mid = PathDynamics(rigid, act, path, s_mid, limits.speed, False, T_c)
+    con = MotorLimitConstraint(dyn, limits, voltage_rows)
+    has_loads = external_load is not None or tool_force is not None
+
+    # Initial reference: the steady speed at which the first joint reaches its voltage limit.
+    zero_load = np.zeros_like(dyn.q)
+    _, _, _, _, gv, dv = dyn.coefficients(dyn.direction, zero_load)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cruise = np.where(
+            np.abs(dv) > 0.0, np.maximum(limits.voltage_V - np.abs(gv), 0.0) / np.abs(dv), np.inf
+        )
+    x_ref = np.minimum(np.min(cruise, axis=1) ** 2, dyn.x_max)
+    x_ref = np.where(np.isfinite(x_ref) & (x_ref > 0.0), x_ref, 0.25 * dyn.x_max)
+    t_ref = _times(s, np.maximum(x_ref, 1e-12))
+    load_A = dyn.load_current_A(x_ref, t_ref, external_load, tool_force)
+    scale_V = np.ones_like(dyn.q)
+    scale_I = np.ones_like(dyn.q)
+
+    durations: list[float] = []
+    x = x_ref
+    iterations = 0
+    mid_ratio_V = np.zeros(len(names))
+    for _round in range(max_tighten + 1):
+        prev = np.inf
+        for _ in range(max_iter):
+            con.set_reference(x_ref, load_A, scale_V, scale_I)
+            algo = TOPPRA([con], path, gridpoints=s, solver_wrapper="seidel", parametrizer=None)
+            _sdd, sd, _v = algo.compute_parameterization(0.0, 0.0)
+            iterations += 1
+            if sd is None or not np.all(np.isfinite(sd)):
+                raise _diagnose(dyn, limits, names, load_A)
+            x = np.maximum(np.asarray(sd, dtype=float) ** 2, 0.0)
+            dur = float(_times(s, x)[-1])
+            durations.append(dur)
+            x_ref = x
+            if has_loads:
+                load_A = dyn.load_current_A(x, _times(s, x), external_load, tool_force)
+            if abs(prev - dur) <= tol * dur:
+                break
+            prev = dur
+        # Exact model at the segment midpoints (the rows hold only at the segment ends).
+        u = np.diff(x) / (2.0 * np.diff(s))
+        xm = 0.5 * (x[:-1] + x[1:])
+        tm = 0.5 * (_times(s, x)[:-1] + _times(s, x)[1:])
+        mid_load = mid.load_current_A(xm, tm, external_load, tool_force)
+        im, vm = mid.exact(u, xm, mid_load)
+        lim_V = limits.voltage_V * np.minimum(scale_V[:-1], scale_V[1:])
+        lim_I = limits.current_A * np.minimum(scale_I[:-1], scale_I[1:])
+        rv = np.abs(vm) / lim_V if voltage_rows else np.zeros_like(vm)
+        ri = (np.abs(im) + mid.ripple_A(u, xm)) / lim_I
+        mid_ratio_V = np.max(np.abs(vm) / limits.voltage_V, axis=0)
+        over_V = rv > 1.0 + 1e-6
+        over_I = ri > 1.0 + 1e-6
+        if not (over_V.any() or over_I.any()):
+            break
+        for over, ratio, scale in ((over_V, rv, scale_V), (over_I, ri, scale_I)):
+            kk, jj = np.nonzero(over)
+            f = 0.999 / ratio[kk, jj]
+            scale[kk, jj] = np.minimum(scale[kk, jj], scale[kk, jj] * f)
+            scale[kk + 1, jj] = np.minimum(scale[kk + 1, jj], scale[kk + 1, jj] * f)
+
+    u = np.diff(x) / (2.0 * np.diff(s))
+    t = _times(s, x)
+    u_pt = np.concatenate([u, u[-1:]])
+    i_g, v_g = dyn.exact(u_pt, x, load_A)
+    i_g = np.abs(i_g) + dyn.ripple_A(u_pt, x)
+    speed = np.abs(dyn.dq) * np.sqrt(x)[:, None]
+    return ToppraSolution(
+        s=s,
+        x=x,
+        u=u,
+        t=t,
+        duration_s=float(t[-1]),
+        iterations=iterations,
+        durations_s=durations,
+        current_ratio=np.abs(i_g) / limits.current_A,
+        voltage_ratio=np.abs(v_g) / limits.voltage_V,
+        speed_ratio=speed / limits.speed,
+        midpoint_voltage_ratio=mid_ratio_V,
+    )
+
+
+@dataclass(frozen=True)
+class ProfileSamples:
+    """A profile sampled in time: time_s (T,), s, sd, sdd (T,), q, qd, qdd (T, n)."""
+
+    time_s: FloatArray
+    s: FloatArray
+    sd: FloatArray
+    sdd: FloatArray
+    q: FloatArray
+    qd: FloatArray
+    qdd: FloatArray
+
+
+def sample_profile(path: JointPath, sol: ToppraSolution, rate_hz: float) -> ProfileSamples:
+    """Sample the profile at ``rate_hz`` from 0 to the first sample at or after the end; samples
+    after the end hold the final rest state. Exact within each constant-s̈ segment."""
+    T = sol.duration_s
+    count = int(np.ceil(T * rate_hz - 1e-9)) + 1
+    t = np.arange(count) / rate_hz
+    k = np.clip(np.searchsorted(sol.t, t, side="right") - 1, 0, sol.u.size - 1)
+    tau = np.clip(t - sol.t[k], 0.0, sol.t[k + 1] - sol.t[k])
+    sd0 = np.sqrt(sol.x[k])
+    sdd = sol.u[k]
+    sd = np.maximum(sd0 + sdd * tau, 0.0)
+    s = np.minimum(sol.s[k] + sd0 * tau + 0.5 * sdd * tau**2, sol.s[k + 1])
+    after = t >= T
+    s = np.where(after, sol.s[-1], s)
+    sd = np.where(after, 0.0, sd)
+    sdd = np.where(after, 0.0, sdd)
+    dq = path(s, 1)
+    q = path(s, 0)
+    qd = dq * sd[:, None]
+    qdd = dq * sdd[:, None] + path(s, 2) * (sd**2)[:, None]
+    return ProfileSamples(time_s=t, s=s, sd=sd, sdd=sdd, q=q, qd=qd, qdd=qdd)

@@ -1,0 +1,319 @@
+"""Time-optimal trajectories under the DC-motor limits (issue 3): the √x convexification is
+conservative in the exact model, plans track in the simulator, bad input is answered."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from planner.cli.main import app
+from planner.dynamics import ActuatorSet, RigidBody
+from planner.errors import InfeasibleError, InputError
+from planner.machines.loader import load_arm
+from planner.machines.schema import ArmModel
+from planner.trajectory import (
+    MoveCache,
+    PlanningLimits,
+    joint_path,
+    plan_move,
+    plan_tool_move,
+    sample_profile,
+    solve_toppra,
+)
+
+
+@pytest.fixture(scope="module")
+def arms() -> dict[str, ArmModel]:
+    return {name: load_arm(name) for name in ("trailer_arm", "auger_arm")}
+
+
+def _random_moves(arm: ArmModel, count: int, seed: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    rng = np.random.default_rng(seed)
+    lo = np.array([j.lower.v for j in arm.joints])
+    hi = np.array([j.upper.v for j in arm.joints])
+    # The auger spindle is continuous (±1e4 rad numeric bounds): a few turns are realistic.
+    lo = np.where([j.continuous for j in arm.joints], -6.0, lo)
+    hi = np.where([j.continuous for j in arm.joints], 6.0, hi)
+    return [
+        (lo + (hi - lo) * rng.random(arm.dof), lo + (hi - lo) * rng.random(arm.dof))
+        for _ in range(count)
+    ]
+
+
+def _exact_motor(
+    arm: ArmModel, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, payload_kg: float | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Voltage and current of the exact model, independent of the planner's coefficients:
+    pinocchio RNEA per sample, then V = Ra/Km·τm + Kb·θ̇m (ActuatorSet)."""
+    rb = RigidBody(arm, payload_kg=payload_kg)
+    act = ActuatorSet(arm)
+    tau = np.array([rb.rnea(a, b, c) for a, b, c in zip(q, qd, qdd, strict=True)])
+    st = act.voltage_for(qd, qdd, tau)
+    return st.voltage_V, st.current_A
+
+
+@pytest.mark.parametrize("name,seed", [("trailer_arm", 11), ("auger_arm", 12)])
+def test_convexified_plans_never_need_more_than_vmax_in_the_exact_model(
+    arms: dict[str, ArmModel], name: str, seed: int
+) -> None:
+    arm = arms[name]
+    rb, act = RigidBody(arm), ActuatorSet(arm)
+    limits = PlanningLimits.from_actuators(act)
+    for q0, q1 in _random_moves(arm, 5, seed):
+        path = joint_path(arm, q0, q1, None, limits.speed)
+        sol = solve_toppra(rb, act, path, limits)
+        # The convex–concave iteration never makes a move slower (solves 1 and 2 are always in
+        # the first run: it needs two to see convergence).
+        assert sol.durations_s[1] <= sol.durations_s[0] * (1 + 1e-6)
+        # Fine grid: 20 kHz, ~20× finer than the toppra grid for these moves.
+        smp = sample_profile(path, sol, 20000.0)
+        v, i = _exact_motor(arm, smp.q, smp.qd, smp.qdd)
+        ratio_v = np.max(np.abs(v), axis=0) / act.V_max_V
+        assert np.all(ratio_v <= 1.0 + 1e-4), ratio_v
+        assert np.all(np.max(np.abs(i), axis=0) <= act.I_peak_A * (1 + 1e-4))
+        assert np.all(np.max(np.abs(smp.qd), axis=0) <= limits.speed * (1 + 1e-6))
+        # Time-optimal means some limit is reached: the plan is not merely safe.
+        active = max(
+            float(np.max(sol.voltage_ratio)),
+            float(np.max(sol.current_ratio)),
+            float(np.max(sol.speed_ratio)),
+        )
+        assert active >= 0.99
+
+
+def test_constant_torque_plan_needs_more_than_vmax_at_speed(arms: dict[str, ArmModel]) -> None:
+    arm = arms["trailer_arm"]
+    rb, act = RigidBody(arm), ActuatorSet(arm)
+    limits = PlanningLimits.from_actuators(act)
+    path = joint_path(arm, [0.05, -0.6, -1.5], [0.7, 0.6, 1.5], None, limits.speed)
+    naive = solve_toppra(rb, act, path, limits, voltage_rows=False)
+    motor = solve_toppra(rb, act, path, limits)
+    smp = sample_profile(path, naive, 5000.0)
+    v, _ = _exact_motor(arm, smp.q, smp.qd, smp.qdd)
+    # Peak torque up to the no-load speed: the shoulder would need far more than 60 V.
+    assert np.max(np.abs(v[:, 0])) > 1.3 * act.V_max_V[0]
+    assert naive.duration_s < motor.duration_s
+
+
+@pytest.mark.parametrize(
+    "name,q0,q1",
+    [
+        ("trailer_arm", [0.1, -0.5, -1.0], [0.6, 0.5, 1.5]),
+        ("trailer_arm", [0.7, 0.3, 0.5], [0.2, -0.2, -0.4]),
+        ("auger_arm", [0.02, 0.30, 0.0], [0.35, 0.05, 3.0]),
+        ("auger_arm", [0.30, 0.02, 2.0], [0.10, 0.25, -4.0]),
+    ],
+)
+def test_every_plan_is_verified_by_simulation(
+    arms: dict[str, ArmModel], name: str, q0: list[float], q1: list[float]
+) -> None:
+    res = plan_move(arms[name], q0, q1)
+    assert res.simulated and res.verified, [v.message for v in res.violations]
+    assert res.max_tracking_error_m <= 1e-3
+    act = ActuatorSet(arms[name])
+    assert np.all(res.max_current_A <= act.I_peak_A * (1 + 1e-6))
+    assert np.all(res.max_voltage_V <= act.V_max_V * (1 + 1e-9))
+    assert res.rms_current_A.shape == (3,) and np.all(res.rms_current_A > 0)
+    assert res.binding is not None and res.binding.share > 0.3
+    np.testing.assert_allclose(res.trajectory.q[-1], q1, atol=1e-9)
+
+
+def test_shoulder_lift_is_voltage_bound(arms: dict[str, ArmModel]) -> None:
+    # Lifting 122 kg with the ball screw: the E-0644 runs out of voltage, not current.
+    res = plan_move(arms["trailer_arm"], [0.0, 0.0, 0.0], [0.7, 0.0, 0.0], verify=False)
+    assert res.binding is not None
+    assert (res.binding.constraint, res.binding.joint) == ("voltage", "shoulder")
+    act = ActuatorSet(arms["trailer_arm"])
+    # Cruise speed where V_max balances back-EMF, viscous drop and the lifting current.
+    cruise = float(np.max(res.trajectory.qd[:, 0]))
+    assert 0.7 * act.joint_speed_limit()[0] < cruise < act.joint_speed_limit()[0]
+
+
+def test_zero_length_move(arms: dict[str, ArmModel]) -> None:
+    q = [0.3, 0.1, -0.2]
+    res = plan_move(arms["trailer_arm"], q, q)
+    assert res.duration_s == 0.0
+    assert res.trajectory.time_s.shape == (1,)
+    assert res.verified
+    np.testing.assert_allclose(res.trajectory.qd, 0.0)
+    # Holding the shoulder against gravity still takes a voltage (the ball screw back-drives).
+    assert res.trajectory.voltage_V[0, 0] > 0.0
+
+
+def test_csv_has_the_columns_at_1khz(arms: dict[str, ArmModel], tmp_path: Path) -> None:
+    res = plan_move(arms["auger_arm"], [0.1, 0.1, 0.0], [0.2, 0.2, 1.0], verify=False)
+    out = res.write_csv(tmp_path / "move.csv")
+    with out.open() as fh:
+        rows = list(csv.reader(fh))
+    header = [
+        "time_s",
+        "q1",
+        "q2",
+        "q3",
+        "qd1",
+        "qd2",
+        "qd3",
+        "qdd1",
+        "qdd2",
+        "qdd3",
+        "V1",
+        "V2",
+        "V3",
+    ]
+    assert rows[0] == header
+    data = np.array(rows[1:], dtype=float)
+    np.testing.assert_allclose(np.diff(data[:, 0]), 1e-3, atol=1e-9)
+    assert data[-1, 0] >= res.duration_s - 1e-12
+    np.testing.assert_allclose(data[-1, 1:4], [0.2, 0.2, 1.0], atol=1e-8)
+
+
+def test_via_points_and_tool_points(arms: dict[str, ArmModel]) -> None:
+    arm = arms["trailer_arm"]
+    via = [0.4, 0.3, 0.8]
+    res = plan_move(arm, [0.1, -0.3, -0.5], [0.6, -0.1, 1.2], via=[via], verify=False)
+    # Passes through the via point: within one 1 kHz step of it.
+    d = np.min(np.max(np.abs(res.trajectory.q - np.array(via)), axis=1))
+    assert d <= 1e-3 * np.max(np.abs(res.trajectory.qd)) + 1e-9
+    rb = RigidBody(arm)
+    target = rb.p_tool_in_base_m(np.array([0.5, 0.2, 0.9]))
+    res2 = plan_tool_move(arm, [0.1, -0.3, -0.5], target, verify=False)
+    np.testing.assert_allclose(rb.p_tool_in_base_m(res2.trajectory.q[-1]), target, atol=1e-6)
+
+
+def test_loads_and_cache(arms: dict[str, ArmModel]) -> None:
+    arm = arms["auger_arm"]
+
+    # Drilling down: 44.5 N of thrust against the feed (+q2 raises the tool, 8.6) and 5.1 N·m of
+    # soil torque against the spindle (seed 8.2.2, rocky soil).
+    def soil(t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        return np.array([0.0, 44.5, -5.1 * np.sign(qd[2])])
+
+    cache = MoveCache()
+    kw = {"external_load": soil, "load_key": "rocky"}
+    a = cache.plan_move(arm, [0.2, 0.2, 0.0], [0.2, 0.06, 20.0], **kw)
+    b = cache.plan_move(arm, [0.2, 0.2, 0.0], [0.2, 0.06, 20.0], **kw)
+    assert a is b and cache.hits == 1 and cache.misses == 1
+    assert a.verified, [v.message for v in a.violations]
+    free = plan_move(arm, [0.2, 0.2, 0.0], [0.2, 0.06, 20.0], verify=False)
+    assert a.duration_s >= free.duration_s - 1e-9
+    with pytest.raises(InputError, match="load_key"):
+        cache.plan_move(arm, [0.2, 0.2, 0.0], [0.2, 0.1, 0.0], external_load=soil)
+
+
+def test_library_errors(arms: dict[str, ArmModel]) -> None:
+    arm = arms["trailer_arm"]
+    with pytest.raises(InputError, match="upper_arm"):
+        plan_move(arm, [0.1, 0.0, 0.0], [0.1, 1.2, 0.0])
+    with pytest.raises(InputError, match="capacity"):
+        plan_move(arm, [0.1, 0.0, 0.0], [0.2, 0.0, 0.0], payload_kg=40.0)
+    with pytest.raises(InputError, match="method"):
+        plan_move(arm, [0.1, 0.0, 0.0], [0.2, 0.0, 0.0], method="totg")
+    with pytest.raises(InputError, match="3 values"):
+        plan_move(arm, [0.1, 0.0], [0.2, 0.0, 0.0])
+
+
+def _weak_shoulder(tmp_path: Path) -> Path:
+    # A shoulder motor with 2 A peak cannot hold 122 kg on the ball screw (1.2 N·m at the motor).
+    p = tmp_path / "weak.yaml"
+    p.write_text(
+        "extends: trailer_arm\nname: weak_trailer_arm\noverrides:\n"
+        "  joints.shoulder.motor.I_peak_A: {value: 2.0, source: 'test: a weak motor'}\n",
+        encoding="utf-8",
+    )
+    return p
+
+
+def test_motors_that_cannot_hold_are_infeasible(tmp_path: Path) -> None:
+    with pytest.raises(InfeasibleError, match="shoulder"):
+        plan_move(load_arm(_weak_shoulder(tmp_path)), [0.1, 0.0, 0.0], [0.3, 0.0, 0.0])
+
+
+def test_cli_plans_and_writes_outputs(tmp_path: Path) -> None:
+    r = CliRunner().invoke(
+        app,
+        [
+            "trajectory",
+            "--robot",
+            "auger_arm",
+            "--from",
+            "0.05,0.3,0",
+            "--to",
+            "0.3,0.1,2",
+            "--json",
+            str(tmp_path / "m.json"),
+            "--csv",
+            str(tmp_path / "m.csv"),
+            "--plot",
+            str(tmp_path / "m.png"),
+        ],
+    )
+    assert r.exit_code == 0, r.output
+    doc = json.loads((tmp_path / "m.json").read_text())
+    for key in (
+        "duration_s",
+        "method",
+        "verified",
+        "max_voltage_V",
+        "max_current_A",
+        "rms_current_A",
+        "max_tracking_error_m",
+        "binding",
+        "compute_time_s",
+    ):
+        assert key in doc
+    assert doc["verified"] is True and len(doc["rms_current_A"]) == 3
+    assert (tmp_path / "m.png").stat().st_size > 10_000
+
+
+@pytest.mark.parametrize(
+    "args,code,needle",
+    [
+        (["--robot", "no_such_arm", "--from", "0,0,0", "--to", "0,0,0"], 2, "no_such_arm"),
+        (["--robot", "trailer_arm", "--from", "0,0", "--to", "0,0,0"], 2, "3 joints"),
+        (["--robot", "trailer_arm", "--from", "0,0,0", "--to", "0.1,x,0"], 2, "numbers"),
+        (["--robot", "trailer_arm", "--from", "0,0,0", "--to", "0.9,0,0"], 2, "shoulder"),
+        (
+            ["--robot", "trailer_arm", "--from", "0,0,0", "--to", "0.1,0,0", "--payload-kg", "100"],
+            2,
+            "capacity",
+        ),
+        (
+            ["--robot", "trailer_arm", "--from", "0,0,0", "--to", "0.1,0,0", "--method", "x"],
+            2,
+            "method",
+        ),
+    ],
+)
+def test_cli_bad_input(tmp_path: Path, args: list[str], code: int, needle: str) -> None:
+    r = CliRunner().invoke(app, ["trajectory", *args, "--json", str(tmp_path / "o.json")])
+    assert r.exit_code == code, r.output
+    assert needle in r.output
+    assert "Traceback" not in r.output
+
+
+def test_cli_infeasible_writes_the_reason(tmp_path: Path) -> None:
+    out = tmp_path / "o.json"
+    r = CliRunner().invoke(
+        app,
+        [
+            "trajectory",
+            "--robot",
+            str(_weak_shoulder(tmp_path)),
+            "--from",
+            "0.1,0,0",
+            "--to",
+            "0.3,0,0",
+            "--json",
+            str(out),
+        ],
+    )
+    assert r.exit_code == 1, r.output
+    assert "Traceback" not in r.output
+    doc = json.loads(out.read_text())
+    assert doc["feasible"] is False
+    assert doc["error"]["constraint"] == "current" and "shoulder" in doc["error"]["where"]
