@@ -1,0 +1,87 @@
+"""``planner plan MISSION.yaml --out DIR`` and ``planner check MISSION.yaml``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from planner.cli.common import EXIT_INFEASIBLE, cli_errors
+from planner.machines import repo_root
+from planner.mission import load_mission, plan_mission, prepare_mission, write_outputs
+from planner.mission.plan import MissionPlan
+
+__all__ = ["DEMO_MISSION", "demo_mission", "register"]
+
+DEMO_MISSION = "auger_3x3.yaml"
+"""The bundled mission ``planner demo`` plans (in ``missions/``)."""
+
+
+def _summary(plan: MissionPlan, out: Path) -> str:
+    verdict = (
+        "feasible, verified"
+        if plan.verified
+        else ("feasible, NOT fully verified" if plan.feasible else "NOT feasible")
+    )
+    lines = [
+        f"{plan.mission.name}: {verdict}; {plan.total_duration_s:.0f} s "
+        f"({plan.total_duration_s / 60.0:.1f} min), {len(plan.trips)} trips, "
+        f"{len(plan.samples)} points; binding: {plan.binding_constraint} ({plan.binding_where})",
+    ]
+    for v in plan.violations[:10]:
+        lines.append(f"  {v['constraint']} at {v['where']}: {v['message']}")
+    if len(plan.violations) > 10:
+        lines.append(f"  ... {len(plan.violations) - 10} more in plan.json")
+    lines.append(f"wrote {out}/plan.json, {out}/trajectories/, {out}/report.html")
+    return "\n".join(lines)
+
+
+def demo_mission(out_dir: Path) -> MissionPlan:
+    """Plan the bundled auger mission and write its outputs to ``out_dir`` (for ``demo``)."""
+    mission = load_mission(repo_root() / "missions" / DEMO_MISSION)
+    plan = plan_mission(mission)
+    write_outputs(plan, out_dir)
+    typer.echo(_summary(plan, out_dir))
+    return plan
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``plan`` and ``check`` to ``app``."""
+
+    @app.command("plan")
+    @cli_errors
+    def plan_cmd(
+        mission_file: Annotated[Path, typer.Argument(help="mission YAML file")],
+        out: Annotated[Path, typer.Option("--out", help="output folder (replaced whole)")],
+        seed: Annotated[int | None, typer.Option("--seed", help="override planning.seed")] = None,
+        no_report: Annotated[bool, typer.Option("--no-report", help="skip report.html")] = False,
+    ) -> None:
+        """Plan a mission: plan.json, trajectories/ and report.html in OUT.
+
+        Exit 0 feasible, 1 not feasible (plan.json says where and why), 2 bad input.
+        """
+        overrides = {"planning.seed": seed} if seed is not None else None
+        mission = load_mission(mission_file, overrides)
+        plan = plan_mission(mission)
+        write_outputs(plan, out, report=not no_report)
+        typer.echo(_summary(plan, out))
+        if not plan.feasible:
+            raise typer.Exit(EXIT_INFEASIBLE)
+
+    @app.command("check")
+    @cli_errors
+    def check_cmd(
+        mission_file: Annotated[Path, typer.Argument(help="mission YAML file")],
+    ) -> None:
+        """Validate a mission file (schema, site, points, machines) without planning."""
+        mission = load_mission(mission_file)
+        prep = prepare_mission(mission)
+        no_stop = [s.point_id for s in prep.stops if not s.candidates]
+        typer.echo(
+            f"{mission_file}: valid {mission.mode} mission '{mission.name}', "
+            f"{len(mission.points)} points, arm {prep.arm.name}, vehicle {prep.vehicle.name}"
+        )
+        if no_stop:
+            typer.echo(f"warning: no valid vehicle stop for points {', '.join(no_stop)}", err=True)
+            raise typer.Exit(EXIT_INFEASIBLE)

@@ -1,0 +1,273 @@
+"""``report.html``: one self-contained page (figures inlined as base64 PNG, no external assets).
+
+It shows the verdict and the figures of the plan, a map of the routes, a Gantt chart of the
+timeline, and the joint voltages and currents of one full arm cycle against the motor limits,
+followed by tables of the trips, the violations and every distinct arm move.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+from planner.mission.timeline import KINDS
+
+if TYPE_CHECKING:
+    from planner.mission.plan import MissionPlan
+
+__all__ = ["render_report", "write_report"]
+
+_COLORS = {
+    "drive": "#4c72b0",
+    "arm_move": "#55a868",
+    "thread_tool": "#8172b2",
+    "auger": "#c44e52",
+    "retract": "#dd8452",
+    "deposit": "#937860",
+    "unload": "#8c8c8c",
+    "ablation": "#da8bc3",
+    "wait": "#ccb974",
+}
+
+
+def _png(fig: Any) -> str:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=90, bbox_inches="tight")
+    plt.close(fig)
+    return base64.b64encode(buf.getvalue()).decode("ascii")
+
+
+def _poly(ax: Any, geom: Any, **kw: Any) -> None:
+    polys = list(geom.geoms) if hasattr(geom, "geoms") else [geom]
+    for p in polys:
+        if p.is_empty:
+            continue
+        x, y = p.exterior.xy
+        ax.fill(x, y, **kw)
+
+
+def _map_figure(plan: MissionPlan) -> str:
+    prep = plan.prepared
+    fig, ax = plt.subplots(figsize=(9, 6.5))
+    if prep is not None:
+        site = prep.site
+        x, y = site.boundary.exterior.xy
+        ax.plot(x, y, color="k", lw=1.2, label="boundary")
+        for z in site.obstacles:
+            _poly(ax, z.polygon, color="#555555", alpha=0.8)
+        for z in site.hazards:
+            _poly(ax, z.polygon, color="#f0a030", alpha=0.35)
+        if site.base is not None:
+            _poly(ax, site.base.polygon, color="#60b060", alpha=0.4)
+        cmap = plt.get_cmap("tab10")
+        for leg in plan.legs:
+            xy = leg.path_xy_m
+            style = "-" if leg.feasible else ":"
+            ax.plot(xy[:, 0], xy[:, 1], style, color=cmap(leg.trip % 10), lw=1.4)
+        pts = prep.points_xy_m
+        ax.scatter(pts[:, 0], pts[:, 1], marker="x", color="crimson", zorder=5, label="points")
+        for p, (px, py) in zip(prep.mission.points, pts, strict=True):
+            ax.annotate(p.id, (px, py), textcoords="offset points", xytext=(4, 4), fontsize=8)
+        bx, by, _ = prep.base_pose
+        ax.scatter([bx], [by], marker="s", color="green", zorder=5, label="base")
+        from planner.mission.poses import footprint
+
+        towing = prep.mission.mode == "trailer_ablation"
+        for stop in plan.stops.values():
+            fp = footprint(prep.vehicle, (stop["x_m"], stop["y_m"], _yaw(plan, stop)), towing)
+            fx, fy = fp.exterior.xy
+            ax.plot(fx, fy, color="navy", lw=0.8)
+    ax.set_aspect("equal")
+    ax.set_xlabel("east, m (local frame)")
+    ax.set_ylabel("north, m")
+    ax.set_title("Routes by trip (dotted: no route found), stops and points")
+    ax.legend(loc="best", fontsize=8)
+    return _png(fig)
+
+
+def _yaw(plan: MissionPlan, stop: dict[str, float]) -> float:
+    prep = plan.prepared
+    assert prep is not None  # only called with a prepared plan
+    return prep.site.frame.yaw_from_heading(stop["lon_deg"], stop["lat_deg"], stop["heading_deg"])
+
+
+def _gantt_figure(plan: MissionPlan) -> str:
+    fig, ax = plt.subplots(figsize=(11, 3.8))
+    rows = {k: i for i, k in enumerate(KINDS)}
+    for a in plan.timeline.activities:
+        ax.barh(
+            rows[a.kind],
+            max(a.duration_s, 1e-3) / 60.0,
+            left=a.start_s / 60.0,
+            color=_COLORS[a.kind],
+            edgecolor="red" if not a.verified else "none",
+            height=0.7,
+        )
+    for t in plan.trips:
+        ax.axvline(t["end_s"] / 60.0, color="k", lw=0.5, ls="--")
+    ax.set_yticks(range(len(KINDS)), KINDS)
+    ax.set_xlabel("mission time, min")
+    ax.set_title("Timeline of the vehicle (dashed: end of a trip; red edge: not verified)")
+    ax.invert_yaxis()
+    return _png(fig)
+
+
+def _electrical_figure(plan: MissionPlan) -> str | None:
+    if not plan.samples or not plan.moves:
+        return None
+    first = plan.samples[0]["id"]
+    acts = [
+        a
+        for a in plan.timeline.activities
+        if a.sample_id == first and a.ref.startswith("trajectories/move_")
+    ]
+    if not acts:
+        return None
+    ts, Vs, Is = [], [], []
+    for a in acts:
+        key = a.ref.removeprefix("trajectories/move_").removesuffix(".csv")
+        mv = plan.moves.get(key)
+        if mv is None:
+            continue
+        tr = mv.result.trajectory
+        ts.append(a.start_s + tr.time_s)
+        Vs.append(tr.voltage_V)
+        Is.append(tr.current_A)
+    if not ts:
+        return None
+    t = np.concatenate(ts)
+    V = np.vstack(Vs)
+    current = np.vstack(Is)
+    t = t - t[0]
+    mv0 = next(iter(plan.moves.values())).result
+    names = list(mv0.joint_names)
+    vlim = np.asarray(mv0.voltage_limit_V, float)
+    ilim = np.asarray(mv0.current_limit_A, float)
+    n = V.shape[1]
+    fig, axes = plt.subplots(2, n, figsize=(12, 5), sharex=True, squeeze=False)
+    for j in range(n):
+        ax = axes[0, j]
+        ax.plot(t, V[:, j], lw=0.8)
+        ax.axhline(vlim[j], color="r", ls="--", lw=0.8)
+        ax.axhline(-vlim[j], color="r", ls="--", lw=0.8)
+        ax.set_title(f"{names[j]}: voltage, V")
+        ax = axes[1, j]
+        ax.plot(t, current[:, j], lw=0.8, color="tab:orange")
+        ax.axhline(ilim[j], color="r", ls="--", lw=0.8)
+        ax.axhline(-ilim[j], color="r", ls="--", lw=0.8)
+        ax.set_title(f"{names[j]}: current, A")
+        ax.set_xlabel("time in the cycle, s")
+    fig.suptitle(f"Planned motor voltage and current over the cycle of {first} (red: limits)")
+    return _png(fig)
+
+
+def _table(rows: list[list[Any]], head: list[str]) -> str:
+    h = "".join(f"<th>{html.escape(str(x))}</th>" for x in head)
+    body = "".join(
+        "<tr>" + "".join(f"<td>{html.escape(_fmt(x))}</td>" for x in r) + "</tr>" for r in rows
+    )
+    return f"<table><thead><tr>{h}</tr></thead><tbody>{body}</tbody></table>"
+
+
+def _fmt(x: Any) -> str:
+    if isinstance(x, float):
+        return f"{x:.3g}" if abs(x) < 1000 else f"{x:.0f}"
+    if isinstance(x, list):
+        return ", ".join(_fmt(v) for v in x)
+    return str(x)
+
+
+def render_report(plan: MissionPlan) -> str:
+    """The report as one HTML string (images inlined)."""
+    m = plan.mission
+    verdict = (
+        "feasible and verified"
+        if plan.verified
+        else ("feasible, not fully verified" if plan.feasible else "NOT feasible")
+    )
+    imgs = [("Map", _map_figure(plan)), ("Timeline", _gantt_figure(plan))]
+    elec = _electrical_figure(plan)
+    if elec is not None:
+        imgs.append(("Joint voltages and currents", elec))
+    fig_html = "".join(
+        f"<h2>{html.escape(title)}</h2><img alt='{html.escape(title)}' "
+        f"src='data:image/png;base64,{data}'/>"
+        for title, data in imgs
+    )
+    summary = _table(
+        [
+            ["mission", m.name],
+            ["mode", m.mode],
+            ["verdict", verdict],
+            [
+                "total duration",
+                f"{plan.total_duration_s:.0f} s ({plan.total_duration_s / 60:.1f} min)",
+            ],
+            ["trips", len(plan.trips)],
+            ["points", len(m.points)],
+            ["binding constraint", f"{plan.binding_constraint} — {plan.binding_where}"],
+            ["schedule", "" if plan.schedule is None else plan.schedule.method],
+            [
+                "arm-move cache",
+                f"{plan.cache.get('hits', 0)} hits, {plan.cache.get('misses', 0)} planned",
+            ],
+        ],
+        ["", ""],
+    )
+    trips = _table(
+        [[t["index"], t["start_s"], t["end_s"], ", ".join(t["sample_ids"])] for t in plan.trips],
+        ["trip", "start, s", "end, s", "samples"],
+    )
+    viol = (
+        _table(
+            [[v["constraint"], v["where"], v["message"]] for v in plan.violations],
+            ["constraint", "where", "message"],
+        )
+        if plan.violations
+        else "<p>none</p>"
+    )
+    moves = _table(
+        [
+            [
+                key,
+                mv.kind,
+                mv.label,
+                mv.duration_s,
+                [float(v) for v in mv.result.max_voltage_V],
+                [float(v) for v in mv.result.max_current_A],
+                ""
+                if mv.result.binding is None
+                else f"{mv.result.binding.constraint} ({mv.result.binding.joint})",
+                mv.verified,
+            ]
+            for key, mv in plan.moves.items()
+        ],
+        ["move", "kind", "what", "duration, s", "max |V|, V", "max |I|, A", "binding", "verified"],
+    )
+    style = (
+        "body{font-family:sans-serif;max-width:1200px;margin:1em auto;color:#222}"
+        "table{border-collapse:collapse;margin:.5em 0}td,th{border:1px solid #ccc;padding:2px 6px;"
+        "font-size:13px;text-align:left}img{max-width:100%}"
+    )
+    return (
+        "<!DOCTYPE html><html><head><meta charset='utf-8'>"
+        f"<title>{html.escape(m.name)}: mission plan</title><style>{style}</style></head><body>"
+        f"<h1>{html.escape(m.name)}</h1><p>{html.escape(m.description)}</p>{summary}"
+        f"{fig_html}<h2>Trips</h2>{trips}<h2>Violations</h2>{viol}"
+        f"<h2>Arm moves (each planned once)</h2>{moves}</body></html>\n"
+    )
+
+
+def write_report(plan: MissionPlan, path: Path) -> Path:
+    """Write :func:`render_report` to ``path``."""
+    path.write_text(render_report(plan), encoding="utf-8")
+    return path
