@@ -1,0 +1,480 @@
+"""Building a case's mission: the base mission file with the case's overrides, generated sites
+and planar terrain, then validated and planned by :mod:`planner.mission`.
+
+- ``mission.<path>`` overrides set any field of the mission file (defaults included), list
+  items by ``id`` (points), ``name`` or index, ``*`` for every item; a soil preset
+  (``dry_normal``) becomes explicit loads when a path goes into it
+  (``points.*.soil.torque_Nm``). A ``{value, unit}`` value is converted to the unit the field's
+  name ends in (``_Nm``, ``_N``, ``_m``, ``_s``, ``_deg``, ``_kg``, ``_m_per_rev``).
+- ``models.<key>`` overrides go to the mission's ``machines.arm_overrides`` (key ``arm`` or the
+  arm's model name, e.g. ``auger_arm``) or ``machines.vehicle_overrides`` (``vehicle`` or e.g.
+  ``guide_vehicle``).
+- ``site.*`` (a study's ``generate:``): a random site map, base and points from a seed.
+- ``terrain.slope_deg`` / ``terrain.aspect_deg``: the site's terrain replaced by a plane rising
+  at that slope towards that heading (degrees clockwise from north).
+"""
+
+from __future__ import annotations
+
+import copy
+import importlib
+import json
+import math
+import tempfile
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+from pydantic import ValidationError
+
+from planner.batch.study import Case, expand_wildcards
+from planner.errors import InputError
+from planner.machines.loader import format_validation_error, read_yaml
+from planner.machines.units import UNITS, UnitError, to_si
+
+__all__ = [
+    "TERRAIN_FIELDS",
+    "MissionOverrideError",
+    "apply_mission_overrides",
+    "case_mission_dict",
+    "generate_site",
+    "load_case_mission",
+    "model_slot",
+    "plan_case_mission",
+    "write_plane_terrain",
+]
+
+TERRAIN_FIELDS = {"slope_deg": 0.0, "aspect_deg": 0.0}
+"""``terrain.*`` case parameters and their defaults (level ground)."""
+
+# field-name suffix -> (dimension, unit the field is in); longest suffixes first
+_SUFFIX_UNITS = (
+    ("_m_per_rev", "lead", "m/rev"),
+    ("_m_per_s", "speed", "m/s"),
+    ("_Nm", "torque", "N*m"),
+    ("_kg", "mass", "kg"),
+    ("_deg", "angle", "deg"),
+    ("_N", "force", "N"),
+    ("_m", "length", "m"),
+    ("_s", "time", "s"),
+)
+
+
+class MissionOverrideError(InputError):
+    """A ``mission.*`` override that does not fit the mission file.
+
+    Attributes:
+        path: the dotted path in the mission file.
+    """
+
+    def __init__(self, origin: str, path: str, message: str, hint: str = "") -> None:
+        self.path = path
+        super().__init__(f"{origin}: mission.{path}: {message}", hint)
+
+
+# --------------------------------------------------------------------------- overrides
+
+
+def _mission_model() -> Any:
+    from planner.mission.schema import Mission
+
+    return Mission
+
+
+def _validated_dump(data: Any, origin: str) -> dict[str, Any]:
+    if not isinstance(data, dict):
+        raise InputError(f"{origin}: a mission file must be a mapping at the top level")
+    try:
+        mission = _mission_model().model_validate(data)
+    except ValidationError as exc:
+        raise InputError(f"{origin}: {format_validation_error(exc)}") from exc
+    out: dict[str, Any] = mission.model_dump(mode="json")
+    return out
+
+
+def _convert(field: str, value: Any, origin: str, path: str) -> Any:
+    if not (isinstance(value, Mapping) and "value" in value and "unit" in value):
+        return copy.deepcopy(value)
+    for suffix, dim, unit in _SUFFIX_UNITS:
+        if field.endswith(suffix):
+            try:
+                si = to_si(float(value["value"]), str(value["unit"]), dim)
+            except UnitError as exc:
+                raise MissionOverrideError(origin, path, str(exc)) from exc
+            return si / UNITS[unit][1]
+    raise MissionOverrideError(
+        origin, path, f"field {field!r} takes a plain number", "give the value without a unit"
+    )
+
+
+def _child_index(node: list[Any], key: str) -> int | None:
+    for k, item in enumerate(node):
+        if isinstance(item, dict) and key in (item.get("id"), item.get("name")):
+            return k
+    if key.isdigit() and int(key) < len(node):
+        return int(key)
+    return None
+
+
+def _set(data: dict[str, Any], path: str, value: Any, origin: str) -> None:
+    parts = path.split(".")
+    node: Any = data
+    for i, part in enumerate(parts):
+        last = i == len(parts) - 1
+        here = ".".join(parts[: i + 1])
+        if isinstance(node, list):
+            idx = _child_index(node, part)
+            if idx is None:
+                ids = [x.get("id", x.get("name", k)) for k, x in enumerate(node)]
+                raise MissionOverrideError(origin, path, f"no item {part!r} at {here}", f"{ids}")
+            if last:
+                node[idx] = copy.deepcopy(value)
+                return
+            node = node[idx]
+        elif isinstance(node, dict):
+            if part not in node:
+                raise MissionOverrideError(
+                    origin,
+                    path,
+                    f"unknown key {part!r} at {here}",
+                    f"keys there are {sorted(node)}",
+                )
+            if last:
+                node[part] = _convert(part, value, origin, path)
+                return
+            if part == "soil" and isinstance(node[part], str):
+                from planner.mission.schema import SOIL_PRESETS
+
+                torque, thrust = SOIL_PRESETS[node[part]]
+                node[part] = {"torque_Nm": torque, "thrust_N": thrust}
+            node = node[part]
+        else:
+            raise MissionOverrideError(origin, path, f"{here} is a value, not a mapping")
+
+
+def _wildcard_view(data: Any) -> Any:
+    """The mission with list items keyed by ``id`` for wildcard expansion (``name`` is used by
+    :func:`expand_wildcards`)."""
+    if isinstance(data, dict):
+        return {k: _wildcard_view(v) for k, v in data.items()}
+    if isinstance(data, list):
+        return [
+            {**{k: _wildcard_view(v) for k, v in x.items()}, "name": x.get("id", x.get("name"))}
+            if isinstance(x, dict)
+            else x
+            for x in data
+        ]
+    return data
+
+
+def apply_mission_overrides(
+    data: dict[str, Any], overrides: Mapping[str, Any], origin: str
+) -> dict[str, Any]:
+    """A copy of the (defaults-filled) mission dict with dotted-path ``overrides`` applied.
+
+    Raises:
+        MissionOverrideError: unknown path or a unit that does not fit the field.
+    """
+    out = copy.deepcopy(data)
+    try:
+        concrete = expand_wildcards(_wildcard_view(out), overrides, origin)
+    except InputError as exc:
+        raise MissionOverrideError(origin, "", exc.message) from exc
+    for path, value in concrete.items():
+        _set(out, path, value, origin)
+    return out
+
+
+def model_slot(data: Mapping[str, Any], key: str, mission_dir: Path) -> tuple[str, str]:
+    """Which machine of the mission ``models.<key>`` means: ("arm" | "vehicle", its source).
+
+    Raises:
+        InputError: the key names neither the mission's arm nor its vehicle.
+    """
+    machines = data.get("machines") or {}
+    arm = machines.get("arm") or (
+        "auger_arm" if data.get("mode") == "onboard_auger" else "trailer_arm"
+    )
+    vehicle = machines.get("vehicle") or "guide_vehicle"
+    for slot, source in (("arm", str(arm)), ("vehicle", str(vehicle))):
+        if key in (slot, source, Path(source).stem):
+            path = mission_dir / source
+            return slot, str(path) if path.is_file() else source
+    raise InputError(
+        f"models.{key}: the mission uses arm {Path(str(arm)).stem!r} and vehicle "
+        f"{Path(str(vehicle)).stem!r}",
+        "write models.arm.<path> / models.vehicle.<path>, or models.<that name>.<path>",
+    )
+
+
+# --------------------------------------------------------------------------- generated sites
+
+
+def _polygon_ll(frame: Any, xy: list[tuple[float, float]]) -> list[list[float]]:
+    xs = np.array([p[0] for p in xy] + [xy[0][0]])
+    ys = np.array([p[1] for p in xy] + [xy[0][1]])
+    lon, lat = frame.to_lonlat(xs, ys)
+    return [[round(float(a), 8), round(float(b), 8)] for a, b in zip(lon, lat, strict=True)]
+
+
+def generate_site(gen: Mapping[str, Any]) -> dict[str, Any]:
+    """A random site from the generator fields (see :class:`~planner.batch.study.SiteGenerator`).
+
+    The boundary is a rectangle ``width_m`` × ``depth_m`` with corners jittered by up to 5 %,
+    the base a 12 m × 10 m staging area in its south-west corner, obstacles rotated rectangles,
+    and the points uniform over the open ground at least ``clearance_m`` from obstacles, 8 m
+    from the boundary, 10 m from the base and 5 m from each other. Deterministic in ``seed``.
+
+    Returns:
+        ``{"geojson": FeatureCollection, "base": {lon_deg, lat_deg, heading_deg},
+        "points": [{id, lon_deg, lat_deg}]}``.
+
+    Raises:
+        InputError: the points do not fit on the open ground.
+    """
+    from shapely.geometry import Point, Polygon, box
+    from shapely.ops import unary_union
+
+    from planner.routing.site import LocalFrame
+
+    rng = np.random.default_rng(int(gen["seed"]))
+    w, d = float(gen["width_m"]), float(gen["depth_m"])
+    frame = LocalFrame(lon0_deg=float(gen["lon_deg"]), lat0_deg=float(gen["lat_deg"]))
+    jit = rng.uniform(-0.05, 0.05, size=(4, 2)) * [w, d]
+    corners = [(-w / 2, -d / 2), (w / 2, -d / 2), (w / 2, d / 2), (-w / 2, d / 2)]
+    boundary_xy = [
+        (x + float(j[0]), y + float(j[1])) for (x, y), j in zip(corners, jit, strict=True)
+    ]
+    boundary = Polygon(boundary_xy)
+    bx0, by0 = -w / 2 + 0.05 * w + 2.0, -d / 2 + 0.05 * d + 2.0
+    base = box(bx0, by0, bx0 + 12.0, by0 + 10.0)
+    obstacles: list[Polygon] = []
+    size = float(gen["obstacle_size_m"])
+    for _ in range(int(gen["n_obstacles"]) * 20):
+        if len(obstacles) >= int(gen["n_obstacles"]):
+            break
+        cx, cy = rng.uniform(-w / 2, w / 2), rng.uniform(-d / 2, d / 2)
+        lx, ly = rng.uniform(0.5, 1.5, size=2) * size
+        rot = rng.uniform(0.0, math.pi)
+        c, s = math.cos(rot), math.sin(rot)
+        pts = [
+            (cx + c * dx - s * dy, cy + s * dx + c * dy)
+            for dx, dy in (
+                (-lx / 2, -ly / 2),
+                (lx / 2, -ly / 2),
+                (lx / 2, ly / 2),
+                (-lx / 2, ly / 2),
+            )
+        ]
+        poly = Polygon(pts)
+        if boundary.buffer(-6.0).contains(poly) and poly.distance(base) > 8.0:
+            obstacles.append(poly)
+    blocked = unary_union(
+        [o.buffer(float(gen["clearance_m"])) for o in obstacles] + [base.buffer(10.0)]
+    )
+    free = boundary.buffer(-8.0).difference(blocked)
+    points: list[tuple[float, float]] = []
+    minx, miny, maxx, maxy = free.bounds if not free.is_empty else (0.0, 0.0, 0.0, 0.0)
+    for _ in range(int(gen["n_points"]) * 200):
+        if len(points) >= int(gen["n_points"]) or free.is_empty:
+            break
+        x, y = float(rng.uniform(minx, maxx)), float(rng.uniform(miny, maxy))
+        if free.contains(Point(x, y)) and all(math.hypot(x - a, y - b) >= 5.0 for a, b in points):
+            points.append((x, y))
+    if len(points) < int(gen["n_points"]):
+        raise InputError(
+            f"site generator (seed {gen['seed']}): only {len(points)} of {gen['n_points']} points "
+            "fit on the open ground",
+            "enlarge width_m/depth_m, or lower n_points, n_obstacles or clearance_m",
+        )
+    features = [
+        {
+            "type": "Feature",
+            "properties": {"kind": "boundary", "name": "generated site"},
+            "geometry": {"type": "Polygon", "coordinates": [_polygon_ll(frame, boundary_xy)]},
+        },
+        {
+            "type": "Feature",
+            "properties": {"kind": "base", "name": "staging base"},
+            "geometry": {
+                "type": "Polygon",
+                "coordinates": [_polygon_ll(frame, list(base.exterior.coords)[:-1])],
+            },
+        },
+    ]
+    for k, o in enumerate(obstacles):
+        features.append(
+            {
+                "type": "Feature",
+                "properties": {"kind": "obstacle", "name": f"obstacle {k + 1}"},
+                "geometry": {
+                    "type": "Polygon",
+                    "coordinates": [_polygon_ll(frame, list(o.exterior.coords)[:-1])],
+                },
+            }
+        )
+    c = base.centroid
+    blon, blat = frame.to_lonlat(float(c.x), float(c.y))
+    plon, plat = frame.to_lonlat(np.array([p[0] for p in points]), np.array([p[1] for p in points]))
+    return {
+        "geojson": {"type": "FeatureCollection", "name": "generated", "features": features},
+        "base": {"lon_deg": float(blon), "lat_deg": float(blat), "heading_deg": 45.0},
+        "points": [
+            {"id": f"P{k + 1:02d}", "lon_deg": float(a), "lat_deg": float(b)}
+            for k, (a, b) in enumerate(zip(plon, plat, strict=True))
+        ],
+    }
+
+
+def write_plane_terrain(
+    site_map: Path, slope_deg: float, aspect_deg: float, out: Path, cell_m: float = 2.0
+) -> Path:
+    """Write an ESRI ASCII grid (with ``.prj``) of a plane over the site of ``site_map`` that
+    rises at ``slope_deg`` towards the heading ``aspect_deg`` (clockwise from north).
+
+    Returns:
+        the ``.asc`` path.
+    """
+    from planner.routing.site import load_site
+
+    site = load_site(site_map)
+    minx, miny, maxx, maxy = site.boundary.bounds
+    pad = 4.0 * cell_m
+    nx = math.ceil((maxx - minx + 2 * pad) / cell_m) + 1
+    ny = math.ceil((maxy - miny + 2 * pad) / cell_m) + 1
+    x0, y0 = minx - pad, miny - pad
+    xs = x0 + cell_m * (np.arange(nx) + 0.5)
+    ys = y0 + cell_m * (np.arange(ny)[::-1] + 0.5)  # first row is the northern one
+    gx, gy = np.meshgrid(xs, ys)
+    az = math.radians(aspect_deg)
+    z = math.tan(math.radians(slope_deg)) * (gx * math.sin(az) + gy * math.cos(az))
+    header = (
+        f"ncols {nx}\nnrows {ny}\nxllcorner {x0:.6f}\nyllcorner {y0:.6f}\n"
+        f"cellsize {cell_m}\nNODATA_value -9999\n"
+    )
+    out.write_text(
+        header + "\n".join(" ".join(f"{v:.4f}" for v in row) for row in z) + "\n",
+        encoding="utf-8",
+    )
+    out.with_suffix(".prj").write_text(site.frame.crs.to_wkt(version="WKT1_ESRI"), encoding="utf-8")
+    return out
+
+
+# --------------------------------------------------------------------------- the case mission
+
+
+def case_mission_dict(
+    mission_path: Path,
+    mission_overrides: Mapping[str, Any],
+    model_overrides: Mapping[str, Mapping[str, Any]],
+    work_dir: Path,
+    site: Mapping[str, Any] | None = None,
+    terrain: Mapping[str, Any] | None = None,
+) -> dict[str, Any]:
+    """The case's mission as a dict (paths absolute), files it needs written to ``work_dir``.
+
+    Raises:
+        InputError: a bad base mission, override, model key or generated site.
+    """
+    origin = str(mission_path)
+    raw = read_yaml(mission_path)
+    base_dir = mission_path.parent
+    data = _validated_dump(raw, origin)
+    site_spec = data["site"]
+    site_spec["map"] = str((base_dir / site_spec["map"]).resolve())
+    if site_spec.get("terrain"):
+        site_spec["terrain"] = str((base_dir / site_spec["terrain"]).resolve())
+    machines = data["machines"]
+    for slot in ("arm", "vehicle"):
+        if machines.get(slot) and (base_dir / machines[slot]).is_file():
+            machines[slot] = str((base_dir / machines[slot]).resolve())
+    if site is not None:
+        gen = generate_site(site)
+        map_path = work_dir / "site.geojson"
+        map_path.write_text(json.dumps(gen["geojson"]), encoding="utf-8")
+        site_spec["map"] = str(map_path)
+        site_spec["terrain"] = None
+        data["base"] = gen["base"]
+        template = data["points"][0]
+        data["points"] = [
+            {**template, **p, "soil": site["soil"], "depth_m": site["depth_sample_m"]}
+            for p in gen["points"]
+        ]
+    if terrain is not None and any(terrain.get(k, 0.0) for k in TERRAIN_FIELDS):
+        dem = write_plane_terrain(
+            Path(site_spec["map"]),
+            float(terrain.get("slope_deg", 0.0)),
+            float(terrain.get("aspect_deg", 0.0)),
+            work_dir / "terrain.asc",
+        )
+        site_spec["terrain"] = str(dem)
+    for key, ov in model_overrides.items():
+        slot, _ = model_slot(data, key, base_dir)
+        machines[f"{slot}_overrides"] = {**machines.get(f"{slot}_overrides", {}), **ov}
+    return apply_mission_overrides(data, mission_overrides, origin)
+
+
+def _load_mission_file(path: Path) -> Any:
+    mission_pkg = importlib.import_module("planner.mission")
+    loader = getattr(mission_pkg, "load_mission", None)
+    if loader is not None:
+        return loader(path)
+    data = read_yaml(path)
+    return _mission_model().model_validate(data)
+
+
+def load_case_mission(
+    mission_path: Path,
+    mission_overrides: Mapping[str, Any],
+    model_overrides: Mapping[str, Mapping[str, Any]],
+    site: Mapping[str, Any] | None = None,
+    terrain: Mapping[str, Any] | None = None,
+) -> Any:
+    """Validate the case's mission through the mission loader (see :func:`case_mission_dict`).
+
+    Raises:
+        InputError: as the mission loader raises them, or from the overrides.
+    """
+    with tempfile.TemporaryDirectory(prefix="planner-case-") as tmp:
+        work = Path(tmp)
+        data = case_mission_dict(
+            mission_path, mission_overrides, model_overrides, work, site, terrain
+        )
+        path = work / "mission.yaml"
+        path.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
+        return _load_mission_file(path)
+
+
+def _terrain_of(case: Case) -> dict[str, Any] | None:
+    vals = {k[8:]: v for k, v in case.overrides.items() if k.startswith("terrain.")}
+    if not vals:
+        return None
+    out = dict(TERRAIN_FIELDS)
+    for k, v in vals.items():
+        if isinstance(v, Mapping):
+            v = to_si(float(v["value"]), str(v["unit"]), "angle") * 180.0 / math.pi
+        out[k] = float(v)
+    return out
+
+
+def plan_case_mission(case: Case) -> Any:
+    """Plan the case's mission with :func:`planner.mission.plan_mission` (a ``MissionPlan``)."""
+    mission_pkg = importlib.import_module("planner.mission")
+    if case.mission_path is None:
+        raise InputError("the study has no base mission", "add mission: <file> to the study")
+    model_ov = {k: case.model_overrides(k) for k in case.model_keys()}
+    with tempfile.TemporaryDirectory(prefix="planner-case-") as tmp:
+        work = Path(tmp)
+        data = case_mission_dict(
+            Path(case.mission_path),
+            case.mission_overrides(),
+            model_ov,
+            work,
+            case.site,
+            _terrain_of(case),
+        )
+        path = work / "mission.yaml"
+        path.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
+        return mission_pkg.plan_mission(mission_pkg.load_mission(path))
