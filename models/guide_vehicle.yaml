@@ -20,11 +20,18 @@ engine:
   displacement_m3: {value: 341.0, unit: cm3, source: "3.3: 341 cc single cylinder"}
   power_W: {value: 8.4, unit: hp, source: "3.3: 8.4 hp"}
   drivetrain_efficiency:
-    value: 0.45
-    source: "assumed: belt + hydrostatic transmission; calibrated with rolling_resistance to the field test (4.3)"
+    value: 0.6556
+    source: >-
+      calibrated to the field test (4.3): eta = m g (sin 22 deg + C_rr cos 22 deg) v / P with
+      m = 300 + 500 lb, v = 6 mph, P = 8.4 hp, C_rr below, so the 22 deg climb is reproduced
+      exactly (planner.routing.speed.calibrate_drivetrain); the 15 mph level run with 700 lb is
+      the transmission's top speed (limits.max_speed), the power-limited speed there being
+      ~15 m/s; 500 lb up 20 % then gives 10.1 mph >= the 5 mph required (3.2). Fitting eta and
+      C_rr both to the two runs as power-limited gives C_rr 0.17 and eta 0.81, not plausible
+      for tyres on unpaved ground and a belt + hydrostatic drive, so not used
   rolling_resistance:
     value: 0.06
-    source: "assumed: pneumatic tyres on unpaved ground; calibrated to the field test (4.3)"
+    source: "assumed: pneumatic tyres on firm unpaved ground (0.04-0.08); eta is calibrated with it"
 steering:
   max_steer_rad:
     value: 0.20045
@@ -39,7 +46,8 @@ shift_time_s:
   value: 8.571
   source: "derived from table D.1: half the 6 in shift stroke (F to N, or N to R) at 0.35 in/s; assumed: N mid-stroke"
 limits:
-  max_speed_m_per_s: {value: 15.0, unit: mph, source: "4.3: 15 mph on level ground"}
+  max_speed_m_per_s: {value: 15.0, unit: mph, source: "4.3: 15 mph on level ground (the transmission's top speed: power would allow more)"}
+  max_reverse_speed_m_per_s: {value: 2.0, source: "assumed: remote-controlled reversing by camera, walking pace x 1.5"}
   max_grade_rad: {value: 22.0, unit: deg, source: "4.3: climbed a 22 deg slope with > 500 lb"}
   max_side_slope_rad: {value: 15.0, unit: deg, source: "assumed: static roll-over at ~40 deg (track/2 over cg height), with margin"}
   max_lateral_accel_m_per_s2: {value: 2.0, source: "assumed: about a quarter of the static roll-over threshold"}

@@ -4,7 +4,15 @@ from __future__ import annotations
 
 import typer
 
-from planner.cli import model_cmd
+from planner.cli import (
+    batch_cmd,
+    dynamics_cmd,
+    ident_cmd,
+    mission_cmd,
+    model_cmd,
+    route_cmd,
+    trajectory_cmd,
+)
 
 app = typer.Typer(
     name="planner",
@@ -21,7 +29,13 @@ def _root() -> None:
 
 
 # One line per command module; keep them sorted.
+batch_cmd.register(app)
+dynamics_cmd.register(app)
+ident_cmd.register(app)
+mission_cmd.register(app)
 model_cmd.register(app)
+route_cmd.register(app)
+trajectory_cmd.register(app)
 
 
 def main() -> None:
