@@ -6,7 +6,8 @@ On seeded random moves per arm across the joint ranges it prints:
   ratio to a baseline measured in this process: stock toppra with velocity and acceleration
   limits only (what TOTG-style planners do) on the same paths and grid;
 - the share of toppra plans (and OCP plans) verified by forward simulation;
-- toppra duration / OCP duration (median, max) and OCP compute time (median);
+- toppra duration / OCP duration (median, max), both for ``plan_move``'s toppra (with its
+  path-shape search) and for the plain straight line, under the same limits; OCP compute time;
 - a ruckig online step (median, µs);
 - the same moves planned with constant peak-torque limits and no back-EMF: the voltage they
   would need, against V_max.
@@ -36,9 +37,8 @@ from planner.trajectory import (
     plan_move,
     sample_profile,
     solve_toppra,
-    verify_trajectory,
 )
-from planner.trajectory.result import JointTrajectory
+from planner.trajectory.verify import feedback_reserve_A
 
 GRID = 100
 
@@ -73,63 +73,72 @@ def median(xs: list[float]) -> float:
 def bench_arm(name: str, moves: int, seed: int, with_ocp: bool, verify: bool) -> None:
     arm = load_arm(name)
     rb, act = RigidBody(arm), ActuatorSet(arm)
-    limits = PlanningLimits.from_actuators(act)
     # Baseline acceleration limit: peak torque over the motor-side inertia, no load.
     alim = act.Km * act.I_peak_A / (act.J_motor_kg_m2 * act.n)
-    t_ours, t_base, ratios, t_ocp, naive_v = [], [], [], [], []
-    n_ver, n_ocp_ver, n_ocp = 0, 0, 0
+    t_ours, t_base, t_shape, t_ocp, naive_v = [], [], [], [], []
+    r_best, r_line = [], []
+    n_ver, n_ocp_ver, n_shaped = 0, 0, 0
     for q0, q1 in random_moves(arm, moves, seed):
+        # The limits plan_move plans to (2 % current headroom + the PD's one-count reserve),
+        # shared by toppra and the OCP so that the ratio compares like with like.
+        reserve = feedback_reserve_A(arm, None, np.vstack([q0, q1]))
+        limits = PlanningLimits.from_actuators(act, 0.0, 0.02, feedback_current_A=reserve)
         path = joint_path(arm, q0, q1, None, limits.speed)
         t_base.append(stock_toppra_s(path, limits.speed, alim))
         t0 = time.perf_counter()
-        sol = solve_toppra(rb, act, path, limits, GRID)
+        solve_toppra(rb, act, path, limits, GRID)
         t_ours.append(time.perf_counter() - t0)
-        naive = solve_toppra(rb, act, path, limits, GRID, voltage_rows=False)
+        bare = PlanningLimits.from_actuators(act)
+        naive = solve_toppra(rb, act, path, bare, GRID, voltage_rows=False)
         smp = sample_profile(path, naive, 2000.0)
         v, _ = inverse_model(rb, act, smp.time_s, smp.q, smp.qd, smp.qdd)
         naive_v.append(float(np.max(np.abs(v) / act.V_max_V)))
+        method = "compare" if with_ocp else "toppra"
+        res = plan_move(arm, q0, q1, method=method, verify=verify)
+        info = res.extra["path"]
+        n_shaped += int(info["shape"] == "shaped")
+        t_shape.append(float(info.get("search_time_s", 0.0)))
         if verify:
-            res = plan_move(arm, q0, q1)
-            n_ver += int(res.verified)
-            warm = res.trajectory
-        else:
-            warm = None
+            n_ver += int(res.extra.get("toppra_verified", res.verified))
         if with_ocp:
-            from planner.trajectory.ocp import solve_ocp
-
-            t0 = time.perf_counter()
-            o = solve_ocp(arm, q0, q1, warm_start=warm)
-            t_ocp.append(time.perf_counter() - t0)
-            ratios.append(sol.duration_s / o.duration_s)
-            n_ocp += 1
-            if verify:
-                t, q, qd, qdd = o.sample(1000.0)
-                vo, io = inverse_model(rb, act, t, q, qd, qdd)
-                tr = JointTrajectory(time_s=t, q=q, qd=qd, qdd=qdd, voltage_V=vo, current_A=io)
-                n_ocp_ver += int(verify_trajectory(arm, tr).verified)
+            t_ocp.append(float(res.extra["ocp_compute_time_s"]))
+            r_best.append(float(res.extra["toppra_over_ocp"]))
+            r_line.append(float(res.extra["straight_line_over_ocp"]))
+            n_ocp_ver += int(bool(res.extra.get("ocp_verified", False)))
     print(f"\n== {name}: {moves} seeded random moves, N = {GRID} ==")
     mo, mb = median(t_ours), median(t_base)
     print(
-        f"toppra (motor model, √x iterations): median {1e3 * mo:.1f} ms (target ≤ 15 ms); "
-        f"stock toppra v/a limits baseline {1e3 * mb:.1f} ms; ratio {mo / mb:.2f}×"
+        f"toppra straight line (motor model, √x iterations): median {1e3 * mo:.1f} ms "
+        f"(target ≤ 15 ms); stock toppra v/a limits baseline {1e3 * mb:.1f} ms; "
+        f"ratio {mo / mb:.2f}×"
+    )
+    print(
+        f"path-shape search (plan_move default): chosen in {n_shaped}/{moves} moves; "
+        f"search median {1e3 * median(t_shape):.0f} ms, max {1e3 * max(t_shape):.0f} ms "
+        f"({median(t_shape) / mo:.1f}× the straight-line solve)"
     )
     if verify:
         print(f"toppra plans verified by simulation: {n_ver}/{moves} ({100 * n_ver / moves:.0f} %)")
-    if with_ocp and ratios:
-        slower = sum(r < 1.0 - 1e-3 for r in ratios)
-        print(
-            f"toppra / OCP duration: median {median(ratios):.4f} (target ≤ 1.03), "
-            f"max {max(ratios):.4f} (target ≤ 1.10), min {min(ratios):.4f}; "
-            f"OCP slower than toppra in {slower}/{n_ocp}"
-        )
+    if with_ocp and r_best:
+        for label, rs in (("toppra (plan_move)", r_best), ("toppra straight line", r_line)):
+            slower = sum(r < 1.0 - 1e-3 for r in rs)
+            print(
+                f"{label} / OCP duration: median {median(rs):.4f} (target ≤ 1.03), "
+                f"max {max(rs):.4f} (target ≤ 1.10), min {min(rs):.4f}; "
+                f"OCP slower than toppra (by > 0.1 %) in {slower}/{len(rs)}"
+            )
         mt = median(t_ocp)
         print(f"OCP compute: median {mt:.3f} s (target ≤ 1 s), {mt / mo:.0f}× toppra")
         if verify:
-            print(f"OCP plans verified by simulation: {n_ocp_ver}/{n_ocp}")
+            print(
+                f"OCP plans verified by simulation: {n_ocp_ver}/{len(r_best)} "
+                f"({100 * n_ocp_ver / len(r_best):.0f} %)"
+            )
     print(
         "constant peak-torque plan, no back-EMF: needs "
         f"median {median(naive_v):.2f}×, max {max(naive_v):.2f}× V_max "
-        f"(= {median(naive_v) * act.V_max_V[0]:.0f} V median against {act.V_max_V[0]:.0f} V)"
+        f"(= {median(naive_v) * act.V_max_V[0]:.0f} V median, "
+        f"{max(naive_v) * act.V_max_V[0]:.0f} V max, against {act.V_max_V[0]:.0f} V)"
     )
 
 

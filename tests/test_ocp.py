@@ -154,3 +154,25 @@ def test_zero_length_move_and_bad_input(solver: OcpSolver) -> None:
         solver.solve(q, q + np.array([0.0, 0.0, 1e5]))
     with pytest.raises(InputError, match="3 values"):
         solver.solve(q, q[:2])
+
+
+def test_ocp_honours_the_planning_limits_with_the_zoh_ripple(solver: OcpSolver) -> None:
+    from planner.trajectory.constraints import PlanningLimits
+
+    arm = solver.arm
+    act = ActuatorSet(arm)
+    reserve = np.array([0.5, 2.0, 1.0])
+    limits = PlanningLimits.from_actuators(act, 0.0, 0.02, feedback_current_A=reserve)
+    q0, q1 = _moves(arm, seed=21, count=1)[0]
+    sol = solver.solve(q0, q1, limits=limits)
+    assert sol.current_ok and sol.voltage_ok
+    rigid = RigidBody(arm)
+    t = np.linspace(0.0, sol.duration_s, 4001)
+    q, qd, qdd = sol.evaluate(t)
+    tau = np.array([rigid.rnea(a, b, c) for a, b, c in zip(q, qd, qdd, strict=True)])
+    _, cur = motor_voltage_V(act, qd, qdd, tau, sol.sense)
+    ripple = act.Kb * act.n * 0.5 * limits.control_period_s / act.Ra * np.abs(qdd)
+    assert np.all(np.max(np.abs(cur) + ripple, axis=0) <= limits.current_A * (1 + 1e-3))
+    # The tighter limits cost time against the bare motor limits.
+    bare = solver.solve(q0, q1)
+    assert bare.duration_s <= sol.duration_s * (1 + 1e-6)

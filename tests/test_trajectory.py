@@ -317,3 +317,102 @@ def test_cli_infeasible_writes_the_reason(tmp_path: Path) -> None:
     doc = json.loads(out.read_text())
     assert doc["feasible"] is False
     assert doc["error"]["constraint"] == "current" and "shoulder" in doc["error"]["where"]
+
+
+def test_single_joint_toppra_matches_the_ocp_optimum(arms: dict[str, ArmModel]) -> None:
+    # A long shoulder lift: the motor reaches its back-EMF-limited cruise in ~20 ms, so a
+    # uniform toppra grid loses ~1 % at each end; the refined end segments must not.
+    from planner.trajectory import solve_ocp
+
+    arm = arms["trailer_arm"]
+    rb, act = RigidBody(arm), ActuatorSet(arm)
+    limits = PlanningLimits.from_actuators(act)
+    q0, q1 = np.array([0.1, 0.0, 0.0]), np.array([0.6, 0.0, 0.0])
+    path = joint_path(arm, q0, q1, None, limits.speed)
+    top = solve_toppra(rb, act, path, limits, 100)
+    fine = solve_toppra(rb, act, path, limits, 400)
+    ocp = solve_ocp(arm, q0, q1, limits=limits)
+    assert top.duration_s == pytest.approx(fine.duration_s, rel=1e-3)
+    # The OCP (free path, same limits) is the optimum: never slower, and toppra within 0.2 %.
+    assert ocp.duration_s <= top.duration_s * (1 + 1e-4)
+    assert top.duration_s <= ocp.duration_s * 1.002
+
+
+def test_shaped_path_is_monotone_and_its_derivatives_are_exact() -> None:
+    from planner.trajectory.path import ShapedPath
+
+    q0, q1 = np.array([0.1, -0.5, 1.0]), np.array([0.3, 0.4, -1.0])
+    cd = np.array([[0.0, 0.4, -0.3], [0.0, 0.5, 0.6]])
+    p = ShapedPath(q0, q1, np.array([0.2, 2.0, 5.0]), cd)
+    s = np.linspace(0.0, p.length_s, 2001)
+    q = p(s)
+    np.testing.assert_allclose(q[0], q0, atol=1e-12)
+    np.testing.assert_allclose(q[-1], q1, atol=1e-12)
+    assert np.all(np.diff(q, axis=0) * np.sign(q1 - q0) > 0.0)
+    h = 1e-6 * p.length_s
+    mid = s[1:-1]
+    np.testing.assert_allclose(p(mid, 1), (p(mid + h) - p(mid - h)) / (2 * h), rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(
+        p(mid, 2), (p(mid + h, 1) - p(mid - h, 1)) / (2 * h), rtol=1e-5, atol=1e-6
+    )
+    with pytest.raises(InputError, match="shape"):
+        ShapedPath(q0, q1, np.ones(3), np.array([[0.6, 0, 0], [0.5, 0, 0]]))
+
+
+def test_path_shape_pays_on_a_short_coupled_move_and_still_verifies(
+    arms: dict[str, ArmModel],
+) -> None:
+    arm = arms["trailer_arm"]
+    # Seeded benchmark move 2: the shoulder is the slowest joint, the upper arm and forearm take
+    # its torque on the straight line at both ends.
+    q0, q1 = [0.48, 0.127, 0.453], [0.408, 0.779, 0.009]
+    line = plan_move(arm, q0, q1, path_shape="line", verify=False)
+    shaped = plan_move(arm, q0, q1)
+    info = shaped.extra["path"]
+    assert info["shape"] == "shaped" and line.extra["path"]["shape"] == "line"
+    assert info["straight_line_duration_s"] == pytest.approx(line.duration_s, abs=1.5e-3)
+    assert shaped.duration_s <= 0.97 * line.duration_s
+    assert shaped.verified, [v.message for v in shaped.violations]
+    np.testing.assert_allclose(shaped.trajectory.q[-1], q1, atol=1e-9)
+
+
+def test_verification_controller_is_a_real_pd_and_its_reserve_is_the_one_count_answer(
+    arms: dict[str, ArmModel],
+) -> None:
+    from planner.sim import ArmSimulator
+    from planner.trajectory.verify import default_controller, feedback_reserve_A
+
+    arm = arms["trailer_arm"]
+    ctl = default_controller()
+    assert ctl.filter_reference_velocity and ctl.feedforward and ctl.quantised_encoder
+    g = ArmSimulator(arm).derive_gains(ctl)
+    # Upper arm and forearm: back-EMF alone damps them at ζ ≈ 0.13 / 0.28, so the PD adds D.
+    assert np.all(g.kd_V_s_per_unit[1:] > 0.0) and np.all(g.kp_V_per_unit > 0.0)
+    act = ActuatorSet(arm)
+    beta = 1.0 - np.exp(-2.0 * np.pi * g.velocity_filter_hz / ctl.rate_hz)
+    count = 2.0 * np.pi / act.counts_per_rev
+    expect = (g.kp_V_per_unit + g.kd_V_s_per_unit * beta * ctl.rate_hz) / act.n * count / act.Ra
+    np.testing.assert_allclose(feedback_reserve_A(arm), expect, rtol=1e-12)
+    # The planning limit keeps that reserve free on top of the headroom.
+    lim = PlanningLimits.from_actuators(act, 0.0, 0.02, feedback_current_A=expect)
+    np.testing.assert_allclose(lim.current_A, 0.98 * act.I_peak_A - expect)
+
+
+@pytest.mark.parametrize(
+    "name,q0,q1",
+    [
+        ("trailer_arm", [0.67, 0.556, -1.042], [0.726, 0.774, 0.879]),
+        # The spindle move that once drew 40.47 A (a braking switch inside a hold interval).
+        ("auger_arm", [0.25, 0.008, -5.262], [0.05, 0.297, 3.395]),
+    ],
+)
+def test_ocp_and_toppra_plans_both_verify(
+    arms: dict[str, ArmModel], name: str, q0: list[float], q1: list[float]
+) -> None:
+    res = plan_move(arms[name], q0, q1, method="compare")
+    e = res.extra
+    assert e["toppra_verified"] and e["ocp_verified"], e["ocp_violations"]
+    act = ActuatorSet(arms[name])
+    assert np.all(np.asarray(e["ocp_max_current_A"]) <= act.I_peak_A)
+    assert np.all(res.max_current_A <= act.I_peak_A)
+    assert 1.0 - 1e-3 <= e["toppra_over_ocp"] <= 1.10

@@ -115,7 +115,13 @@ def register(app: typer.Typer) -> None:
         ] = 0.0,
         current_headroom: Annotated[
             float, typer.Option("--current-headroom", help="fraction of I_peak kept free")
-        ] = 0.05,
+        ] = 0.02,
+        path_shape: Annotated[
+            str,
+            typer.Option(
+                "--path-shape", help="auto (also try re-timed joint paths) | line (straight)"
+            ),
+        ] = "auto",
     ) -> None:
         """Plan a time-optimal rest-to-rest arm move under the motor limits and verify it."""
         if method not in METHODS:
@@ -141,6 +147,7 @@ def register(app: typer.Typer) -> None:
                 grid_points=grid_points,
                 voltage_headroom=voltage_headroom,
                 current_headroom=current_headroom,
+                path_shape=path_shape,
             )
         except InfeasibleError as exc:
             doc: dict[str, Any] = {

@@ -41,8 +41,10 @@ h·√(k/m_eff) is not small.
 Controller (:meth:`ArmSimulator.track`). Sampled at ``rate_hz`` with a zero-order hold; per tick
 V = V_ff + kp·(q_ref − q_enc) + kd·(q̇_ref − q̇_enc), clipped to ±V_max. q_enc is the quantised
 encoder (whole counts of 2π/counts_per_rev at the motor), q̇_enc its backward difference through
-a first-order low-pass. V_ff is the inverse model (``RigidBody.rnea`` + ``ActuatorSet.
-voltage_for``, with the expected loads along the reference) at the middle of the hold interval.
+a first-order low-pass (with ``filter_reference_velocity``, q̇_ref goes through the same
+estimator, so the derivative term is the filtered rate of the position error). V_ff is the
+inverse model (``RigidBody.rnea`` + ``ActuatorSet.voltage_for``, with the expected loads along
+the reference) at the middle of the hold interval.
 Gains derived from the model when not given: per joint, the motor-side plant I_eq·θ̈ + B·θ̇ =
 (Km/Ra)·V with I_eq = Jm + M_ii/n² (mean over the reference) and B = b + Km·Kb/Ra gets a closed
 loop of natural frequency ω_n = 2π·``bandwidth_hz`` and damping ``damping_ratio``:
@@ -218,6 +220,11 @@ class ControllerConfig:
             (None: 2 × bandwidth; one count per 1 ms tick is 15.7 rad/s at the motor, so the
             filter is what keeps the derivative term from chattering the voltage).
         quantised_encoder: read whole encoder counts (False: the exact motor angle).
+        filter_reference_velocity: pass the reference through the same velocity estimator
+            (backward difference + low-pass) before the derivative term compares it with the
+            encoder's estimate, so the derivative acts on the filtered rate of the position
+            error and the estimator's lag does not read as a tracking error while the plan
+            accelerates (False: compare with the reference velocity itself).
     """
 
     rate_hz: float = 1000.0
@@ -229,6 +236,7 @@ class ControllerConfig:
     damping_ratio: float = 0.7
     velocity_filter_hz: float | None = None
     quantised_encoder: bool = True
+    filter_reference_velocity: bool = False
 
 
 @dataclass(frozen=True)
@@ -985,11 +993,18 @@ class ArmSimulator:
 
         th_prev = measure(eng.q)
         w_f = [float(x) for x in reference.qd[0] * a.n]
+        match = ctl.filter_reference_velocity
+        tr_prev = th_ref[0]
+        w_fr = list(w_f)
         vc = [0.0] * self.dof
         sat = [False] * self.dof
         for k in range(K):
             th = measure(eng.q)
             ff, tr, wr = v_ffl[k], th_ref[k], w_ref[k]
+            if match:
+                for j in rng:
+                    w_fr[j] += beta * ((tr[j] - tr_prev[j]) / T - w_fr[j])
+                wr, tr_prev = w_fr, tr
             for j in rng:
                 w_f[j] += beta * ((th[j] - th_prev[j]) / T - w_f[j])
                 v = ff[j] + kp_m[j] * (tr[j] - th[j]) + kd_m[j] * (wr[j] - w_f[j])

@@ -32,14 +32,15 @@ from planner.machines.schema import ArmModel
 from planner.trajectory.constraints import ExternalLoad, PlanningLimits, ToolForce
 from planner.trajectory.path import (
     JointPath,
+    ShapedPath,
     as_joint_vector,
     check_joint_limits,
     joint_path,
     joints_for_tool_points,
 )
 from planner.trajectory.result import CSV_RATE_HZ, Binding, JointTrajectory, MoveResult
-from planner.trajectory.toppra_backend import sample_profile, solve_toppra
-from planner.trajectory.verify import TRACKING_TOLERANCE_M, verify_trajectory
+from planner.trajectory.toppra_backend import ToppraSolution, sample_profile, solve_toppra
+from planner.trajectory.verify import TRACKING_TOLERANCE_M, feedback_reserve_A, verify_trajectory
 
 __all__ = [
     "METHODS",
@@ -56,6 +57,13 @@ JointInput = Sequence[float] | FloatArray
 METHODS = ("toppra", "ocp", "ruckig", "compare")
 BINDING_THRESHOLD = 0.98
 """A limit counts as active where a quantity is within 2 % of its planning limit."""
+PATH_SHAPES = ("auto", "line")
+SHAPE_GRID = 50
+"""toppra segments of each path-shape trial (the chosen shape is re-solved on the full grid)."""
+SHAPE_BUDGET = 24
+"""Most toppra solves of one path-shape search."""
+SHAPE_BOUND = 0.95
+"""|c| + |d| of a ShapedPath stays below this (φ' ≥ 0.05: no joint nearly stops mid-move)."""
 
 
 def resolve_arm(arm: ArmModel | str | Path) -> ArmModel:
@@ -181,9 +189,139 @@ def _toppra_trajectory(
     tool_force: ToolForce | None,
 ) -> tuple[JointTrajectory, int, float]:
     sol = solve_toppra(rigid, act, path, limits, grid_points, external_load, tool_force)
+    return (
+        _sampled(rigid, act, path, sol, external_load, tool_force),
+        sol.iterations,
+        sol.duration_s,
+    )
+
+
+def _sampled(
+    rigid: RigidBody,
+    act: ActuatorSet,
+    path: JointPath,
+    sol: ToppraSolution,
+    external_load: ExternalLoad | None,
+    tool_force: ToolForce | None,
+) -> JointTrajectory:
     smp = sample_profile(path, sol, CSV_RATE_HZ)
-    tr = _trajectory(rigid, act, smp.time_s, smp.q, smp.qd, smp.qdd, external_load, tool_force)
-    return tr, sol.iterations, sol.duration_s
+    return _trajectory(rigid, act, smp.time_s, smp.q, smp.qd, smp.qdd, external_load, tool_force)
+
+
+def _other_joint_binds(sol: ToppraSolution) -> bool:
+    """True when the limits of more than one joint are active somewhere along the profile:
+    only then can re-timing the joints against each other shorten the move."""
+    ratio = np.maximum(np.maximum(sol.current_ratio, sol.voltage_ratio), sol.speed_ratio)
+    active = np.any(ratio >= BINDING_THRESHOLD, axis=0)
+    return int(np.count_nonzero(active)) > 1
+
+
+def _shape_search(
+    rigid: RigidBody,
+    act: ActuatorSet,
+    q0: FloatArray,
+    q1: FloatArray,
+    limits: PlanningLimits,
+    external_load: ExternalLoad | None,
+    tool_force: ToolForce | None,
+    line_s: float,
+) -> tuple[FloatArray, float, int]:
+    """Compass search over the (c, d) coefficients of :class:`ShapedPath` for the joints other
+    than the slowest one (whose timing the others are shaped around), each trial a toppra solve
+    on a coarse grid. Returns the best (c, d) (2, n), its coarse duration and the number of
+    solves."""
+    dq = q1 - q0
+    tj = np.abs(dq) / limits.speed
+    slowest = int(np.argmax(tj))
+    free = [j for j in range(dq.size) if j != slowest and tj[j] > 1e-3 * tj[slowest]]
+    best_cd = np.zeros((2, dq.size))
+    evals = 0
+
+    def duration(cd: FloatArray) -> float:
+        nonlocal evals
+        if np.any(np.abs(cd[0]) + np.abs(cd[1]) >= SHAPE_BOUND):
+            return float("inf")
+        evals += 1
+        try:
+            path = ShapedPath(q0, q1, limits.speed, cd)
+            sol = solve_toppra(
+                rigid, act, path, limits, SHAPE_GRID, external_load, tool_force, max_tighten=1
+            )
+        except InfeasibleError:
+            return float("inf")
+        return sol.duration_s
+
+    best = duration(best_cd)
+    step = 0.4
+    while step >= 0.1 and evals < SHAPE_BUDGET:
+        improved = False
+        for j in free:
+            for row in (1, 0):
+                for sign in (1.0, -1.0):
+                    trial = best_cd.copy()
+                    trial[row, j] += sign * step
+                    d = duration(trial)
+                    if d < best * (1.0 - 1e-4):
+                        best, best_cd, improved = d, trial, True
+                        break
+                if evals >= SHAPE_BUDGET:
+                    break
+        if not improved:
+            step *= 0.5
+    return best_cd, min(best, line_s), evals
+
+
+def _best_toppra(
+    rigid: RigidBody,
+    act: ActuatorSet,
+    path: JointPath,
+    q0: FloatArray,
+    q1: FloatArray,
+    limits: PlanningLimits,
+    grid_points: int,
+    external_load: ExternalLoad | None,
+    tool_force: ToolForce | None,
+    path_shape: str,
+    extra: dict[str, Any],
+) -> tuple[JointTrajectory, int, float]:
+    """toppra on the straight line and, with ``path_shape="auto"``, on the best
+    :class:`ShapedPath` when that is shorter by more than 0.1 %; reports both in ``extra``."""
+    t0 = time.perf_counter()
+    sol = solve_toppra(rigid, act, path, limits, grid_points, external_load, tool_force)
+    info: dict[str, Any] = {
+        "shape": "line",
+        "straight_line_duration_s": sol.duration_s,
+        "straight_line_compute_time_s": time.perf_counter() - t0,
+    }
+    chosen_path, chosen = path, sol
+    iterations = sol.iterations
+    if path_shape == "auto" and path.is_line and _other_joint_binds(sol):
+        t1 = time.perf_counter()
+        cd, _, evals = _shape_search(
+            rigid, act, q0, q1, limits, external_load, tool_force, sol.duration_s
+        )
+        info["search_solves"] = evals
+        if np.any(cd != 0.0):
+            shaped = ShapedPath(q0, q1, limits.speed, cd)
+            try:
+                ssol = solve_toppra(
+                    rigid, act, shaped, limits, grid_points, external_load, tool_force
+                )
+            except InfeasibleError:
+                ssol = None
+            if ssol is not None and ssol.duration_s < sol.duration_s * (1.0 - 1e-3):
+                chosen_path, chosen = shaped, ssol
+                iterations += ssol.iterations
+                info.update(
+                    shape="shaped",
+                    shaped_duration_s=ssol.duration_s,
+                    c=[float(v) for v in cd[0]],
+                    d=[float(v) for v in cd[1]],
+                )
+        info["search_time_s"] = time.perf_counter() - t1
+    extra["path"] = info
+    tr = _sampled(rigid, act, chosen_path, chosen, external_load, tool_force)
+    return tr, iterations, chosen.duration_s
 
 
 def _ocp_trajectory(
@@ -195,6 +333,7 @@ def _ocp_trajectory(
     warm: JointTrajectory | None,
     external_load: ExternalLoad | None,
     tool_force: ToolForce | None,
+    limits: PlanningLimits,
 ) -> tuple[JointTrajectory, int, float]:
     from planner.trajectory import ocp
 
@@ -203,8 +342,17 @@ def _ocp_trajectory(
             "method 'ocp' does not model external loads",
             "use method 'toppra' for moves with soil or contact loads",
         )
-    sol = ocp.solve_ocp(arm, q0, q1, payload_kg=rigid.payload_kg, warm_start=warm)
-    t, q, qd, qdd = sol.sample(CSV_RATE_HZ)
+    # The same limits as toppra's (headroom, feedback reserve, ZOH ripple): a fair comparison
+    # and a plan that leaves the feedback the same room.
+    sol = ocp.solve_ocp(arm, q0, q1, payload_kg=rigid.payload_kg, warm_start=warm, limits=limits)
+    # Sample on the controller's ticks, as toppra's plans are: from 0 to the first tick at or
+    # after T, at rest from T on (T is not a whole number of ticks).
+    count = int(np.ceil(sol.duration_s * CSV_RATE_HZ - 1e-9)) + 1
+    t = np.arange(count) / CSV_RATE_HZ
+    q, qd, qdd = sol.evaluate(t)
+    after = t >= sol.duration_s
+    qd[after] = 0.0
+    qdd[after] = 0.0
     tr = _trajectory(rigid, act, t, q, qd, qdd, None, None)
     return tr, int(sol.iterations), float(sol.duration_s)
 
@@ -258,9 +406,10 @@ def plan_move(
     *,
     grid_points: int = 100,
     voltage_headroom: float = 0.0,
-    current_headroom: float = 0.05,
+    current_headroom: float = 0.02,
     controller: object | None = None,
     tracking_tolerance_m: float = TRACKING_TOLERANCE_M,
+    path_shape: str = "auto",
 ) -> MoveResult:
     """Plan a rest-to-rest move and (by default) verify it by forward simulation.
 
@@ -278,10 +427,20 @@ def plan_move(
         tool_force: force of the environment on the tool tip: (t_s, p (3,), v (3,)) -> (3,), N.
         grid_points: toppra segments N.
         voltage_headroom, current_headroom: fraction of V_max / I_peak kept free for the
-            feedback controller (default 0 and 5 %: at V_max the cruise runs saturated and still
-            tracks; the current needs room for the PD's corrections while braking).
-        controller: ``planner.sim.ControllerConfig`` for the verification (default gains).
+            feedback controller (default 0 and 2 %: at V_max the cruise runs saturated and still
+            tracks; the current needs room for the PD's corrections and for the plan between
+            its grid points). On top of it, the current the controller's PD asks for in answer
+            to a one-count encoder step (:func:`~planner.trajectory.verify.feedback_reserve_A`)
+            is kept free per joint.
+        controller: ``planner.sim.ControllerConfig`` for the verification and the feedback
+            reserve (default :func:`~planner.trajectory.verify.default_controller`).
         tracking_tolerance_m: tool-tip error a verified plan may have, m.
+        path_shape: ``"auto"``: for a move without via points whose straight-line profile is
+            limited by more than one joint, also try monotone re-timings of the joints
+            (:class:`~planner.trajectory.path.ShapedPath`, a compass search of a few coarse
+            toppra solves) and keep the best when it is more than 0.1 % faster; ``"line"``:
+            the straight joint-space line only. ``extra["path"]`` reports the choice, both
+            durations and the search's cost.
 
     Returns:
         The :class:`MoveResult`; a zero-length move gives a zero-duration, one-sample trajectory.
@@ -293,15 +452,22 @@ def plan_move(
     t_start = time.perf_counter()
     if method not in METHODS:
         raise InputError(f"unknown method {method!r}", f"choose one of {', '.join(METHODS)}")
+    if path_shape not in PATH_SHAPES:
+        raise InputError(
+            f"unknown path_shape {path_shape!r}", f"choose one of {', '.join(PATH_SHAPES)}"
+        )
     model = resolve_arm(arm)
     rigid = RigidBody(model, payload_kg=payload_kg)
     act = ActuatorSet(model)
-    limits = PlanningLimits.from_actuators(act, voltage_headroom, current_headroom)
     names = list(act.names)
     q0 = as_joint_vector(model, q_from, "from")
     q1 = as_joint_vector(model, q_to, "to")
     check_joint_limits(model, q0, "from")
     check_joint_limits(model, q1, "to")
+    reserve = feedback_reserve_A(model, controller, np.vstack([q0, q1]), rigid.payload_kg)
+    limits = PlanningLimits.from_actuators(
+        act, voltage_headroom, current_headroom, feedback_current_A=reserve
+    )
     if via is not None and len(via) > 0 and method != "toppra":
         raise InputError(
             f"method {method!r} plans its own path between the endpoints; via points need "
@@ -321,25 +487,47 @@ def plan_move(
         path = joint_path(model, q0, q1, via if has_via else None, limits.speed)
         used = method
         if method in ("toppra", "compare"):
-            tr, iterations, _ = _toppra_trajectory(
-                rigid, act, path, limits, grid_points, external_load, tool_force
+            tr, iterations, top_T = _best_toppra(
+                rigid,
+                act,
+                path,
+                q0,
+                q1,
+                limits,
+                grid_points,
+                external_load,
+                tool_force,
+                path_shape,
+                extra,
             )
             if method == "compare":
                 t_ocp = time.perf_counter()
                 ocp_tr, _, ocp_T = _ocp_trajectory(
-                    model, rigid, act, q0, q1, tr, external_load, tool_force
+                    model, rigid, act, q0, q1, tr, external_load, tool_force, limits
                 )
-                extra["toppra_duration_s"] = tr.duration_s
+                line_T = float(extra["path"]["straight_line_duration_s"])
+                extra["toppra_duration_s"] = top_T
                 extra["ocp_duration_s"] = ocp_T
-                extra["toppra_over_ocp"] = tr.duration_s / ocp_T if ocp_T > 0 else float("nan")
+                extra["toppra_over_ocp"] = top_T / ocp_T if ocp_T > 0 else float("nan")
+                extra["straight_line_over_ocp"] = line_T / ocp_T if ocp_T > 0 else float("nan")
                 extra["ocp_compute_time_s"] = time.perf_counter() - t_ocp
                 extra["_ocp_trajectory"] = ocp_tr
         elif method == "ocp":
-            warm, _, _ = _toppra_trajectory(
-                rigid, act, path, limits, grid_points, external_load, tool_force
+            warm, _, _ = _best_toppra(
+                rigid,
+                act,
+                path,
+                q0,
+                q1,
+                limits,
+                grid_points,
+                external_load,
+                tool_force,
+                path_shape,
+                {},
             )
             tr, iterations, _ = _ocp_trajectory(
-                model, rigid, act, q0, q1, warm, external_load, tool_force
+                model, rigid, act, q0, q1, warm, external_load, tool_force, limits
             )
         else:
             tr, iterations, _ = _ruckig_trajectory(
@@ -379,7 +567,10 @@ def plan_move(
             ocp_chk = verify_trajectory(
                 model, ocp_tr, rigid.payload_kg, None, None, controller, tracking_tolerance_m
             )
+            extra["toppra_verified"] = verified
             extra["ocp_verified"] = ocp_chk.verified
+            extra["ocp_max_current_A"] = [float(v) for v in ocp_chk.max_current_A]
+            extra["ocp_max_tracking_error_m"] = ocp_chk.max_tracking_error_m
             extra["ocp_violations"] = [v.to_json() for v in ocp_chk.violations]
             verified = verified and ocp_chk.verified
     elif tr.duration_s == 0.0:

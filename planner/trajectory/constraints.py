@@ -78,7 +78,7 @@ class PlanningLimits:
 
     Attributes:
         voltage_V: terminal-voltage limit, V (V_max less the feedback headroom).
-        current_A: current limit, A (I_peak less the headroom).
+        current_A: current limit, A (I_peak less the headroom and the feedback reserve).
         speed: joint speed limit, m/s|rad/s (the no-load speed at the joint).
         voltage_max_V: the motors' V_max, V.
         current_max_A: the motors' I_peak, A.
@@ -99,11 +99,18 @@ class PlanningLimits:
         voltage_headroom: float = 0.0,
         current_headroom: float = 0.0,
         control_period_s: float = 1e-3,
+        feedback_current_A: FloatArray | None = None,
     ) -> PlanningLimits:
         """Limits with a fraction of V_max and I_peak kept for the feedback controller.
 
+        Args:
+            feedback_current_A: current (n,), A, kept free on top of the headroom for the
+                controller's answer to encoder quantisation
+                (:func:`planner.trajectory.verify.feedback_reserve_A`); default none.
+
         Raises:
-            InputError: a headroom outside [0, 0.5).
+            InputError: a headroom outside [0, 0.5), or a reserve that leaves under half of
+                I_peak.
         """
         for name, h in (
             ("voltage_headroom", voltage_headroom),
@@ -111,9 +118,21 @@ class PlanningLimits:
         ):
             if not 0.0 <= h < 0.5:
                 raise InputError(f"{name} must be in [0, 0.5), got {h}")
+        current = act.I_peak_A * (1.0 - current_headroom)
+        if feedback_current_A is not None:
+            current = current - np.asarray(feedback_current_A, dtype=float)
+            bad = np.nonzero(current < 0.5 * act.I_peak_A)[0]
+            if bad.size:
+                j = int(bad[0])
+                raise InputError(
+                    f"joint {act.names[j]}: the controller's feedback reserve "
+                    f"{float(feedback_current_A[j]):.3g} A leaves less than half of I_peak "
+                    f"{act.I_peak_A[j]:.3g} A for the plan",
+                    "lower the controller gains (bandwidth_hz, damping_ratio) or the headroom",
+                )
         return cls(
             voltage_V=act.V_max_V * (1.0 - voltage_headroom),
-            current_A=act.I_peak_A * (1.0 - current_headroom),
+            current_A=current,
             speed=act.joint_speed_limit(),
             voltage_max_V=act.V_max_V.copy(),
             current_max_A=act.I_peak_A.copy(),

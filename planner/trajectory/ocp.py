@@ -6,7 +6,10 @@ the limits are the ones toppra honours, per joint and at every instant:
 
 - terminal voltage ``|V| ≤ V_max`` with ``V = Ra·i + Kb·θ̇m`` and
   ``Km·i = Jm·n·q̈ + τ_joint/(n·η) + η_f(θ̇m)`` (6.19–6.32, friction 7.11);
-- peak current ``|i| ≤ I_peak``; no-load speed ``|q̇| ≤ joint_speed_limit``; travel limits.
+- peak current ``|i| + Kb·n·|q̈|·T/(2Ra) ≤ I_lim`` (the current ripple inside one hold period T
+  of the 1 kHz controller, as toppra's rows); no-load speed ``|q̇| ≤ joint_speed_limit``; travel
+  limits. V_lim and I_lim are the planning limits toppra gets (``PlanningLimits``: V_max and
+  I_peak less the feedback headroom and reserve), so that the two optima compare fairly.
 
 Transcription (why this one). The unknowns are the duration T and the joint positions and
 velocities at N + 1 equally spaced nodes; between nodes each joint follows the cubic Hermite
@@ -45,6 +48,7 @@ from planner.dynamics.actuator import ActuatorSet
 from planner.dynamics.closed_form import ClosedFormDynamics, casadi_dynamics, resolve_payload_kg
 from planner.errors import InfeasibleError, InputError
 from planner.machines.schema import ArmModel
+from planner.trajectory.constraints import PlanningLimits
 
 __all__ = [
     "OcpSolution",
@@ -56,13 +60,13 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 
-#: Default number of intervals: N = 50 keeps a solve well under a second on this machine.
-DEFAULT_INTERVALS = 50
+#: Default number of intervals: N = 60 keeps a solve well under a second on this machine.
+DEFAULT_INTERVALS = 60
 #: Voltage head-room kept in the NLP so that the limit holds between check points too.
-VOLTAGE_MARGIN = 1.0e-3
+VOLTAGE_MARGIN = 2.0e-4
 #: Fine-grid check: samples per interval and the tolerated excess over V_max (fraction).
 CHECK_SAMPLES = 24
-CHECK_TOL = 1.0e-3
+CHECK_TOL = 5.0e-4
 
 
 class WarmStart(Protocol):
@@ -108,6 +112,7 @@ class OcpSolution:
         iterations: IPOPT iterations.
         status: IPOPT's return status.
         warm_started: started from a given trajectory rather than the built-in guess.
+        current_ok: every joint's |i| + ZOH ripple ≤ I_lim·(1 + CHECK_TOL) on the check grid.
     """
 
     duration_s: float
@@ -123,6 +128,7 @@ class OcpSolution:
     iterations: int
     status: str
     warm_started: bool
+    current_ok: bool = True
     _extra: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
 
     def evaluate(self, time_s: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -261,7 +267,7 @@ class OcpSolver:
         self.lower = np.array([j.lower.v for j in arm.joints])
         self.upper = np.array([j.upper.v for j in arm.joints])
         self.qd_max = self.act.joint_speed_limit()
-        self.mesh_beta = 0.7
+        self.mesh_beta = 0.9
         self._build(tol, max_iter)
 
     # -- NLP -------------------------------------------------------------------------------
@@ -275,6 +281,7 @@ class OcpSolver:
         wfrac = ca.SX.sym("interval_fractions", N)  # h_k = T·w_k, Σ w = 1
         vinv = ca.SX.sym("inverse_voltage_limit", n)  # 1 / V_lim per joint, 1/V
         iinv = ca.SX.sym("inverse_current_limit", n)  # 1 / I_lim per joint, 1/A
+        ripple = ca.SX.sym("zoh_ripple", n)  # Kb·n·T/(2Ra), A per joint unit of acceleration
         g_volt, g_curr, g_speed = [], [], []
         J_n = ca.DM(a.J_motor_kg_m2 * a.n)
         inv_ne = ca.DM(1.0 / (a.n * a.efficiency))
@@ -291,16 +298,23 @@ class OcpSolver:
                 tau_m = J_n * qdd + tau * inv_ne + fric
                 i = tau_m / Km
                 g_volt.append((Ra * i + Kb * w) * vinv)
-                g_curr.append(i * iinv)
-                if 0.0 < s < 1.0:
-                    g_speed.append(qd)
+                # |i| + ripple·|q̈| ≤ I_lim: the current strays by that much inside a hold
+                # period of the controller (as toppra's rows, constraints.PathDynamics).
+                g_curr.append((i + ripple * qdd) * iinv)
+                g_curr.append((i - ripple * qdd) * iinv)
+            # q̇ is quadratic in an interval: its Bernstein coefficients (q̇_k, m, q̇_k+1) bound
+            # it, so |m| ≤ q̇_max (with the node bounds) holds the speed limit everywhere in the
+            # interval, not only at check points (a cruise at the no-load speed would otherwise
+            # overshoot between them and the fine check would lower the limit for the whole move).
+            _, qd_mid, _ = _hermite_sx(Q[:, k], Q[:, k + 1], V[:, k], V[:, k + 1], h, 0.5)
+            g_speed.append(2.0 * qd_mid - 0.5 * (V[:, k] + V[:, k + 1]))
         g = ca.vertcat(*g_volt, *g_curr, *g_speed)
         # A whisper of smoothness: joints with slack have many optimal profiles; this picks the
         # gentlest without moving T (weight ~1e-6 of the objective's scale).
         dq = ca.vec(V[:, 1:] - V[:, :-1]) / ca.repmat(ca.DM(self.qd_max), N, 1)
         f = T + 1e-6 * ca.sumsqr(dq) / N
         x = ca.vertcat(T, ca.vec(Q), ca.vec(V))
-        p = ca.vertcat(sp, sn, wfrac, vinv, iinv)
+        p = ca.vertcat(sp, sn, wfrac, vinv, iinv, ripple)
         opts: dict[str, Any] = {
             "expand": True,
             "print_time": False,
@@ -340,7 +354,7 @@ class OcpSolver:
         return np.diff(phi)
 
     def _guess(
-        self, q0: FloatArray, q1: FloatArray, warm: WarmStart | None
+        self, q0: FloatArray, q1: FloatArray, warm: WarmStart | None, w: FloatArray
     ) -> tuple[FloatArray, bool]:
         n = self.dof
         if warm is not None:
@@ -349,7 +363,7 @@ class OcpSolver:
             wv = np.asarray(warm.qd, dtype=float).reshape(t.size, n)
             if t.size >= 2 and t[-1] > 0.0 and np.all(np.isfinite(wq)) and np.all(np.isfinite(wv)):
                 T0 = float(t[-1])
-                tn = T0 * np.concatenate([[0.0], np.cumsum(self.mesh(T0))])
+                tn = T0 * np.concatenate([[0.0], np.cumsum(w)])
                 Q = np.column_stack([np.interp(tn, t, wq[:, j]) for j in range(n)])
                 V = np.column_stack([np.interp(tn, t, wv[:, j]) for j in range(n)])
                 Q[0], Q[-1], V[0], V[-1] = q0, q1, 0.0, 0.0
@@ -357,7 +371,7 @@ class OcpSolver:
         # Smooth-step straight line at ~half the no-load speed of the slowest joint.
         dq = q1 - q0
         T0 = max(float(np.max(np.abs(dq) / (0.5 * self.qd_max))), 1e-3)
-        u = np.concatenate([[0.0], np.cumsum(self.mesh(T0))])[:, None]
+        u = np.concatenate([[0.0], np.cumsum(w)])[:, None]
         Q = q0 + dq * (3 * u**2 - 2 * u**3)
         V = dq * (6 * u - 6 * u**2) / T0
         return np.concatenate([[T0], Q.reshape(-1), V.reshape(-1)]), False
@@ -369,11 +383,16 @@ class OcpSolver:
         warm_start: WarmStart | None = None,
         voltage_headroom: float = 0.0,
         current_headroom: float = 0.0,
+        limits: PlanningLimits | None = None,
     ) -> OcpSolution:
         """Minimum-time rest-to-rest motion from ``q_from`` to ``q_to`` (each (n,), m|rad).
 
         ``voltage_headroom``, ``current_headroom``: fraction of V_max / I_peak kept free (for
-        the feedback of the controller that will track the plan), in [0, 0.5).
+        the feedback of the controller that will track the plan), in [0, 0.5). ``limits``:
+        the planning limits to use instead (voltage, current and control period, exactly as
+        toppra gets them, e.g. from ``plan_move``); the headrooms are then ignored. The
+        current limit includes the controller's zero-order-hold ripple Kb·n·|q̈|·T/(2Ra), as
+        toppra's rows do, with T = ``limits.control_period_s`` (default 1 ms).
 
         Raises:
             InputError: wrong length, non-finite values or an endpoint outside the joint limits.
@@ -386,36 +405,38 @@ class OcpSolver:
         sense = np.where(np.abs(dq) <= 1e-9 * scale, 0.0, np.sign(dq))
         if not np.any(sense):
             return self._zero(q0)
-        x0, warm = self._guess(q0, q1, warm_start)
-        w = self.mesh(float(x0[0]))
-        for name, hr in (
-            ("voltage_headroom", voltage_headroom),
-            ("current_headroom", current_headroom),
-        ):
-            if not 0.0 <= hr < 0.5:
-                raise InputError(f"{name} must be in [0, 0.5), got {hr}")
-        v_plan = self.act.V_max_V * (1.0 - voltage_headroom)
-        i_lim = self.act.I_peak_A * (1.0 - current_headroom)
+        w = self.mesh(1.0)
+        x0, warm = self._guess(q0, q1, warm_start, w)
+        if limits is None:
+            limits = PlanningLimits.from_actuators(self.act, voltage_headroom, current_headroom)
+        v_plan = np.asarray(limits.voltage_V, dtype=float)
+        i_plan = np.asarray(limits.current_A, dtype=float)
+        a = self.act
+        ripple = a.Kb * a.n * 0.5 * float(limits.control_period_s) / a.Ra
         v_lim = v_plan * (1.0 - VOLTAGE_MARGIN)
+        i_lim = i_plan * (1.0 - VOLTAGE_MARGIN)
         qd_lim = self.qd_max * (1.0 - VOLTAGE_MARGIN)
         total_time, total_iter = 0.0, 0
         # The limits hold at the check points; between them the exact model may exceed them by
         # a fraction of a percent. If the fine-grid check finds that, tighten the limits of the
         # joints at fault by the excess and re-solve from the solution (rarely more than once).
         for _attempt in range(3):
-            x, status, t_solve, iters = self._solve_once(q0, q1, sense, x0, w, v_lim, qd_lim, i_lim)
+            x, status, t_solve, iters = self._solve_once(
+                q0, q1, sense, x0, w, v_lim, qd_lim, i_lim, ripple
+            )
             total_time += t_solve
             total_iter += iters
             T, Q, V = self._unpack(x)
             node_t = T * np.concatenate([[0.0], np.cumsum(w)])
             node_t[-1] = T
-            vmax, imax, sratio = self.check(node_t, Q, V, sense)
+            vmax, imax, sratio, irip = self.check(node_t, Q, V, sense, ripple=ripple)
             over_v = vmax / v_plan - 1.0
+            over_i = irip / i_plan - 1.0
             over_s = sratio - 1.0
-            if np.all(over_v <= CHECK_TOL) and np.all(over_s <= CHECK_TOL):
+            if max(over_v.max(), over_i.max(), over_s.max()) <= CHECK_TOL:
                 break
-            v_lim = v_lim * (1.0 - np.maximum(over_v, 0.0) - np.where(over_v > 0, 5e-4, 0.0))
-            qd_lim = qd_lim * (1.0 - np.maximum(over_s, 0.0) - np.where(over_s > 0, 5e-4, 0.0))
+            for lim, over in ((v_lim, over_v), (i_lim, over_i), (qd_lim, over_s)):
+                lim *= 1.0 - np.maximum(over, 0.0) - np.where(over > 0, 5e-4, 0.0)
             x0 = x
         return OcpSolution(
             duration_s=T,
@@ -431,6 +452,7 @@ class OcpSolver:
             iterations=total_iter,
             status=status,
             warm_started=warm,
+            current_ok=bool(np.all(over_i <= CHECK_TOL)),
         )
 
     def _solve_once(
@@ -443,6 +465,7 @@ class OcpSolver:
         v_lim: FloatArray,
         qd_lim: FloatArray,
         i_lim: FloatArray,
+        ripple: FloatArray,
     ) -> tuple[FloatArray, str, float, int]:
         N = self.n_intervals
         lo_q = np.where(sense != 0, np.minimum(q0, q1), q0)
@@ -461,10 +484,18 @@ class OcpSolver:
         # so that IPOPT does not count them as equality constraints.
         lo_g = np.where(sense == 0, -qd_lim, lo_v)
         hi_g = np.where(sense == 0, qd_lim, hi_v)
-        lbg = np.concatenate([-np.ones(2 * n_vc), np.tile(lo_g, self._n_speed_pts)])
-        ubg = np.concatenate([np.ones(2 * n_vc), np.tile(hi_g, self._n_speed_pts)])
+        # Rows: voltage (n_vc), current ± ripple (2·n_vc), speed.
+        lbg = np.concatenate([-np.ones(3 * n_vc), np.tile(lo_g, self._n_speed_pts)])
+        ubg = np.concatenate([np.ones(3 * n_vc), np.tile(hi_g, self._n_speed_pts)])
         p = np.concatenate(
-            [(sense > 0).astype(float), (sense < 0).astype(float), w, 1.0 / v_lim, 1.0 / i_lim]
+            [
+                (sense > 0).astype(float),
+                (sense < 0).astype(float),
+                w,
+                1.0 / v_lim,
+                1.0 / i_lim,
+                ripple,
+            ]
         )
         t_start = time.perf_counter()
         res = self._solver(x0=np.clip(x0, lbx, ubx), lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, p=p)
@@ -509,8 +540,11 @@ class OcpSolver:
         V: FloatArray,
         sense: FloatArray,
         samples: int = CHECK_SAMPLES,
-    ) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Exact-model check on a fine grid: max |V| (V), max |i| (A), max |q̇|/no-load, (n,) each.
+        ripple: FloatArray | None = None,
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """Exact-model check on a fine grid: max |V| (V), max |i| (A), max |q̇|/no-load and
+        max |i| + ripple·|q̈| (A; ``ripple`` (n,) in A per joint unit of acceleration, default 0),
+        each (n,).
 
         Samples every interval at ``samples`` + 1 points including both ends (q̈ one-sided).
         """
@@ -520,10 +554,12 @@ class OcpSolver:
         q, qd, qdd = _hermite(Q, V, k, tau, np.diff(node_time_s)[k])
         tj = np.asarray(self._tau_map(q.T, qd.T, qdd.T), dtype=float).T
         volt, cur = motor_voltage_V(self.act, qd, qdd, tj, sense)
+        rip = np.zeros(self.dof) if ripple is None else np.asarray(ripple, dtype=float)
         return (
             np.max(np.abs(volt), axis=0),
             np.max(np.abs(cur), axis=0),
             np.max(np.abs(qd), axis=0) / self.qd_max,
+            np.max(np.abs(cur) + rip * np.abs(qdd), axis=0),
         )
 
 
@@ -557,6 +593,7 @@ def solve_ocp(
     n_intervals: int = DEFAULT_INTERVALS,
     voltage_headroom: float = 0.0,
     current_headroom: float = 0.0,
+    limits: PlanningLimits | None = None,
 ) -> OcpSolution:
     """Minimum-time rest-to-rest motion of ``arm`` from ``q_from`` to ``q_to`` (see module doc).
 
@@ -568,6 +605,7 @@ def solve_ocp(
             ``qd``); default a smooth straight-line guess.
         n_intervals: N, number of time intervals.
         voltage_headroom, current_headroom: fraction of V_max / I_peak left free for feedback.
+        limits: the planning limits (as toppra's, from ``plan_move``); replaces the headrooms.
 
     The NLP is built on the first call for an (arm, payload, N) and reused afterwards.
 
@@ -583,4 +621,4 @@ def solve_ocp(
         if len(_CACHE) > 16:
             _CACHE.clear()
         _CACHE[key] = solver
-    return solver.solve(q_from, q_to, warm_start, voltage_headroom, current_headroom)
+    return solver.solve(q_from, q_to, warm_start, voltage_headroom, current_headroom, limits)

@@ -24,6 +24,7 @@ from planner.machines.schema import ArmModel
 
 __all__ = [
     "JointPath",
+    "ShapedPath",
     "as_joint_vector",
     "check_joint_limits",
     "check_path_limits",
@@ -146,6 +147,63 @@ class JointPath(AbstractGeometricPath):
                 out = np.broadcast_to(d, (s1.size, self.dof)).copy()
             else:
                 out = np.zeros((s1.size, self.dof))
+        return out[0] if scalar else out
+
+
+class ShapedPath(JointPath):
+    """A monotone per-joint re-timing of the straight line from ``q_from`` to ``q_to``:
+    q_i(s) = q_from_i + Δ_i·φ_i(σ), σ = s/S, with
+
+        φ_i(σ) = σ + c_i·σ(1 − σ) + d_i·sin(2πσ)/(2π).
+
+    φ_i(0) = 0, φ_i(1) = 1 and φ_i' = 1 + c_i(1 − 2σ) + d_i·cos(2πσ) > 0 when
+    |c_i| + |d_i| < 1, so each joint moves one way only and stays between its endpoints (inside
+    its travel limits), like the OCP's paths. c_i > 0 moves joint i early, c_i < 0 late;
+    d_i > 0 makes it start and end slowly and catch up in the middle (so that it does not take
+    the torque a slower joint needs to speed up and to stop), d_i < 0 the reverse. c = d = 0 is
+    the straight line. S is the straight line's length (:class:`JointPath`).
+
+    Args:
+        q_from, q_to: endpoints, shape (n,), m|rad.
+        scale: joint speed limits, shape (n,) (as :class:`JointPath`).
+        shape: (c, d), shape (2, n).
+
+    Raises:
+        InputError: coefficients of the wrong shape or with |c_i| + |d_i| ≥ 1.
+    """
+
+    def __init__(
+        self, q_from: FloatArray, q_to: FloatArray, scale: FloatArray, shape: FloatArray
+    ) -> None:
+        super().__init__(np.vstack([q_from, q_to]), scale)
+        cd = np.asarray(shape, dtype=float)
+        if cd.shape != (2, self.dof) or not np.all(np.abs(cd[0]) + np.abs(cd[1]) < 1.0):
+            raise InputError(
+                f"path shape must be (c, d) with {self.dof} values each and |c| + |d| < 1"
+            )
+        self.shape = cd
+        self._delta = self._wp[1] - self._wp[0]
+
+    @property
+    def is_line(self) -> bool:
+        """True only when every coefficient is 0."""
+        return bool(np.all(self.shape == 0.0))
+
+    def __call__(self, path_positions: Any, order: int = 0) -> FloatArray:
+        """q(s), q'(s) or q''(s) (order 0, 1, 2); shape (n,) for a scalar s, (len(s), n)."""
+        s = np.asarray(path_positions, dtype=float)
+        scalar = s.ndim == 0
+        S = self.length_s
+        u = (np.clip(np.atleast_1d(s), 0.0, S) / S)[:, None]
+        c, d = self.shape[0][None, :], self.shape[1][None, :]
+        w = 2.0 * np.pi * u
+        if order == 0:
+            phi = u + c * u * (1.0 - u) + d * np.sin(w) / (2.0 * np.pi)
+            out = self._wp[0] + self._delta * phi
+        elif order == 1:
+            out = self._delta * (1.0 + c * (1.0 - 2.0 * u) + d * np.cos(w)) / S
+        else:
+            out = self._delta * (-2.0 * c - 2.0 * np.pi * d * np.sin(w)) / S**2
         return out[0] if scalar else out
 
 

@@ -27,7 +27,7 @@ from planner.trajectory.constraints import (
 )
 from planner.trajectory.path import JointPath
 
-__all__ = ["ProfileSamples", "ToppraSolution", "sample_profile", "solve_toppra"]
+__all__ = ["ProfileSamples", "ToppraSolution", "path_grid", "sample_profile", "solve_toppra"]
 
 FloatArray = NDArray[np.float64]
 
@@ -105,6 +105,28 @@ def _diagnose(
     )
 
 
+def path_grid(length_s: float, segments: int, end_refine: int = 6) -> FloatArray:
+    """Grid points on [0, S], shape (segments + 1,): uniform, except that the first and last
+    uniform segments are halved ``end_refine`` times towards the ends (``segments`` in all).
+
+    Why: toppra holds s̈ constant on a segment, and the rows must hold at both of its ends; so
+    the segment in which a joint speeds up from rest (or comes to rest) is crossed at about half
+    the cruise speed. The motors reach their back-EMF-limited cruise in a few mechanical time
+    constants (10–20 ms), far less than a uniform segment of a long move (1 % of it), so a
+    uniform grid of 100 segments loses ~1 % of the duration at each end of a long
+    shoulder move. Halving the end segments 6 times brings that below 0.05 % for the same
+    number of points.
+    """
+    k = max(0, min(int(end_refine), (segments - 2) // 2))
+    uniform = segments - 2 * k
+    if uniform < 2:
+        return np.linspace(0.0, length_s, segments + 1)
+    base = np.linspace(0.0, length_s, uniform + 1)
+    h = base[1]
+    fine = h * 0.5 ** np.arange(k, 0, -1)
+    return np.concatenate([[0.0], fine, base[1:-1], length_s - fine[::-1], [length_s]])
+
+
 def solve_toppra(
     rigid: RigidBody,
     act: ActuatorSet,
@@ -117,11 +139,12 @@ def solve_toppra(
     max_iter: int = 15,
     max_tighten: int = 4,
     voltage_rows: bool = True,
+    end_refine: int = 6,
 ) -> ToppraSolution:
     """Rest-to-rest time-optimal profile along ``path`` under ``limits``.
 
     Args:
-        grid_points: number of segments N.
+        grid_points: number of segments N (see :func:`path_grid` for where they are).
         external_load, tool_force: loads of the environment, evaluated at the reference
             profile of each iteration (so at the planned speed once it has converged).
         tol: relative change of duration at which the convexification stops.
@@ -129,12 +152,13 @@ def solve_toppra(
         max_tighten: most midpoint-tightening rounds.
         voltage_rows: False plans with the current (torque) limit alone, no back-EMF: the
             constant-torque baseline, only for comparisons.
+        end_refine: halvings of the first and last segment (:func:`path_grid`; 0: uniform).
 
     Raises:
         InfeasibleError: no profile satisfies the limits (naming the joint and limit).
     """
     names = list(act.names)
-    s = np.linspace(0.0, path.length_s, grid_points + 1)
+    s = path_grid(path.length_s, grid_points, end_refine)
     s_mid = 0.5 * (s[:-1] + s[1:])
     T_c = limits.control_period_s
     dyn = PathDynamics(rigid, act, path, s, limits.speed, True, T_c)

@@ -30,13 +30,15 @@ from planner.trajectory.constraints import ExternalLoad, ToolForce
 from planner.trajectory.result import JointTrajectory, Violation
 
 if TYPE_CHECKING:
-    from planner.sim import ControllerConfig
+    from planner.sim import ArmReference, ArmSimulator, ControllerConfig
 
 __all__ = [
     "SPEED_TOLERANCE",
     "TRACKING_TOLERANCE_M",
     "SimulationCheck",
     "default_controller",
+    "feedback_reserve_A",
+    "sampled_reference",
     "verify_trajectory",
 ]
 
@@ -76,25 +78,120 @@ class SimulationCheck:
 
 
 def default_controller() -> ControllerConfig:
-    """The verification controller: the simulator's feedforward + PD on the quantised encoder at
-    1 kHz (10 Hz bandwidth), with the encoder-velocity low-pass at 100 Hz and damping ratio 0.05.
+    """The verification controller: inverse-model feedforward + PD on the quantised encoder at
+    1 kHz, saturating at V_max, with the simulator's derived gains (10 Hz bandwidth, damping
+    ratio 0.7, encoder-velocity low-pass at 20 Hz = 2 × bandwidth) and the derivative acting on
+    the filtered rate of the position *error* (``filter_reference_velocity``).
 
-    Why not the simulator's defaults (ζ = 1, 20 Hz filter): the velocity estimate then lags the
-    reference by several ms, and kd·(q̇_ref − q̇_est) fights the feedforward whenever the plan
-    accelerates hard, costing up to 30 % extra current and 3 mm of tracking on the trailer arm.
-    The derived kd is max(0, 2ζω_n·I_eq − B): with ζ = 0.05 it is essentially zero and the
-    damping comes from the motor itself (B = b + Km·Kb/Ra, the back-EMF), as in a
-    feedforward-dominated servo.
+    Why these choices:
+
+    - The derived kd is max(0, 2ζω_n·I_eq − B)·Ra/Km: the motor's own back-EMF damping
+      B = b + Km·Kb/Ra counts towards ζ. The trailer's upper arm and forearm (back-EMF alone
+      gives ζ ≈ 0.13 and 0.28) get a real derivative gain; the trailer shoulder and the auger's
+      joints are already damped past ζ = 0.7 by their back-EMF and get kd = 0 (adding D there
+      would only feed encoder noise into the voltage).
+    - Comparing the filtered encoder velocity with the *unfiltered* reference makes the
+      filter's lag (≈ 1/(2π·20 Hz) = 8 ms) read as a velocity error whenever the plan
+      accelerates, and kd then fights the feedforward (up to 30 % extra current on the
+      trailer arm). Filtering the reference through the same estimator removes that.
+    - One encoder count (2π/400 at the motor) is the resolution of the error; the PD's answer
+      to a one-count step, (kp + kd·β/T)·Δθ/Ra, is the current the planner keeps free for the
+      feedback (:func:`feedback_reserve_A`).
     """
     from planner.sim import ControllerConfig
 
-    return ControllerConfig(velocity_filter_hz=100.0, damping_ratio=0.05)
+    return ControllerConfig(filter_reference_velocity=True)
+
+
+def feedback_reserve_A(
+    arm: ArmModel,
+    controller: object | None = None,
+    q_samples: FloatArray | None = None,
+    payload_kg: float | None = None,
+) -> FloatArray:
+    """Current (n,), A, the PD of ``controller`` asks for in answer to a one-count encoder step:
+    (kp + kd·β/T)·(2π/counts)/Ra per joint (motor side, β the velocity filter's gain per tick).
+
+    The quantised encoder makes the measured angle jump by a count at arbitrary instants, so
+    this much current can add to the plan's at any time; the planner keeps it free.
+
+    Args:
+        controller: a ``planner.sim.ControllerConfig`` (default: :func:`default_controller`).
+        q_samples: configurations (K, n), m|rad, whose mean inertia sets the derived gains
+            (as the simulator does with the reference; default mid-travel).
+    """
+    from planner.sim import ArmSimulator
+
+    ctl = _controller(controller)
+    sim = ArmSimulator(arm, payload_kg=payload_kg)
+    g = sim.derive_gains(ctl, q_samples)
+    act = sim.actuators
+    T = 1.0 / float(ctl.rate_hz)
+    beta = 1.0 - float(np.exp(-2.0 * np.pi * g.velocity_filter_hz * T))
+    count = 2.0 * np.pi / act.counts_per_rev
+    kp_m = g.kp_V_per_unit / act.n
+    kd_m = g.kd_V_s_per_unit / act.n
+    return np.asarray((kp_m + kd_m * beta / T) * count / act.Ra, dtype=float)
+
+
+def _controller(controller: object | None) -> ControllerConfig:
+    from planner.sim import ControllerConfig as _Config
+
+    if controller is None:
+        return default_controller()
+    if not isinstance(controller, _Config):
+        raise PlannerError(f"controller must be a planner.sim.ControllerConfig, got {controller!r}")
+    return controller
 
 
 def _plan_at(traj: JointTrajectory, t: FloatArray) -> FloatArray:
     """Plan joint positions at times ``t`` (linear between samples, held after the end)."""
     tt = np.clip(t, 0.0, traj.duration_s)
     return np.column_stack([np.interp(tt, traj.time_s, traj.q[:, j]) for j in range(traj.dof)])
+
+
+def sampled_reference(
+    sim: ArmSimulator, trajectory: JointTrajectory, rate_hz: float, loads: bool = True
+) -> ArmReference:
+    """The plan as the controller sees it: the set points at every control tick and, for each
+    hold interval, the feedforward voltage of the inverse model at the interval's middle with
+    the interval's *mean* acceleration (q̇_ref(t_k+1) − q̇_ref(t_k))/T.
+
+    A time-optimal plan switches its acceleration (accelerate → brake) at instants that fall
+    inside a hold interval; the acceleration at the middle (or the average of the two ends)
+    then gives the wrong share of braking and the arm leaves the plan by several A of
+    feedback. The mean acceleration is what the held voltage must produce for the arm to be
+    on the plan at the next tick. The returned reference interleaves ticks and midpoints
+    (2 × ``rate_hz``); its ``voltage_ff_V`` is meant at the midpoints, where the simulator
+    reads it.
+    """
+    from planner.sim import ArmReference
+
+    base = ArmReference(
+        time_s=trajectory.time_s, q=trajectory.q, qd=trajectory.qd, qdd=trajectory.qdd
+    )
+    T = 1.0 / rate_hz
+    K = int(np.ceil(trajectory.duration_s / T - 1e-9)) + 1
+    tk = T * np.arange(K, dtype=float)
+    qk, qdk, qddk = base.sample(tk)
+    if K < 2:
+        return ArmReference(time_s=tk, q=qk, qd=qdk, qdd=qddk)
+    tm = tk[:-1] + 0.5 * T
+    qm, qdm, _ = base.sample(tm)
+    acc = np.diff(qdk, axis=0) / T
+    v_m = sim.feedforward_voltage(tm, qm, qdm, acc, loads)
+    n = trajectory.dof
+    t2 = np.empty(2 * K - 1)
+    t2[0::2], t2[1::2] = tk, tm
+    q2, qd2, qdd2, v2 = (np.empty((2 * K - 1, n)) for _ in range(4))
+    q2[0::2], q2[1::2] = qk, qm
+    qd2[0::2], qd2[1::2] = qdk, qdm
+    qdd2[0::2], qdd2[1::2] = qddk, acc
+    v2[1::2] = v_m
+    # At the ticks: the mean of the neighbouring intervals (read only through rounding of t).
+    v2[0], v2[-1] = v_m[0], v_m[-1]
+    v2[2:-1:2] = 0.5 * (v_m[:-1] + v_m[1:])
+    return ArmReference(time_s=t2, q=q2, qd=qd2, qdd=qdd2, voltage_ff_V=v2)
 
 
 def verify_trajectory(
@@ -115,22 +212,17 @@ def verify_trajectory(
     Raises:
         PlannerError: the simulator failed (its message is kept).
     """
-    from planner.sim import ArmReference, ArmSimulator
-    from planner.sim import ControllerConfig as _Config
+    from planner.sim import ArmSimulator
 
     t0 = time.perf_counter()
-    if controller is not None and not isinstance(controller, _Config):
-        raise PlannerError(f"controller must be a planner.sim.ControllerConfig, got {controller!r}")
+    ctl = _controller(controller)
     act = ActuatorSet(arm)
     names = [j.name for j in arm.joints]
     sim = ArmSimulator(
         arm, payload_kg=payload_kg, external_load=external_load, tool_force=tool_force
     )
-    ref = ArmReference(
-        time_s=trajectory.time_s, q=trajectory.q, qd=trajectory.qd, qdd=trajectory.qdd
-    )
-    ctl = controller if controller is not None else default_controller()
     try:
+        ref = sampled_reference(sim, trajectory, float(ctl.rate_hz), ctl.load_feedforward)
         res = sim.track(ref, ctl, settle_s=settle_s)
     except PlannerError:
         raise
