@@ -138,8 +138,28 @@ def main() -> None:
             f"query {qi}: first valid route {short.first_solution_s:.3f} s (target ≤ 1 s); "
             f"cost in 2 s {short.cost:.1f} s (wall {t_short:.2f} s, {short.iterations} it) vs "
             f"{ref_s:.0f} s run {long.cost:.1f} s ({long.iterations} it): ratio "
-            f"{short.cost / long.cost:.3f} (target ≤ 1.05)"
+            f"{short.cost / long.cost:.3f} (target ≤ 1.05; stopped by {short.stopped_by})"
         )
+
+    # 2b. typical mission legs (the bundled auger mission's: base → site, between two samples,
+    # site → base) at the mission's default cap of 600 iterations, verification included
+    legs = [
+        ((-167.5, -126.0, 0.0), (-124.79, -39.64, math.pi / 3)),
+        ((-69.588, 56.004, 0.0), (-61.644, 57.209, math.pi / 6)),
+        ((90.204, -72.644, math.pi / 3), (-167.5, -126.0, 0.0)),
+    ]
+    times, ok = [], 0
+    for a, b in legs:
+        t0 = time.perf_counter()
+        leg = plan_route(
+            ctx, LocalPose(*a), LocalPose(*b), vehicle, max_iterations=600, time_budget_s=10.0
+        )
+        times.append(time.perf_counter() - t0)
+        ok += int(leg.verified)
+    print(
+        f"mission legs: {np.mean(times):.3f} s per leg on average (max {max(times):.3f} s), "
+        f"{ok}/{len(legs)} verified (target ≤ 0.3 s per leg on an idle machine)"
+    )
 
     # 3. a 1 km² site with 40 obstacles: time to a verified route
     km = prepare_site(_square_site(0.0065, 0.0045, 40, 3))  # type: ignore[arg-type]

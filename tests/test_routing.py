@@ -488,3 +488,151 @@ def test_bundled_site_has_open_ground_for_sampling(ctx: SiteContext) -> None:
         assert obst.distance(shapely.Point(x, y)) > 8.0
     assert len(ctx.site.obstacles) == 12 and len(ctx.site.hazards) == 2
     assert LineString(ctx.site.boundary.exterior.coords).length > 1300
+
+
+# ------------------------------------------------------------------ planner internals
+
+
+def _planner(ctx: SiteContext, vehicle: VehicleModel, towing: bool = False, payload: float = 0.0):  # type: ignore[no-untyped-def]
+    from planner.routing.ompl_planner import OmplCarPlanner
+    from planner.routing.speed import speed_limits
+
+    return OmplCarPlanner(
+        ctx.site,
+        ctx.terrain,
+        vehicle,
+        speed_limits(vehicle, payload, towing),
+        towing,
+        ctx.clearance,
+        0.5,
+        ctx.site.station_xy_m,
+        vehicle.comms.radio_range_m.v,
+    )
+
+
+def test_compiled_words_match_the_reference_curves(ctx: SiteContext, vehicle: VehicleModel) -> None:
+    # the planner's compiled Reeds–Shepp/Dubins words: same lengths as curves.py (which the test
+    # above checks against OMPL) and land on the goal
+    rng = np.random.default_rng(11)
+    for towing, ref in ((False, reeds_shepp), (True, dubins)):
+        p = _planner(ctx, vehicle, towing)
+        for _ in range(200):
+            a = (*rng.uniform(-50, 50, 2), rng.uniform(-4.0, 4.0))
+            b = (*rng.uniform(-50, 50, 2), rng.uniform(-4.0, 4.0))
+            c = p.curve(a, b)
+            assert c.length_m == pytest.approx(ref(a, b, p.radius_m).length_m, abs=1e-9)
+            e = c.end()
+            assert math.hypot(e[0] - b[0], e[1] - b[1]) < 1e-9
+            assert abs(math.remainder(e[2] - b[2], 2 * math.pi)) < 1e-9
+
+
+def test_grade_enters_the_planning_cost(ctx: SiteContext, vehicle: VehicleModel) -> None:
+    from dataclasses import replace
+
+    from planner.routing.speed import speed_limits
+
+    slope = math.radians(15.0)
+    z = np.zeros_like(ctx.terrain.z_m)
+    tilted = replace(ctx.terrain, dzdx=z + math.tan(slope), dzdy=z, source="tilted")
+    lim = speed_limits(vehicle, 700 * LB)
+    p = _planner(prepare_site(ctx.site, tilted), vehicle, payload=700 * LB)
+    start = (-120.0, -40.0, 0.0)  # open ground, outside the hazard zones
+    up = p.segments_cost((("S", 40.0),), start)
+    down = p.segments_cost((("S", 40.0),), (-80.0, -40.0, math.pi))
+    # uphill east at the power-limited speed of a 10° climb, downhill at top speed
+    assert up == pytest.approx(40.0 / float(lim.steady(slope)), rel=1e-9)
+    assert down == pytest.approx(40.0 / lim.v_max_m_per_s, rel=1e-9)
+    assert up > 1.5 * down
+
+
+def test_yaw_beyond_pi_and_more_time_never_worse(ctx: SiteContext, vehicle: VehicleModel) -> None:
+    # OMPL's SO(2) bounds are [−π, π): a yaw of 3.665 rad (or exactly π) used to make RRT* refuse
+    # the start and run 0 iterations ("unreachable" towing legs of the ablation mission)
+    p = _planner(ctx, vehicle, towing=True)
+    a, b = (-128.29, -41.89, 3.665), BASE_POSE
+    short = p.plan(a, b, 30.0, 400, seed=3)
+    long = p.plan(a, b, 30.0, 800, seed=3)
+    assert short is not None and long is not None
+    assert short.iterations == 400 and long.iterations == 800
+    assert long.cost <= short.cost + 1e-9
+    assert long.cost == pytest.approx(p.path_cost(list(long.waypoints)), rel=1e-12)
+    assert long.waypoints[0] == a and long.waypoints[-1] == b
+
+
+BASE_POSE = (BASE.x_m, BASE.y_m, BASE.yaw_rad)
+
+
+def test_direct_curve_taken_without_search_only_when_provably_near_optimal(
+    open_site: SiteContext, vehicle: VehicleModel
+) -> None:
+    p = _planner(open_site, vehicle)
+    straight = p.plan((-50.0, 5.0, 0.0), (60.0, 5.0, 0.0), 10.0, 40, seed=1)
+    assert straight is not None and straight.stopped_by == "direct"
+    assert straight.iterations == 0
+    curvy = p.plan((-50.0, 5.0, 0.0), (20.0, 40.0, 1.5), 10.0, 40, seed=1)
+    assert curvy is not None and curvy.stopped_by == "iterations" and curvy.iterations == 40
+
+
+def test_short_curvy_leg_is_tracked_to_its_goal(ctx: SiteContext, vehicle: VehicleModel) -> None:
+    # auger mission leg C3 -> C2: an 8 m R-S-L curve whose steering needs nearly lock to lock
+    # (24 s); the tracker used to creep faster than the profile allowed and ended 2.07 m off
+    a = LocalPose(-69.58756818042797, 56.00390221554008, 0.0)
+    b = LocalPose(-61.64429912652094, 57.20927449376401, math.pi / 6)
+    r = plan_route(ctx, a, b, vehicle, max_iterations=60, time_budget_s=30.0, seed=1)
+    assert r.feasible and r.verified, r.reason
+    assert r.final_position_error_m < 0.5
+    assert r.max_cross_track_m < 0.75
+    assert r.tracked is not None and r.tracked.diverged_at_s is None
+    # the simulated drive takes about the planned time (within 10 %)
+    assert r.tracked.t_s[-1] == pytest.approx(r.duration_s, rel=0.1)
+
+
+def test_diverging_tracker_is_detected() -> None:
+    from planner.routing.vehicle_sim import simulate_route
+
+    vehicle = load_vehicle("guide_vehicle")
+    fp = footprint_for(vehicle, False)
+    # a "planned" path with a 10 m sideways jump halfway: no vehicle can follow it
+    s = np.linspace(0.0, 60.0, 241)
+    x, y = s.copy(), np.where(s < 30.0, 0.0, 10.0)
+    zero, one = np.zeros_like(s), np.ones_like(s)
+    v = np.minimum(np.minimum(np.sqrt(2 * 0.5 * s), np.sqrt(2 * 0.5 * (60 - s))), 3.0)
+    tr = simulate_route(
+        x, y, zero, zero, one, s, v, zero, (0, len(s) - 1), (0.0, 0.3), 1.98, 0.2, 24.1, fp
+    )
+    assert tr.diverged_at_s is not None and "off the path" in tr.diverged_why
+    assert np.max(np.abs(tr.y_m)) < 5.0  # stopped near the jump, not driven on
+
+
+def test_geotiff_dem_reads_like_the_ascii_grid(tmp_path: Path, ctx: SiteContext) -> None:
+    import rasterio
+
+    with rasterio.open(DEM) as src:
+        data, profile = src.read(1), src.profile
+        crs = src.crs if src.crs is not None else None
+    assert crs is not None
+    profile.update(driver="GTiff", crs=crs)
+    tif = tmp_path / "dem.tif"
+    with rasterio.open(tif, "w", **profile) as dst:
+        dst.write(data, 1)
+    t_asc = load_terrain(DEM, ctx.site)
+    t_tif = load_terrain(tif, ctx.site)
+    assert t_tif.z_m.shape == t_asc.z_m.shape
+    assert np.allclose(t_tif.z_m, t_asc.z_m, atol=1e-9)
+    # and the generator's closed form of the example terrain, to the DEM's resampling error
+    from planner.routing.examples import example_dem_elevation_m
+
+    gx, gy = np.meshgrid(
+        t_tif.x0_m + t_tif.cell_m * np.arange(t_tif.z_m.shape[1]),
+        t_tif.y0_m + t_tif.cell_m * np.arange(t_tif.z_m.shape[0]),
+    )
+    inside = shapely.contains_xy(ctx.site.boundary.buffer(-5.0), gx, gy)
+    err = np.abs(t_tif.z_m - example_dem_elevation_m(gx, gy))[inside]
+    assert np.percentile(err, 99) < 0.1
+    # a GeoTIFF whose southern half is nodata does not cover the site
+    half = data.copy()
+    half[half.shape[0] // 2 :, :] = profile["nodata"]
+    with rasterio.open(tmp_path / "half.tif", "w", **profile) as dst:
+        dst.write(half, 1)
+    with pytest.raises(TerrainError, match="does not cover the site"):
+        load_terrain(tmp_path / "half.tif", ctx.site)

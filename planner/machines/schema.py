@@ -206,6 +206,10 @@ class Transmission(_Strict):
             raise ValueError("a harmonic_drive needs ratio")
         if self.efficiency.v > 1.0:
             raise ValueError("efficiency must be ≤ 1")
+        if self.J_extra_kg_m2.v < 0.0:
+            raise ValueError(
+                f"J_extra_kg_m2 must be ≥ 0 (inertia beyond the rotor), got {self.J_extra_kg_m2.v}"
+            )
         return self
 
     @property

@@ -2,11 +2,15 @@
 
 Driving alone the state space is OMPL's ``ReedsSheppStateSpace`` (forward and reverse), towing
 it is the forward-only ``DubinsStateSpace``, both with the 9.75 m turning radius. The planner
-is RRT* (asymptotically optimal) on a custom objective: travel time of each Reeds–Shepp/Dubins
-motion (per-segment speed caps, steering-actuator time at curvature steps, shift time at
-cusps) plus hazard exposure (cost_per_m × metres inside). Validity: footprint circles against a
-Euclidean distance field of the obstacles and the outside of the boundary, grade and side slope
-from the DEM, and radio range / tether length from the operator's station.
+is RRT* (asymptotically optimal; r-disc neighbours within its range) whose objective is the
+planner's exact cost (:mod:`planner.routing.kernels`, compiled): travel time of each motion at
+the speed the vehicle may hold (top / reverse speed, engine power on the grade of the DEM,
+lateral acceleration on the side slope), the steering-actuator time at curvature steps, shift
+time at cusps, plus hazard exposure (cost_per_m × metres inside). Validity: footprint circles
+(the trailer's at every hitch angle it can reach driving forward) against a Euclidean distance
+field of the obstacles and the outside of the boundary, grade and side slope from the DEM, and
+radio range / tether length from the operator's station; a whole motion is checked in one
+compiled call (a custom ``MotionValidator``).
 
 Determinism: ``ompl.util.RNG.setSeed(seed)`` reseeds OMPL's seed generator before any OMPL object
 of a query is made; every RNG the query then creates (sampler, planner) draws its seed from it in
@@ -23,15 +27,17 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.ndimage import distance_transform_edt
 
 from planner.machines.schema import VehicleModel
-from planner.routing.curves import CurvePath, Segment, dubins, reeds_shepp
+from planner.routing import kernels as K
+from planner.routing.curves import CurvePath, Segment
 from planner.routing.site import Site
-from planner.routing.speed import SpeedLimits
+from planner.routing.speed import G, SpeedLimits
 from planner.routing.terrain import Terrain
 
 __all__ = [
@@ -45,6 +51,7 @@ __all__ = [
 ]
 
 Pose = tuple[float, float, float]  # x_m, y_m, yaw_rad in the site's local frame
+FloatArray = NDArray[np.float64]
 
 
 def steady_hitch_angle_rad(
@@ -208,12 +215,21 @@ class PlannerOutput:
     compute_time_s: float
 
 
+DIRECT_TOLERANCE = 0.01
+"""The direct curve is taken without a search when its cost is within this share of the lower
+bound (Reeds–Shepp/Dubins length at top speed) of every path's cost: then no path can beat it by
+more than 1 %."""
+
+CHUNK_ITERATIONS = 25
+"""RRT* runs in chunks of this many iterations; after each the best path is priced exactly."""
+
+
 class OmplCarPlanner:
     """Plans one vehicle motion between two poses on a site.
 
     Args:
         site: the map (local frame).
-        terrain: elevation; slopes checked against the vehicle's limits.
+        terrain: elevation; slopes checked against the vehicle's limits, grades in the cost.
         vehicle: the model file.
         limits: speeds for the cost model (see :func:`planner.routing.speed.speed_limits`).
         towing: Dubins (forward only) with the trailer's footprint, else Reeds–Shepp.
@@ -222,6 +238,14 @@ class OmplCarPlanner:
         station_xy_m: the operator's station, or None for no comms limit.
         comms_range_m: radio range or tether length from the station, m.
         check_step_m: spacing of the states checked along a motion, m.
+
+    The objective (:meth:`path_cost`, :func:`planner.routing.kernels.chain_cost`) is what RRT*
+    minimises edge by edge; an edge's cost leaves out only the curvature step or cusp where it
+    joins the next edge (≥ 0), so the sum over a tree path is a lower bound of the path's exact
+    cost, equal to it where the joints are smooth. The exact cost of each improved RRT* path is
+    computed after every chunk of iterations, and the best one (after shortcutting/smoothing,
+    which only accept exact improvements) is kept: with the same seed a longer run sees every
+    path a shorter one saw, so more time never gives a worse result.
     """
 
     def __init__(
@@ -251,13 +275,42 @@ class OmplCarPlanner:
         self.max_grade = vehicle.limits.max_grade_rad.v
         self.max_side = vehicle.limits.max_side_slope_rad.v
         self._cost_cache: dict[tuple[float, ...], float] = {}
-        self._time_cache: dict[tuple[float, ...], float] = {}
+        self._valid_cache: dict[tuple[float, ...], bool] = {}
         self._has_hazard = bool(clearance.hazard_s_per_m.any())
+        self._flat = not (np.any(terrain.dzdx) or np.any(terrain.dzdy))
+        self._cp = self._pack_cost(self._has_hazard)
+        self._cp_time = self._pack_cost(False)
+        self._pack_validity()
+        self._root: Pose | None = None  # the start of the current query (OMPL's wrapped yaw)
         self.state_valid = self._make_checker()
 
-    # ---------------------------------------------------------------- validity
+    # ---------------------------------------------------------------- packing
 
-    def _make_checker(self) -> Callable[[float, float, float], bool]:
+    def _pack_cost(self, hazard: bool) -> FloatArray:
+        lim, cm, ter = self.limits, self.clearance, self.terrain
+        cp = np.zeros(K.C_SIZE)
+        cp[K.C_VMAX] = lim.v_max_m_per_s
+        cp[K.C_VREV] = lim.v_reverse_m_per_s
+        cp[K.C_ALAT] = lim.a_lat_m_per_s2
+        cp[K.C_STAB] = lim.stability
+        cp[K.C_POWER] = lim.wheel_power_W
+        cp[K.C_MG] = lim.mass_kg * G
+        cp[K.C_CRR] = lim.rolling_resistance
+        cp[K.C_KRATE] = lim.kappa_rate_per_m_s
+        cp[K.C_SHIFT] = lim.shift_s
+        cp[K.C_BRAKE] = lim.brake_s
+        cp[K.C_ALLOW] = lim.tracking_allowance_m
+        cp[K.C_ATHR] = lim.a_throttle_m_per_s2
+        cp[K.C_ADEC] = lim.a_decel_m_per_s2
+        cp[K.C_RADIUS] = self.radius_m
+        cp[K.C_HAZARD] = 1.0 if hazard else 0.0
+        cp[K.C_TERRAIN] = 0.0 if self._flat else 1.0
+        cp[K.C_PIECE] = 2.0  # m: hazard zones and DEM slopes vary over metres
+        cp[K.C_HX0], cp[K.C_HY0], cp[K.C_HINV] = cm.x0_m, cm.y0_m, 1.0 / cm.cell_m
+        cp[K.C_TX0], cp[K.C_TY0], cp[K.C_TINV] = ter.x0_m, ter.y0_m, 1.0 / ter.cell_m
+        return cp
+
+    def _pack_validity(self) -> None:
         fp, cm, ter = self.footprint, self.clearance, self.terrain
         # a footprint point moves at most step/2·(1 + reach/R) between two checked states
         reach = max(
@@ -266,56 +319,48 @@ class OmplCarPlanner:
         between = 0.5 * self.check_step_m * (1.0 + reach / self.radius_m)
         need_v = fp.circle_r_m + self.margin_m + self.limits.tracking_allowance_m + between
         need_t = fp.trailer_circle_r_m + self.margin_m + self.limits.tracking_allowance_m + between
-        clear = cm.clear_m
-        ny, nx = clear.shape
-        inv = 1.0 / cm.cell_m
-        x0, y0 = cm.x0_m, cm.y0_m
-        circ = fp.circle_x_m
-        tz_inv = 1.0 / ter.cell_m
-        tnx, tny = ter.z_m.shape[1], ter.z_m.shape[0]
-        dzdx, dzdy = ter.dzdx, ter.dzdy
-        tan_g, tan_s = math.tan(self.max_grade), math.tan(self.max_side)
-        flat = not (np.any(dzdx) or np.any(dzdy))
-        st = self.station
-        r2 = self.comms_range_m**2
-        hitch_angles = (-fp.hitch_max_rad, 0.0, fp.hitch_max_rad) if fp.towing else ()
-        tdist = fp.trailer_circle_d_m
+        circ = np.asarray(fp.circle_x_m, float)
+        vp = np.zeros(K.V_SIZE)
+        vp[K.V_X0], vp[K.V_Y0], vp[K.V_INV] = cm.x0_m, cm.y0_m, 1.0 / cm.cell_m
+        vp[K.V_NEED_V] = need_v
+        vp[K.V_MID] = 0.5 * (circ[0] + circ[-1])
+        vp[K.V_NEED_ALL] = need_v + 0.5 * (circ[-1] - circ[0])
+        vp[K.V_NEED_T] = need_t
+        vp[K.V_HITCH] = fp.hitch_m
+        vp[K.V_TX0], vp[K.V_TY0], vp[K.V_TINV] = ter.x0_m, ter.y0_m, 1.0 / ter.cell_m
+        vp[K.V_TAN_G], vp[K.V_TAN_S] = math.tan(self.max_grade), math.tan(self.max_side)
+        vp[K.V_FLAT] = 1.0 if self._flat else 0.0
+        if self.station is not None:
+            vp[K.V_HAS_ST] = 1.0
+            vp[K.V_SX], vp[K.V_SY] = self.station
+            vp[K.V_R2] = self.comms_range_m**2
+        vp[K.V_STEP] = self.check_step_m
+        vp[K.V_RADIUS] = self.radius_m
+        vp[K.V_TOWING] = 1.0 if fp.towing else 0.0
+        # trailer: driving forward from aligned, its hitch angle stays within ±hitch_max
+        # (steady_hitch_angle_rad), so it is checked at 5 angles across that range; each circle
+        # is inflated by the farthest a centre between two sampled angles can be from one
+        self._hitch = (
+            np.linspace(-fp.hitch_max_rad, fp.hitch_max_rad, 5) if fp.towing else (np.zeros(0))
+        )
+        d_ang = 0.5 * fp.hitch_max_rad
+        self._tdist = np.asarray(fp.trailer_circle_d_m, float)
+        self._tneed = need_t + 2.0 * self._tdist * math.sin(0.25 * d_ang)
+        self._circ = circ
+        self._vp = vp
 
-        def free(px: float, py: float, need: float) -> bool:
-            j = int((px - x0) * inv + 0.5)
-            i = int((py - y0) * inv + 0.5)
-            if i < 0 or j < 0 or i >= ny or j >= nx:
-                return False
-            return bool(clear[i, j] >= need)
-
-        # one circle about the vehicle's middle covering all three: most states pass on it
-        mid = 0.5 * (circ[0] + circ[-1])
-        need_all = need_v + 0.5 * (circ[-1] - circ[0])
+    def _make_checker(self) -> Callable[[float, float, float], bool]:
+        vp, clear = self._vp, self.clearance.clear_m
+        dzdx, dzdy = self.terrain.dzdx, self.terrain.dzdy
+        circ, tdist, tneed, hitch = self._circ, self._tdist, self._tneed, self._hitch
+        sv = K.state_valid
 
         def valid(x: float, y: float, yaw: float) -> bool:
-            if st is not None and (x - st[0]) ** 2 + (y - st[1]) ** 2 > r2:
-                return False
-            c, s = math.cos(yaw), math.sin(yaw)
-            if not free(x + mid * c, y + mid * s, need_all):
-                for d in circ:
-                    if not free(x + d * c, y + d * s, need_v):
-                        return False
-            if not flat:
-                j = min(max(int((x - ter.x0_m) * tz_inv + 0.5), 0), tnx - 1)
-                i = min(max(int((y - ter.y0_m) * tz_inv + 0.5), 0), tny - 1)
-                gx, gy = dzdx[i, j], dzdy[i, j]
-                if abs(gx * c + gy * s) > tan_g or abs(-gx * s + gy * c) > tan_s:
-                    return False
-            if hitch_angles:
-                hx, hy = x - fp.hitch_m * c, y - fp.hitch_m * s
-                for phi in hitch_angles:
-                    ct, stt = math.cos(yaw - phi), math.sin(yaw - phi)
-                    for d in tdist:
-                        if not free(hx - d * ct, hy - d * stt, need_t):
-                            return False
-            return True
+            return bool(sv(x, y, yaw, vp, clear, dzdx, dzdy, circ, tdist, tneed, hitch))
 
         return valid
+
+    # ---------------------------------------------------------------- validity
 
     def why_invalid(self, pose: Pose) -> str:
         """Name the first constraint a pose violates ("" if valid)."""
@@ -341,8 +386,9 @@ class OmplCarPlanner:
                 f"{math.degrees(self.max_side):.1f} deg"
             )
         if not self.state_valid(x, y, yaw):
+            what = "the vehicle's or the trailer's footprint" if self.towing else "the footprint"
             return (
-                f"footprint: closer than the margin {self.margin_m:.2f} m (+ tracking "
+                f"footprint: {what} is closer than the margin {self.margin_m:.2f} m (+ tracking "
                 f"allowance {self.limits.tracking_allowance_m:.2f} m) to an obstacle or the "
                 "boundary"
             )
@@ -350,66 +396,94 @@ class OmplCarPlanner:
 
     def curve(self, a: Pose, b: Pose) -> CurvePath:
         """The Reeds–Shepp (or Dubins when towing) motion from ``a`` to ``b``."""
-        return (dubins if self.towing else reeds_shepp)(a, b, self.radius_m)
+        kinds = np.empty(5, np.int64)
+        lens = np.empty(5)
+        n = K.shortest_word(*a, *b, self.radius_m, self.towing, kinds, lens)
+        segs = tuple((_LETTER[int(kinds[q])], float(lens[q])) for q in range(n))
+        return CurvePath(start=a, radius_m=self.radius_m, segments=segs)
 
     def motion_valid(self, a: Pose, b: Pose) -> bool:
-        """Check every state ≤ ``check_step_m`` apart on the motion (own sampling, exact RS)."""
-        path = self.curve(a, b)
-        return self.path_valid(path)
+        """Check every state ≤ ``check_step_m`` apart on the motion a → b (memoised)."""
+        key = (*a, *b)
+        hit = self._valid_cache.get(key)
+        if hit is not None:
+            return hit
+        ok = bool(
+            K.motion_valid(
+                *a,
+                *b,
+                self._vp,
+                self.clearance.clear_m,
+                self.terrain.dzdx,
+                self.terrain.dzdy,
+                self._circ,
+                self._tdist,
+                self._tneed,
+                self._hitch,
+            )
+        )
+        if len(self._valid_cache) > 200_000:
+            self._valid_cache.clear()
+        self._valid_cache[key] = ok
+        return ok
 
     def path_valid(self, path: CurvePath) -> bool:
         """Check every state ≤ ``check_step_m`` apart along ``path``."""
-        x0, y0, th0 = path.start
-        valid = self.state_valid
-        step = self.check_step_m
-        for kind, length in path.segments:
-            n = max(1, math.ceil(abs(length) / step))
-            k = 0.0 if kind == "S" else (1.0 if kind == "L" else -1.0) / path.radius_m
-            c0, s0 = math.cos(th0), math.sin(th0)
-            for q in range(1, n + 1):
-                u = length * q / n
-                if k == 0.0:
-                    x, y, th = x0 + u * c0, y0 + u * s0, th0
-                else:
-                    th = th0 + u * k
-                    x = x0 + (math.sin(th) - s0) / k
-                    y = y0 - (math.cos(th) - c0) / k
-                if not valid(x, y, th):
-                    return False
-            x0, y0, th0 = x, y, th
-        return True
+        kinds, lens = _arrays(path.segments)
+        return bool(
+            K.chain_valid(
+                *path.start,
+                kinds,
+                lens,
+                len(lens),
+                self._vp,
+                self.clearance.clear_m,
+                self.terrain.dzdx,
+                self.terrain.dzdy,
+                self._circ,
+                self._tdist,
+                self._tneed,
+                self._hitch,
+            )
+        )
 
     # ---------------------------------------------------------------- cost
 
     def segments_cost(
         self, segments: tuple[Segment, ...], start: Pose, hazard: bool = True
     ) -> float:
-        """Objective of a segment chain from ``start``: time + hazard + shifts + steering, s."""
-        lim = self.limits
-        v_arc = min(lim.v_max_m_per_s, math.sqrt(lim.a_lat_m_per_s2 * self.radius_m))
-        t = 0.0
-        prev_k: float | None = None
-        prev_dir = 0.0
-        for kind, length in segments:
-            d = 1.0 if length >= 0 else -1.0
-            v = lim.v_max_m_per_s if d > 0 else lim.v_reverse_m_per_s
-            k = 0.0 if kind == "S" else (1.0 if kind == "L" else -1.0) / self.radius_m
-            if k != 0.0:
-                v = min(v, v_arc)
-            t += abs(length) / v
-            if prev_k is not None:
-                dk = abs(k - prev_k)
-                if d != prev_dir:
-                    # stop and go: standing time plus the lost braking and throttle-up time
-                    t += lim.cusp_time_s(dk) + 0.5 * v / lim.a_throttle_m_per_s2
-                    t += 0.5 * v / lim.a_decel_m_per_s2
-                elif dk > 1e-12:
-                    ell = lim.steer_window_m(dk)
-                    t += max(0.0, lim.steer_time_s(dk) - ell / v)
-            prev_k, prev_dir = k, d
-        if hazard and self._has_hazard:
-            t += self._hazard(segments, start)
-        return t
+        """Objective of a segment chain from ``start`` (already moving: the first curvature is
+        not charged): time + hazard + shifts + steering, s."""
+        kinds, lens = _arrays(segments)
+        cp = self._cp if hazard else self._cp_time
+        ter = self.terrain
+        return float(
+            K.chain_cost(
+                *start,
+                kinds,
+                lens,
+                len(lens),
+                cp,
+                self.clearance.hazard_s_per_m,
+                ter.dzdx,
+                ter.dzdy,
+                False,
+            )
+        )
+
+    def path_cost(self, waypoints: list[Pose] | tuple[Pose, ...]) -> float:
+        """The exact objective of a leg through ``waypoints`` from rest, s (see kernels)."""
+        ter = self.terrain
+        return float(
+            K.waypoints_cost(
+                np.asarray(waypoints, float),
+                self.towing,
+                self._cp,
+                self.clearance.hazard_s_per_m,
+                ter.dzdx,
+                ter.dzdy,
+            )
+        )
 
     def _hazard_at(self, x: NDArray[np.float64], y: NDArray[np.float64]) -> NDArray[np.float64]:
         cm = self.clearance
@@ -418,62 +492,26 @@ class OmplCarPlanner:
         i = np.clip(np.rint((y - cm.y0_m) / cm.cell_m).astype(np.intp), 0, ny - 1)
         return cm.hazard_s_per_m[i, j]
 
-    def _hazard(self, segments: tuple[Segment, ...], start: Pose) -> float:
-        # midpoint rule on pieces ≤ 1 m (the grid is 0.25–0.5 m)
-        total = 0.0
-        x0, y0, th0 = start
-        for kind, length in segments:
-            n = max(1, math.ceil(abs(length)))
-            u = length * (np.arange(n) + 0.5) / n
-            k = 0.0 if kind == "S" else (1.0 if kind == "L" else -1.0) / self.radius_m
-            c0, s0 = math.cos(th0), math.sin(th0)
-            if k == 0.0:
-                xm, ym = x0 + u * c0, y0 + u * s0
-                x0, y0 = x0 + length * c0, y0 + length * s0
-            else:
-                tm = th0 + u * k
-                xm, ym = x0 + (np.sin(tm) - s0) / k, y0 - (np.cos(tm) - c0) / k
-                th = th0 + length * k
-                x0, y0, th0 = x0 + (math.sin(th) - s0) / k, y0 - (math.cos(th) - c0) / k, th
-            total += float(self._hazard_at(xm, ym).sum()) * abs(length) / n
-        return total
-
-    def hazard_chord(self, a: Pose, b: Pose, length_m: float) -> float:
-        """Search estimate of hazard exposure: mean cost per m on the chord a–b × path length."""
-        cm = self.clearance
-        hz = cm.hazard_s_per_m
-        ny, nx = hz.shape
-        n = min(16, max(2, math.ceil(math.hypot(b[0] - a[0], b[1] - a[1]) / 2.0)))
-        total = 0.0
-        for q in range(n):
-            f = (q + 0.5) / n
-            j = int((a[0] + f * (b[0] - a[0]) - cm.x0_m) / cm.cell_m + 0.5)
-            i = int((a[1] + f * (b[1] - a[1]) - cm.y0_m) / cm.cell_m + 0.5)
-            if 0 <= i < ny and 0 <= j < nx:
-                total += hz[i, j]
-        return float(total) / n * length_m
-
-    def motion_time(self, a: Pose, b: Pose) -> float:
-        """The time part of :meth:`motion_cost` (no hazard), s (memoised)."""
-        key = (*a, *b)
-        hit = self._time_cache.get(key)
-        if hit is not None:
-            return hit
-        path = self.curve(a, b)
-        c = self.segments_cost(path.segments, a, hazard=False)
-        if len(self._time_cache) > 200_000:
-            self._time_cache.clear()
-        self._time_cache[key] = c
-        return c
-
     def motion_cost(self, a: Pose, b: Pose) -> float:
-        """Objective of the direct motion a → b, s (memoised)."""
+        """RRT*'s edge cost a → b, s (memoised): the exact objective of the single motion, from
+        rest when ``a`` is the query's start (setting the first curvature then costs time)."""
         key = (*a, *b)
         hit = self._cost_cache.get(key)
         if hit is not None:
             return hit
-        path = self.curve(a, b)
-        c = self.segments_cost(path.segments, a)
+        ter = self.terrain
+        c = float(
+            K.motion_cost(
+                *a,
+                *b,
+                self.towing,
+                a == self._root,
+                self._cp,
+                self.clearance.hazard_s_per_m,
+                ter.dzdx,
+                ter.dzdy,
+            )
+        )
         if len(self._cost_cache) > 200_000:
             self._cost_cache.clear()
         self._cost_cache[key] = c
@@ -490,10 +528,14 @@ class OmplCarPlanner:
         seed: int,
         range_m: float | None = None,
     ) -> PlannerOutput | None:
-        """Plan from ``start`` to ``goal``; None if RRT* finds no path within its limits.
+        """Plan from ``start`` to ``goal``; None if no valid path is found within the limits.
 
-        The direct motion is tried first and kept as the answer if valid and no RRT* path is
-        cheaper; RRT* then runs (seeded) and its path is shortcut and smoothed.
+        The direct curve start → goal is always a candidate. It is returned without a search
+        (``stopped_by = "direct"``) only when it is valid and its cost is within
+        :data:`DIRECT_TOLERANCE` of the lower bound of every path's cost (its length at top
+        speed); otherwise RRT* (seeded) runs to ``max_iterations`` (deterministic) or, as a
+        safety net, to ``time_budget_s``, in chunks of :data:`CHUNK_ITERATIONS`; every improved
+        path is priced exactly, shortcut and smoothed, and the cheapest candidate wins.
         """
         from ompl import base as ob
         from ompl import geometric as og
@@ -502,6 +544,16 @@ class OmplCarPlanner:
         t0 = time.perf_counter()
         if not (self.state_valid(*start) and self.state_valid(*goal)):
             return None  # plan_route names the violated constraint (why_invalid)
+        direct_ok = self.motion_valid(start, goal)
+        best: list[Pose] | None = None
+        best_cost = math.inf
+        first_s = math.nan
+        if direct_ok:
+            best, best_cost, first_s = [start, goal], self.path_cost([start, goal]), 0.0
+            bound = self.curve(start, goal).length_m / self.limits.v_max_m_per_s
+            if best_cost <= bound * (1.0 + DIRECT_TOLERANCE) + 1e-9:
+                return self._output(best, best_cost, best_cost, first_s, 0, "direct", t0)
+
         ou.setLogLevel(ou.LOG_NONE)
         ou.RNG.setSeed(max(1, int(seed)))  # before any OMPL object of this query exists
         space = (
@@ -519,141 +571,155 @@ class OmplCarPlanner:
         si = ob.SpaceInformation(space)
         valid = self.state_valid
         si.setStateValidityChecker(lambda s: valid(s.getX(), s.getY(), s.getYaw()))
-        si.setStateValidityCheckingResolution(self.check_step_m / si.getMaximumExtent())
-        si.setup()
-        planner_self = self
-
-        # RRT* calls the objective ~50 times per iteration, so the search prices a motion from
-        # OMPL's own (C++) lengths: comparing the Reeds–Shepp length with the forward and the
-        # backward Dubins lengths tells whether it is all forward (length / top speed), all
-        # reverse (length / reverse speed) or has a cusp (then one cusp's standing time is
-        # added, a lower bound); hazard exposure is estimated along the chord. The simplifier
-        # afterwards minimises the exact objective (segment speeds, steering, every cusp).
-        dub = ob.DubinsStateSpace(self.radius_m)
-        v_fwd, v_rev = self.limits.v_max_m_per_s, self.limits.v_reverse_m_per_s
-        hazard_boxes = [z.polygon.bounds for z in self.site.hazards if z.cost_per_m > 0]
+        mvalid = self.motion_valid
+        root_xy = (start[0], start[1])
+        goal_xy = (goal[0], goal[1])
+        cp, hz, dzdx, dzdy = (
+            self._cp,
+            self.clearance.hazard_s_per_m,
+            self.terrain.dzdx,
+            (self.terrain.dzdy),
+        )
         towing = self.towing
-        cusp_min_s = self.limits.cusp_time_s(0.0)  # a lower bound: one cusp, no steering
+        edge_cost = K.edge_cost
+        cost_cls = ob.Cost
 
-        def near_hazard(a: Pose, b: Pose, length: float) -> bool:
-            # the path stays within length/2 of one of its ends
-            half = 0.5 * length
-            for hb in hazard_boxes:
-                for p in (a, b):
-                    dx = max(hb[0] - p[0], 0.0, p[0] - hb[2])
-                    dy = max(hb[1] - p[1], 0.0, p[1] - hb[3])
-                    if dx * dx + dy * dy <= half * half:
-                        return True
-            return False
+        class _Motions(ob.MotionValidator):  # the whole motion in one compiled call
+            def checkMotion(self, s1: Any, s2: Any, *last: Any) -> bool:
+                return mvalid(
+                    (s1.getX(), s1.getY(), s1.getYaw()), (s2.getX(), s2.getY(), s2.getYaw())
+                )
 
-        def search_cost(s1: object, s2: object) -> float:
-            length = space.distance(s1, s2)
-            a = (s1.getX(), s1.getY(), s1.getYaw())  # type: ignore[attr-defined]
-            b = (s2.getX(), s2.getY(), s2.getYaw())  # type: ignore[attr-defined]
-            hazard = (
-                planner_self.hazard_chord(a, b, length)
-                if hazard_boxes and near_hazard(a, b, length)
-                else 0.0
-            )
-            if towing or dub.distance(s1, s2) <= length + 1e-9:
-                return float(length / v_fwd) + hazard
-            if dub.distance(s2, s1) <= length + 1e-9:
-                return float(length / v_rev) + hazard
-            return float(length / v_fwd) + cusp_min_s + hazard
+        class _Objective(ob.OptimizationObjective):
+            # called often: straight into the compiled kernel, no memo (RRT* rarely asks for
+            # the same motion twice); from rest on the edges out of the start
+            def motionCost(self, s1: Any, s2: Any) -> Any:
+                x1, y1, x2, y2 = s1.getX(), s1.getY(), s2.getX(), s2.getY()
+                return cost_cls(
+                    edge_cost(
+                        x1,
+                        y1,
+                        s1.getYaw(),
+                        x2,
+                        y2,
+                        s2.getYaw(),
+                        towing,
+                        x1 == root_xy[0] and y1 == root_xy[1],
+                        x2 == goal_xy[0] and y2 == goal_xy[1],
+                        cp,
+                        hz,
+                        dzdx,
+                        dzdy,
+                    )
+                )
 
-        class _TimeObjective(ob.OptimizationObjective):
-            def motionCost(self, s1: object, s2: object) -> object:
-                return ob.Cost(search_cost(s1, s2))
+            def stateCost(self, s: Any) -> Any:
+                return cost_cls(0.0)
 
-            def stateCost(self, s: object) -> object:
-                return ob.Cost(0.0)
-
-        objective = _TimeObjective(si)
+        si.setMotionValidator(_Motions(si))
+        si.setup()
+        # OMPL's SO(2) bounds are [−π, π): hand it wrapped yaws (π itself is "out of bounds",
+        # which made RRT* refuse the start and run 0 iterations); the exact poses stay ours
+        s_ompl, g_ompl = _wrapped(start), _wrapped(goal)
+        self._root = s_ompl
         pdef = ob.ProblemDefinition(si)
         sa, sb = si.allocState(), si.allocState()
-        sa.setX(start[0])
-        sa.setY(start[1])
-        sa.setYaw(start[2])
-        sb.setX(goal[0])
-        sb.setY(goal[1])
-        sb.setYaw(goal[2])
+        for st, p in ((sa, s_ompl), (sb, g_ompl)):
+            st.setX(p[0])
+            st.setY(p[1])
+            st.setYaw(p[2])
         pdef.setStartAndGoalStates(sa, sb, 1e-6)
-        pdef.setOptimizationObjective(objective)
-
-        direct_ok = self.motion_valid(start, goal)
-        first = [0.0 if direct_ok else math.nan]
+        pdef.setOptimizationObjective(_Objective(si))
         planner = og.RRTstar(si)
         planner.setRange(range_m if range_m is not None else max(20.0, 4.0 * self.radius_m))
         planner.setGoalBias(0.05)
+        planner.setKNearest(False)  # r-disc neighbours, within the range: short motions to price
         planner.setProblemDefinition(pdef)
         planner.setup()
         deadline = t0 + time_budget_s
-        stop = ["iterations"]
-
-        def done() -> bool:
-            now = time.perf_counter()
-            if math.isnan(first[0]) and math.isfinite(planner.bestCost().value()):
-                first[0] = now - t0
-            if planner.numIterations() >= max_iterations:
-                stop[0] = "iterations"
-                return True
-            if now >= deadline:
-                stop[0] = "time_budget"
-                return True
-            return False
-
-        planner.solve(ob.PlannerTerminationCondition(done))
-        iterations = int(planner.numIterations())
-        candidates: list[list[Pose]] = []
-        if pdef.hasExactSolution():
-            states = pdef.getSolutionPath().getStates()
-            candidates.append([(s.getX(), s.getY(), s.getYaw()) for s in states])
-        if direct_ok:
-            candidates.append([start, goal])
-        if not candidates:
+        stop = "iterations"
+        raw_best = math.inf
+        last_tree_cost = math.inf
+        try:
+            while True:
+                target = min(max_iterations, planner.numIterations() + CHUNK_ITERATIONS)
+                ptc = ob.PlannerTerminationCondition(
+                    lambda t=target, pl=planner: pl.numIterations() >= t
+                )
+                status = planner.solve(ptc)
+                if planner.numIterations() == 0:
+                    raise RuntimeError(
+                        f"OMPL refused the query ({status}): start {start}, goal {goal}"
+                    )
+                tree_cost = planner.bestCost().value()
+                if pdef.hasExactSolution() and tree_cost < last_tree_cost - 1e-9:
+                    last_tree_cost = tree_cost
+                    if math.isnan(first_s):
+                        first_s = time.perf_counter() - t0
+                    states = pdef.getSolutionPath().getStates()
+                    wps = [(s.getX(), s.getY(), s.getYaw()) for s in states]
+                    wps[0], wps[-1] = start, goal  # exact asked poses
+                    c_raw = self.path_cost(wps)
+                    if c_raw < raw_best - 1e-9:
+                        raw_best = c_raw
+                        improved = self.simplify(wps)
+                        c = self.path_cost(improved)
+                        if c < best_cost - 1e-9:
+                            best, best_cost = improved, c
+                if planner.numIterations() >= max_iterations:
+                    stop = "iterations"
+                    break
+                if time.perf_counter() >= deadline:
+                    stop = "time_budget"
+                    break
+            iterations = int(planner.numIterations())
+        finally:
+            # release OMPL's objects now, in order, so that none outlives the query (nanobind
+            # reports objects still alive at interpreter exit as "leaked instances")
+            self._root = None
+            planner.clear()
+            pdef.clearSolutionPaths()
+            del planner, pdef, si, space, bounds
+        if best is None:
             return None
-        best: list[Pose] | None = None
-        best_cost, raw_cost = math.inf, math.nan
-        for wps in candidates:
-            wps[0], wps[-1] = start, goal  # exact asked poses (OMPL copies them in)
-            c_raw = self._chain_cost(wps)
-            if math.isnan(raw_cost):
-                raw_cost = c_raw
-            improved = self.simplify(wps)
-            c = self._chain_cost(improved)
-            if c < best_cost - 1e-9:
-                best, best_cost = improved, c
-        if direct_ok and self.motion_cost(start, goal) <= best_cost * (1.0 + 1e-4):
-            # an extra waypoint that saves < 0.01 % is not worth it: keep the exact single curve
-            best, best_cost = [start, goal], self.motion_cost(start, goal)
-        assert best is not None  # candidates is not empty
-        paths = tuple(self.curve(a, b) for a, b in itertools.pairwise(best))
+        if math.isinf(raw_best):
+            raw_best = best_cost
+        return self._output(best, best_cost, raw_best, first_s, iterations, stop, t0)
+
+    def _output(
+        self,
+        wps: list[Pose],
+        cost: float,
+        raw_cost: float,
+        first_s: float,
+        iterations: int,
+        stop: str,
+        t0: float,
+    ) -> PlannerOutput:
+        paths = tuple(self.curve(a, b) for a, b in itertools.pairwise(wps))
         return PlannerOutput(
-            waypoints=tuple(best),
+            waypoints=tuple(wps),
             paths=paths,
-            cost=best_cost,
+            cost=cost,
             raw_cost=raw_cost,
-            first_solution_s=first[0] if not math.isnan(first[0]) else time.perf_counter() - t0,
+            first_solution_s=first_s,
             iterations=iterations,
-            stopped_by=stop[0] if pdef.hasExactSolution() or not direct_ok else "direct",
+            stopped_by=stop,
             compute_time_s=time.perf_counter() - t0,
         )
 
-    def _chain_cost(self, wps: list[Pose]) -> float:
-        return sum(self.motion_cost(a, b) for a, b in itertools.pairwise(wps))
-
     def simplify(self, wps: list[Pose], rounds: int = 2) -> list[Pose]:
-        """Deterministic shortcutting, then heading/position smoothing of interior waypoints."""
+        """Deterministic shortcutting, then heading/position smoothing of interior waypoints;
+        a change is kept only if it lowers the exact cost of the whole leg and stays valid."""
         out = self._shortcut(list(wps))
         for _ in range(rounds):
             changed = False
             for k in range(1, len(out) - 1):
                 a, p, b = out[k - 1], out[k], out[k + 1]
-                base = self.motion_cost(a, p) + self.motion_cost(p, b)
-                best_p, best_c = p, base
+                best_p, best_c = p, self.path_cost(out)
                 for dx, dy, dth in _NUDGES:
                     q = (p[0] + dx, p[1] + dy, p[2] + dth)
-                    c = self.motion_cost(a, q) + self.motion_cost(q, b)
+                    c = self.path_cost([*out[:k], q, *out[k + 1 :]])
                     if c < best_c - 1e-6 and self.motion_valid(a, q) and self.motion_valid(q, b):
                         best_p, best_c = q, c
                 if best_p is not p:
@@ -665,21 +731,32 @@ class OmplCarPlanner:
         return out
 
     def _shortcut(self, wps: list[Pose]) -> list[Pose]:
-        out = [wps[0]]
+        cur = list(wps)
         i = 0
-        n = len(wps)
-        while i < n - 1:
-            nxt = i + 1
-            for j in range(n - 1, i + 1, -1):
-                chain = sum(self.motion_cost(wps[k], wps[k + 1]) for k in range(i, j))
-                if self.motion_cost(wps[i], wps[j]) <= chain + 1e-9 and self.motion_valid(
-                    wps[i], wps[j]
-                ):
-                    nxt = j
+        while i < len(cur) - 2:
+            base = self.path_cost(cur)
+            for j in range(len(cur) - 1, i + 1, -1):
+                trial = cur[: i + 1] + cur[j:]
+                if self.path_cost(trial) <= base + 1e-9 and self.motion_valid(cur[i], cur[j]):
+                    cur = trial
                     break
-            out.append(wps[nxt])
-            i = nxt
-        return out
+            i += 1
+        return cur
+
+
+_LETTER = {1: "L", -1: "R", 0: "S"}
+_CODE = {"L": 1, "R": -1, "S": 0}
+
+
+def _arrays(segments: tuple[Segment, ...]) -> tuple[NDArray[np.int64], FloatArray]:
+    kinds = np.asarray([_CODE[k] for k, _ in segments], np.int64)
+    lens = np.asarray([v for _, v in segments], float)
+    return kinds, lens
+
+
+def _wrapped(p: Pose) -> Pose:
+    yaw = math.remainder(p[2], 2.0 * math.pi)
+    return (p[0], p[1], -math.pi if yaw >= math.pi else yaw)
 
 
 _NUDGES = tuple(

@@ -470,6 +470,7 @@ def plan_route(
             vehicle.steering.max_steer_rad.v,
             vehicle.actuators["steering"].full_stroke_s,
             fp,
+            t_ref=prof.t_s,
         )
         keep = _thin(tracked.x_m, tracked.y_m, 0.2)
         polys = footprint_polygons(
@@ -486,6 +487,16 @@ def plan_route(
             hitch_max = max(hitch_plan, float(np.max(np.abs(tracked.hitch_rad))))
         tlon, tlat = ctx.site.frame.to_lonlat(tracked.x_m[keep], tracked.y_m[keep])
         tracked_ll = tuple((float(p), float(q)) for p, q in zip(tlon, tlat, strict=True))
+        if tracked.diverged_at_s is not None:
+            violations.append(
+                Violation(
+                    "tracking",
+                    f"t = {tracked.t_s[-1]:.1f} s (x {tracked.x_m[-1]:.1f} m, "
+                    f"y {tracked.y_m[-1]:.1f} m)",
+                    f"the path tracker lost the planned path ({tracked.diverged_why}); the "
+                    "simulation stopped there",
+                )
+            )
         if clear < margin_m - 1e-9:
             kk = int(keep[k % len(keep)])
             violations.append(
@@ -497,7 +508,7 @@ def plan_route(
                     f"boundary, less than the margin {margin_m:.2f} m",
                 )
             )
-        if final_err > 0.5:
+        if final_err > 0.5 and tracked.diverged_at_s is None:
             violations.append(
                 Violation(
                     "goal",

@@ -4,8 +4,15 @@ Model (rear-axle reference, local frame): ẋ = v·cos θ, ẏ = v·sin θ, θ̇
 steering angle δ moving toward the tracker's command at most 2·δ_max / T_lock (T_lock = the
 steering actuator's full stroke, ≈ 24 s). Trailer (hitch a behind the rear axle, hitch to axle
 L_t): θ̇_t = v/L_t·(sin φ − a·κ·cos φ), φ = θ − θ_t, κ = tan δ / L_wb. Speed follows the planned
-profile by arc length (a creep speed takes it over the last centimetres of each run); at each
-stop the steering turns toward the next run's curvature for the standing time. The tracker feeds
+profile **in time**: the speed command is the planned speed at the planned time plus a
+feedback on the arc length the vehicle is behind its schedule (2 s time constant), capped by the
+planned speed just ahead of the vehicle, so it never drives a steering-limited stretch faster
+than planned (an earlier version crept at a fixed minimum speed where the profile was slower,
+and the steering could not keep up on short curvy legs); a creep of 10 cm/s finishes a run
+that is late at its planned arrival. At each stop the steering turns toward the next run's curvature
+for the standing time. A run whose vehicle strays more than ``diverge_m`` from the path, or
+that takes 10 × its planned time (+ 60 s), is stopped there and the trace says so
+(``diverged_at_s``): a tracker that lost the path is reported, not driven on. The tracker feeds
 forward the ramped curvature the speed profile was made for and feeds back the lateral and
 heading errors (κ = κ_ff − e/D² − 2·sin(e_θ)/D, critically damped over D = 5 m + 2 s·v; in
 reverse the same law acts on the rear axle driving backwards).
@@ -39,6 +46,8 @@ class SimTrace:
         t_s, x_m, y_m, yaw_rad, steer_rad, v_m_per_s (signed: < 0 in reverse),
         hitch_rad (θ − θ_trailer; zeros when not towing), cross_track_m (distance of the rear
         axle from the planned path of its run).
+        diverged_at_s: time at which the tracker lost the path and the simulation stopped
+            (None if it drove every run to its end); ``diverged_why`` says how.
     """
 
     t_s: NDArray[np.float64]
@@ -49,6 +58,8 @@ class SimTrace:
     v_m_per_s: NDArray[np.float64]
     hitch_rad: NDArray[np.float64]
     cross_track_m: NDArray[np.float64]
+    diverged_at_s: float | None = None
+    diverged_why: str = ""
 
     @property
     def trailer_yaw_rad(self) -> NDArray[np.float64]:
@@ -156,13 +167,16 @@ def simulate_route(
     steer_lock_to_lock_s: float,
     fp: Footprint,
     dt_s: float = 0.05,
-    creep_m_per_s: float = 0.15,
+    creep_m_per_s: float = 0.1,
     gain_m: float = 5.0,
+    t_ref: NDArray[np.float64] | None = None,
+    diverge_m: float = 3.0,
 ) -> SimTrace:
     """Drive the planned path (arrays of shape (N,), SI, local frame) at the planned speeds.
 
     ``stops`` are the sample indices where the vehicle stands (start, cusps, end) and
-    ``dwell_s`` the standing times there.
+    ``dwell_s`` the standing times there; ``t_ref`` (N,) is the planned time at each sample, s
+    (the speed profile's; derived from ``v_ref`` when None).
     """
     rate = 2.0 * max_steer_rad / steer_lock_to_lock_s
     x, y, th = float(x_ref[0]), float(y_ref[0]), float(yaw_ref[0])
@@ -179,9 +193,20 @@ def simulate_route(
         step = rate * duration
         delta += max(-step, min(step, target - delta))
 
+    if t_ref is None:
+        ds_r = np.diff(s_ref)
+        vm_r = v_ref[1:] + v_ref[:-1]
+        dt_r = np.where(vm_r > 1e-9, 2.0 * ds_r / np.maximum(vm_r, 1e-9), 0.0)
+        t_ref = np.concatenate([[0.0], np.cumsum(dt_r)])
+        for i_stop, w in zip(stops, dwell_s, strict=True):
+            t_ref[i_stop:] += w
     record(0.0)
     run_of: list[tuple[int, LineString | None]] = []
+    diverged_at: float | None = None
+    diverged_why = ""
     for k in range(len(stops) - 1):
+        if diverged_at is not None:
+            break
         i0, i1 = stops[k], stops[k + 1]
         d = 1.0 if dir_ref[min(i0 + 1, i1)] >= 0 else -1.0
         # standing: steering turns toward the run's first curvature during the dwell
@@ -211,30 +236,50 @@ def simulate_route(
             d,
             (float(x_ref[i1]), float(y_ref[i1])),
         )
-        length = float(ss[-1])
+        # planned times of the run, from when it starts moving to its arrival (without the dwell)
+        tr = t_ref[i0 : i1 + 1] - t_ref[i0]
+        tr[-1] = max(tr[-2] if len(tr) > 1 else 0.0, tr[-1] - dwell_s[k + 1])
+        t_arrive = float(tr[-1])
         j = 0
         n = len(xs)
         guard = 0
-        # a run that takes 10 × its planned time (+ 60 s) has lost the path: stop there
-        max_steps = int(
-            (10.0 * float(np.sum(np.diff(ss) / np.maximum(vs[1:] + vs[:-1], 0.1))) * 2.0 + 60.0)
-            / dt_s
-        )
+        tau = 0.0
+        max_steps = int((10.0 * t_arrive + 60.0) / dt_s)
         while True:
             guard += 1
             # nearest reference sample, searching forward from the last one
             lo, hi = j, min(n, j + 80)
             dd = (xs[lo:hi] - x) ** 2 + (ys[lo:hi] - y) ** 2
-            j = lo + int(np.argmin(dd))
-            s_here = float(ss[j])
+            jj = int(np.argmin(dd))
+            j = lo + jj
+            # arc length of the vehicle's projection on the reference near sample j
+            s_here = float(ss[j]) + d * (
+                (x - float(xs[j])) * math.cos(float(ths[j]))
+                + (y - float(ys[j])) * math.sin(float(ths[j]))
+            )
+            s_here = min(max(s_here, 0.0), float(ss[-1]))
             ex, ey = x - float(xs[-1]), y - float(ys[-1])
             along_end = ex * math.cos(yaw_ref[i1]) + ey * math.sin(yaw_ref[i1])
-            remaining = length - s_here
-            if (j >= n - 3 and d * along_end >= 0.0) or guard > max_steps:
+            if j >= n - 3 and d * along_end >= 0.0:
                 break
-            v = max(float(np.interp(s_here, ss, vs)), creep_m_per_s)
-            if remaining < 0.5:
-                v = max(creep_m_per_s, min(v, remaining))
+            if guard > max_steps or dd[jj] > diverge_m * diverge_m:
+                diverged_at = t
+                diverged_why = (
+                    f"{math.sqrt(float(dd[jj])):.2f} m off the path"
+                    if dd[jj] > diverge_m * diverge_m
+                    else f"not at the end of the run after {guard * dt_s:.0f} s"
+                )
+                break
+            # speed: the schedule (planned speed at the planned time + arc-length feedback),
+            # capped by the planned speed just ahead; a late run creeps to its end
+            s_des = float(np.interp(tau, tr, ss))
+            v = float(np.interp(tau, tr, vs)) + (s_des - s_here) / 2.0
+            v = min(
+                v, max(float(np.interp(s_here, ss, vs)), float(np.interp(s_here + 0.3, ss, vs)))
+            )
+            if tau >= t_arrive:
+                v = max(v, creep_m_per_s)
+            v = max(v, 0.0)
             # feedforward of the ramped curvature + error feedback (critically damped over
             # gain_m); in reverse the same law acts on the rear axle driving backwards
             xr, yr, thr = float(xs[j]), float(ys[j]), float(ths[j])
@@ -262,6 +307,7 @@ def simulate_route(
             y += dt_s * vs_signed * math.sin(th)
             th += dt_s * vs_signed * kappa
             t += dt_s
+            tau += dt_s
             record(vs_signed)
             run_of.append((len(rec) - 1, seg))
     # final standing time (brake)
@@ -292,4 +338,6 @@ def simulate_route(
         v_m_per_s=arr[:, 5],
         hitch_rad=np.asarray([math.remainder(h, 2 * math.pi) for h in arr[:, 6]]),
         cross_track_m=cross,
+        diverged_at_s=diverged_at,
+        diverged_why=diverged_why,
     )
