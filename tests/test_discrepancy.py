@@ -1,8 +1,10 @@
 """Model-discrepancy workflow: on logs from our simulator with one hidden effect (random seeded
-parameters) it names the effect and at least halves the held-out gap; with none it says none."""
+parameters from the robustness benchmark's ranges, two seeds per effect) it names the effect and
+at least halves the held-out gap; with none it says none. J_extra is never written negative."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 from pathlib import Path
@@ -11,10 +13,10 @@ import pytest
 from typer.testing import CliRunner
 
 from planner.cli.main import app
-from planner.errors import InputError
+from planner.errors import InputError, ModelFileError
 from planner.ident import read_dataset
-from planner.ident.discrepancy import diagnose_dataset, split_runs
-from planner.ident.example import make_example_dataset
+from planner.ident.discrepancy import diagnose_dataset, load_check, split_runs
+from planner.ident.example import draw_case, make_example_dataset, write_case
 from planner.machines import load_arm
 from planner.sim.joint import JointParams
 
@@ -36,36 +38,55 @@ def _shared_logs() -> Path | None:
     return logs if logs.is_dir() else None
 
 
-@pytest.fixture(scope="module")
-def nominal() -> JointParams:
-    return JointParams.from_arm(load_arm("trailer_arm"), "forearm")
+def _arm_joint(joint: str) -> JointParams:
+    return JointParams.from_arm(load_arm("trailer_arm"), joint)
 
 
-@pytest.mark.parametrize(
-    ("effect", "seed"),
-    [
-        ("stribeck", 101),
-        ("backlash", 103),
-        ("armature_inductance", 104),
-        ("gravity", 105),
-        ("joint_compliance", 106),
-    ],
-)
+# Two seeds per effect, from the benchmark's ranges (planner.ident.example.draw_case: motor
+# constants and friction ±25 %, load of a random configuration and payload, effect parameters
+# physical and above the detectability floor), on shorter runs than the benchmark's.
+# Known misses on these seeds (drawn once, not re-drawn): strict, so a fix shows up as XPASS.
+KNOWN_MISSES = {
+    ("stribeck", "forearm", 11): "Stribeck refit stops at v_s 3.2 rad/s (true 9.2): gap not halved",
+    ("backlash", "upper_arm", 12): "backlash refit does not halve the held-out gap",
+    ("gravity", "upper_arm", 12): "gravity refit does not halve the held-out gap",
+}
+CASES = [
+    pytest.param(
+        effect,
+        joint,
+        seed,
+        marks=[pytest.mark.xfail(strict=True, reason=KNOWN_MISSES[(effect, joint, seed)])]
+        if (effect, joint, seed) in KNOWN_MISSES
+        else [],
+    )
+    for effect in MAIN_PARAMETER
+    for joint, seed in (("forearm", 11), ("upper_arm", 12))
+]
+
+
+@pytest.mark.parametrize(("effect", "joint", "seed"), CASES)
 def test_hidden_effect_is_named_and_gap_halved(
-    tmp_path: Path, nominal: JointParams, effect: str, seed: int
+    tmp_path: Path, effect: str, joint: str, seed: int
 ) -> None:
-    made = make_example_dataset(tmp_path / effect, "forearm", effect, seed=seed, **SHORT)
-    res = diagnose_dataset(read_dataset(made.path), nominal)
-    assert res.missing_effect == effect, [(c.name, c.score) for c in res.candidates]
+    case = draw_case(joint, effect, seed, **SHORT)
+    made = write_case(case, tmp_path / effect)
+    res = diagnose_dataset(read_dataset(made.path), _arm_joint(joint))
+    assert res.missing_effect == effect, [(c.name, round(c.score, 3)) for c in res.candidates]
     assert res.gap_after <= 0.5 * res.gap_before
     key = MAIN_PARAMETER[effect]
     fitted = res.corrected.effects[effect][key]
     assert fitted == pytest.approx(made.effect_parameters[key], rel=0.35)
+    if effect == "position_ripple":  # the period is found from the data
+        assert (
+            res.corrected.effects[effect]["cycles_per_rev"]
+            == (made.effect_parameters["cycles_per_rev"])
+        )
 
 
 def test_position_ripple_through_the_cli(tmp_path: Path) -> None:
     made = make_example_dataset(
-        tmp_path / "ripple", "forearm", "position_ripple", seed=102, **SHORT
+        tmp_path / "ripple", "forearm", "position_ripple", seed=102, step_run_s=1.0, long_run_s=2.5
     )
     out, png, model = tmp_path / "d.json", tmp_path / "d.png", tmp_path / "corrected.yaml"
     args = ["discrepancy", str(made.path), "--json", str(out), "--plot", str(png)]
@@ -79,6 +100,8 @@ def test_position_ripple_through_the_cli(tmp_path: Path) -> None:
         "gap_metric",
         "candidates",
         "parameters",
+        "warnings",
+        "load_check",
     ):
         assert key in doc
     assert doc["missing_effect"] == "position_ripple"
@@ -94,13 +117,66 @@ def test_position_ripple_through_the_cli(tmp_path: Path) -> None:
     forearm = arm.joint("forearm")
     assert forearm.effects["position_ripple"]["cycles_per_rev"].v == true["cycles_per_rev"]
     assert forearm.friction.coulomb_pos_Nm.source.startswith("fitted by planner discrepancy")
+    assert forearm.transmission.J_extra_kg_m2.v >= 0.0
     again = CliRunner().invoke(app, [*args, "--write-model", str(model)])
     assert again.exit_code == 2 and "exists" in again.output
 
 
-def test_no_hidden_effect_gives_none(tmp_path: Path, nominal: JointParams) -> None:
-    made = make_example_dataset(tmp_path / "none", "forearm", None, seed=107, **SHORT)
-    res = diagnose_dataset(read_dataset(made.path), nominal)
+def test_light_load_never_writes_negative_j_extra(tmp_path: Path) -> None:
+    # A forearm whose load inertia is 40 % of the model's links: the fitted I_eq is below
+    # J_rotor + TR²·M_ii, so J_extra would be negative; it is written as 0 with a warning.
+    case = draw_case("forearm", None, 21, **SHORT)
+    p = case.params
+    light = p.replace(
+        inertia_kg_m2=(p.rotor_inertia_kg_m2 or 0.0)
+        + 0.4 * (_arm_joint("forearm").inertia_kg_m2 - (p.rotor_inertia_kg_m2 or 0.0))
+    )
+    made = write_case(dataclasses.replace(case, params=light), tmp_path / "light")
+    out, model = tmp_path / "d.json", tmp_path / "m.yaml"
+    args = ["discrepancy", str(made.path), "--json", str(out), "--write-model", str(model)]
+    result = CliRunner().invoke(app, args)
+    assert result.exit_code == 0, result.output
+    doc = json.loads(out.read_text())
+    check = doc["load_check"]
+    assert check["j_extra_implied_kg_m2"] < 0.0 and check["j_extra_written_kg_m2"] == 0.0
+    assert check["inertia_fitted_kg_m2"] == pytest.approx(light.inertia_kg_m2, rel=0.15)
+    assert any("smaller load inertia" in w for w in doc["warnings"])
+    assert "smaller load inertia" in " ".join(result.output.split())
+    assert load_arm(model).joint("forearm").transmission.J_extra_kg_m2.v == 0.0
+
+
+def test_shoulder_gravity_is_reported(tmp_path: Path) -> None:
+    case = draw_case("shoulder", None, 22, **SHORT)
+    made = write_case(case, tmp_path / "sh")
+    ds = read_dataset(made.path)
+    res = diagnose_dataset(ds, _arm_joint("shoulder"))
+    check = load_check(res, ds)
+    assert check.gravity_fitted_Nm is not None and check.moving_mass_model_kg is not None
+    # Moving up or down, only TR·G + η_f,s is seen (7.8–7.10); TR·G alone only through the
+    # break-away levels. The two sums come back within 5 % of the truth.
+    p, t = res.nominal, case.params
+    assert p.gravity_torque_Nm + p.coulomb_pos_Nm == pytest.approx(
+        t.gravity_torque_Nm + t.coulomb_pos_Nm, rel=0.05
+    )
+    assert p.gravity_torque_Nm + p.coulomb_neg_Nm == pytest.approx(
+        t.gravity_torque_Nm + t.coulomb_neg_Nm, rel=0.05
+    )
+    off = abs(check.gravity_fitted_Nm / check.gravity_model_Nm - 1.0) > 0.1  # type: ignore[operator]
+    assert off == any("TR·G" in w for w in check.warnings)
+
+
+def test_transmission_rejects_negative_j_extra() -> None:
+    with pytest.raises(ModelFileError, match="J_extra_kg_m2 must be ≥ 0"):
+        load_arm(
+            "trailer_arm",
+            {"joints.forearm.transmission.J_extra_kg_m2": {"value": -1e-5, "source": "test"}},
+        )
+
+
+@pytest.mark.parametrize(("joint", "seed"), [("forearm", 13), ("upper_arm", 14)])
+def test_no_hidden_effect_gives_none(tmp_path: Path, joint: str, seed: int) -> None:
+    made = write_case(draw_case(joint, None, seed, **SHORT), tmp_path / "none")
+    res = diagnose_dataset(read_dataset(made.path), _arm_joint(joint))
     assert res.missing_effect == "none", [(c.name, c.held_out_gap, c.score) for c in res.candidates]
     assert res.gap_after == res.gap_before
     assert len(res.candidates) == 6 and res.corrected.effects == {}

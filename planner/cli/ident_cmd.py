@@ -1,4 +1,4 @@
-"""``planner identify``, ``planner discrepancy`` and ``planner demo``: joint models from logs."""
+"""``planner identify`` and ``planner discrepancy``: joint models from logs."""
 
 from __future__ import annotations
 
@@ -17,6 +17,7 @@ from planner.ident.discrepancy import (
     DiscrepancyResult,
     corrected_model_document,
     diagnose_dataset,
+    load_check,
     simulate_run,
 )
 from planner.ident.logs import JointDataset, read_dataset
@@ -159,7 +160,7 @@ def _write_model(res: DiscrepancyResult, ds: JointDataset, arm: str, out: Path) 
 
 
 def register(app: typer.Typer) -> None:
-    """Add ``identify``, ``discrepancy`` and ``demo`` to ``app``."""
+    """Add ``identify`` and ``discrepancy`` to ``app``."""
 
     @app.command("identify")
     @cli_errors
@@ -205,6 +206,14 @@ def register(app: typer.Typer) -> None:
         console.print(note)
         _print_discrepancy(res, console)
         doc = res.to_json()
+        warnings: list[str] = []
+        if model is not None:  # the arm has the joint: compare the fitted load with its links
+            check = load_check(res, ds, arm if not Path(arm).is_file() else Path(arm).resolve())
+            doc["load_check"] = check.to_json()
+            warnings.extend(check.warnings)
+        for w in warnings:
+            console.print(f"[bold yellow]warning:[/bold yellow] {w}")
+        doc["warnings"] = warnings
         if plot is not None:
             _plot(res, ds, plot)
             doc["plot"] = str(plot)
@@ -213,9 +222,3 @@ def register(app: typer.Typer) -> None:
             doc["model_file"] = str(write_model)
             console.print(f"wrote {write_model}")
         write_json(doc, json_out)
-
-    @app.command("demo")
-    @cli_errors
-    def demo() -> None:
-        """Run the chapter-7 identification on the bundled example data set."""
-        demo_identification()

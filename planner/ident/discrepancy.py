@@ -10,11 +10,16 @@ logs, name the missing effect, add it, refit, and show the held-out gap shrink.
    low speed and reversals, steady speed, transients after voltage steps — and the inverse-dynamics
    torque residual against motor angle (periodogram over whole cycles per revolution), against
    joint angle (one sine), and against speed (low-speed excess). These rank the candidates and
-   give their starting points.
+   give their starting points. The period of ``position_ripple`` is screened by simulation
+   (probe ripples of each whole number of cycles per revolution on the fitted runs), because
+   the ripple shows mostly at low speed where inverse dynamics cannot see it.
 4. Each candidate of :mod:`planner.ident.effects` is added and everything is refitted (least
    squares from the best of a few starts). Its score is ln(gap/gap_nominal) + 0.05 per added
    parameter on the held-out runs; the best candidate is named only if its score is below 0 and
    it removes at least a quarter of the held-out gap, otherwise the answer is ``none``.
+   Nested models: before judging, the nominal model is refitted from the nominal part of the
+   two best candidates' fits and kept if that fits the fitted runs better — a candidate must
+   not win only because the first nominal fit stopped in a worse basin.
 
 Gap metric: RMS motor-angle error (rad, motor side) of the simulation restarted from the
 measured angle and smoothed speed every 0.5 s (hidden states — current, load minus motor — carry
@@ -24,9 +29,10 @@ one early stick-slip stop from dominating a whole run; window starts avoid volta
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -46,9 +52,11 @@ __all__ = [
     "HORIZON_S",
     "CandidateResult",
     "DiscrepancyResult",
+    "LoadCheck",
     "RegimeStat",
     "corrected_model_document",
     "diagnose_dataset",
+    "load_check",
     "simulate_run",
     "split_runs",
 ]
@@ -372,6 +380,12 @@ class _Fitter:
             effects=effects,
         )
 
+    def cost(
+        self, z: FloatArray, cand: Candidate | None, hints: Hints | None, period: int
+    ) -> float:
+        """Sum of squared residuals of the fitted runs at z."""
+        return float(np.sum(self.residual(self.params_of(z, cand, hints, period)) ** 2))
+
     def residual(self, p: JointParams) -> FloatArray:
         self.evaluations += 1
         errs = _run_errors(p, self.runs)
@@ -462,6 +476,9 @@ def _diagnose(
     fric = 0.5 * (nominal.coulomb_pos_Nm - nominal.coulomb_neg_Nm)
     fric = max(fric, 1e-6)
     res_v, masks_low, masks_tr, taus, thetas, omegas = [], [], [], [], [], []
+    rip_tau, rip_theta, rip_omega = [], [], []
+    # speed resolution: two counts over the 31 ms velocity filter
+    w_min = 2.0 * ds.angle_quantum_rad / (_window(runs[0].dt_s, 0.031) * runs[0].dt_s)
     osc_segments = []
     for run in runs:
         dt = run.dt_s
@@ -502,6 +519,12 @@ def _diagnose(
         taus.append(tau[moving])
         thetas.append(run.motor_angle_rad[moving])
         omegas.append(w_meas[moving])
+        # for the ripple periodogram: every steady or slow moving sample (ripple shows most at
+        # low speed); each period n then keeps the samples its frequency survives the filter at
+        rip = (np.abs(w_meas) > w_min) & ~trans
+        rip_tau.append(tau[rip])
+        rip_theta.append(run.motor_angle_rad[rip])
+        rip_omega.append(w_meas[rip])
     e_all = np.concatenate(res_v)
     low_all = np.concatenate(masks_low)
     tr_all = np.concatenate(masks_tr)
@@ -527,22 +550,42 @@ def _diagnose(
     th_all = np.concatenate(thetas)
     om_all = np.concatenate(omegas)
     ind: dict[str, float] = {}
-    # torque residual against motor angle: whole cycles per revolution
-    n_max = int(min(64, ds.encoder_counts_per_rev // 8))
-    amps, abs_ = [], []
-    if tau_all.size > 50:
-        for n in range(1, n_max + 1):
-            basis = np.column_stack([np.sin(n * th_all), np.cos(n * th_all), np.ones_like(th_all)])
-            coef = np.linalg.lstsq(basis, tau_all, rcond=None)[0]
-            amps.append(math.hypot(coef[0], coef[1]))
-            abs_.append((float(coef[0]), float(coef[1])))
-    if amps:
-        order = np.argsort(amps)[::-1]
+    # torque residual against motor angle: whole cycles per revolution. For each n only the
+    # samples where the ripple's frequency n·|θ̇|/2π passes the acceleration filter (61 ms
+    # Savitzky–Golay, about 8 Hz) count, and n is ranked by the amplitude over its standard
+    # error (a t statistic), so a period seen in fewer samples is not favoured by noise.
+    n_max = int(min(48, ds.encoder_counts_per_rev // 8))
+    amps, abs_, tstats = [], [], []
+    r_tau = np.concatenate(rip_tau)
+    r_th = np.concatenate(rip_theta)
+    r_om = np.abs(np.concatenate(rip_omega))
+    f_pass = 0.5 / (_window(runs[0].dt_s, 0.061) * runs[0].dt_s)
+    for n in range(1, n_max + 1):
+        m = n * r_om / (2.0 * math.pi) < f_pass
+        if m.sum() < 50:
+            amps.append(0.0)
+            abs_.append((0.0, 0.0))
+            tstats.append(0.0)
+            continue
+        th_n, tau_n = r_th[m], r_tau[m]
+        basis = np.column_stack([np.sin(n * th_n), np.cos(n * th_n), np.ones_like(th_n)])
+        coef, *_ = np.linalg.lstsq(basis, tau_n, rcond=None)
+        resid = tau_n - basis @ coef
+        # samples are correlated over the filter window: count independent ones
+        n_eff = max(m.sum() / _window(runs[0].dt_s, 0.061), 3.0)
+        se = float(np.std(resid)) * math.sqrt(2.0 / n_eff)
+        amp = math.hypot(coef[0], coef[1])
+        amps.append(amp)
+        abs_.append((float(coef[0]), float(coef[1])))
+        tstats.append(amp / max(se, 1e-12))
+    if any(t > 0 for t in tstats):
+        order = np.argsort(tstats)[::-1]
         best = int(order[0])
         ind["ripple_amplitude_rel"] = amps[best] / fric
         ind["ripple_cycles_per_rev"] = float(best + 1)
-        ind["ripple_peak_over_median"] = amps[best] / max(float(np.median(amps)), 1e-12)
-        top = [int(k) for k in order[:3]]
+        ind["ripple_t_statistic"] = float(tstats[best])
+        ind["ripple_peak_over_median"] = tstats[best] / max(float(np.median(tstats)), 1e-12)
+        top = [int(k) for k in order[:4]]
         periods = tuple(k + 1 for k in top)
         ripple_ab = tuple(abs_[k] for k in top)
     else:
@@ -607,6 +650,77 @@ def _diagnose(
     }
     ranking = tuple(sorted(suspicion, key=lambda k: -suspicion[k]))
     return tuple(regimes), ind, hints, ranking
+
+
+def _fit_candidate(
+    fitter: _Fitter, z_nom: FloatArray, cand: Candidate, hints: Hints, max_nfev: int
+) -> tuple[FloatArray, int]:
+    """Refit with ``cand`` added: the best of its starts, the effect alone, then everything;
+    stick-slip makes the cost rough, so the stage that fits the *fitted* runs best is kept."""
+    best_by_period: dict[int, tuple[float, FloatArray]] = {}
+    for z_eff, period in cand.starts(hints):
+        z = np.concatenate([z_nom, z_eff])
+        cost = fitter.cost(z, cand, hints, period)
+        if period not in best_by_period or cost < best_by_period[period][0]:
+            best_by_period[period] = (cost, z)
+    if not best_by_period:  # pragma: no cover - every candidate has starts
+        raise RuntimeError(f"candidate {cand.name} has no starting point")
+    # a period found from the data is a discrete choice: refit the effect at each one offered
+    best: tuple[float, FloatArray, int, FloatArray] | None = None
+    for period, (_, z_start) in best_by_period.items():
+        z_eff = fitter.fit_effect(z_nom, z_start[z_nom.size :], cand, hints, period, max_nfev)
+        z_one = np.concatenate([z_nom, z_eff])
+        cost = fitter.cost(z_one, cand, hints, period)
+        if best is None or cost < best[0]:
+            best = (cost, z_one, period, z_start)
+    assert best is not None  # best_by_period is not empty
+    _, z_one, period, z_start = best
+    z_all, _ = fitter.fit(z_one, cand, hints, period, max_nfev=max_nfev)
+    stages = [z_start, z_one, z_all]
+    costs = [fitter.cost(z, cand, hints, period) for z in stages]
+    return stages[int(np.argmin(costs))], period
+
+
+def _screen_ripple(
+    fitter: _Fitter, z_nom: FloatArray, hints: Hints, counts_per_rev: float
+) -> Hints:
+    """Periods of ``position_ripple`` ranked by simulation, not by inverse dynamics alone.
+
+    A ripple of n cycles per revolution shows mostly at low speed, where it moves the stick
+    positions and the break-away times (at speed its frequency n·θ̇/2π is filtered by the
+    inertia and by any derivative of the encoder signal). So each n is screened on the
+    simulated fitted runs: probes of amplitude 20 % of the friction level at phases
+    0, 120°, 240°; the four n with the lowest probe cost get a short least-squares fit of the
+    amplitude and phase; those, best first, are the refit's starts, followed by the best
+    period of the torque periodogram.
+    """
+    cand = CANDIDATES["position_ripple"]
+    n_max = int(max(1, min(48, counts_per_rev // 8)))  # ≥ 8 counts per ripple cycle
+    probes = [
+        np.array([r * math.cos(u), r * math.sin(u)])
+        for r in (0.2,)
+        for u in (0.0, 2.0 * math.pi / 3.0, 4.0 * math.pi / 3.0)
+    ]
+    found: list[tuple[float, int, FloatArray]] = []
+    for n in range(1, n_max + 1):
+        costs = [fitter.cost(np.concatenate([z_nom, zp]), cand, hints, n) for zp in probes]
+        k = int(np.argmin(costs))
+        found.append((costs[k], n, probes[k]))
+    found.sort(key=lambda f: f[0])
+    refined = []
+    for _, n, zp in found[:4]:
+        z_eff = fitter.fit_effect(z_nom, zp, cand, hints, n, 4)
+        refined.append((fitter.cost(np.concatenate([z_nom, z_eff]), cand, hints, n), n, z_eff))
+    refined.sort(key=lambda f: f[0])
+    fr = hints.friction_Nm
+    periods = [n for _, n, _ in refined]
+    abs_nm = [(float(z[0]) * fr, float(z[1]) * fr) for _, _, z in refined]
+    if hints.ripple_cycles_per_rev[0] not in periods:
+        periods.append(hints.ripple_cycles_per_rev[0])
+        abs_nm.append(hints.ripple_ab_Nm[0])
+    return dataclasses.replace(
+        hints, ripple_cycles_per_rev=tuple(periods), ripple_ab_Nm=tuple(abs_nm)
+    )
 
 
 # --------------------------------------------------------------------------- workflow
@@ -705,33 +819,30 @@ def diagnose_dataset(
     fitter = _Fitter(start, fit_runs, fit_gravity, scales)
     z_nom, _ = fitter.fit(fitter.z_of(start), None, None, 0, max_nfev=3 * max_nfev)
     nominal = fitter.params_of(z_nom, None, None, 0)
-    gap0 = _gap(nominal, held_runs)
     regimes, indicators, hints, ranking = _diagnose(ds, ds.runs, nominal)
-    results: list[CandidateResult] = []
+    if "position_ripple" in names:
+        hints = _screen_ripple(fitter, z_nom, hints, ds.encoder_counts_per_rev)
+        indicators["ripple_screen_cycles_per_rev"] = float(hints.ripple_cycles_per_rev[0])
+    fits: list[tuple[str, FloatArray, int, JointParams]] = []
     for name in names:
+        z_fit, period = _fit_candidate(fitter, z_nom, CANDIDATES[name], hints, max_nfev)
+        fits.append((name, z_fit, period, fitter.params_of(z_fit, CANDIDATES[name], hints, period)))
+    # Nested models: the nominal structure is the candidates' with the effect removed, so it
+    # must fit at least as well as from any candidate's nominal part. A candidate that "wins"
+    # only because the nominal fit stopped in a worse basin is not a missing effect.
+    k_nom = z_nom.size
+    cost_nom = fitter.cost(z_nom, None, hints, 0)
+    for name, z_fit, _, _ in sorted(fits, key=lambda f: _gap(f[3], held_runs))[:2]:
+        z_try, _ = fitter.fit(z_fit[:k_nom], None, None, 0, max_nfev=max_nfev)
+        cost_try = fitter.cost(z_try, None, hints, 0)
+        if cost_try < cost_nom:
+            z_nom, cost_nom = z_try, cost_try
+            notes.append(f"nominal refitted from the {name} fit's nominal part (lower fit cost)")
+    nominal = fitter.params_of(z_nom, None, None, 0)
+    gap0 = _gap(nominal, held_runs)
+    results: list[CandidateResult] = []
+    for name, _, _, p_fit in fits:
         cand = CANDIDATES[name]
-        best: tuple[float, FloatArray, int] | None = None
-        for z_eff, period in cand.starts(hints):
-            z = np.concatenate([z_nom, z_eff])
-            p = fitter.params_of(z, cand, hints, period)
-            cost = float(np.sum(fitter.residual(p) ** 2))
-            if best is None or cost < best[0]:
-                best = (cost, z, period)
-        if best is None:  # pragma: no cover - every candidate has starts
-            continue
-        # the effect alone first (cheap: few parameters), then everything together; stick-slip
-        # makes the cost rough, so keep whichever stage fits the *fitted* runs best
-        period = best[2]
-        z_eff = fitter.fit_effect(z_nom, best[1][z_nom.size :], cand, hints, period, max_nfev)
-        z_one = np.concatenate([z_nom, z_eff])
-        z_all, _ = fitter.fit(z_one, cand, hints, period, max_nfev=max_nfev)
-        stages = [best[1], z_one, z_all]
-        costs = [
-            float(np.sum(fitter.residual(fitter.params_of(z, cand, hints, period)) ** 2))
-            for z in stages
-        ]
-        z_fit = stages[int(np.argmin(costs))]
-        p_fit = fitter.params_of(z_fit, cand, hints, period)
         gap_c = _gap(p_fit, held_runs)
         score = math.log(max(gap_c, 1e-12) / max(gap0, 1e-12)) + _PENALTY_PER_PARAM * cand.n_params
         results.append(
@@ -776,15 +887,46 @@ def diagnose_dataset(
 # --------------------------------------------------------------------------- model file
 
 
-def corrected_model_document(
-    result: DiscrepancyResult, ds: JointDataset, base_arm: str | Path = "trailer_arm"
-) -> dict[str, Any]:
-    """An arm-model document (``extends`` + ``overrides``) with the corrected joint.
+@dataclass(frozen=True)
+class LoadCheck:
+    """The fitted load against the arm model's links at the locked configuration (SI).
 
-    The joint's whole entry is replaced (the loader's dotted overrides cannot add the new
-    ``effects`` key): friction from the fit, the data set's motor constants, ``J_extra_kg_m2``
-    set so that J_rotor + J_extra + TR²·M_ii (arm locked mid-travel) equals the fitted I_eq, and
-    the found effect's parameters under ``effects``.
+    Attributes:
+        inertia_fitted_kg_m2: fitted I_eq at the motor shaft.
+        inertia_rotor_kg_m2: J_rotor (data set, else model).
+        inertia_links_kg_m2: TR²·M_ii of the model's links, arm locked mid-travel.
+        j_extra_implied_kg_m2: I_eq − J_rotor − TR²·M_ii (what J_extra would have to be).
+        j_extra_written_kg_m2: the value written, max(implied, 0).
+        gravity_fitted_Nm, gravity_model_Nm: TR·G fitted and from the model (None if the
+            joint carries no gravity load).
+        moving_mass_fitted_kg, moving_mass_model_kg: for a vertical screw, TR·G·(2π/lead)/g.
+        warnings: plain sentences for the user (empty when data and model agree).
+    """
+
+    inertia_fitted_kg_m2: float
+    inertia_rotor_kg_m2: float
+    inertia_links_kg_m2: float
+    j_extra_implied_kg_m2: float
+    j_extra_written_kg_m2: float
+    gravity_fitted_Nm: float | None
+    gravity_model_Nm: float | None
+    moving_mass_fitted_kg: float | None
+    moving_mass_model_kg: float | None
+    warnings: tuple[str, ...]
+
+    def to_json(self) -> dict[str, Any]:
+        """The ``load_check`` entry of ``planner discrepancy --json``."""
+        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
+
+
+_GRAVITY_TOLERANCE = 0.10  # fitted TR·G off the model's by more than this fraction: warn
+_G = 9.80665
+
+
+def load_check(
+    result: DiscrepancyResult, ds: JointDataset, base_arm: str | Path = "trailer_arm"
+) -> LoadCheck:
+    """Compare the fitted I_eq (and TR·G) with what the arm model's links imply.
 
     Raises:
         InputError: the base arm has no joint of the data set's name.
@@ -801,13 +943,78 @@ def corrected_model_document(
         )
     joint = arm.joint(ds.joint)
     idx = names.index(ds.joint)
-    src = f"fitted by planner discrepancy from {ds.path}"
     p = result.corrected
     q_rest = np.array([0.5 * (j.lower.v + j.upper.v) for j in arm.joints])
-    m_ii = float(RigidBody(arm).mass_matrix(q_rest)[idx, idx])
+    body = RigidBody(arm)
     n = joint.motor_rad_per_joint_unit
+    links = float(body.mass_matrix(q_rest)[idx, idx]) / n**2
     j_rotor = ds.motor.J_rotor_kg_m2 or joint.motor.J_rotor_kg_m2.v
-    j_extra = p.inertia_kg_m2 - j_rotor - m_ii / n**2
+    implied = p.inertia_kg_m2 - j_rotor - links
+    warnings: list[str] = []
+    if implied < 0.0:
+        warnings.append(
+            f"the data imply a smaller load inertia than the model's links at the locked "
+            f"configuration: fitted I_eq = {p.inertia_kg_m2:.6g} kg·m² at the motor, but "
+            f"J_rotor {j_rotor:.6g} + TR²·M_ii {links:.6g} (links, arm mid-travel) = "
+            f"{j_rotor + links:.6g} kg·m²; J_extra would be {implied:.4g} kg·m², written as 0 — "
+            f"review the link masses/inertias of joints from {ds.joint} outwards"
+        )
+    g_model = float(body.gravity(q_rest)[idx]) / n
+    g_fit: float | None = None
+    mass_fit = mass_model = None
+    if abs(g_model) > 1e-9 or abs(p.gravity_torque_Nm) > 1e-9:
+        g_fit = p.gravity_torque_Nm
+        if joint.transmission.kind == "ball_screw":
+            mass_fit, mass_model = g_fit * n / _G, g_model * n / _G
+        if abs(g_fit - g_model) > _GRAVITY_TOLERANCE * max(abs(g_model), 1e-9):
+            mass = (
+                f" (moving mass {mass_fit:.4g} kg fitted vs {mass_model:.4g} kg in the model)"
+                if mass_fit is not None and mass_model is not None
+                else ""
+            )
+            warnings.append(
+                f"the fitted gravity torque TR·G = {g_fit:.5g} N·m differs from the model's "
+                f"{g_model:.5g} N·m by {100 * (g_fit / g_model - 1):+.0f} %{mass}; the model file "
+                "keeps the link masses — review them (and the payload) if the data are right"
+            )
+    return LoadCheck(
+        inertia_fitted_kg_m2=p.inertia_kg_m2,
+        inertia_rotor_kg_m2=j_rotor,
+        inertia_links_kg_m2=links,
+        j_extra_implied_kg_m2=implied,
+        j_extra_written_kg_m2=max(implied, 0.0),
+        gravity_fitted_Nm=g_fit,
+        gravity_model_Nm=g_model if g_fit is not None else None,
+        moving_mass_fitted_kg=mass_fit,
+        moving_mass_model_kg=mass_model,
+        warnings=tuple(warnings),
+    )
+
+
+def corrected_model_document(
+    result: DiscrepancyResult, ds: JointDataset, base_arm: str | Path = "trailer_arm"
+) -> dict[str, Any]:
+    """An arm-model document (``extends`` + ``overrides``) with the corrected joint.
+
+    The joint's whole entry is replaced (the loader's dotted overrides cannot add the new
+    ``effects`` key): friction from the fit, the data set's motor constants, ``J_extra_kg_m2``
+    set so that J_rotor + J_extra + TR²·M_ii (arm locked mid-travel) equals the fitted I_eq —
+    never below 0: when the data show less load inertia than the links, J_extra is 0 and
+    :func:`load_check` says so — and the found effect's parameters under ``effects``.
+
+    Raises:
+        InputError: the base arm has no joint of the data set's name.
+    """
+    from planner.machines import load_arm
+
+    check = load_check(result, ds, base_arm)
+    arm = load_arm(base_arm)
+    joint = arm.joint(ds.joint)
+    src = f"fitted by planner discrepancy from {ds.path}"
+    p = result.corrected
+    j_rotor = check.inertia_rotor_kg_m2
+    j_extra = check.j_extra_written_kg_m2
+    m_ii_n2 = check.inertia_links_kg_m2
     entry = joint.model_dump(exclude_none=True)
 
     def qty(value: float, source: str) -> dict[str, Any]:
@@ -828,10 +1035,13 @@ def corrected_model_document(
     entry["motor"]["Kb_V_s_per_rad"] = qty(ds.motor.Kb_V_s_per_rad, ds_src)
     entry["motor"]["Ra_ohm"] = qty(ds.motor.Ra_ohm, ds_src)
     entry["motor"]["J_rotor_kg_m2"] = qty(j_rotor, ds_src if ds.motor.J_rotor_kg_m2 else "model")
+    clipped = (
+        " (negative: clipped to 0, see the warnings)" if check.j_extra_implied_kg_m2 < 0 else ""
+    )
     entry["transmission"]["J_extra_kg_m2"] = qty(
         j_extra,
         f"{src}: fitted I_eq {p.inertia_kg_m2:.6g} kg·m² minus J_rotor minus TR²·M_ii "
-        f"({m_ii / n**2:.6g} kg·m², arm locked mid-travel)",
+        f"({m_ii_n2:.6g} kg·m², arm locked mid-travel){clipped}",
     )
     if "armature_inductance" in p.effects:
         entry["motor"]["La_H"] = qty(p.effects["armature_inductance"]["inductance_H"], src)
