@@ -38,6 +38,25 @@ error is about (h/τ)²/12 ≈ 0.3 % per time constant, and it is A-stable. Stif
 ``tool_force`` are evaluated explicitly once per substep: pass a smaller ``dt_s`` when
 h·√(k/m_eff) is not small.
 
+Effects (``Joint.effects``, :class:`ArmEffects`; the equations of :mod:`planner.sim.joint`).
+``stribeck`` adds s·excess·exp(−(θ̇m/speed)²) to the sliding friction (evaluated at the
+substep's starting speed) and raises the breakaway torque to max(stiction, |c_s| + excess);
+``position_ripple`` is a load A·sin(k·θm + φ) at the motor, averaged over each substep's travel
+(so a ripple faster than the substep averages out rather than aliasing); ``gravity`` a load
+n·A·sin(q + φ) at the joint; ``armature_inductance`` is the motor's La. ``backlash`` and
+``joint_compliance`` make the joint two bodies: the rotor (Jm, with the friction, the ripple and
+its own angle θm, which the encoder reads) and the link side (the joint q in the rigid body,
+gravity and the joint-angle load on it), coupled by the torque τc = k·e + c·(θ̇m − n·q̇) of the
+deflection e = θm − n·q less the half gap (zero, and no damping, inside the gap; backlash alone
+has the critically damped 150 Hz contact of planner.sim.joint), which reaches the link as n·η·τc.
+The rotor is advanced as in the single-joint kernel (semi-implicit Euler, current by its exact
+exponential) with τc of the substep's start; the default ``dt_s`` keeps ω_n·h ≤ 0.25 and
+c·h/J_red ≤ 0.5 for the coupling and ≥ 4 substeps per ripple period at the no-load speed. The
+ledger books the ripple and joint-angle loads as ``external_work_J`` and what the coupling
+stores and dissipates as ``transmission_J``; with a two-body joint the explicit coupling
+leaves a residual of order h (≈ 0.5 % of the energy in at the default step). A link side that
+reaches an end stop is held there until the coupling pulls it away.
+
 Controller (:meth:`ArmSimulator.track`). Sampled at ``rate_hz`` with a zero-order hold; per tick
 V = V_ff + kp·(q_ref − q_enc) + kd·(q̇_ref − q̇_enc), clipped to ±V_max. q_enc is the quantised
 encoder (whole counts of 2π/counts_per_rev at the motor), q̇_enc its backward difference through
@@ -64,8 +83,10 @@ from numpy.typing import NDArray
 from planner.dynamics import ActuatorSet, RigidBody
 from planner.errors import InputError
 from planner.machines.schema import ArmModel
+from planner.sim.joint import EFFECT_PARAMETERS
 
 __all__ = [
+    "ArmEffects",
     "ArmReference",
     "ArmSimulator",
     "ControllerConfig",
@@ -89,6 +110,236 @@ environment applies on the tool tip; it reaches the joints as Jᵀ·F."""
 
 _LOCK_FACTOR = 1e12  # reflected inertia of a locked joint, relative to the largest M_ii
 _EPS_T = 1e-12
+
+
+_CONTACT_HZ = 150.0  # backlash contact stiffness, as planner.sim.joint: nearly rigid at 1 kHz
+
+
+@dataclass(frozen=True)
+class ArmEffects:
+    """The extra effects of ``Joint.effects`` of every joint, as arrays (n,) in joint order.
+
+    The names and SI parameters are those of :data:`planner.sim.joint.EFFECT_PARAMETERS`, and
+    the equations those of the single-joint kernel there (motor-side torques, N·m; a joint
+    without an effect has 0 in its columns):
+
+    - ``stribeck``: friction s·(|c_s| + excess·exp(−(θ̇m/speed)²)) + b_s·θ̇m while moving in
+      sense s; breaking away from rest needs max(stiction, |c_s| + excess).
+    - ``position_ripple``: load A·sin(k·θm + φ) at the motor, θm = n·q the motor angle.
+    - ``gravity``: load A·sin(q + φ) at the motor (n·A·sin(q + φ) at the joint), q the joint
+      position in joint units.
+    - ``armature_inductance``: La of the motor (replaces ``Motor.La_H``).
+    - ``backlash`` (dead zone of total width ``gap_rad``, motor radians) and
+      ``joint_compliance`` (spring ``stiffness`` N·m/rad and damper N·m·s/rad, motor side):
+      the joint becomes two bodies — the rotor side (J_rotor + J_extra, with the friction)
+      and the link side — coupled by the spring–damper (backlash alone: a critically damped
+      150 Hz contact), see :class:`ArmSimulator`.
+
+    Attributes:
+        names: joint names.
+        by_joint: the effects of each joint, name → {parameter: SI value}.
+        stribeck_excess_Nm, stribeck_speed_rad_per_s: Stribeck excess and speed (speed 1 where
+            absent, never used).
+        ripple_amplitude_Nm, ripple_cycles_per_rev, ripple_phase_rad: position ripple.
+        gravity_amplitude_Nm, gravity_phase_rad: joint-angle-periodic load.
+        inductance_H: NaN where the joint has no ``armature_inductance``.
+        backlash_gap_rad: dead-zone width, motor rad (0: none).
+        compliance: joints with ``joint_compliance``, bool.
+    """
+
+    names: tuple[str, ...]
+    by_joint: tuple[dict[str, dict[str, float]], ...]
+    stribeck_excess_Nm: FloatArray
+    stribeck_speed_rad_per_s: FloatArray
+    ripple_amplitude_Nm: FloatArray
+    ripple_cycles_per_rev: FloatArray
+    ripple_phase_rad: FloatArray
+    gravity_amplitude_Nm: FloatArray
+    gravity_phase_rad: FloatArray
+    inductance_H: FloatArray
+    backlash_gap_rad: FloatArray
+    compliance: NDArray[np.bool_]
+
+    @classmethod
+    def from_arm(cls, arm: ArmModel) -> ArmEffects:
+        """Read and check ``Joint.effects`` of every joint.
+
+        Raises:
+            InputError: an unknown effect, missing or unknown parameters, a non-finite or
+                vector value, or a value of the wrong sign — naming the joint and the effect.
+        """
+        n = len(arm.joints)
+        cols = {
+            k: np.zeros(n)
+            for k in (
+                "sx",
+                "sv",
+                "ra",
+                "rn",
+                "rp",
+                "ga",
+                "gp",
+                "gap",
+            )
+        }
+        cols["sv"][:] = 1.0
+        ind = np.full(n, np.nan)
+        comp = np.zeros(n, dtype=bool)
+        by_joint: list[dict[str, dict[str, float]]] = []
+        for k, j in enumerate(arm.joints):
+            effs: dict[str, dict[str, float]] = {}
+            for name, pars in j.effects.items():
+                where = f"joints.{j.name}.effects.{name}"
+                if name not in EFFECT_PARAMETERS:
+                    raise InputError(
+                        f"{where}: unknown effect {name!r} of joint {j.name}",
+                        f"known effects: {', '.join(sorted(EFFECT_PARAMETERS))}",
+                    )
+                want = EFFECT_PARAMETERS[name]
+                missing = [p for p in want if p not in pars]
+                extra = sorted(set(pars) - set(want))
+                if missing or extra:
+                    raise InputError(
+                        f"{where}: effect {name!r} of joint {j.name} needs parameters "
+                        f"{list(want)}; missing {missing}, unknown {extra}",
+                        "write the parameters planner discrepancy names (SI)",
+                    )
+                vals: dict[str, float] = {}
+                for p in want:
+                    raw = pars[p].value
+                    if isinstance(raw, list) or not math.isfinite(float(raw)):
+                        raise InputError(
+                            f"{where}.{p} of joint {j.name} must be one finite number, got {raw!r}"
+                        )
+                    vals[p] = float(raw)
+                effs[name] = vals
+            for name, need in (
+                ("stribeck", ("excess_Nm", "speed_rad_per_s")),
+                ("backlash", ("gap_rad",)),
+                ("armature_inductance", ("inductance_H",)),
+                ("joint_compliance", ("damping_Nm_s_per_rad",)),
+            ):
+                for p in need:
+                    if name in effs and effs[name][p] < 0.0:
+                        raise InputError(
+                            f"joints.{j.name}.effects.{name}.{p} of joint {j.name} must be ≥ 0, "
+                            f"got {effs[name][p]}"
+                        )
+            for name, p in (
+                ("stribeck", "speed_rad_per_s"),
+                ("joint_compliance", "stiffness_Nm_per_rad"),
+            ):
+                if name in effs and not effs[name][p] > 0.0:
+                    raise InputError(
+                        f"joints.{j.name}.effects.{name}.{p} of joint {j.name} must be > 0, "
+                        f"got {effs[name][p]}"
+                    )
+            if "stribeck" in effs:
+                cols["sx"][k] = effs["stribeck"]["excess_Nm"]
+                cols["sv"][k] = effs["stribeck"]["speed_rad_per_s"]
+            if "position_ripple" in effs:
+                r = effs["position_ripple"]
+                cols["ra"][k] = r["amplitude_Nm"]
+                cols["rn"][k] = r["cycles_per_rev"]
+                cols["rp"][k] = r["phase_rad"]
+            if "gravity" in effs:
+                cols["ga"][k] = effs["gravity"]["amplitude_Nm"]
+                cols["gp"][k] = effs["gravity"]["phase_rad"]
+            if "armature_inductance" in effs:
+                ind[k] = effs["armature_inductance"]["inductance_H"]
+            if "backlash" in effs:
+                cols["gap"][k] = effs["backlash"]["gap_rad"]
+            comp[k] = "joint_compliance" in effs
+            by_joint.append(effs)
+        return cls(
+            names=tuple(j.name for j in arm.joints),
+            by_joint=tuple(by_joint),
+            stribeck_excess_Nm=cols["sx"],
+            stribeck_speed_rad_per_s=cols["sv"],
+            ripple_amplitude_Nm=cols["ra"],
+            ripple_cycles_per_rev=cols["rn"],
+            ripple_phase_rad=cols["rp"],
+            gravity_amplitude_Nm=cols["ga"],
+            gravity_phase_rad=cols["gp"],
+            inductance_H=ind,
+            backlash_gap_rad=cols["gap"],
+            compliance=comp,
+        )
+
+    @property
+    def any(self) -> bool:
+        """True when some joint has an effect."""
+        return any(bool(e) for e in self.by_joint)
+
+    @property
+    def two_body(self) -> NDArray[np.bool_]:
+        """Joints simulated as two bodies (backlash or compliance), (n,) bool."""
+        has_backlash = np.array(["backlash" in e for e in self.by_joint], dtype=bool)
+        return np.asarray(has_backlash | self.compliance, dtype=bool)
+
+    def with_inductance(self, La_H: FloatArray) -> FloatArray:
+        """The armature inductance to simulate, (n,), H: the effect's where given, else
+        ``La_H`` (the motors' catalogue values)."""
+        return np.where(
+            np.isnan(self.inductance_H), np.asarray(La_H, dtype=float), self.inductance_H
+        )
+
+    def stribeck_Nm(self, speed_rad_per_s: FloatArray) -> FloatArray:
+        """Stribeck part of the sliding friction, sign(θ̇m)·excess·exp(−(θ̇m/speed)²), N·m at the
+        motor, same shape as the motor speed (…, n); 0 at rest."""
+        w = np.asarray(speed_rad_per_s, dtype=float)
+        return (
+            np.sign(w)
+            * self.stribeck_excess_Nm
+            * np.exp(-((w / self.stribeck_speed_rad_per_s) ** 2))
+        )
+
+    def ripple_Nm(self, motor_angle_rad: FloatArray) -> FloatArray:
+        """Position ripple A·sin(k·θm + φ), N·m at the motor, shape of θm (…, n)."""
+        th = np.asarray(motor_angle_rad, dtype=float)
+        return self.ripple_amplitude_Nm * np.sin(
+            self.ripple_cycles_per_rev * th + self.ripple_phase_rad
+        )
+
+    def gravity_Nm(self, q: FloatArray) -> FloatArray:
+        """Joint-angle load A·sin(q + φ), N·m at the motor, shape of q (…, n) (joint units)."""
+        qq = np.asarray(q, dtype=float)
+        return self.gravity_amplitude_Nm * np.sin(qq + self.gravity_phase_rad)
+
+    def motor_load_Nm(
+        self, q: FloatArray, qd: FloatArray, n: FloatArray, efficiency: FloatArray
+    ) -> FloatArray:
+        """Extra torque (…, n), N·m at the motor, the effects ask of a motor moving rigidly at
+        q, q̇ (…, n) joint units: Stribeck excess + ripple + joint-angle load / η (``n`` motor
+        rad per joint unit and ``efficiency``, (n,))."""
+        qq = np.asarray(q, dtype=float)
+        w = np.asarray(qd, dtype=float) * n
+        return np.asarray(
+            self.stribeck_Nm(w) + self.ripple_Nm(qq * n) + self.gravity_Nm(qq) / efficiency,
+            dtype=float,
+        )
+
+    def coupling(
+        self, motor_inertia_kg_m2: FloatArray, link_inertia_kg_m2: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
+        """Stiffness (N·m/rad) and damping (N·m·s/rad) of the two-body coupling, motor side,
+        (n,) each: the compliance's where given, else the backlash contact — a critically
+        damped 150 Hz spring on the reduced inertia Jm·JL/(Jm + JL) (as planner.sim.joint) —
+        and 0 for rigid joints. Inertias (n,), kg·m², motor side."""
+        jm = np.asarray(motor_inertia_kg_m2, dtype=float)
+        jl = np.asarray(link_inertia_kg_m2, dtype=float)
+        j_red = jm * jl / np.maximum(jm + jl, 1e-300)
+        w_c = 2.0 * math.pi * _CONTACT_HZ
+        k = np.zeros(len(self.names))
+        c = np.zeros(len(self.names))
+        for i, e in enumerate(self.by_joint):
+            if "joint_compliance" in e:
+                k[i] = e["joint_compliance"]["stiffness_Nm_per_rad"]
+                c[i] = e["joint_compliance"]["damping_Nm_s_per_rad"]
+            elif "backlash" in e:
+                k[i] = j_red[i] * w_c**2
+                c[i] = 2.0 * j_red[i] * w_c
+        return k, c
 
 
 def _as_2d(x: object, name: str, rows: int, cols: int) -> FloatArray:
@@ -321,7 +572,8 @@ class SimResult:
     Attributes:
         time_s: sample times, (T,), s.
         q, qd: joint positions (m|rad) and velocities (m/s|rad/s) at the samples.
-        motor_angle_rad: θm = n·q, motor radians (zero at q = 0).
+        motor_angle_rad: θm, motor radians: n·q (zero at q = 0), or for a two-body joint
+            (backlash, compliance) the rotor's own angle.
         encoder_counts: whole encoder counts floor(θm / (2π/counts_per_rev)), int64.
         current_A: armature current averaged over [t_k, t_{k+1}) (the last sample: the
             current at that instant), A; Σ V·i·Δt is the electrical energy.
@@ -338,6 +590,8 @@ class SimResult:
         joint_names: names, in order.
         dt_s: integration substep used, s.
         gains: the controller gains (tracking runs), else None.
+        motor_speed_rad_per_s: rotor speeds θ̇m (T, n), rad/s (n·q̇ for rigid joints; the
+            rotor's own speed for two-body joints, see :class:`ArmEffects`).
     """
 
     time_s: FloatArray
@@ -360,6 +614,7 @@ class SimResult:
     p_ref_in_base_m: FloatArray | None = None
     tool_error_m: FloatArray | None = None
     gains: ControllerGains | None = None
+    motor_speed_rad_per_s: FloatArray | None = None
 
     def rms_current_A(self, start_s: float | None = None, end_s: float | None = None) -> FloatArray:
         """RMS armature current over [start_s, end_s] (default: the whole run), (n,), A."""
@@ -426,8 +681,32 @@ class _Engine:
         self.Km, self.Kb, self.Ra, self.La = lst(a.Km), lst(a.Kb), lst(a.Ra), lst(a.La)
         self.cp, self.cn = lst(a.coulomb_pos_Nm), lst(a.coulomb_neg_Nm)
         self.bp, self.bn = lst(a.viscous_pos), lst(a.viscous_neg)
-        self.brk_pos = lst(np.maximum(a.stiction_Nm, a.coulomb_pos_Nm))
-        self.brk_neg = lst(np.maximum(a.stiction_Nm, -a.coulomb_neg_Nm))
+        eff = sim.effects
+        # Stribeck: friction at zero speed is |c_s| + excess, so breaking away needs at least it.
+        self.brk_pos = lst(np.maximum(a.stiction_Nm, a.coulomb_pos_Nm + eff.stribeck_excess_Nm))
+        self.brk_neg = lst(np.maximum(a.stiction_Nm, -a.coulomb_neg_Nm + eff.stribeck_excess_Nm))
+        self.sx, self.sv = lst(eff.stribeck_excess_Nm), lst(eff.stribeck_speed_rad_per_s)
+        self.r_a, self.r_k = lst(eff.ripple_amplitude_Nm), lst(eff.ripple_cycles_per_rev)
+        self.r_p = lst(eff.ripple_phase_rad)
+        self.g_a, self.g_p = lst(eff.gravity_amplitude_Nm), lst(eff.gravity_phase_rad)
+        self.has_ripple = any(x != 0.0 for x in self.r_a)
+        self.has_gef = any(x != 0.0 for x in self.g_a)
+        self.has_str = any(x != 0.0 for x in self.sx)
+        # Two-body joints (backlash / compliance): the rotor's own state and the coupling.
+        self.tb = [bool(x) for x in eff.two_body]
+        self.tb_idx = [j for j in range(nj) if self.tb[j]]
+        self.fs = lst(a.stiction_Nm)
+        self.kc, self.cc = lst(sim.coupling_stiffness), lst(sim.coupling_damping)
+        self.half_gap = lst(0.5 * eff.backlash_gap_rad)
+        self.thm: list[float] = [self.n[j] * self.q[j] for j in range(nj)]  # rotor angle, rad
+        self.wm: list[float] = [self.n[j] * self.qd[j] for j in range(nj)]  # rotor speed, rad/s
+        self.tc: list[float] = [0.0] * nj  # coupling torque on the rotor, N·m (motor side)
+        for j in self.tb_idx:
+            self.s[j] = 1.0  # the link side has no friction: never held by stiction
+            self.brk_pos[j] = self.brk_neg[j] = 1e-12  # ... only by an end stop
+        self._rip: list[float] = [0.0] * nj  # ripple over the substep, N·m at the motor
+        self._gef: list[float] = [0.0] * nj  # joint-angle load, joint side, N|N·m
+        self._str: list[float] = [0.0] * nj  # Stribeck excess at the step's speed, N·m
         self.lower, self.upper = lst(sim.lower), lst(sim.upper)
         self.bounded = [not bool(c) for c in sim.continuous]
         M = sim.rigid_body.mass_matrix(np.asarray(self.q))
@@ -493,17 +772,29 @@ class _Engine:
             any_stuck = False
             for j in rng:
                 sj = s[j]
+                if self.tb[j]:
+                    # Two-body joint: only the link side is in the rigid body, driven through
+                    # the coupling (its rotor is advanced in _advance_rotors).
+                    tau[j] = neta[j] * self.tc[j] + tau_ext[j] - self._gef[j]
+                    arm[j] = self.lock if sj == 0.0 else 0.0
+                    any_stuck = any_stuck or sj == 0.0
+                    continue
                 if sj > 0.0:
-                    c, b = self.cp[j], self.bp[j]
+                    c, b = self.cp[j] + self._str[j], self.bp[j]
                 elif sj < 0.0:
-                    c, b = self.cn[j], self.bn[j]
+                    c, b = self.cn[j] - self._str[j], self.bn[j]
                 else:
                     c, b = 0.0, self.bp[j]
                     any_stuck = True
                 c_s[j], b_s[j] = c, b
                 g = Km[j] / Ra_e[j]
                 D = neta[j] * n[j] * (g * Kb[j] + b)
-                tau[j] = neta[j] * (g * V_e[j] - c) + tau_ext[j] - D * qd[j]
+                tau[j] = (
+                    neta[j] * (g * V_e[j] - c - self._rip[j])
+                    + tau_ext[j]
+                    - self._gef[j]
+                    - D * qd[j]
+                )
                 arm[j] = self.lock if sj == 0.0 else self.arm0[j] + half * D
             key = tuple(arm)
             if key != self._arm_key:
@@ -552,8 +843,14 @@ class _Engine:
         q, qd, cur = self.q, self.qd, self.i
         for j in self.rng:
             nj = n[j]
-            wm = nj * u[j]
             qd_new = qd[j] + h * w[j]
+            if self.tb[j]:  # the link side of a two-body joint; its rotor: _advance_rotors
+                self.e_ext[j] += h * (tau_ext[j] - self._gef[j]) * u[j]
+                self.e_tr[j] -= h * self.neta[j] * self.tc[j] * u[j]
+                q[j] = q[j] + h * u[j]
+                qd[j] = qd_new
+                continue
+            wm = nj * u[j]
             im = i_mid[j]
             if La[j] > 0.0:
                 i_start = cur[j]
@@ -567,9 +864,10 @@ class _Engine:
             self.e_conv[j] += h * (Kb[j] - Km[j]) * im * wm
             self.e_fr[j] += h * f[j] * wm
             if self.eta[j] != 1.0:
-                net = Km[j] * im - self.Jm[j] * nj * w[j] - f[j]
+                net = Km[j] * im - self.Jm[j] * nj * w[j] - f[j] - self._rip[j]
                 self.e_tr[j] += h * (1.0 - self.eta[j]) * net * wm
-            self.e_ext[j] += h * tau_ext[j] * u[j]
+            # the effects' position-dependent loads count as work done on the joint
+            self.e_ext[j] += h * ((tau_ext[j] - self._gef[j]) * u[j] - self._rip[j] * wm)
             self.acc_i[j] += h * im
             self.acc_i2[j] += h * im * im
             big = max(abs(i_start), abs(i_new))
@@ -581,16 +879,142 @@ class _Engine:
         self.acc_t += h
         self.t += h
 
-    def _kinetic(self, q: FloatArray | list[float], qd: FloatArray | list[float]) -> float:
+    def _kinetic(
+        self,
+        q: FloatArray | list[float],
+        qd: FloatArray | list[float],
+        rotor_speed: FloatArray | list[float] | None = None,
+    ) -> float:
+        """Kinetic energy, J: links + rotors (rotor speeds (n,), rad/s; default n·q̇, with the
+        two-body joints' own rotor speeds)."""
         qa, qda = np.asarray(q, dtype=float), np.asarray(qd, dtype=float)
         M = self.sim.rigid_body.mass_matrix(qa)
-        wm = np.asarray(self.n) * qda
+        if rotor_speed is None:
+            rotor_speed = self.motor_speeds(qda.tolist())
+        wm = np.asarray(rotor_speed, dtype=float)
         return 0.5 * float(qda @ M @ qda) + 0.5 * float(np.sum(np.asarray(self.Jm) * wm**2))
+
+    def motor_angles(self) -> list[float]:
+        """Rotor angles θm (n,), rad: n·q, or the two-body joints' own rotor angle."""
+        return [self.thm[j] if self.tb[j] else self.n[j] * self.q[j] for j in self.rng]
+
+    def motor_speeds(self, qd: list[float] | None = None) -> list[float]:
+        """Rotor speeds θ̇m (n,), rad/s: n·q̇, or the two-body joints' own rotor speed."""
+        v = self.qd if qd is None else qd
+        return [self.wm[j] if self.tb[j] else self.n[j] * v[j] for j in self.rng]
+
+    def stuck_list(self) -> list[bool]:
+        """Joints held by stiction or an end stop (two-body joints: the rotor at rest)."""
+        return [self.wm[j] == 0.0 if self.tb[j] else self.s[j] == 0.0 for j in self.rng]
+
+    def _effect_loads(self, h: float, qm: list[float]) -> None:
+        """The effects' loads for a substep of length h from the present state: ripple averaged
+        over the rotor's predicted travel, the joint-angle load at the mid-step position qm,
+        the Stribeck excess at the present speed, the two-body coupling torques."""
+        rng = self.rng
+        if self.has_ripple:
+            th0 = self.motor_angles()
+            w0 = self.motor_speeds()
+            for j in rng:
+                A = self.r_a[j]
+                if A == 0.0:
+                    continue
+                a0 = self.r_k[j] * th0[j] + self.r_p[j]
+                da = self.r_k[j] * w0[j] * h
+                # mean of A·sin over [a0, a0 + da]: the exact impulse at constant speed, so a
+                # ripple faster than the substep averages out instead of aliasing
+                if abs(da) > 1e-6:
+                    self._rip[j] = A * (math.cos(a0) - math.cos(a0 + da)) / da
+                else:
+                    self._rip[j] = A * math.sin(a0 + 0.5 * da)
+        if self.has_gef:
+            for j in rng:
+                if self.g_a[j] != 0.0:
+                    self._gef[j] = self.n[j] * self.g_a[j] * math.sin(qm[j] + self.g_p[j])
+        if self.has_str:
+            for j in rng:
+                if self.sx[j] != 0.0:
+                    w = self.wm[j] if self.tb[j] else self.n[j] * self.qd[j]
+                    self._str[j] = self.sx[j] * math.exp(-((w / self.sv[j]) ** 2))
+        for j in self.tb_idx:
+            d = self.thm[j] - self.n[j] * self.q[j]
+            hg = self.half_gap[j]
+            if hg > 0.0 and -hg <= d <= hg:
+                self.tc[j] = 0.0
+                continue
+            e = d - hg if d > hg else (d + hg if hg > 0.0 else d)
+            self.tc[j] = self.kc[j] * e + self.cc[j] * (self.wm[j] - self.n[j] * self.qd[j])
+
+    def _advance_rotors(self, h: float, V: list[float]) -> None:
+        """Advance the rotors of the two-body joints by h with the coupling torque of the
+        step's start: the single-joint kernel of planner.sim.joint (semi-implicit Euler,
+        viscous and back-EMF damping implicit, current by its exact exponential)."""
+        for j in self.tb_idx:
+            Km, Kb, Ra, La, Jm = self.Km[j], self.Kb[j], self.Ra[j], self.La[j], self.Jm[j]
+            w, th, vj = self.wm[j], self.thm[j], V[j]
+            i0 = self.i[j] if La > 0.0 else (vj - Kb * w) / Ra
+            if La > 0.0:
+                i_inf = (vj - Kb * w) / Ra
+                cur = i_inf + (self.i[j] - i_inf) * math.exp(-h * Ra / La)
+                tau_m, b_el = Km * cur, 0.0
+            else:
+                cur = 0.0
+                tau_m, b_el = Km * vj / Ra, Km * Kb / Ra
+            drive = tau_m - self._rip[j] - self.tc[j]
+            if w == 0.0:
+                sgn = 1.0 if drive > self.fs[j] else (-1.0 if drive < -self.fs[j] else 0.0)
+            else:
+                sgn = 1.0 if w > 0.0 else -1.0
+            fr, bv, w_new = 0.0, 0.0, 0.0
+            if sgn != 0.0:
+                fr, bv = (self.cp[j], self.bp[j]) if sgn > 0.0 else (self.cn[j], self.bn[j])
+                fr += sgn * self._str[j]
+                w_new = (Jm * w + h * (drive - fr)) / (Jm + h * (bv + b_el))
+                if w_new * sgn <= 0.0:
+                    frac = w / (w - w_new) if w != 0.0 else 0.0
+                    th_new = th + 0.5 * w * frac * h
+                    w_new = 0.0
+                else:
+                    th_new = th + h * w_new
+            else:
+                th_new = th
+            if w == 0.0 and w_new != 0.0:
+                self.events.append(SimEvent(self.t - h, j, self.sim.joint_names[j], "breakaway"))
+            elif w != 0.0 and w_new == 0.0:
+                self.events.append(SimEvent(self.t, j, self.sim.joint_names[j], "stick"))
+            dth = th_new - th
+            if La > 0.0:
+                i_new = cur
+                im = 0.5 * (i0 + i_new)
+                self.e_mag[j] += 0.5 * La * (i_new * i_new - i0 * i0)
+            else:
+                i_new = (vj - Kb * w_new) / Ra
+                im = i_new
+            self.e_in[j] += h * vj * im
+            self.e_cu[j] += h * Ra * im * im
+            self.e_conv[j] += (Kb - Km) * im * dth
+            self.e_fr[j] += (fr + bv * w_new) * dth
+            self.e_ext[j] -= self._rip[j] * dth
+            self.e_tr[j] += self.tc[j] * dth
+            self.acc_i[j] += h * im
+            self.acc_i2[j] += h * im * im
+            big = max(abs(i0), abs(i_new))
+            if big > self.acc_imax[j]:
+                self.acc_imax[j] = big
+            self.i[j] = i_new
+            self.thm[j] = th_new
+            self.wm[j] = w_new
 
     def substep(self, h: float, V: list[float]) -> None:
         """Advance by h with voltage V (n,), splitting at zero-velocity and end-stop events."""
+        qm_l = [self.q[j] + 0.5 * h * self.qd[j] for j in self.rng]
+        self._effect_loads(h, qm_l)
+        self._substep_links(h, V, qm_l)
+        if self.tb_idx:
+            self._advance_rotors(h, V)
+
+    def _substep_links(self, h: float, V: list[float], qm_l: list[float]) -> None:
         rng = self.rng
-        qm_l = [self.q[j] + 0.5 * h * self.qd[j] for j in rng]
         qm = np.array(qm_l)
         tau_ext = self._loads(self.t + 0.5 * h, qm, np.array(self.qd))
         remaining = h
@@ -606,7 +1030,7 @@ class _Engine:
                 if sj == 0.0:
                     continue
                 qd_new = qd[j] + remaining * w[j]
-                if sj * qd_new <= 0.0:
+                if sj * qd_new <= 0.0 and not self.tb[j]:
                     den = qd[j] - qd_new
                     a_v = qd[j] / den if (sj * qd[j] > 0.0 and den != 0.0) else 0.0
                     a_v = min(max(a_v, 0.0), 1.0)
@@ -646,6 +1070,8 @@ class _Engine:
             ev = "stick" if kind == 1 else "limit"
             self.events.append(SimEvent(self.t, j, self.sim.joint_names[j], ev))
             for k in rng:  # a sense that no longer matches its velocity: stopped too
+                if self.tb[k]:
+                    continue
                 if self.s[k] != 0.0 and self.s[k] * self.qd[k] < 0.0:
                     self.qd[k] = 0.0
                     self.s[k] = 0.0
@@ -705,13 +1131,44 @@ class ArmSimulator:
         self._fk_model = self.rigid_body.pinocchio_model
         self._fk_data = self._fk_model.createData()
         a = self.actuators
+        self.effects = ArmEffects.from_arm(arm)
+        eff = self.effects
+        # armature_inductance is the motor's La (the catalogue La_H where it is absent)
+        a.La = eff.with_inductance(a.La)
         q_mid = np.where(self.continuous, 0.0, 0.5 * (self.lower + self.upper))
-        i_eq = a.J_motor_kg_m2 + np.diag(self.rigid_body.mass_matrix(q_mid)) / a.n**2
+        m_mid = np.diag(self.rigid_body.mass_matrix(q_mid)) / a.n**2
+        i_eq = a.J_motor_kg_m2 + m_mid
         b = 0.5 * (a.viscous_pos + a.viscous_neg) + a.Km * a.Kb / a.Ra
         self.mechanical_time_constant_s: FloatArray = i_eq / b
         tau_e = np.where(a.La > 0.0, a.La / a.Ra, np.inf)
         self.electrical_time_constant_s: FloatArray = tau_e
+        k_c, c_c = eff.coupling(a.J_motor_kg_m2, m_mid)
+        self.coupling_stiffness: FloatArray = k_c
+        """Two-body coupling stiffness (n,), N·m/rad at the motor (0: rigid joint)."""
+        self.coupling_damping: FloatArray = c_c
+        """Two-body coupling damping (n,), N·m·s/rad at the motor."""
         auto = min(1e-3, float(np.min(i_eq / b)) / 5.0, float(np.min(tau_e)) / 2.0)
+        # Effects with their own time scales (as planner.sim.joint.substeps_for): the coupling
+        # explicit in the substep needs ω_n·h ≤ 0.25 and c·h/J_red ≤ 0.5 (J_red the reduced
+        # inertia, link inertia at mid-travel); the ripple at the no-load speed gets ≥ 4
+        # substeps per period.
+        j_red = a.J_motor_kg_m2 * m_mid / (a.J_motor_kg_m2 + m_mid)
+        for j in np.nonzero(eff.two_body)[0]:
+            if not m_mid[j] > 0.0:
+                raise InputError(
+                    f"joint {self.joint_names[j]}: effect "
+                    f"{'backlash' if eff.backlash_gap_rad[j] > 0 else 'joint_compliance'} needs "
+                    "a link side with inertia, but the joint moves no mass",
+                    "remove the effect or give the link its mass",
+                )
+            w_n = math.sqrt(k_c[j] / j_red[j])
+            auto = min(auto, 0.25 / w_n)
+            if c_c[j] > 0.0:
+                auto = min(auto, 0.5 * j_red[j] / c_c[j])
+        for j in np.nonzero(eff.ripple_amplitude_Nm != 0.0)[0]:
+            rate = abs(eff.ripple_cycles_per_rev[j]) * a.no_load_speed_rad_per_s[j]
+            if rate > 0.0:
+                auto = min(auto, 2.0 * math.pi / rate / 4.0)
         if dt_s is None:
             self.dt_s = auto
         else:
@@ -808,7 +1265,7 @@ class ArmSimulator:
         gains: ControllerGains | None = None,
     ) -> SimResult:
         a = self.actuators
-        theta = rec.q * a.n
+        theta = rec.motor_angle
         res = 2.0 * math.pi / a.counts_per_rev
         counts = np.floor(theta / res + 1e-9).astype(np.int64)
         p = self.p_tool_in_base_m(rec.q)
@@ -827,8 +1284,8 @@ class ArmSimulator:
             transmission_J=np.array(eng.e_tr),
             external_work_J=np.array(eng.e_ext),
             impact_J=eng.e_imp,
-            kinetic_start_J=ke(rec.q[0], rec.qd[0]),
-            kinetic_end_J=ke(rec.q[-1], rec.qd[-1]),
+            kinetic_start_J=ke(rec.q[0], rec.qd[0], rec.motor_speed[0]),
+            kinetic_end_J=ke(rec.q[-1], rec.qd[-1], rec.motor_speed[-1]),
             potential_start_J=rb.potential_energy(q_start),
             potential_end_J=rb.potential_energy(rec.q[-1]),
         )
@@ -853,6 +1310,7 @@ class ArmSimulator:
             p_ref_in_base_m=p_ref,
             tool_error_m=err,
             gains=gains,
+            motor_speed_rad_per_s=rec.motor_speed,
         )
 
     # ------------------------------------------------------------ closed loop
@@ -902,7 +1360,8 @@ class ArmSimulator:
         self, t_s: FloatArray, q: FloatArray, qd: FloatArray, qdd: FloatArray, loads: bool = True
     ) -> FloatArray:
         """Inverse-model voltage (K, n), V, along states (K, n) at times (K,): RNEA +
-        ``ActuatorSet.voltage_for`` (+ La·di/dt), with the expected loads when ``loads``."""
+        ``ActuatorSet.voltage_for`` + the effects' motor torques (:meth:`ArmEffects.motor_load_Nm`,
+        rigid) (+ La·di/dt), with the expected loads when ``loads``."""
         rb = self.rigid_body
         tau = np.empty_like(q)
         model, data = self._fk_model, self._fk_data
@@ -914,11 +1373,17 @@ class ArmSimulator:
                 J = rb.tool_jacobian(q[k])
                 p = rb.p_tool_in_base_m(q[k])
                 tau[k] -= J.T @ self._check_force(self.tool_force(float(t_s[k]), p, J @ qd[k]))
-        st = self.actuators.voltage_for(qd, qdd, tau)
+        a = self.actuators
+        st = a.voltage_for(qd, qdd, tau)
         v = np.asarray(st.voltage_V, dtype=float)
-        La = self.actuators.La
+        cur = np.asarray(st.current_A, dtype=float)
+        if self.effects.any:
+            extra_A = self.effects.motor_load_Nm(q, qd, a.n, a.efficiency) / a.Km
+            cur = cur + extra_A
+            v = v + a.Ra * extra_A
+        La = a.La
         if np.any(La > 0.0) and q.shape[0] > 1:
-            v = v + La * np.gradient(np.asarray(st.current_A), t_s, axis=0)
+            v = v + La * np.gradient(cur, t_s, axis=0)
         return v
 
     def track(
@@ -974,7 +1439,6 @@ class ArmSimulator:
         eng = _Engine(self, t0, q0, reference.qd[0].copy())
         rec = _Recorder()
         rng = range(self.dof)
-        n = a.n.tolist()
         res = (2.0 * math.pi / a.counts_per_rev).tolist()
         kp_m = (gains.kp_V_per_unit / a.n).tolist()
         kd_m = (gains.kd_V_s_per_unit / a.n).tolist()
@@ -986,12 +1450,13 @@ class ArmSimulator:
         quant = ctl.quantised_encoder
         floor = math.floor
 
-        def measure(q: list[float]) -> list[float]:
+        def measure(th: list[float]) -> list[float]:
+            # the encoder is on the motor shaft: the rotor angle (n·q unless two-body)
             if quant:
-                return [floor(q[j] * n[j] / res[j] + 1e-9) * res[j] for j in rng]
-            return [q[j] * n[j] for j in rng]
+                return [floor(th[j] / res[j] + 1e-9) * res[j] for j in rng]
+            return th
 
-        th_prev = measure(eng.q)
+        th_prev = measure(eng.motor_angles())
         w_f = [float(x) for x in reference.qd[0] * a.n]
         match = ctl.filter_reference_velocity
         tr_prev = th_ref[0]
@@ -999,7 +1464,7 @@ class ArmSimulator:
         vc = [0.0] * self.dof
         sat = [False] * self.dof
         for k in range(K):
-            th = measure(eng.q)
+            th = measure(eng.motor_angles())
             ff, tr, wr = v_ffl[k], th_ref[k], w_ref[k]
             if match:
                 for j in rng:
@@ -1034,11 +1499,15 @@ class _Recorder:
         self._imax: list[list[float]] = []
         self._volt: list[list[float]] = []
         self._sat: list[list[bool]] = []
+        self._th: list[list[float]] = []
+        self._wm: list[list[float]] = []
 
     def state(self, eng: _Engine, voltage_V: list[float], saturated: list[bool]) -> None:
         self._q.append(list(eng.q))
         self._qd.append(list(eng.qd))
-        self._stuck.append([x == 0.0 for x in eng.s])
+        self._stuck.append(eng.stuck_list())
+        self._th.append(eng.motor_angles())
+        self._wm.append(eng.motor_speeds())
         self._volt.append(list(voltage_V))
         self._sat.append(list(saturated))
 
@@ -1050,9 +1519,9 @@ class _Recorder:
 
     def finish(self, eng: _Engine) -> None:
         V = self._volt[-1]
+        wm = eng.motor_speeds()
         i = [
-            eng.i[j] if eng.La[j] > 0.0 else (V[j] - eng.Kb[j] * eng.n[j] * eng.qd[j]) / eng.Ra[j]
-            for j in eng.rng
+            eng.i[j] if eng.La[j] > 0.0 else (V[j] - eng.Kb[j] * wm[j]) / eng.Ra[j] for j in eng.rng
         ]
         self._cur.append(i)
         self._i2.append([x * x for x in i])
@@ -1065,3 +1534,5 @@ class _Recorder:
         self.current = np.array(self._cur, dtype=float)
         self.i2 = np.array(self._i2, dtype=float)
         self.imax = np.array(self._imax, dtype=float)
+        self.motor_angle = np.array(self._th, dtype=float)
+        self.motor_speed = np.array(self._wm, dtype=float)

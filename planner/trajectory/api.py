@@ -29,6 +29,7 @@ from planner.dynamics import ActuatorSet, RigidBody
 from planner.errors import InfeasibleError, InputError
 from planner.machines.loader import load_arm
 from planner.machines.schema import ArmModel
+from planner.sim.arm import ArmEffects
 from planner.trajectory.constraints import ExternalLoad, PlanningLimits, ToolForce
 from planner.trajectory.path import (
     JointPath,
@@ -85,7 +86,8 @@ def inverse_model(
 
     Rigid body (pinocchio RNEA, links + tool + payload) → joint forces, minus the environment's
     loads → :meth:`ActuatorSet.voltage_for` (motor inertia, friction of the sense of motion,
-    Ra·i + Kb·θ̇m). Inputs (T,), (T, n) ×3 in joint units.
+    Ra·i + Kb·θ̇m) + the ``Joint.effects`` torques (:meth:`ArmEffects.motor_load_Nm`; no
+    La·di/dt). Inputs (T,), (T, n) ×3 in joint units.
     """
     model = rigid.pinocchio_model
     data = model.createData()
@@ -99,7 +101,9 @@ def inverse_model(
             f = tool_force(float(time_s[k]), rigid.p_tool_in_base_m(q[k]), J @ qd[k])
             tau[k] -= J.T @ np.asarray(f, dtype=float)
     st = act.voltage_for(qd, qdd, tau)
-    return st.voltage_V, st.current_A
+    # Joint.effects (Stribeck, ripple, joint-angle load) as the motor sees them, moving rigidly
+    extra_A = ArmEffects.from_arm(rigid.arm).motor_load_Nm(q, qd, act.n, act.efficiency) / act.Km
+    return st.voltage_V + act.Ra * extra_A, st.current_A + extra_A
 
 
 def _check_holding(
@@ -119,7 +123,9 @@ def _check_holding(
     if tool_force is not None:
         J = rigid.tool_jacobian(q)
         tau = tau - J.T @ np.asarray(tool_force(0.0, rigid.p_tool_in_base_m(q), J @ z))
-    tau_m = np.abs(tau) / (act.n * act.efficiency)
+    eff = ArmEffects.from_arm(rigid.arm)  # joint-angle load exactly, ripple at its worst
+    tau_m = np.abs(tau / (act.n * act.efficiency) + eff.gravity_Nm(q) / act.efficiency)
+    tau_m = tau_m + np.abs(eff.ripple_amplitude_Nm)
     need_A = np.maximum(tau_m - act.stiction_Nm, 0.0) / act.Km
     limit_A = np.minimum(act.I_peak_A, act.V_max_V / act.Ra)
     for j in np.nonzero(need_A > limit_A)[0]:

@@ -39,6 +39,29 @@ stays feasible for the next problem, so the duration never grows (a convex–con
 it converges in a few iterations. The discretisation is toppra's "interpolation" scheme: the rows
 hold at both ends of each segment with that segment's u, and the backend then checks the exact
 model at every segment midpoint and tightens the limits locally where it is exceeded.
+
+**Effects** (``Joint.effects`` of a model written by ``planner discrepancy --write-model``; the
+equations of :mod:`planner.sim.joint`, read by :class:`planner.sim.arm.ArmEffects`). The rows
+stay conservative:
+
+- ``gravity`` (load A·sin(q + φ) at the motor, periodic in the joint angle) is a known function
+  of q(s): it is added to the gravity part of γ exactly, like the rigid body's g(q).
+- ``stribeck`` (friction falling from |c_s| + excess at rest to |c_s| with speed): breaking away
+  at the start needs max(stiction, |c_s| + excess); while moving the friction lies between
+  |c_s| and |c_s| + excess, so each row takes the end of that interval that makes it harder
+  (the excess where friction opposes the drive, none where it helps the braking). This ignores
+  how fast the excess decays with speed, so it costs a little voltage at cruise.
+- ``position_ripple`` (A·sin(k·θm + φ), several cycles per motor revolution: far faster than the
+  grid resolves) is bounded: every row takes |A| on its own side (:meth:`PathDynamics.spread_A`),
+  at the start as well (the breakaway must beat the ripple wherever the joint rests).
+- ``armature_inductance``: the voltage also needs La·di/dt, which depends on the jerk of the
+  profile, not on (u, x); it is not in the rows. The verification simulates it (the controller's
+  feedforward includes La·di/dt) and a plan that the lag spoils fails verification.
+- ``backlash`` and ``joint_compliance``: the rows treat the joint as rigid — the steady torques
+  and the total inertia are the same; the dead zone and the spring only add transients (the
+  rotor crossing the gap, the resonance), which the verification's two-body simulation checks.
+
+The midpoint check (:meth:`PathDynamics.exact`) takes the worst case of the bounded effects.
 """
 
 from __future__ import annotations
@@ -54,6 +77,7 @@ from toppra.constraint.linear_constraint import canlinear_colloc_to_interpolate
 
 from planner.dynamics import ActuatorSet, RigidBody
 from planner.errors import InputError
+from planner.sim.arm import ArmEffects
 from planner.trajectory.path import JointPath
 
 __all__ = [
@@ -200,7 +224,13 @@ class PathDynamics:
         ne = act.n * act.efficiency
         self.Ia = (Mdq / ne + act.J_motor_kg_m2 * act.n * self.dq) / act.Km
         self.Ib = (h / ne + act.J_motor_kg_m2 * act.n * self.ddq) / act.Km
-        self.Ig = g / ne / act.Km
+        # Joint.effects (see "Effects" in the module docstring): the joint-angle load is a
+        # known function of q(s), like gravity; Stribeck and ripple are bounded.
+        self.effects = ArmEffects.from_arm(rigid.arm)
+        eff = self.effects
+        self.Ig = (g / ne + eff.gravity_Nm(self.q) / act.efficiency) / act.Km
+        self.stribeck_A = eff.stribeck_excess_Nm / act.Km
+        self.ripple_bound_A = np.abs(eff.ripple_amplitude_Nm) / act.Km
         self.emf = act.Kb * act.n * self.dq
         self.visc = act.n * self.dq / act.Km
         # The controller holds V over a period T while the back-EMF follows the motor speed, so
@@ -254,8 +284,10 @@ class PathDynamics:
         stick = self.at_rest[:, None]
         # Breaking away from rest needs the larger of stiction and the sliding friction of that
         # sense (table 7.1 has senses where stiction is the smaller one).
-        brk_pos = np.maximum(a.stiction_Nm, a.coulomb_pos_Nm)
-        brk_neg = -np.maximum(a.stiction_Nm, -a.coulomb_neg_Nm)
+        # Stribeck: the friction at zero speed is |c_s| + excess.
+        sx = self.effects.stribeck_excess_Nm
+        brk_pos = np.maximum(a.stiction_Nm, a.coulomb_pos_Nm + sx)
+        brk_neg = -np.maximum(a.stiction_Nm, -a.coulomb_neg_Nm + sx)
         coul = np.where(
             d > 0,
             np.where(stick, brk_pos, a.coulomb_pos_Nm),
@@ -267,15 +299,33 @@ class PathDynamics:
         del_i = vcoef * self.visc
         return self.Ia, self.Ib, gam_i, del_i, a.Ra * gam_i, a.Ra * del_i + self.emf
 
+    def spread_A(self, direction: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """How far the effects can move the current above (``up``) and below (``down``) the
+        γ of :meth:`coefficients` with friction of sense ``direction`` (P, n), A, each (P, n)
+        ≥ 0: the ripple amplitude both ways, and the Stribeck excess (0 … excess above the
+        Coulomb level as the speed falls) in the sense of the friction while moving (at the
+        start from rest it is already in the breakaway torque)."""
+        d = np.asarray(direction)
+        moving = ~self.at_rest[:, None]
+        up = self.ripple_bound_A + np.where((d > 0) & moving, self.stribeck_A, 0.0)
+        down = self.ripple_bound_A + np.where((d < 0) & moving, self.stribeck_A, 0.0)
+        return up, down
+
     def exact(
         self, u: FloatArray, x: FloatArray, load_A: FloatArray
     ) -> tuple[FloatArray, FloatArray]:
-        """Exact current and voltage (each (P, n), A and V) for u, x (each (P,)), with friction of
-        the sense of motion at each point."""
+        """Current and voltage (each (P, n), A and V) for u, x (each (P,)), with friction of the
+        sense of motion at each point: exact for the nominal model, and with effects the worst
+        case over the bounded ones (:meth:`spread_A`: the larger magnitude of γ + up, γ − down)."""
         al, be, gi, di, gv, dv = self.coefficients(self.direction, load_A)
         u2, x2 = u[:, None], np.maximum(x, 0.0)[:, None]
         i = al * u2 + be * x2 + gi + di * np.sqrt(x2)
         v = self.act.Ra * (al * u2 + be * x2) + gv + dv * np.sqrt(x2)
+        up, down = self.spread_A(self.direction)
+        if np.any(up > 0.0) or np.any(down > 0.0):
+            shift = np.where(np.abs(i + up) >= np.abs(i - down), up, -down)
+            i = i + shift
+            v = v + self.act.Ra * shift
         return i, v
 
     def ripple_A(self, u: FloatArray, x: FloatArray) -> FloatArray:
@@ -356,25 +406,30 @@ class MotorLimitConstraint(LinearConstraint):
         Ra = dyn.act.Ra
         for d in senses:
             al, be, gi, di, gv, dv = dyn.coefficients(d, self.load_A)
+            up, down = dyn.spread_A(d)
             ra, rb = dyn.ripple_a, dyn.ripple_b
+            one = np.ones_like(Ra)
             rows = [
-                (al + ra, be + rb, gi, di, lim.current_A * self.scale_I),
-                (al - ra, be - rb, gi, di, lim.current_A * self.scale_I),
+                (al + ra, be + rb, gi, di, lim.current_A * self.scale_I, one),
+                (al - ra, be - rb, gi, di, lim.current_A * self.scale_I, one),
             ]
             if self.voltage_rows:
-                rows.append((Ra * al, Ra * be, gv, dv, lim.voltage_V * self.scale_V))
-            for A, B, G, D, L in rows:
+                rows.append((Ra * al, Ra * be, gv, dv, lim.voltage_V * self.scale_V, Ra))
+            for A, B, G, D, L, k_e in rows:
                 # The row with σ = sign(δ) (σδ ≥ 0) takes the tangent, the other the two chords.
+                # Each row takes the effects' spread on its own side (σ·γ at its largest).
                 sg = np.where(D >= 0.0, 1.0, -1.0)
+                worst = k_e * np.where(sg > 0.0, up, down)
+                worst_neg = k_e * np.where(sg > 0.0, down, up)
                 p, r = lines[0][0][:, None], lines[0][1][:, None]
                 a_out.append(sg * A)
                 b_out.append(sg * (B + D * r))
-                c_out.append(sg * (G + D * p) - L)
+                c_out.append(sg * (G + D * p) + worst - L)
                 for k in (1, 2):
                     p, r = lines[k][0][:, None], lines[k][1][:, None]
                     a_out.append(-sg * A)
                     b_out.append(-sg * (B + D * r))
-                    c_out.append(-sg * (G + D * p) - L)
+                    c_out.append(-sg * (G + D * p) + worst_neg - L)
         a = np.concatenate(a_out, axis=1)
         b = np.concatenate(b_out, axis=1)
         c = np.concatenate(c_out, axis=1)
