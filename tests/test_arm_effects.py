@@ -18,7 +18,7 @@ import pytest
 from typer.testing import CliRunner
 
 from planner.cli.main import app
-from planner.errors import InputError
+from planner.errors import InputError, ModelFileError
 from planner.ident.example import make_example_dataset
 from planner.machines import ArmModel, load_arm
 from planner.sim import JointParams, simulate_joint
@@ -43,6 +43,17 @@ def _with_effects(
                 for name, pars in effects.items()
             }
     return ArmModel.model_validate(doc)
+
+
+def _joint_doc(
+    base: ArmModel, joint: str, effects: dict[str, dict[str, float]]
+) -> dict[str, object]:
+    doc = base.joint(joint).model_dump(exclude_none=True)
+    doc["effects"] = {
+        name: {k: {"value": v, "source": "test"} for k, v in pars.items()}
+        for name, pars in effects.items()
+    }
+    return doc
 
 
 def _without_effects(arm: ArmModel) -> ArmModel:
@@ -157,14 +168,23 @@ def test_two_body_joint_has_its_own_rotor_angle_and_encoder() -> None:
 
 def test_effects_of_a_bad_model_are_input_errors() -> None:
     base = load_arm("trailer_arm")
-    with pytest.raises(InputError, match=r"cogging.*forearm"):
-        ArmSimulator(_with_effects(base, {"cogging": {"amplitude_Nm": 0.1}}))
-    with pytest.raises(InputError, match=r"gravity.*forearm.*phase_rad"):
-        ArmSimulator(_with_effects(base, {"gravity": {"amplitude_Nm": 0.1}}))
+    # Unknown effects and missing parameters are refused when the model loads, naming the
+    # joint; values the schema cannot judge (signs) when the simulator is built.
+    for effects, pattern in (
+        ({"cogging": {"amplitude_Nm": 0.1}}, r"joints\.forearm.*cogging"),
+        ({"gravity": {"amplitude_Nm": 0.1}}, r"joints\.forearm.*gravity.*phase_rad"),
+        ({"stribeck": {"excess_Nm": 0.1}}, r"joints\.forearm.*stribeck.*speed_rad_per_s"),
+    ):
+        with pytest.raises(ModelFileError, match=pattern):
+            load_arm("trailer_arm", {"joints.forearm": _joint_doc(base, "forearm", effects)})
     with pytest.raises(InputError, match="backlash"):
         ArmSimulator(_with_effects(base, {"backlash": {"gap_rad": -0.1}}))
     with pytest.raises(InputError, match="forearm"):
-        plan_move(_with_effects(base, {"stribeck": {"excess_Nm": 0.1}}), Q0, [0.3, 0.0, 0.0])
+        plan_move(
+            _with_effects(base, {"stribeck": {"excess_Nm": 0.1, "speed_rad_per_s": -1.0}}),
+            Q0,
+            [0.3, 0.0, 0.0],
+        )
 
 
 def test_constraints_bound_stribeck_and_ripple() -> None:

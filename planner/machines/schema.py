@@ -19,6 +19,7 @@ from planner.machines.units import UnitError, si_unit, to_si
 
 __all__ = [
     "DH",
+    "EFFECT_PARAMETERS",
     "Actuator",
     "ArmModel",
     "Comms",
@@ -134,6 +135,17 @@ RotStiffness = Annotated[Quantity, AfterValidator(_q("rot_stiffness", positive=T
 
 
 # --------------------------------------------------------------------------- arms
+
+#: Extra physical effects a joint may carry (``Joint.effects``), each with its SI parameters.
+#: The simulators and the discrepancy workflow implement exactly these.
+EFFECT_PARAMETERS: dict[str, tuple[str, ...]] = {
+    "stribeck": ("excess_Nm", "speed_rad_per_s"),
+    "position_ripple": ("amplitude_Nm", "cycles_per_rev", "phase_rad"),
+    "backlash": ("gap_rad",),
+    "armature_inductance": ("inductance_H",),
+    "gravity": ("amplitude_Nm", "phase_rad"),
+    "joint_compliance": ("stiffness_Nm_per_rad", "damping_Nm_s_per_rad"),
+}
 
 
 class DH(_Strict):
@@ -268,6 +280,20 @@ class Joint(_Strict):
 
     @model_validator(mode="after")
     def _check(self) -> Joint:
+        for eff, pars in self.effects.items():
+            if eff not in EFFECT_PARAMETERS:
+                raise ValueError(
+                    f"unknown effect {eff!r} in effects; known: {sorted(EFFECT_PARAMETERS)}"
+                )
+            want = set(EFFECT_PARAMETERS[eff])
+            if set(pars) != want:
+                raise ValueError(
+                    f"effect {eff!r} needs exactly the parameters {sorted(want)}, "
+                    f"got {sorted(pars)}"
+                )
+            for key, q in pars.items():
+                if isinstance(q.value, list) or not math.isfinite(q.v):
+                    raise ValueError(f"effects.{eff}.{key} must be one finite number (SI)")
         dim = "length" if self.type == "prismatic" else "angle"
         lower = convert(self.lower, dim)
         upper = convert(self.upper, dim)
