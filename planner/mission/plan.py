@@ -3,8 +3,9 @@
 Stages, data flowing one way: load and validate the file → prepare (site, terrain, machines,
 arm mounting, every point in the local frame, stop candidates) → schedule (trips and order on
 estimated travel times, then the stop of each point by a Viterbi pass over its candidates) →
-route every leg (``planner.routing.plan_route``) → plan every arm move of every cycle
-(``planner.trajectory.plan_move``, cached) → assemble the timeline → verdict.
+list the arm moves of every cycle, and plan the distinct ones (``planner.trajectory.plan_move``,
+cached; in worker processes) while every leg is routed here (``planner.routing.plan_route``) →
+assemble the cycles and the timeline → verdict.
 
 A plan is ``feasible`` when every leg has a route and every cycle could be planned;
 ``verified`` when in addition every route and every arm move passed its forward simulation.
@@ -15,11 +16,15 @@ leg or move failed and why.
 from __future__ import annotations
 
 import copy
+import importlib
 import itertools
 import math
+import multiprocessing as mp
+import os
 import shutil
 import time
 from collections.abc import Callable, Mapping
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -34,9 +39,16 @@ from planner.mission.cycle import (
     AblationGeometry,
     AugerGeometry,
     CycleResult,
+    DrillSteady,
     MoveCache,
+    MoveRequest,
     PlannedMove,
+    ablation_cycle_requests,
+    assemble_cycle,
+    auger_cycle_requests,
     auger_geometry,
+    check_auger_motor,
+    check_auger_point,
     plan_ablation_cycle_moves,
     plan_auger_cycle_moves,
     solve_ik,
@@ -349,6 +361,12 @@ class MissionPlan:
             profile, e.g. ``"drive:steering"``); fixed service times are not limits and are left
             out. ``binding_where`` says where and the share of the mission time.
         violations: ``{constraint, where, message}`` of everything that failed.
+        stage_time_s: wall time per stage (``prepare``, ``schedule``, ``routing``,
+            ``timeline``; ``total``), s, and ``<stage>_cpu`` the CPU time of this process in
+            it; ``arm_moves`` / ``arm_moves_cpu`` sum the wall / CPU time of planning each
+            distinct arm move in whichever process planned it (they overlap the routing when
+            worker processes plan them), ``arm_moves_wait`` the wall time after the routing
+            until every move was planned and assembled.
     """
 
     mission: Mission
@@ -525,10 +543,50 @@ def _route_leg(
     return dur, feasible, verified, float(res.length_m), res, xy, reason, constraint
 
 
-def _default_router(prep: Prepared) -> Callable[[Prepared, Pose, Pose], Any]:
+def _routable_stops(prep: Prepared, ctx: Any) -> list[StopSearch]:
+    """The stop candidates the routing stage accepts as the start or goal of a leg.
+
+    The stop search keeps ``obstacle_margin_m`` between the vehicle's outline and obstacles;
+    the router also keeps its tracking allowance and checks its own (circle-cover) footprint,
+    the comms range and the slopes. A stop it refuses could be reached by no leg, so it is
+    dropped here, with the router's reason counted among the refusals.
+    """
+    from planner.routing.ompl_planner import OmplCarPlanner
+    from planner.routing.speed import speed_limits
+
+    m = prep.mission
+    towing = m.mode == "trailer_ablation"
+    lim = speed_limits(prep.vehicle, m.machines.vehicle_payload_kg, towing)
+    station = ctx.site.station_xy_m
+    checker = OmplCarPlanner(
+        ctx.site,
+        ctx.terrain,
+        prep.vehicle,
+        lim,
+        towing,
+        ctx.clearance,
+        m.safety.obstacle_margin_m,
+        station,
+        prep.comms_range_m if station is not None else math.inf,
+    )
+    out = []
+    for search in prep.stops:
+        keep, refused = [], dict(search.refused)
+        for c in search.candidates:
+            why = checker.why_invalid(c.pose)
+            if why:
+                key = f"router ({why.partition(':')[0]})"
+                refused[key] = refused.get(key, 0) + 1
+            else:
+                keep.append(c)
+        out.append(StopSearch(search.point_id, tuple(keep), refused))
+    return out
+
+
+def _default_router(prep: Prepared, ctx: Any = None) -> Callable[[Prepared, Pose, Pose], Any]:
     from planner.routing import LocalPose, plan_route, prepare_site
 
-    ctx = prepare_site(prep.site, prep.terrain)
+    ctx = ctx if ctx is not None else prepare_site(prep.site, prep.terrain)
     m = prep.mission
 
     def route(p: Prepared, a: Pose, b: Pose) -> Any:
@@ -631,6 +689,8 @@ def plan_mission(
     mission: Mission,
     router: Callable[..., Any] | None = None,
     progress: Callable[[str], None] | None = None,
+    workers: int | None = None,
+    move_store: dict[str, Any] | None = None,
 ) -> MissionPlan:
     """Plan a mission end to end (see the module docstring).
 
@@ -640,15 +700,29 @@ def plan_mission(
             yaw_rad) in the site frame); default: ``planner.routing.plan_route`` with the
             mission's margins, comms, budget and seed.
         progress: called with a short message at each stage.
+        workers: processes that plan the distinct arm moves, this one included (None: one
+            per CPU, at most 4; 1: everything in this process). The others start while this
+            one routes the legs, then this one joins them. Each move is planned alone from its
+            own inputs, so the plan is the same for any number.
+        move_store: a dict to keep the planned arm moves in; pass the same one to several
+            plans (a batch, a re-plan) to reuse identical moves (keys name the arm model,
+            the settings, start, goal, payload and load).
 
     Raises:
         InputError: bad input found while preparing (see :func:`prepare_mission`).
     """
     say = progress or (lambda _msg: None)
     stage: dict[str, float] = {}
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     prep = prepare_mission(mission)
+    site_ctx = None
+    if router is None:  # keep only the stops the router accepts as a start or a goal
+        from planner.routing import prepare_site
+
+        site_ctx = prepare_site(prep.site, prep.terrain)
+        prep.stops = _routable_stops(prep, site_ctx)
     stage["prepare"] = time.perf_counter() - t0
+    stage["prepare_cpu"] = time.process_time() - c0
     violations: list[dict[str, Any]] = []
     ids = [p.id for p in mission.points]
     for s in prep.stops:
@@ -668,7 +742,7 @@ def plan_mission(
 
     # schedule on estimated times between the best candidate stop of each point
     say("scheduling")
-    t1 = time.perf_counter()
+    t1, c1 = time.perf_counter(), time.process_time()
     est = _estimator(prep)
     T = _travel_matrix(prep, est, 4 if len(mission.points) <= 30 else 2)
     overhead = (
@@ -685,35 +759,10 @@ def plan_mission(
         for i, k in zip(trip, picks, strict=True):
             chosen[i] = prep.stops[i].candidates[k]
     stage["schedule"] = time.perf_counter() - t1
+    stage["schedule_cpu"] = time.process_time() - c1
 
-    # route every leg
-    say("routing")
-    t2 = time.perf_counter()
-    route_fn = router or _default_router(prep)
-    m_verify = mission.planning.verify
-    legs: list[LegPlan] = []
-    for ti, trip in enumerate(sched.trips):
-        seq = [("base", prep.base_pose)] + [(ids[i], chosen[i].pose) for i in trip]
-        seq.append(("base", prep.base_pose))
-        for (fa, pa), (fb, pb) in itertools.pairwise(seq):
-            e = est(pa, pb)
-            dur, ok, ver, length, res, xy, reason, constraint = _route_leg(
-                prep, pa, pb, e, route_fn
-            )
-            leg = LegPlan(len(legs), ti, fa, fb, dur, ok, ver, length, res, xy, reason, e)
-            legs.append(leg)
-            where = f"leg {leg.index} ({fa} → {fb}, trip {ti})"
-            if not ok:
-                violations.append(
-                    _violation(constraint or "route", where, reason or "no route found")
-                )
-            elif m_verify and not ver:
-                violations.append(
-                    _violation("route_verification", where, reason or "tracking simulation failed")
-                )
-    stage["routing"] = time.perf_counter() - t2
-
-    # arm cycles
+    # arm cycles: list the moves of every cycle, then plan the distinct ones (in worker
+    # processes when there are enough of them) while the legs are routed here
     say("arm moves")
     t3 = time.perf_counter()
     cache = MoveCache(
@@ -721,26 +770,79 @@ def plan_mission(
         mission.planning.trajectory_method,
         mission.planning.verify,
         mission.planning.headroom,
+        store={} if move_store is None else move_store,
     )
-    cycles: dict[int, CycleResult] = {}
+    jobs: dict[int, _CycleJob] = {}
     for trip in sched.trips:
         for slot, i in enumerate(trip):
             pt = mission.points[i]
             try:
-                cycles[i] = _plan_cycle(prep, cache, i, slot, chosen[i])
+                jobs[i] = _cycle_job(prep, cache, i, slot, chosen[i])
             except InfeasibleError as exc:
                 violations.append(_violation(exc.constraint, f"point {pt.id}", exc.message))
             except InputError as exc:
                 violations.append(_violation("arm_reach", f"point {pt.id}", str(exc)))
+    requests = [r for job in jobs.values() for r in job.requests]
+    pool = _worker_pool(workers, cache, requests)
+    try:
+        pending = cache.submit(requests, pool)
+        stage["arm_moves_submit"] = time.perf_counter() - t3
+
+        # route every leg
+        say("routing")
+        t2, c2 = time.perf_counter(), time.process_time()
+        route_fn = router or _default_router(prep, site_ctx)
+        m_verify = mission.planning.verify
+        legs: list[LegPlan] = []
+        for ti, trip in enumerate(sched.trips):
+            seq = [("base", prep.base_pose)] + [(ids[i], chosen[i].pose) for i in trip]
+            seq.append(("base", prep.base_pose))
+            for (fa, pa), (fb, pb) in itertools.pairwise(seq):
+                e = est(pa, pb)
+                dur, ok, ver, length, res, xy, reason, constraint = _route_leg(
+                    prep, pa, pb, e, route_fn
+                )
+                leg = LegPlan(len(legs), ti, fa, fb, dur, ok, ver, length, res, xy, reason, e)
+                legs.append(leg)
+                where = f"leg {leg.index} ({fa} → {fb}, trip {ti})"
+                if not ok:
+                    violations.append(
+                        _violation(constraint or "route", where, reason or "no route found")
+                    )
+                elif m_verify and not ver:
+                    violations.append(
+                        _violation(
+                            "route_verification", where, reason or "tracking simulation failed"
+                        )
+                    )
+        stage["routing"] = time.perf_counter() - t2
+        stage["routing_cpu"] = time.process_time() - c2
+        t4w = time.perf_counter()
+        cache.collect(pending)
+        wait_s = time.perf_counter() - t4w
+    finally:
+        if pool is not None:  # (on an error: drop the moves not started yet)
+            pool.shutdown(cancel_futures=True)
+    t5 = time.perf_counter()
+    cycles: dict[int, CycleResult] = {}
+    for i, job in jobs.items():
+        try:
+            cycles[i] = _assemble(prep, cache, job)
+        except InfeasibleError as exc:
+            violations.append(_violation(exc.constraint, f"point {ids[i]}", exc.message))
+        except InputError as exc:
+            violations.append(_violation("arm_reach", f"point {ids[i]}", str(exc)))
     for i, cyc in cycles.items():
         for mv in cyc.moves:
             simulated = bool(getattr(mv.result, "simulated", False))
             if (simulated and not mv.verified) or mv.contact.get("violated"):
                 violations.extend(_move_violations(mv, ids[i]))
-    stage["arm_moves"] = time.perf_counter() - t3
+    stage["arm_moves"] = cache.plan_time_s
+    stage["arm_moves_cpu"] = cache.cpu_time_s
+    stage["arm_moves_wait"] = wait_s + (time.perf_counter() - t5)
 
     # timeline
-    t4 = time.perf_counter()
+    t6 = time.perf_counter()
     tl = Timeline()
     trips_out: list[dict[str, Any]] = []
     samples_out: list[dict[str, Any]] = []
@@ -789,6 +891,7 @@ def plan_mission(
                     else 0.0,
                     "verified": ok,
                     "tool_slot": trip.index(i) if mission.mode == "onboard_auger" else None,
+                    **({"drill": _drill_json(mission, i, cy)} if cy and cy.drill else {}),
                 }
             )
         _add_leg(tl, next(leg_iter), ti, None)
@@ -813,7 +916,7 @@ def plan_mission(
             }
         )
     tl.check()
-    stage["timeline"] = time.perf_counter() - t4
+    stage["timeline"] = time.perf_counter() - t6
     stage["total"] = time.perf_counter() - t0
 
     feasible = not any(v["constraint"] not in _VERIFY_ONLY for v in violations)
@@ -888,17 +991,85 @@ def _add_leg(tl: Timeline, leg: LegPlan, trip: int, pid: str | None) -> None:
     )
 
 
-def _plan_cycle(prep: Prepared, cache: MoveCache, i: int, slot: int, stop: StopPose) -> CycleResult:
+@dataclass(frozen=True)
+class _CycleJob:
+    """The moves one point's cycle needs (planned later, together with every other cycle's)."""
+
+    requests: list[MoveRequest]
+    drill: DrillSteady | None = None
+    ablation: AblationGeometry | None = None
+
+
+def _cycle_job(prep: Prepared, cache: MoveCache, i: int, slot: int, stop: StopPose) -> _CycleJob:
     m = prep.mission
     pt = m.points[i]
     if m.mode == "onboard_auger":
         assert prep.auger is not None  # set by prepare_mission in auger mode
         torque, thrust = pt.soil_loads()
-        return plan_auger_cycle_moves(
-            cache, prep.auger, slot, pt.depth_m, torque, thrust, m.auger, where=f"point {pt.id}"
+        where = f"point {pt.id}"
+        check_auger_point(prep.auger, slot, pt.depth_m, where)
+        drill = check_auger_motor(
+            prep.arm, prep.auger, m.auger, torque, thrust, cache.headroom, where
         )
+        reqs = auger_cycle_requests(prep.auger, slot, pt.depth_m, torque, thrust, m.auger)
+        return _CycleJob(reqs, drill=drill)
     geom = _ablation_geometry(prep, i, stop)
-    return plan_ablation_cycle_moves(cache, geom, m.service.ablation_dwell_s, m.safety)
+    return _CycleJob(ablation_cycle_requests(geom), ablation=geom)
+
+
+def _assemble(prep: Prepared, cache: MoveCache, job: _CycleJob) -> CycleResult:
+    if job.ablation is None:
+        return assemble_cycle(cache, job.requests, drill=job.drill)
+    m = prep.mission
+    return plan_ablation_cycle_moves(cache, job.ablation, m.service.ablation_dwell_s, m.safety)
+
+
+def _drill_json(mission: Mission, i: int, cycle: CycleResult) -> dict[str, Any]:
+    """The drilling figures of a sample: soil loads, steady speed in the soil and what limits
+    it (closed form), the drill move's planned duration."""
+    d = cycle.drill
+    assert d is not None  # only called for auger cycles
+    torque, thrust = mission.points[i].soil_loads()
+    drill = next((mv for mv in cycle.moves if mv.kind == "auger"), None)
+    return {
+        "torque_Nm": torque,
+        "thrust_N": thrust,
+        "spindle_speed_rad_per_s": d.spindle_speed_rad_per_s,
+        "feed_m_per_s": d.feed_m_per_s,
+        "binding": d.binding,
+        "binding_joint": d.binding_joint,
+        "spindle_current_A": d.spindle_current_A,
+        "max_torque_Nm": d.max_torque_Nm,
+        "duration_s": None if drill is None else drill.duration_s,
+    }
+
+
+def _worker_pool(workers: int | None, cache: MoveCache, requests: list[MoveRequest]) -> Any:
+    """A pool of forked worker processes for the arm moves, or None to plan them here.
+
+    Worth it only for verified moves (each simulation takes 0.05–3 s; unverified moves take
+    milliseconds) and where ``fork`` exists (the workers inherit the loaded libraries instead
+    of importing them again); never inside a daemon process (a Dask or multiprocessing
+    worker), which may not have children.
+    """
+    n = (_default_workers() if workers is None else int(workers)) - 1  # this one routes
+    if n < 1 or not cache.verify or len(cache.new_keys(requests)) < 4:
+        return None
+    if "fork" not in mp.get_all_start_methods() or mp.current_process().daemon:
+        return None
+    # loaded before the fork: the workers inherit them instead of importing them again
+    for name in ("planner.sim", "planner.trajectory"):
+        importlib.import_module(name)
+
+    return ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context("fork"))
+
+
+def _default_workers() -> int:
+    try:
+        cpus = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        cpus = os.cpu_count() or 1
+    return max(1, min(cpus, 4))
 
 
 def _ablation_geometry(prep: Prepared, i: int, stop: StopPose) -> AblationGeometry:

@@ -1,8 +1,9 @@
 """``report.html``: one self-contained page (figures inlined as base64 PNG, no external assets).
 
 It shows the verdict and the figures of the plan, a map of the routes, a Gantt chart of the
-timeline, and the joint voltages and currents of one full arm cycle against the motor limits,
-followed by tables of the trips, the violations and every distinct arm move.
+timeline, and the simulated (verification) joint voltages and currents of one full arm cycle
+against the motor limits (downsampled to 20 ms blocks that keep each block's extreme),
+followed by tables of the trips, the samples, the violations and every distinct arm move.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from planner.mission.cycle import TRACE_BLOCK_S, PlannedMove
 from planner.mission.timeline import KINDS
 
 if TYPE_CHECKING:
@@ -121,53 +123,110 @@ def _gantt_figure(plan: MissionPlan) -> str:
     return _png(fig)
 
 
-def _electrical_figure(plan: MissionPlan) -> str | None:
-    if not plan.samples or not plan.moves:
-        return None
-    first = plan.samples[0]["id"]
-    acts = [
-        a
-        for a in plan.timeline.activities
-        if a.sample_id == first and a.ref.startswith("trajectories/move_")
-    ]
-    if not acts:
-        return None
-    ts, Vs, Is = [], [], []
-    for a in acts:
+def _cycle_moves(plan: MissionPlan, sample_id: str) -> list[tuple[float, PlannedMove]]:
+    """(start time, move) of the arm moves of one sample's cycle, in order."""
+    out = []
+    for a in plan.timeline.activities:
+        if a.sample_id != sample_id or not a.ref.startswith("trajectories/move_"):
+            continue
         key = a.ref.removeprefix("trajectories/move_").removesuffix(".csv")
         mv = plan.moves.get(key)
-        if mv is None:
-            continue
-        tr = mv.result.trajectory
-        ts.append(a.start_s + tr.time_s)
-        Vs.append(tr.voltage_V)
-        Is.append(tr.current_A)
+        if mv is not None:
+            out.append((a.start_s, mv))
+    return out
+
+
+def _featured_sample(plan: MissionPlan) -> str | None:
+    """The sample whose cycle the figure shows: the hardest drilling (largest soil torque,
+    then the deepest); without drilling, the cycle whose simulated currents come closest to
+    the motors' peak (ties: the first)."""
+    drills = [s for s in plan.samples if s.get("drill")]
+    if drills:
+        best = max(drills, key=lambda s: (s["drill"]["torque_Nm"], s["depth_m"]))
+        return str(best["id"])
+    best_ratio, best_id = -1.0, None
+    for smp in plan.samples:
+        ratio = 0.0
+        for _, mv in _cycle_moves(plan, smp["id"]):
+            tr = mv.simulation
+            if tr is not None and tr.time_s.size:
+                ratio = max(ratio, float(np.max(tr.current_abs_A / tr.current_max_A)))
+        if ratio > best_ratio:
+            best_ratio, best_id = ratio, smp["id"]
+    return best_id
+
+
+def _electrical_figure(plan: MissionPlan) -> tuple[str, str] | None:
+    """Voltages and currents over one full cycle against the limits: the simulated
+    (verification) traces where the moves were simulated, else the planned ones."""
+    if not plan.samples or not plan.moves:
+        return None
+    sid = _featured_sample(plan)
+    acts = _cycle_moves(plan, sid) if sid is not None else []
+    if not acts:
+        return None
+    # the ablation dwell is a hold whose contact force is simulated on its own: not plotted
+    acts = [(t0, mv) for t0, mv in acts if mv.kind != "ablation"]
+    if not acts:
+        return None
+    simulated = all(mv.simulation is not None or mv.duration_s == 0.0 for _, mv in acts)
+    ts, Vs, Is = [], [], []
+    for start, mv in acts:
+        tr = mv.simulation
+        if simulated and tr is not None:
+            ts.append(start + tr.time_s)
+            Vs.append(tr.voltage_V)
+            Is.append(tr.current_abs_A)
+        elif not simulated:
+            pt = mv.result.trajectory
+            dt = float(pt.time_s[1] - pt.time_s[0]) if pt.time_s.size > 1 else TRACE_BLOCK_S
+            step = max(1, round(TRACE_BLOCK_S / dt))
+            ts.append(start + pt.time_s[::step])
+            Vs.append(pt.voltage_V[::step])
+            Is.append(np.abs(pt.current_A[::step]))
     if not ts:
         return None
     t = np.concatenate(ts)
     V = np.vstack(Vs)
     current = np.vstack(Is)
-    t = t - t[0]
-    mv0 = next(iter(plan.moves.values())).result
-    names = list(mv0.joint_names)
-    vlim = np.asarray(mv0.voltage_limit_V, float)
-    ilim = np.asarray(mv0.current_limit_A, float)
+    t = t - acts[0][0]
+    res0 = acts[0][1].result
+    names = list(res0.joint_names)
+    vplan = np.asarray(res0.voltage_limit_V, float)
+    iplan = np.asarray(res0.current_limit_A, float)
+    tr0 = next((mv.simulation for _, mv in acts if mv.simulation is not None), None)
+    vmax = tr0.voltage_max_V if tr0 is not None else vplan
+    imax = tr0.current_max_A if tr0 is not None else iplan
     n = V.shape[1]
     fig, axes = plt.subplots(2, n, figsize=(12, 5), sharex=True, squeeze=False)
+    what = "simulated" if simulated else "planned"
     for j in range(n):
         ax = axes[0, j]
-        ax.plot(t, V[:, j], lw=0.8)
-        ax.axhline(vlim[j], color="r", ls="--", lw=0.8)
-        ax.axhline(-vlim[j], color="r", ls="--", lw=0.8)
+        ax.plot(t, V[:, j], lw=0.7)
+        for sign in (1.0, -1.0):
+            ax.axhline(sign * vmax[j], color="r", lw=0.8)
+            ax.axhline(sign * vplan[j], color="r", ls="--", lw=0.6)
         ax.set_title(f"{names[j]}: voltage, V")
         ax = axes[1, j]
-        ax.plot(t, current[:, j], lw=0.8, color="tab:orange")
-        ax.axhline(ilim[j], color="r", ls="--", lw=0.8)
-        ax.axhline(-ilim[j], color="r", ls="--", lw=0.8)
-        ax.set_title(f"{names[j]}: current, A")
+        ax.plot(t, current[:, j], lw=0.7, color="tab:orange")
+        ax.axhline(imax[j], color="r", lw=0.8)
+        ax.axhline(iplan[j], color="r", ls="--", lw=0.6)
+        ax.set_ylim(bottom=0.0)
+        ax.set_title(f"{names[j]}: |current|, A")
         ax.set_xlabel("time in the cycle, s")
-    fig.suptitle(f"Planned motor voltage and current over the cycle of {first} (red: limits)")
-    return _png(fig)
+    fig.suptitle(
+        f"{what.capitalize()} motor voltage and |current| over the cycle of {sid} "
+        f"(red: V_max / I_peak; dashed: the planning limits)"
+    )
+    note = (
+        f"Sample {sid} (the hardest drilling, or the cycle closest to the current peak). "
+        f"Traces of the verification's forward simulation (1 kHz controller with the soil "
+        f"loads), each point the extreme of a {1000 * TRACE_BLOCK_S:.0f} ms block."
+        if simulated
+        else f"Sample {sid}: planned (inverse-model) voltages and currents; the moves were not "
+        "simulated (planning.verify is off)."
+    )
+    return _png(fig), note
 
 
 def _table(rows: list[list[Any]], head: list[str]) -> str:
@@ -180,6 +239,8 @@ def _table(rows: list[list[Any]], head: list[str]) -> str:
 
 def _fmt(x: Any) -> str:
     if isinstance(x, float):
+        if abs(x) < 1e-9:  # numerical dust of a joint that does not move
+            return "0"
         return f"{x:.3g}" if abs(x) < 1000 else f"{x:.0f}"
     if isinstance(x, list):
         return ", ".join(_fmt(v) for v in x)
@@ -195,12 +256,15 @@ def render_report(plan: MissionPlan) -> str:
         else ("feasible, not fully verified" if plan.feasible else "NOT feasible")
     )
     imgs = [("Map", _map_figure(plan)), ("Timeline", _gantt_figure(plan))]
+    notes = {"Map": "", "Timeline": ""}
     elec = _electrical_figure(plan)
     if elec is not None:
-        imgs.append(("Joint voltages and currents", elec))
+        imgs.append(("Joint voltages and currents", elec[0]))
+        notes["Joint voltages and currents"] = elec[1]
     fig_html = "".join(
         f"<h2>{html.escape(title)}</h2><img alt='{html.escape(title)}' "
         f"src='data:image/png;base64,{data}'/>"
+        + (f"<p>{html.escape(notes[title])}</p>" if notes.get(title) else "")
         for title, data in imgs
     )
     summary = _table(
@@ -251,7 +315,58 @@ def render_report(plan: MissionPlan) -> str:
             ]
             for key, mv in plan.moves.items()
         ],
-        ["move", "kind", "what", "duration, s", "max |V|, V", "max |I|, A", "binding", "verified"],
+        [
+            "move",
+            "kind",
+            "what",
+            "duration, s",
+            "max |V|, V",
+            "max |I|, A",
+            "binding",
+            "verified",
+        ],
+    )
+    lim = next((mv.simulation for mv in plan.moves.values() if mv.simulation is not None), None)
+    moves_note = (
+        "max |V| and |I| are the simulated (verification) extremes"
+        + (
+            f"; V_max {_fmt([float(v) for v in lim.voltage_max_V])} V, I_peak "
+            f"{_fmt([float(v) for v in lim.current_max_A])} A"
+            if lim is not None
+            else ""
+        )
+        if lim is not None
+        else "max |V| and |I| are the planned (inverse-model) extremes: not simulated"
+    )
+    drills = [s for s in plan.samples if s.get("drill")]
+    drill_html = (
+        _table(
+            [
+                [
+                    s["id"],
+                    s["depth_m"],
+                    s["drill"]["torque_Nm"],
+                    s["drill"]["thrust_N"],
+                    s["drill"]["spindle_speed_rad_per_s"],
+                    f"{s['drill']['binding']} ({s['drill']['binding_joint']})",
+                    s["drill"]["duration_s"],
+                    s["drill"]["max_torque_Nm"],
+                ]
+                for s in drills
+            ],
+            [
+                "sample",
+                "depth, m",
+                "soil torque, N·m",
+                "thrust, N",
+                "spindle in soil, rad/s",
+                "drilling limited by",
+                "drill move, s",
+                "max soil torque, N·m",
+            ],
+        )
+        if drills
+        else ""
     )
     style = (
         "body{font-family:sans-serif;max-width:1200px;margin:1em auto;color:#222}"
@@ -263,7 +378,9 @@ def render_report(plan: MissionPlan) -> str:
         f"<title>{html.escape(m.name)}: mission plan</title><style>{style}</style></head><body>"
         f"<h1>{html.escape(m.name)}</h1><p>{html.escape(m.description)}</p>{summary}"
         f"{fig_html}<h2>Trips</h2>{trips}<h2>Violations</h2>{viol}"
-        f"<h2>Arm moves (each planned once)</h2>{moves}</body></html>\n"
+        + (f"<h2>Drilling</h2>{drill_html}" if drill_html else "")
+        + f"<h2>Arm moves (each planned once)</h2><p>{html.escape(moves_note)}</p>{moves}"
+        "</body></html>\n"
     )
 
 
