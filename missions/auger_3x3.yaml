@@ -27,4 +27,4 @@ points:
   - {id: C3, lon_deg: -119.6259038, lat_deg: 46.5554988, depth_m: 0.08, soil: dry_normal}
 service: {unload_s: 120, tool_liner_change_s: 180, settle_s: 2}
 safety: {obstacle_margin_m: 0.5, point_clearance_m: 0.3, ground_clearance_m: 0.02}
-planning: {route_time_budget_s: 0.5, seed: 0}
+planning: {seed: 0}

@@ -17,4 +17,4 @@ points:
   - {id: S4, lon_deg: -119.6264906, lat_deg: 46.5546531}
 service: {unload_s: 0, ablation_dwell_s: 30, settle_s: 2}
 safety: {obstacle_margin_m: 0.5, point_clearance_m: 0.3, contact_force_N: 30, max_contact_force_N: 60}
-planning: {route_time_budget_s: 2.0, route_max_iterations: 2000, seed: 0}
+planning: {route_max_iterations: 2000, seed: 0}

@@ -305,7 +305,11 @@ class PlanningSpec(_Strict):
     """How hard the planner works."""
 
     route_time_budget_s: float = Field(
-        default=0.5, gt=0.0, le=120.0, description="OMPL time budget per drive leg, s"
+        default=20.0,
+        gt=0.0,
+        le=120.0,
+        description="OMPL wall-time safety limit per drive leg, s; the iteration cap normally "
+        "stops the search first, which keeps the plan independent of machine load",
     )
     route_max_iterations: int = Field(
         default=600,

@@ -13,4 +13,4 @@ points:
   - {id: A1, lon_deg: -119.626621, lat_deg: 46.5546352, depth_m: 0.10, soil: dry_normal}
   - {id: A2, lon_deg: -119.6265558, lat_deg: 46.5545992, depth_m: 0.10, soil: dry_normal}
   - {id: A3, lon_deg: -119.6264906, lat_deg: 46.5546531, depth_m: 0.14, soil: rocky}
-planning: {route_time_budget_s: 0.5, seed: 0}
+planning: {seed: 0}
