@@ -421,7 +421,7 @@ class MissionPlan:
                     "reason": leg.reason,
                     # "time_budget": the search stopped on wall time, so this leg may differ
                     # from run to run; raise planning.route_time_budget_s to make it repeatable
-                    "search_stopped_by": None if leg.route is None else leg.route.stopped_by,
+                    "search_stopped_by": getattr(leg.route, "stopped_by", None),
                     "trajectory": f"trajectories/leg_{leg.index:03d}.csv",
                 }
                 for leg in self.legs
