@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 
@@ -176,3 +178,75 @@ def test_ocp_honours_the_planning_limits_with_the_zoh_ripple(solver: OcpSolver) 
     # The tighter limits cost time against the bare motor limits.
     bare = solver.solve(q0, q1)
     assert bare.duration_s <= sol.duration_s * (1 + 1e-6)
+
+
+def test_same_inputs_give_the_same_plan_whatever_was_solved_before(solver: OcpSolver) -> None:
+    # Nothing (multipliers, guesses) is carried from one move to the next: a move solved again
+    # after another one gives bit-identical nodes.
+    (a0, a1), (b0, b1) = _moves(solver.arm, seed=31, count=2)
+    first = solver.solve(a0, a1)
+    solver.solve(b0, b1)
+    again = solver.solve(a0, a1)
+    assert again.duration_s == first.duration_s
+    np.testing.assert_array_equal(again.q_nodes, first.q_nodes)
+    np.testing.assert_array_equal(again.qd_nodes, first.qd_nodes)
+
+
+def test_a_second_solve_restarts_from_the_first_ones_multipliers(
+    solver: OcpSolver, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import planner.trajectory.ocp as ocp_module
+
+    q0, q1 = _moves(solver.arm, seed=41, count=1)[0]
+    once = solver.solve(q0, q1)
+    # A check tolerance nothing passes: two more solves, each tightening the limits that are
+    # within the tolerance by the excess (+5e-4) and restarting from the previous primal-dual
+    # optimum.
+    monkeypatch.setattr(ocp_module, "CHECK_TOL", -1.0)
+    warm = solver.solve(q0, q1)
+    # The same without the multipliers (zero duals, as a first solve starts).
+    plain = solver._solve_once
+
+    def without_multipliers(*args: Any) -> Any:
+        return plain(*args[:-1])
+
+    monkeypatch.setattr(solver, "_solve_once", without_multipliers)
+    cold = solver.solve(q0, q1)
+    assert warm.iterations <= cold.iterations, (once.iterations, warm.iterations, cold.iterations)
+    assert warm.duration_s == pytest.approx(cold.duration_s, rel=1e-6)
+    # Tightening by at most the excess plus 5e-4, twice, costs at most that much time.
+    assert once.duration_s * (1 - 1e-6) <= warm.duration_s <= once.duration_s * (1 + 2e-3)
+
+
+def test_warm_start_nodes_recover_the_end_of_motion_between_ticks() -> None:
+    from planner.trajectory.ocp import _warm_nodes
+
+    # Bang-bang in one joint, ±2 rad/s² for 0.3173 s each, sampled at 1 kHz the way the planned
+    # trajectories are: up to the first tick at or after the end, at rest from then on.
+    a, half = 2.0, 0.3173
+    T = 2.0 * half
+    t = np.arange(int(np.ceil(T * 1000.0)) + 1) / 1000.0
+
+    def exact(tt: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        up = tt < half
+        td = np.clip(tt - half, 0.0, half)
+        q = np.where(up, 0.5 * a * tt**2, 0.5 * a * half**2 + a * half * td - 0.5 * a * td**2)
+        qd = np.where(up, a * tt, a * half - a * td)
+        qdd = np.where(up, a, -a)
+        after = tt >= T
+        return (
+            np.where(after, a * half**2, q)[:, None],
+            np.where(after, 0.0, qd)[:, None],
+            np.where(after, 0.0, qdd)[:, None],
+        )
+
+    q, qd, qdd = exact(t)
+    frac = np.full(40, 1.0 / 40)
+    Q, V, dur = _warm_nodes(t, q, qd, qdd, frac)
+    assert dur == pytest.approx(T, abs=1e-12)
+    qe, qde, _ = exact(dur * np.concatenate([[0.0], np.cumsum(frac)]))
+    # Exact but for nodes within a tick after the switch (Taylor from the other phase).
+    assert np.max(np.abs(Q - qe)) <= a * 1e-6 and np.max(np.abs(V - qde)) <= 2 * a * 1e-3
+    # Without accelerations: linear interpolation and the last tick as the duration.
+    _, _, dur_lin = _warm_nodes(t, q, qd, None, frac)
+    assert dur_lin == t[-1]

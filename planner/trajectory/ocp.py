@@ -12,13 +12,53 @@ the limits are the ones toppra honours, per joint and at every instant:
   I_peak less the feedback headroom and reserve), so that the two optima compare fairly.
 
 Transcription (why this one). The unknowns are the duration T and the joint positions and
-velocities at N + 1 equally spaced nodes; between nodes each joint follows the cubic Hermite
+velocities at N + 1 nodes; between nodes each joint follows the cubic Hermite
 polynomial of its node values, so q̈ is linear inside an interval and may jump at nodes (the
 armature inductance is neglected, La = 0, so the current — hence q̈ — can jump). The model is
 used in its inverse form τ = M(q) q̈ + h(q, q̇) + g(q), which is exactly equivalent to the
 forward dynamics and keeps the NLP small and smooth: no integrator, no matrix inverse. The
 limits are imposed at ``checks_per_interval`` points of every interval (both ends, since q̈ jumps,
 and inside), and the result is then checked on a fine grid in the exact model.
+
+Mesh and check points. N = 60 intervals, end-refined: node times T·φ(k/N) with φ a blend of
+the identity and a cosine (:meth:`OcpSolver.mesh`), so the first and last intervals are ~0.2 %
+of T, where the motors' electrical and mechanical transients are, and the cruise intervals
+~2 %. The limits are imposed at 9 points in each of the 6 intervals at either end and at 5
+elsewhere (the peaks between check points at the ends of the acceleration phase otherwise
+exceed the limit by ~6e-4 and force a second solve). Fewer intervals were measured and
+rejected: with N = 40 or 50 the Hermite profile can no longer follow toppra's bang-bang
+switching closely and the OCP came out slower than toppra's straight line by up to 0.15 %
+(N = 40; 0.09 % with N = 50; the "never slower" criterion allows 0.1 %); 3–4 check points
+per interval need more second solves, whose tightened limits made the OCP slower than toppra
+in up to 9 of 20 moves.
+
+Solver settings (measured on 20 seeded moves per arm, ``benchmarks/trajectories.py``). The cost
+of a solve is IPOPT's iterations (60–75 % of it the MUMPS factorisation of the ~6.5k KKT
+system, 15–20 % the function evaluations), so the settings aim at fewer iterations from the
+toppra warm start, which is already within ~0.1 % of the optimum on most moves:
+
+- the warm start is toppra's profile evaluated at the nodes to second order (q, q̇ from the
+  sample before the node plus its q̈), and its duration is the true end of the motion rather
+  than the next 1 kHz tick (:func:`_warm_nodes`);
+- ``mu_strategy monotone`` with ``mu_init 1e-6``: the barrier starts small. With the default
+  (adaptive) rule or a large initial mu the ~6k barrier terms first drag T several per cent
+  above the optimum and IPOPT spends 25–150 iterations walking back;
+- ``warm_start_init_point yes`` with the variables and slacks pushed only 1e-4 into their
+  bounds: median/max iterations on the trailer arm 15/27, against 17/46 with IPOPT's 1e-3,
+  20/61 with 1e-2 and 16/31 with 1e-6 (the warm start sits on its active limits; pushed far
+  it loses them, pushed too little the first steps out of its few violated rows get short).
+  The first solve starts from zero multipliers; a second solve (after the fine-grid check
+  tightened a limit) starts from the first one's multipliers, which saves 20–40 % of its
+  iterations. Both come from the same call, so the result depends only on the inputs
+  (deterministic); multipliers are never carried over from an earlier, different move, which
+  would make a plan depend on what was solved before it;
+- ``tol 1e-6``: the constraint rows are scaled to the limit, so 1e-6 is far below the 2e-4
+  margin, and T is converged to ~1e-6 relative.
+
+Rejected after measuring: the limited-memory Hessian (more time per iteration and a failure
+to converge in 400 iterations), other MUMPS orderings and scalings (within the noise), and
+CasADi's ``jit`` (compiling the NLP's derivatives took ~8 min on this machine, for a gain
+capped at the ~20 % spent in function evaluations). The SX graph is expanded (``expand``).
 
 Coulomb friction (non-smooth at q̇ = 0). The sense of motion of each joint is fixed to the sign
 of its displacement and ``sense_i·q̇_i ≥ 0`` is imposed, so friction is the smooth branch of 7.11
@@ -29,8 +69,9 @@ taken as zero (the motor supplies the whole holding torque: conservative, sticti
 At the instants a moving joint starts and stops (q̇ = 0) friction is set-valued (stiction); the
 OCP and the exact check both use the limit from inside the motion.
 
-The NLP is built once per arm, payload and N (``OcpSolver``; :func:`solve_ocp` caches it) with
-the friction senses as parameters and the endpoints as bounds, so a solve costs only IPOPT.
+The NLP is built once per arm, payload and N (``OcpSolver``, ~2–5 s; :func:`solve_ocp` caches
+it) with the friction senses as parameters and the endpoints as bounds, so a solve costs only
+IPOPT.
 """
 
 from __future__ import annotations
@@ -60,8 +101,10 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 
-#: Default number of intervals: N = 60 keeps a solve well under a second on this machine.
+#: Default number of intervals (see the module docstring for why 60).
 DEFAULT_INTERVALS = 60
+#: Intervals at either end of the move where the limits are checked twice as densely.
+DENSE_END_INTERVALS = 6
 #: Voltage head-room kept in the NLP so that the limit holds between check points too.
 VOLTAGE_MARGIN = 2.0e-4
 #: Fine-grid check: samples per interval and the tolerated excess over V_max (fraction).
@@ -73,6 +116,7 @@ class WarmStart(Protocol):
     """Anything with a sampled joint trajectory (e.g. toppra's ``JointTrajectory``).
 
     Attributes: ``time_s`` (T,), s, from 0; ``q`` (T, n), m|rad; ``qd`` (T, n), m/s|rad/s.
+    An optional ``qdd`` (T, n), m/s²|rad/s², is used when present (a second-order guess).
     """
 
     @property
@@ -95,7 +139,7 @@ class OcpSolveError(InfeasibleError):
 class OcpSolution:
     """A minimum-time rest-to-rest motion.
 
-    The motion is piecewise cubic Hermite in time between equally spaced nodes;
+    The motion is piecewise cubic Hermite in time between the (end-refined) nodes;
     :meth:`evaluate` gives it at any time and :meth:`sample` on a regular grid.
 
     Attributes:
@@ -231,7 +275,7 @@ class OcpSolver:
         payload_kg: point mass at the tool tip, kg (default: the arm's default payload).
         n_intervals: number of time intervals N (≥ 4); 40–60 is a good trade.
         checks_per_interval: points per interval where the limits are imposed (≥ 2: both ends).
-        tol: IPOPT tolerance (relative on T; the duration is converged well below it).
+        tol: IPOPT tolerance (the rows are scaled to their limits; T converges to about it).
         max_iter: IPOPT iteration limit.
 
     Raises:
@@ -244,7 +288,7 @@ class OcpSolver:
         payload_kg: float | None = None,
         n_intervals: int = DEFAULT_INTERVALS,
         checks_per_interval: int = 5,
-        tol: float = 1e-7,
+        tol: float = 1e-6,
         max_iter: int = 400,
     ) -> None:
         if n_intervals < 4:
@@ -257,10 +301,11 @@ class OcpSolver:
         self.act = ActuatorSet(arm)
         self.n_intervals = int(n_intervals)
         c = int(checks_per_interval)
-        # The fast motor transients sit in the first and last few intervals: check twice as
-        # densely there.
+        # The fast motor transients and the ends of the acceleration phases sit in the first
+        # and last few intervals: check twice as densely there.
+        dense = DENSE_END_INTERVALS
         self.checks = [
-            np.linspace(0.0, 1.0, 2 * c - 1 if min(k, n_intervals - 1 - k) < 4 else c)
+            np.linspace(0.0, 1.0, 2 * c - 1 if min(k, n_intervals - 1 - k) < dense else c)
             for k in range(n_intervals)
         ]
         self.dof = arm.dof
@@ -325,8 +370,15 @@ class OcpSolver:
             "ipopt.acceptable_tol": 1e-5,
             "ipopt.acceptable_iter": 5,
             "ipopt.max_iter": max_iter,
-            "ipopt.mu_strategy": "adaptive",
             "ipopt.nlp_scaling_method": "gradient-based",
+            # Start near the optimum and stay there (module docstring, "Solver settings").
+            "ipopt.mu_strategy": "monotone",
+            "ipopt.mu_init": 1e-6,
+            "ipopt.warm_start_init_point": "yes",
+            "ipopt.warm_start_bound_push": 1e-4,
+            "ipopt.warm_start_bound_frac": 1e-4,
+            "ipopt.warm_start_slack_bound_push": 1e-4,
+            "ipopt.warm_start_slack_bound_frac": 1e-4,
         }
         self._solver = ca.nlpsol("min_time", "ipopt", {"x": x, "p": p, "f": f, "g": g}, opts)
         self._n_volt = len(g_volt) * n
@@ -362,10 +414,8 @@ class OcpSolver:
             wq = np.asarray(warm.q, dtype=float).reshape(t.size, n)
             wv = np.asarray(warm.qd, dtype=float).reshape(t.size, n)
             if t.size >= 2 and t[-1] > 0.0 and np.all(np.isfinite(wq)) and np.all(np.isfinite(wv)):
-                T0 = float(t[-1])
-                tn = T0 * np.concatenate([[0.0], np.cumsum(w)])
-                Q = np.column_stack([np.interp(tn, t, wq[:, j]) for j in range(n)])
-                V = np.column_stack([np.interp(tn, t, wv[:, j]) for j in range(n)])
+                wa = getattr(warm, "qdd", None)
+                Q, V, T0 = _warm_nodes(t, wq, wv, None if wa is None else np.asarray(wa), w)
                 Q[0], Q[-1], V[0], V[-1] = q0, q1, 0.0, 0.0
                 return np.concatenate([[T0], Q.reshape(-1), V.reshape(-1)]), True
         # Smooth-step straight line at ~half the no-load speed of the slowest joint.
@@ -417,12 +467,14 @@ class OcpSolver:
         i_lim = i_plan * (1.0 - VOLTAGE_MARGIN)
         qd_lim = self.qd_max * (1.0 - VOLTAGE_MARGIN)
         total_time, total_iter = 0.0, 0
+        lam: tuple[FloatArray, FloatArray] | None = None
         # The limits hold at the check points; between them the exact model may exceed them by
         # a fraction of a percent. If the fine-grid check finds that, tighten the limits of the
-        # joints at fault by the excess and re-solve from the solution (rarely more than once).
+        # joints at fault by the excess and re-solve from the solution and its multipliers
+        # (rarely needed, rarely more than once).
         for _attempt in range(3):
-            x, status, t_solve, iters = self._solve_once(
-                q0, q1, sense, x0, w, v_lim, qd_lim, i_lim, ripple
+            x, status, t_solve, iters, lam = self._solve_once(
+                q0, q1, sense, x0, w, v_lim, qd_lim, i_lim, ripple, lam
             )
             total_time += t_solve
             total_iter += iters
@@ -466,7 +518,11 @@ class OcpSolver:
         qd_lim: FloatArray,
         i_lim: FloatArray,
         ripple: FloatArray,
-    ) -> tuple[FloatArray, str, float, int]:
+        lam: tuple[FloatArray, FloatArray] | None = None,
+    ) -> tuple[FloatArray, str, float, int, tuple[FloatArray, FloatArray]]:
+        """One IPOPT solve from ``x0`` (and multipliers ``lam`` = (lam_x, lam_g), default 0).
+
+        Returns the solution, IPOPT's status, wall time, iterations and the multipliers."""
         N = self.n_intervals
         lo_q = np.where(sense != 0, np.minimum(q0, q1), q0)
         hi_q = np.where(sense != 0, np.maximum(q0, q1), q0)
@@ -497,8 +553,13 @@ class OcpSolver:
                 ripple,
             ]
         )
+        duals: dict[str, FloatArray] = {}
+        if lam is not None:
+            duals = {"lam_x0": lam[0], "lam_g0": lam[1]}
         t_start = time.perf_counter()
-        res = self._solver(x0=np.clip(x0, lbx, ubx), lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, p=p)
+        res = self._solver(
+            x0=np.clip(x0, lbx, ubx), lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, p=p, **duals
+        )
         solve_time = time.perf_counter() - t_start
         stats = self._solver.stats()
         status = str(stats.get("return_status", "unknown"))
@@ -513,7 +574,11 @@ class OcpSolver:
                 "check that every joint can hold and move its load within V_max and I_peak "
                 "(e.g. a payload too heavy for joint 1)",
             )
-        return x, status, solve_time, int(stats.get("iter_count", -1))
+        lam_out = (
+            np.asarray(res["lam_x"], dtype=float).reshape(-1),
+            np.asarray(res["lam_g"], dtype=float).reshape(-1),
+        )
+        return x, status, solve_time, int(stats.get("iter_count", -1)), lam_out
 
     def _zero(self, q0: FloatArray) -> OcpSolution:
         z = np.zeros(self.dof)
@@ -561,6 +626,50 @@ class OcpSolver:
             np.max(np.abs(qd), axis=0) / self.qd_max,
             np.max(np.abs(cur) + rip * np.abs(qdd), axis=0),
         )
+
+
+def _warm_nodes(
+    time_s: FloatArray,
+    q: FloatArray,
+    qd: FloatArray,
+    qdd: FloatArray | None,
+    fractions: FloatArray,
+) -> tuple[FloatArray, FloatArray, float]:
+    """A sampled trajectory at the OCP's nodes: ``(Q, V (N + 1, n), duration_s)``.
+
+    ``time_s`` (K,), s; ``q``, ``qd``, ``qdd`` (K, n) joint units (``qdd`` may be None);
+    ``fractions`` (N,): interval lengths as fractions of the duration.
+
+    The planned trajectories are sampled at 1 kHz from 0 to the first tick at or after the end
+    of the motion, at rest from then on; the duration is the end of the motion (the last moving
+    sample plus the time its braking takes to stop it, within one sample period), not the tick.
+    The nodes near the ends are a fraction of a millisecond apart, so linear interpolation of
+    the samples would give the end intervals accelerations far from toppra's; with ``qdd`` the
+    node values are the second-order expansion from the sample before each node (exact for
+    toppra's constant-s̈ segments up to the path's curvature).
+    """
+    K, n = q.shape
+    acc: FloatArray | None = None
+    if qdd is not None and qdd.size == K * n:
+        acc = np.asarray(qdd, dtype=float).reshape(K, n)
+        if not np.all(np.isfinite(acc)):
+            acc = None
+    T = float(time_s[-1])
+    moving = np.flatnonzero(np.any(qd != 0.0, axis=1))
+    if acc is not None and moving.size and int(moving[-1]) + 1 < K:
+        m = int(moving[-1])
+        braking = qd[m] * acc[m] < 0.0
+        gap = float(time_s[m + 1] - time_s[m])
+        stop = -qd[m][braking] / acc[m][braking] if np.any(braking) else np.array([gap])
+        T = float(time_s[m]) + float(np.clip(np.max(stop), 0.0, gap))
+    tn = T * np.concatenate([[0.0], np.cumsum(fractions)])
+    if acc is None:
+        Q = np.column_stack([np.interp(tn, time_s, q[:, j]) for j in range(n)])
+        V = np.column_stack([np.interp(tn, time_s, qd[:, j]) for j in range(n)])
+        return Q, V, T
+    k = np.clip(np.searchsorted(time_s, tn, side="right") - 1, 0, K - 1)
+    d = (tn - time_s[k])[:, None]
+    return q[k] + qd[k] * d + 0.5 * acc[k] * d * d, qd[k] + acc[k] * d, T
 
 
 def _check_q(
