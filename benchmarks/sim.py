@@ -1,27 +1,40 @@
 """Speed of the coupled arm simulator (planner.sim.arm) under tracking control at 1 kHz.
 
-Prints, for the trailer arm and the auger arm, simulated seconds per wall second of
-``ArmSimulator.track`` on a smooth move, and the same run's cost as a multiple of a baseline
-measured in the same process: one bare ``pinocchio.aba`` call per integration substep (the
-least a pinocchio-based integrator of this model must do). Best of a few repeats, so that the
-load of other processes on a shared machine inflates the figures as little as possible.
+Prints, for the trailer arm and the auger arm (the auger arm also drilling against the soil
+load of the bundled mission, a ``TabulatedLoad``), simulated seconds per wall second of
+``ArmSimulator.track`` on a smooth move with both engines — the compiled kernel
+(``engine="compiled"``, numba, closed-form rigid body) and the Python reference
+(``engine="python"``, one pinocchio ABA per substep) — their ratio, and the largest difference
+between the two runs' joint positions (relative; they must agree to rounding). Best of a few
+repeats after one warm-up run (the kernel's compilation, or loading it from numba's cache, is
+not counted), so that the load of other processes on a shared machine inflates the figures as
+little as possible; both engines are timed in the same process, so the ratio is the figure to
+trust.
 
 Run: ``.venv/bin/python benchmarks/sim.py``
 """
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
-import pinocchio as pin
 
 from planner.machines import load_arm
-from planner.sim.arm import ArmReference, ArmSimulator
+from planner.mission.cycle import LoadSpec
+from planner.sim.arm import ArmReference, ArmSimulator, SimResult
 
-MOVES = {
-    "trailer_arm": (np.array([0.2, -0.3, 0.4]), np.array([0.35, 0.3, -0.5]), 2.5),
-    "auger_arm": (np.array([0.05, 0.05, 0.0]), np.array([0.3, 0.25, 20.0]), 2.5),
+CASES = {
+    "trailer_arm": ("trailer_arm", None, [0.2, -0.3, 0.4], [0.35, 0.3, -0.5], 2.5),
+    "auger_arm": ("auger_arm", None, [0.05, 0.05, 0.0], [0.3, 0.25, 20.0], 2.5),
+    "auger_drill": (
+        "auger_arm",
+        (1.7, 44.5, 0.295),
+        [0.1, 0.297, 0.0],
+        [0.1, 0.28, 6 * math.pi],
+        3.0,
+    ),
 }
 REPEATS = 3
 
@@ -37,43 +50,38 @@ def quintic(qa: np.ndarray, qb: np.ndarray, duration_s: float) -> ArmReference:
     return ArmReference(t, qa + np.outer(p, d), np.outer(pd, d), np.outer(pdd, d))
 
 
-def aba_baseline_s(sim: ArmSimulator, calls: int) -> float:
-    """Wall time of ``calls`` bare pinocchio ABA calls on this arm, s (best of REPEATS)."""
-    model = sim.rigid_body.pinocchio_model
-    data = model.createData()
-    q = np.full(sim.dof, 0.1)
-    v = np.full(sim.dof, 0.01)
-    tau = np.full(sim.dof, 1.0)
+def best_wall_s(sim: ArmSimulator, ref: ArmReference) -> tuple[float, SimResult]:
+    """Best wall time of ``sim.track(ref)`` over REPEATS (after a warm-up run), s."""
+    res = sim.track(ref)
     best = float("inf")
     for _ in range(REPEATS):
         t0 = time.perf_counter()
-        for _ in range(calls):
-            pin.aba(model, data, q, v, tau)
+        res = sim.track(ref)
         best = min(best, time.perf_counter() - t0)
-    return best
+    return best, res
 
 
 def main() -> None:
     print(
-        f"{'arm':<12} {'dt_s':>8} {'sim s':>7} {'wall s':>8} {'sim s/wall s':>13} "
-        f"{'x ABA-per-substep':>18} {'max err mm':>11}"
+        f"{'case':<12} {'dt_s':>8} {'sim s':>6} {'compiled sim s/wall s':>22} "
+        f"{'python sim s/wall s':>20} {'ratio':>7} {'max |dq| rel':>13} {'err mm':>7}"
     )
-    for name, (qa, qb, dur) in MOVES.items():
-        sim = ArmSimulator(load_arm(name))
-        ref = quintic(qa, qb, dur)
-        best = float("inf")
-        res = None
-        for _ in range(REPEATS):
-            t0 = time.perf_counter()
-            res = sim.track(ref)
-            best = min(best, time.perf_counter() - t0)
-        assert res is not None
-        simulated = float(res.time_s[-1] - res.time_s[0])
-        substeps = round(simulated / sim.dt_s)
-        base = aba_baseline_s(sim, substeps)
+    for case, (name, soil, qa, qb, dur) in CASES.items():
+        arm = load_arm(name)
+        load = None
+        if soil is not None:
+            load = LoadSpec(torque_Nm=soil[0], thrust_N=soil[1], surface_q=soil[2]).external_load(3)
+        ref = quintic(np.array(qa), np.array(qb), dur)
+        fast = ArmSimulator(arm, external_load=load, engine="compiled")
+        slow = ArmSimulator(arm, external_load=load, engine="python")
+        wall_f, res_f = best_wall_s(fast, ref)
+        wall_p, res_p = best_wall_s(slow, ref)
+        simulated = float(res_f.time_s[-1] - res_f.time_s[0])
+        dq = float(np.max(np.abs(res_f.q - res_p.q)) / np.max(np.abs(res_p.q)))
         print(
-            f"{name:<12} {sim.dt_s:>8.2e} {simulated:>7.2f} {best:>8.3f} {simulated / best:>13.1f} "
-            f"{best / base:>18.1f} {1e3 * res.max_tool_error_m:>11.3f}"
+            f"{case:<12} {fast.dt_s:>8.2e} {simulated:>6.2f} {simulated / wall_f:>22.0f} "
+            f"{simulated / wall_p:>20.1f} {wall_p / wall_f:>7.1f} {dq:>13.1e} "
+            f"{1e3 * res_f.max_tool_error_m:>7.3f}"
         )
 
 

@@ -269,6 +269,11 @@ def test_verification_simulates_backlash() -> None:
     rigid = plan_move(base, Q0, q1)
     loose = plan_move(_with_effects(base, {"backlash": {"gap_rad": 0.8}}), Q0, q1)
     assert rigid.verified and rigid.max_tracking_error_m < 2e-4
+    # the verification's run travels with the result (MoveResult.simulation), not in its JSON
+    sim = rigid.simulation
+    assert sim is not None and sim.time_s[-1] >= rigid.duration_s
+    np.testing.assert_allclose(np.max(sim.current_abs_max_A, axis=0), rigid.max_current_A)
+    assert "simulation" not in rigid.to_json()
     assert loose.duration_s == pytest.approx(rigid.duration_s, rel=1e-9)
     assert not loose.verified
     assert loose.max_tracking_error_m > 1e-3

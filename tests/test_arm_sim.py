@@ -410,3 +410,206 @@ def test_bad_input_is_an_input_error() -> None:
     bad = ArmSimulator(load_arm("trailer_arm"), external_load=lambda _t, _q, _qd: np.zeros(2))
     with pytest.raises(InputError, match="external_load"):
         bad.run_voltage(t, np.zeros((t.size, 3)), np.array([0.3, 0.0, 0.0]))
+
+
+# --------------------------------------------------------------------------- compiled engine
+# The compiled engine (planner.sim.arm_kernel) must reproduce the Python engine (pinocchio's ABA
+# per substep), the reference: same substeps, stick–slip decisions and events; only the
+# arithmetic's order differs (closed-form M, h, g and a 3×3 Cholesky solve instead of ABA), so
+# the runs agree to rounding: ~1e-16 relative per operation, grown by the integration over
+# thousands of substeps to ~1e-14 (measured). The bounds leave five orders of magnitude for that
+# and still fail at once if any equation differs (a term of the model is ≥ 1e-6 of the motion).
+REL_Q = 1e-9  # positions, speeds, angles: relative to the largest magnitude in the run
+REL_I = 1e-6  # currents: 1/(Ra·V) amplifies the voltage's rounding, and i = (V − Kb·ω)/Ra cancels
+
+
+def _engines(arm: ArmModel, **kw: object) -> tuple[ArmSimulator, ArmSimulator]:
+    fast = ArmSimulator(arm, engine="compiled", **kw)  # type: ignore[arg-type]
+    ref = ArmSimulator(arm, engine="python", **kw)  # type: ignore[arg-type]
+    assert fast.engine == "compiled" and ref.engine == "python"
+    return fast, ref
+
+
+def _assert_same_run(a: object, b: object) -> None:
+    """Two SimResults of the same run: equal to rounding (see REL_Q, REL_I)."""
+    for name in ("q", "qd", "motor_angle_rad", "motor_speed_rad_per_s", "p_tool_in_base_m"):
+        x, y = getattr(a, name), getattr(b, name)
+        scale = max(float(np.max(np.abs(y))), 1e-12)
+        assert np.max(np.abs(x - y)) <= REL_Q * scale, name
+    for name in ("current_A", "current_abs_max_A", "voltage_V"):
+        x, y = getattr(a, name), getattr(b, name)
+        scale = max(float(np.max(np.abs(y))), 1e-12)
+        assert np.max(np.abs(x - y)) <= REL_I * scale, name
+    assert np.array_equal(a.stuck, b.stuck)  # type: ignore[attr-defined]
+    assert np.array_equal(a.saturated, b.saturated)  # type: ignore[attr-defined]
+    assert np.array_equal(a.encoder_counts, b.encoder_counts)  # type: ignore[attr-defined]
+    ea, eb = a.events, b.events  # type: ignore[attr-defined]
+    assert [(e.joint, e.kind) for e in ea] == [(e.joint, e.kind) for e in eb]
+    assert np.allclose([e.time_s for e in ea], [e.time_s for e in eb], rtol=0, atol=1e-12)
+    la, lb = a.energy, b.energy  # type: ignore[attr-defined]
+    names = ("electrical_in_J", "copper_J", "friction_J", "transmission_J", "external_work_J")
+    e_scale = max(1e-9, lb.kinetic_start_J, *(float(np.sum(np.abs(getattr(lb, k)))) for k in names))
+    for name in names:
+        assert np.max(np.abs(getattr(la, name) - getattr(lb, name))) <= REL_I * e_scale, name
+    assert abs(la.impact_J - lb.impact_J) <= REL_I * e_scale
+
+
+def test_compiled_engine_coast_down_and_dead_band() -> None:
+    # coast-down to a stick (locked arm), then the coupled arm's dead band per sense: below it
+    # nothing moves, above it the joint breaks away at t = 0
+    fast, ref = _engines(_locked_arm("trailer_arm", 2))
+    q0, qd0 = np.array([0.3, -0.4, 0.2]), np.array([0.0, 0.0, 1.5])
+    t = _grid(0.6, 2e-3)
+    runs = [(fast.run_voltage(t, np.zeros((t.size, 3)), q0, qd0), None)]
+    runs[0] = (runs[0][0], ref.run_voltage(t, np.zeros((t.size, 3)), q0, qd0))
+    assert len(runs[0][0].events_of(2, "stick")) == 1
+    fast, ref = _engines(load_arm("trailer_arm"))
+    a = fast.actuators
+    q0 = np.array([0.3, 0.0, 0.0])
+    for j, sense, factor in ((1, 1.0, 1.001), (2, -1.0, 1.001), (2, 1.0, 0.999)):
+        brk = max(a.stiction_Nm[j], a.coulomb_pos_Nm[j] if sense > 0 else -a.coulomb_neg_Nm[j])
+        V = np.zeros((t.size, 3))
+        V[:, 0] = _hold_voltage_joint1(fast, q0)
+        V[:, j] = sense * factor * a.Ra[j] * brk / a.Km[j]
+        runs.append((fast.run_voltage(t, V, q0), ref.run_voltage(t, V, q0)))
+    for r_fast, r_ref in runs:
+        assert r_ref is not None
+        _assert_same_run(r_fast, r_ref)
+    assert runs[1][0].events_of(1, "breakaway") and not runs[3][0].events
+
+
+def test_compiled_engine_coupled_stick_slip_and_end_stop() -> None:
+    # joint 2 starts under a voltage that makes joint 3 break away through the coupling
+    # (test_coupling_torque_against_stiction), a stop/restart cycle, and the shoulder sinking
+    # onto its end stop (impact energy)
+    fast, ref = _engines(load_arm("trailer_arm"))
+    q0 = np.array([0.3, -0.6, 0.0])
+    t = _grid(0.4, 1e-3)
+    v2 = np.where(t < 0.2, 40.0, -25.0)
+    V = np.column_stack([np.full(t.size, _hold_voltage_joint1(fast, q0)), v2, np.zeros(t.size)])
+    r_fast, r_ref = fast.run_voltage(t, V, q0), ref.run_voltage(t, V, q0)
+    assert r_fast.events_of(2, "breakaway") and r_fast.events_of(1, "stick")
+    _assert_same_run(r_fast, r_ref)
+    q0 = np.array([0.003, 0.0, 0.0])
+    t = _grid(0.9, 3e-3)
+    r_fast = fast.run_voltage(t, np.zeros((t.size, 3)), q0)
+    r_ref = ref.run_voltage(t, np.zeros((t.size, 3)), q0)
+    assert r_fast.events_of(0, "limit") and r_fast.energy.impact_J > 0.0
+    _assert_same_run(r_fast, r_ref)
+
+
+def test_compiled_engine_tracking(trailer_move: tuple) -> None:
+    # the closed loop (ZOH, quantised encoder, filtered PD, saturation) on the trailer arm's
+    # quintic, and the auger arm with the plain encoder and the reference-velocity filter
+    sim, ref_traj, r_fast = trailer_move
+    assert sim.engine == "compiled"
+    r_ref = ArmSimulator(load_arm("trailer_arm"), engine="python").track(ref_traj)
+    _assert_same_run(r_fast, r_ref)
+    assert r_fast.q_ref is not None and r_ref.q_ref is not None
+    assert np.array_equal(r_fast.q_ref, r_ref.q_ref)
+    assert np.allclose(r_fast.tool_error_m, r_ref.tool_error_m, rtol=0, atol=1e-12)
+    fast, ref = _engines(load_arm("auger_arm"))
+    mv = _quintic(np.array([0.05, 0.05, 0.0]), np.array([0.3, 0.25, 6.0]), 0.8)
+    ctl = ControllerConfig(quantised_encoder=False, filter_reference_velocity=True)
+    _assert_same_run(fast.track(mv, ctl), ref.track(mv, ctl))
+
+
+def _with_effects(base: ArmModel, effects: dict[str, dict[str, dict[str, float]]]) -> ArmModel:
+    """``base`` with ``Joint.effects`` set: joint name → effect → parameters (SI)."""
+    doc = base.model_dump(exclude_none=True)
+    for j in doc["joints"]:
+        if j["name"] in effects:
+            j["effects"] = {
+                name: {k: {"value": v, "source": "test"} for k, v in pars.items()}
+                for name, pars in effects[j["name"]].items()
+            }
+    return ArmModel.model_validate(doc)
+
+
+def test_compiled_engine_effects() -> None:
+    # every effect of Joint.effects (values as tests/test_arm_effects.py): the rigid ones on the
+    # forearm under tracking; the two-body ones (backlash on the forearm, compliance of about
+    # 12 Hz on the upper arm) in open loop
+    rigid = {
+        "stribeck": {"excess_Nm": 0.25, "speed_rad_per_s": 2.0},
+        "position_ripple": {"amplitude_Nm": 0.15, "cycles_per_rev": 6.0, "phase_rad": 0.7},
+        "gravity": {"amplitude_Nm": 0.2, "phase_rad": 0.5},
+        "armature_inductance": {"inductance_H": 0.34 * 5e-3},
+    }
+    fast, ref = _engines(_with_effects(load_arm("trailer_arm"), {"forearm": rigid}))
+    mv = _quintic(np.array([0.3, 0.0, -1.0]), np.array([0.32, 0.1, 0.2]), 0.6)
+    _assert_same_run(fast.track(mv), ref.track(mv))
+    spring = {"stiffness_Nm_per_rad": 0.5, "damping_Nm_s_per_rad": 1e-3}
+    two = {"forearm": {"backlash": {"gap_rad": 0.8}}, "upper_arm": {"joint_compliance": spring}}
+    fast, ref = _engines(_with_effects(load_arm("trailer_arm"), two))
+    t = _grid(0.3, 1e-3)
+    q0 = np.array([0.3, 0.0, -1.0])
+    V = np.zeros((t.size, 3))
+    V[:, 0] = _hold_voltage_joint1(fast, q0)
+    V[:, 1] = np.where(t < 0.15, 12.0, -12.0)
+    V[:, 2] = np.where(t < 0.1, 15.0, -15.0)
+    r_fast, r_ref = fast.run_voltage(t, V, q0), ref.run_voltage(t, V, q0)
+    n = fast.actuators.n
+    for j in (1, 2):  # rotor and link apart: the two-body joints are simulated as such
+        assert np.max(np.abs(r_fast.motor_angle_rad[:, j] - n[j] * r_fast.q[:, j])) > 0.1
+    _assert_same_run(r_fast, r_ref)
+
+
+def _soil(t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+    """The mission's soil load as it was written before it had a tabulated form (a closure in
+    planner.mission.cycle): 1.7 N·m on the spindle, 44.5 N against the vertical axis going
+    down, both built up over the first 5 mm below q2 = 0.295 m."""
+    out = np.zeros(3)
+    f = -1.0 * (float(q[1]) - 0.295) / 0.005
+    if f <= 0.0:
+        return out
+    f = min(f, 1.0)
+    if -float(qd[1]) > 0.0:
+        out[1] = 44.5 * f * math.tanh(-float(qd[1]) / 1e-4)
+    out[2] = -1.7 * f * math.tanh(float(qd[2]) / 1e-2)
+    return out
+
+
+def test_tabulated_load_is_the_mission_soil_load_and_runs_compiled() -> None:
+    from planner.mission.cycle import LoadSpec
+    from planner.sim.arm import LoadTerm, TabulatedLoad
+
+    load = LoadSpec(torque_Nm=1.7, thrust_N=44.5, surface_q=0.295).external_load(3)
+    assert isinstance(load, TabulatedLoad)
+    rng = np.random.default_rng(7)
+    q = np.column_stack([np.full(200, 0.1), rng.uniform(0.28, 0.30, 200), np.zeros(200)])
+    qd = rng.normal(scale=[0.0, 1e-3, 5.0], size=(200, 3))
+    closure = np.array([_soil(0.0, q[k], qd[k]) for k in range(200)])
+    called = np.array([load(0.0, q[k], qd[k]) for k in range(200)])
+    assert np.abs(closure).max() > 40.0
+    np.testing.assert_allclose(called, closure, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(load.evaluate(np.zeros(200), q, qd), closure, rtol=1e-12, atol=1e-12)
+    # drilling down 10 mm from just above the surface, with a time-tabulated extra torque
+    ramp = LoadTerm(2, -0.4, time_knots_s=(0.2, 0.5), time_values=(0.0, 1.0))
+    timed = TabulatedLoad(3, (*load.terms, ramp))
+    fast, ref = _engines(load_arm("auger_arm"), external_load=timed)
+    mv = _quintic(np.array([0.1, 0.297, 0.0]), np.array([0.1, 0.287, 4.0 * math.pi]), 1.0)
+    r_fast, r_ref = fast.track(mv), ref.track(mv)
+    assert r_fast.energy.external_work_J[2] < -1.0  # the soil took work from the spindle
+    _assert_same_run(r_fast, r_ref)
+    # a callable without a tabulated form runs in the Python engine, and says so
+    sim = ArmSimulator(load_arm("auger_arm"), external_load=_soil)
+    assert sim.engine == "python" and "TabulatedLoad" in sim.engine_reason
+    with pytest.raises(InputError, match="compiled engine cannot"):
+        ArmSimulator(load_arm("auger_arm"), external_load=_soil, engine="compiled")
+    with pytest.raises(InputError, match="strictly increasing"):
+        TabulatedLoad(3, (LoadTerm(0, 1.0, position_knots=(1.0, 0.0), position_values=(0, 1)),))
+
+
+def test_compiled_engine_falls_back_for_other_structures() -> None:
+    # a tilted trailer (gravity across the prismatic axis) has no closed form (B.22–B.24
+    # assume a level trailer): the Python engine runs; the tool-tip positions of the compiled
+    # engine's D-H chain are pinocchio's
+    tilted = load_arm("trailer_arm", {"gravity_m_per_s2": [0.0, 1.0, -9.75]})
+    sim = ArmSimulator(tilted)
+    assert sim.engine == "python" and "closed-form" in sim.engine_reason
+    fast = ArmSimulator(load_arm("trailer_arm"))
+    q = np.random.default_rng(1).uniform(-1.0, 1.0, (50, 3))
+    np.testing.assert_allclose(fast._tool_positions(q), fast.p_tool_in_base_m(q), atol=1e-12)
+    with pytest.raises(InputError, match="engine"):
+        ArmSimulator(load_arm("trailer_arm"), engine="fortran")

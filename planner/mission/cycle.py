@@ -35,11 +35,9 @@ current limit is infeasible (``auger_torque``).
 
 from __future__ import annotations
 
-import functools
 import hashlib
 import inspect
 import math
-import threading
 import time
 from collections.abc import Callable
 from concurrent.futures import Executor, Future
@@ -108,26 +106,22 @@ class LoadSpec:
         the motion: the torque the spindle's turning (smoothed over ±0.01 rad/s), the thrust
         only the vertical axis moving into the ground (the soil does not pull the tool down).
         """
+        from planner.sim.arm import LoadTerm, TabulatedLoad
+
         ramp_m = 0.005
         v_eps, w_eps = 1e-4, 1e-2
         iv, isp, sign = self.vertical, self.spindle, self.down_sign
-        surface, thrust, torque = self.surface_q, self.thrust_N, self.torque_Nm
-        tanh = math.tanh
-
-        # Called at every simulator substep: plain floats, one small array out.
-        def load(t: float, q: FloatArray, qd: FloatArray) -> FloatArray:
-            out = np.zeros(n)
-            f = sign * (float(q[iv]) - surface) / ramp_m
-            if f <= 0.0:
-                return out
-            f = min(f, 1.0)
-            v_in = sign * float(qd[iv])
-            if v_in > 0.0:
-                out[iv] = -sign * thrust * f * tanh(v_in / v_eps)
-            out[isp] = -torque * f * tanh(float(qd[isp]) / w_eps)
-            return out
-
-        return load
+        # depth factor 0 at the surface → 1 at 5 mm in: piecewise linear in q[vertical]
+        knots = (self.surface_q, self.surface_q + sign * ramp_m)
+        values = (0.0, 1.0)
+        if sign < 0.0:
+            knots, values = (knots[1], knots[0]), (1.0, 0.0)
+        # a TabulatedLoad (not a closure): the compiled simulator evaluates it itself
+        thrust = LoadTerm(
+            iv, -self.thrust_N, iv, knots, values, iv, v_eps, velocity_sense=float(sign)
+        )
+        spin = LoadTerm(isp, -self.torque_Nm, iv, knots, values, isp, w_eps)
+        return TabulatedLoad(n, (thrust, spin))
 
 
 @dataclass(frozen=True)
@@ -191,38 +185,6 @@ def _trace_of(sim: Any, result: Any, arm: ArmModel, block_s: float = TRACE_BLOCK
         current_plan_A=np.asarray(result.current_limit_A, float),
         block_s=k * dt,
     )
-
-
-_TAP = threading.local()
-_TAP_LOCK = threading.Lock()
-_TAP_INSTALLED: list[bool] = [False]
-
-
-def _install_simulation_tap() -> None:
-    """Let this thread see the SimResult of the verification inside ``plan_move``.
-
-    ``planner.trajectory.plan_move`` simulates every plan (``planner.sim.ArmSimulator.track``)
-    but returns only the verdict and maxima, not the traces the report shows. Until it returns
-    them, ``track`` is wrapped once, transparently: it returns what it returned, and in a
-    thread that asked for it (a thread-local sink) also keeps the result.
-    """
-    with _TAP_LOCK:
-        if _TAP_INSTALLED[0]:
-            return
-        from planner.sim.arm import ArmSimulator
-
-        original = ArmSimulator.track
-
-        @functools.wraps(original)
-        def track(self: Any, *args: Any, **kwargs: Any) -> Any:
-            res = original(self, *args, **kwargs)
-            sink = getattr(_TAP, "sink", None)
-            if sink is not None:
-                sink.append(res)
-            return res
-
-        setattr(ArmSimulator, "track", track)  # noqa: B010 (a method replaced on purpose)
-        _TAP_INSTALLED[0] = True
 
 
 @dataclass(frozen=True)
@@ -338,10 +300,6 @@ def _run_job(job: _MoveJob) -> _Entry:
     """Plan one distinct move (in this process or a worker): the result, its simulated traces,
     or the planner error it raised."""
     t0, c0 = time.perf_counter(), time.process_time()
-    sink: list[Any] = []
-    if job.verify:
-        _install_simulation_tap()
-        _TAP.sink = sink
     try:
         res = _plan_move(
             job.arm,
@@ -357,11 +315,12 @@ def _run_job(job: _MoveJob) -> _Entry:
     except PlannerError as exc:
         err = _ErrorInfo.of(exc)
         return _Entry(None, None, err, time.perf_counter() - t0, time.process_time() - c0)
-    finally:
-        _TAP.sink = None
-    # the first run is the verification of the plan itself (a "compare" also simulates the OCP)
-    sim = getattr(res, "simulation", None) or (sink[0] if sink else None)
+    # the verification's run of the plan itself (MoveResult.simulation), downsampled; the full
+    # run is dropped from the cached result (it would travel back from the worker processes)
+    sim = getattr(res, "simulation", None)
     trace = _trace_of(sim, res, job.arm) if sim is not None else None
+    if sim is not None:
+        res = replace(res, simulation=None)
     return _Entry(res, trace, None, time.perf_counter() - t0, time.process_time() - c0)
 
 

@@ -5,7 +5,9 @@ from planner.sim.arm import (
     ArmSimulator,
     ControllerConfig,
     ExternalLoad,
+    LoadTerm,
     SimResult,
+    TabulatedLoad,
     ToolForce,
 )
 from planner.sim.joint import (
@@ -23,7 +25,9 @@ __all__ = [
     "ExternalLoad",
     "JointParams",
     "JointResponse",
+    "LoadTerm",
     "SimResult",
+    "TabulatedLoad",
     "ToolForce",
     "simulate_joint",
 ]

@@ -57,6 +57,14 @@ stores and dissipates as ``transmission_J``; with a two-body joint the explicit 
 leaves a residual of order h (≈ 0.5 % of the energy in at the default step). A link side that
 reaches an end stop is held there until the coupling pulls it away.
 
+Engines. The equations above run in one of two engines that agree to rounding: the Python
+engine (``_Engine``, pinocchio's ABA per substep: any arm, any load) — the reference — and
+the compiled one (:mod:`planner.sim.arm_kernel`, numba), which runs a whole ``run_voltage`` or
+``track`` in one kernel with the rigid-body terms from the seed's closed forms (PRR trailer
+arm B.22–B.24, PPR auger arm 8.11–8.13) and is chosen by default where it applies: a bundled
+structure, no ``tool_force``, and an ``external_load`` that is None or a
+:class:`TabulatedLoad` (a declared form the kernel evaluates without calling Python).
+
 Controller (:meth:`ArmSimulator.track`). Sampled at ``rate_hz`` with a zero-order hold; per tick
 V = V_ff + kp·(q_ref − q_enc) + kd·(q̇_ref − q̇_enc), clipped to ±V_max. q_enc is the quantised
 encoder (whole counts of 2π/counts_per_rev at the motor), q̇_enc its backward difference through
@@ -72,6 +80,7 @@ Kp = ω_n²·I_eq·Ra/Km, Kd = max(0, 2ζω_n·I_eq − B)·Ra/Km (per motor rad
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -81,8 +90,10 @@ import pinocchio as pin
 from numpy.typing import NDArray
 
 from planner.dynamics import ActuatorSet, RigidBody
+from planner.dynamics.closed_form import closed_form_params
 from planner.errors import InputError
 from planner.machines.schema import ArmModel
+from planner.sim import arm_kernel as _kern
 from planner.sim.joint import EFFECT_PARAMETERS
 
 __all__ = [
@@ -93,8 +104,10 @@ __all__ = [
     "ControllerGains",
     "EnergyLedger",
     "ExternalLoad",
+    "LoadTerm",
     "SimEvent",
     "SimResult",
+    "TabulatedLoad",
     "ToolForce",
 ]
 
@@ -340,6 +353,160 @@ class ArmEffects:
                 k[i] = j_red[i] * w_c**2
                 c[i] = 2.0 * j_red[i] * w_c
         return k, c
+
+
+def _pwl(x: float, xs: tuple[float, ...], ys: tuple[float, ...]) -> float:
+    """Piecewise-linear through (xs, ys), held constant beyond the ends (as the kernel's)."""
+    if x <= xs[0]:
+        return ys[0]
+    if x >= xs[-1]:
+        return ys[-1]
+    i = 0
+    while xs[i + 1] <= x:
+        i += 1
+    return ys[i] + (x - xs[i]) * (ys[i + 1] - ys[i]) / (xs[i + 1] - xs[i])
+
+
+def _pwl_array(x: FloatArray, xs: tuple[float, ...], ys: tuple[float, ...]) -> FloatArray:
+    """:func:`_pwl` for an array of x (same formula, so the same numbers to rounding)."""
+    xa, ya = np.asarray(xs, dtype=float), np.asarray(ys, dtype=float)
+    if xa.size < 2:
+        return np.full(x.shape, ya[0])
+    i = np.clip(np.searchsorted(xa, x, side="right") - 1, 0, xa.size - 2)
+    y = ya[i] + (x - xa[i]) * (ya[i + 1] - ya[i]) / (xa[i + 1] - xa[i])
+    return np.where(x <= xa[0], ya[0], np.where(x >= xa[-1], ya[-1], y))
+
+
+@dataclass(frozen=True)
+class LoadTerm:
+    """One term of a :class:`TabulatedLoad`: ``out[joint] += gain · P · S · R`` with
+
+    - P = the piecewise-linear function through (``position_knots``, ``position_values``) of
+      ``q[position_joint]`` (joint units), constant beyond the end knots; 1 without knots;
+    - S = tanh(q̇[velocity_joint] / ``velocity_scale``) (a smoothed sign of the motion, scale
+      in joint units per s); 1 when ``velocity_scale`` is None. With ``velocity_sense`` ±1 the
+      term acts only while s·q̇ > 0 (e.g. soil that resists the tool going in, not out);
+    - R = the piecewise-linear function through (``time_knots_s``, ``time_values``) of the
+      time, s; 1 without knots.
+
+    Attributes:
+        joint: index of the joint the force/torque acts on (joint order).
+        gain: amplitude, N|N·m, signed along +q.
+    """
+
+    joint: int
+    gain: float
+    position_joint: int = 0
+    position_knots: tuple[float, ...] = ()
+    position_values: tuple[float, ...] = ()
+    velocity_joint: int = 0
+    velocity_scale: float | None = None
+    velocity_sense: float = 0.0
+    time_knots_s: tuple[float, ...] = ()
+    time_values: tuple[float, ...] = ()
+
+
+@dataclass(frozen=True)
+class TabulatedLoad:
+    """An ``ExternalLoad`` in a declared form: a sum of :class:`LoadTerm` s, each a gain times
+    piecewise-linear functions of one joint position and of time and a smoothed sign of one
+    joint velocity. It is a callable ``load(t_s, q, qd) -> (n,)`` like any external load (the
+    Python engine calls it), and its form lets the compiled engine evaluate it itself, with
+    no call back into Python per substep (see :class:`ArmSimulator`).
+
+    Attributes:
+        dof: number of joints n.
+        terms: the terms.
+
+    Raises:
+        InputError: a joint index out of range, knots that are not strictly increasing or do
+            not match their values, non-finite numbers, a scale ≤ 0 or a sense not in
+            {−1, 0, 1}.
+    """
+
+    dof: int
+    terms: tuple[LoadTerm, ...]
+
+    def __post_init__(self) -> None:
+        n = int(self.dof)
+        for k, term in enumerate(self.terms):
+            where = f"TabulatedLoad.terms[{k}]"
+            for name in ("joint", "position_joint", "velocity_joint"):
+                idx = getattr(term, name)
+                if not 0 <= int(idx) < n:
+                    raise InputError(f"{where}.{name} = {idx} is not a joint index 0…{n - 1}")
+            for kn, vn in (("position_knots", "position_values"), ("time_knots_s", "time_values")):
+                xs, ys = getattr(term, kn), getattr(term, vn)
+                if len(xs) != len(ys):
+                    raise InputError(f"{where}: {kn} and {vn} must have the same length")
+                if not all(math.isfinite(float(v)) for v in (*xs, *ys)):
+                    raise InputError(f"{where}: {kn} and {vn} must be finite numbers")
+                if any(b <= a for a, b in itertools.pairwise(xs)):
+                    raise InputError(f"{where}.{kn} must be strictly increasing")
+            if not math.isfinite(float(term.gain)):
+                raise InputError(f"{where}.gain must be a finite number, got {term.gain}")
+            sc = term.velocity_scale
+            if sc is not None and not (math.isfinite(float(sc)) and sc > 0.0):
+                raise InputError(f"{where}.velocity_scale must be > 0 (or None), got {sc}")
+            if term.velocity_sense not in (-1.0, 0.0, 1.0):
+                raise InputError(
+                    f"{where}.velocity_sense must be -1, 0 or 1, got {term.velocity_sense}"
+                )
+
+    def __call__(self, t_s: float, q: FloatArray, qd: FloatArray) -> FloatArray:
+        """Joint-side loads (n,), N|N·m, at time t_s (s) and state q, qd (n,)."""
+        out = [0.0] * self.dof
+        for term in self.terms:
+            f = term.gain
+            if term.position_knots:
+                f *= _pwl(float(q[term.position_joint]), term.position_knots, term.position_values)
+            if term.velocity_scale is not None:
+                v = float(qd[term.velocity_joint])
+                s = term.velocity_sense
+                f = 0.0 if s != 0.0 and s * v <= 0.0 else f * math.tanh(v / term.velocity_scale)
+            if term.time_knots_s:
+                f *= _pwl(float(t_s), term.time_knots_s, term.time_values)
+            out[term.joint] += f
+        return np.array(out)
+
+    def evaluate(self, t_s: FloatArray, q: FloatArray, qd: FloatArray) -> FloatArray:
+        """The loads along a series: times (K,), s, states (K, n) → (K, n), N|N·m."""
+        t = np.asarray(t_s, dtype=float).reshape(-1)
+        out = np.zeros((t.size, self.dof))
+        for term in self.terms:
+            f = np.full(t.size, float(term.gain))
+            if term.position_knots:
+                x = q[:, term.position_joint]
+                f = f * _pwl_array(x, term.position_knots, term.position_values)
+            if term.velocity_scale is not None:
+                v = qd[:, term.velocity_joint]
+                s = term.velocity_sense
+                off = (s * v <= 0.0) if s != 0.0 else np.zeros(t.size, dtype=bool)
+                f = np.where(off, 0.0, f * np.tanh(v / term.velocity_scale))
+            if term.time_knots_s:
+                f = f * _pwl_array(t, term.time_knots_s, term.time_values)
+            out[:, term.joint] += f
+        return out
+
+    def packed(self) -> tuple[NDArray[np.int64], FloatArray, FloatArray, FloatArray]:
+        """The form as the compiled kernel reads it: integer rows (m, 7) [joint, position
+        joint, velocity joint, position knots offset, count, time knots offset, count], float
+        rows (m, 3) [gain, velocity scale (0: none), sense], knots and values concatenated."""
+        li = np.zeros((len(self.terms), 7), dtype=np.int64)
+        lf = np.zeros((len(self.terms), 3))
+        xs: list[float] = []
+        ys: list[float] = []
+        for k, term in enumerate(self.terms):
+            li[k, :3] = (term.joint, term.position_joint, term.velocity_joint)
+            li[k, 3:5] = (len(xs), len(term.position_knots))
+            xs += [float(v) for v in term.position_knots]
+            ys += [float(v) for v in term.position_values]
+            li[k, 5:7] = (len(xs), len(term.time_knots_s))
+            xs += [float(v) for v in term.time_knots_s]
+            ys += [float(v) for v in term.time_values]
+            sc = term.velocity_scale
+            lf[k] = (term.gain, 0.0 if sc is None else sc, term.velocity_sense)
+        return li, lf, np.asarray(xs, dtype=float), np.asarray(ys, dtype=float)
 
 
 def _as_2d(x: object, name: str, rows: int, cols: int) -> FloatArray:
@@ -1104,9 +1271,22 @@ class ArmSimulator:
         external_load: joint-side loads from the environment (``ExternalLoad``), or None.
         tool_force: force on the tool tip from the environment (``ToolForce``), or None.
         dt_s: integration substep, s (None: derived from the time constants, ≤ 1 ms).
+        engine: ``"auto"`` (the compiled engine where it applies, else the Python one),
+            ``"compiled"`` (refuse to run otherwise) or ``"python"`` (the reference engine,
+            pinocchio's ABA per substep).
+
+    Engines. The compiled engine (:mod:`planner.sim.arm_kernel`, numba) runs a whole
+    ``run_voltage`` or ``track`` — controller, encoder, filters, saturation, substeps,
+    stick–slip, effects, loads, ledger — in one kernel, with the rigid-body terms from the
+    seed's closed forms (``planner.dynamics.closed_form``). It applies when the arm is one of
+    the two closed-form structures (PRR trailer arm, PPR auger arm; checked against pinocchio
+    at construction), ``tool_force`` is None and ``external_load`` is None or a
+    :class:`TabulatedLoad`. Otherwise (``engine_reason`` says why) the Python engine runs, the
+    reference: the two agree to rounding (tests/test_arm_sim.py).
 
     Raises:
-        InputError: a bad payload or time step.
+        InputError: a bad payload, time step or engine, or ``engine="compiled"`` for a
+            simulation the compiled engine cannot run.
     """
 
     def __init__(
@@ -1116,6 +1296,7 @@ class ArmSimulator:
         external_load: ExternalLoad | None = None,
         tool_force: ToolForce | None = None,
         dt_s: float | None = None,
+        engine: str = "auto",
     ) -> None:
         self.arm = arm
         self.rigid_body = RigidBody(arm, payload_kg=payload_kg, with_armature=False)
@@ -1175,6 +1356,209 @@ class ArmSimulator:
             if not (math.isfinite(dt_s) and dt_s > 0.0):
                 raise InputError(f"dt_s must be a positive time step in seconds, got {dt_s}")
             self.dt_s = float(dt_s)
+        self._rb_closed: FloatArray | None = None
+        self.engine, self.engine_reason = self._choose_engine(engine)
+        """``"compiled"`` or ``"python"``, and why the compiled engine does not apply ("")."""
+
+    # ------------------------------------------------------------- engines
+    def _choose_engine(self, engine: str) -> tuple[str, str]:
+        if engine not in ("auto", "compiled", "python"):
+            raise InputError(
+                f"engine must be 'auto', 'compiled' or 'python', got {engine!r}",
+                "use engine='auto' unless comparing the engines",
+            )
+        if engine == "python":
+            return "python", "the Python engine was asked for"
+        why = self._compiled_unavailable()
+        if why and engine == "compiled":
+            raise InputError(
+                f"the compiled engine cannot run this simulation: {why}",
+                "use engine='auto' (falls back to the Python engine) or 'python'",
+            )
+        return ("python", why) if why else ("compiled", "")
+
+    def _compiled_unavailable(self) -> str:
+        """Why the compiled engine cannot run this simulator ("" when it can); sets the
+        closed-form parameters when it can."""
+        if self.tool_force is not None:
+            return "a tool_force is given (the compiled engine has no tool-tip Jacobian)"
+        ext = self.external_load
+        if ext is not None and not isinstance(ext, TabulatedLoad):
+            return "the external_load is an arbitrary callable (declare it as a TabulatedLoad)"
+        if isinstance(ext, TabulatedLoad) and ext.dof != self.dof:
+            return f"the TabulatedLoad has {ext.dof} joints, the arm {self.dof}"
+        try:
+            p = closed_form_params(self.arm, self.rigid_body.payload_kg)
+        except InputError as exc:
+            return f"no closed-form dynamics ({exc})"
+        l1, l2, l3 = p.links
+        rb = np.zeros(_kern.RB_SIZE)
+        rb[_kern.RB_CODE] = _kern.CODE_PRR if p.structure == "PRR" else _kern.CODE_PPR
+        rb[_kern.RB_M1], rb[_kern.RB_M2], rb[_kern.RB_M3] = l1.mass_kg, l2.mass_kg, l3.mass_kg
+        rb[_kern.RB_XC2], rb[_kern.RB_YC2] = l2.com_m[0], l2.com_m[1]
+        rb[_kern.RB_XC3], rb[_kern.RB_YC3] = l3.com_m[0], l3.com_m[1]
+        rb[_kern.RB_I2] = l2.inertia_com_kg_m2[2, 2]
+        rb[_kern.RB_I3] = l3.inertia_com_kg_m2[2, 2]
+        rb[_kern.RB_L2], rb[_kern.RB_OFF] = p.l2_m, p.theta3_offset_rad
+        rb[_kern.RB_GZ1] = p.gravity_along_z1_m_per_s2
+        rb[_kern.RB_EX], rb[_kern.RB_EY] = p.z1_in_frame2[0], p.z1_in_frame2[1]
+        rb[_kern.RB_GX], rb[_kern.RB_GY], rb[_kern.RB_GZ] = p.gravity_in_frame2_m_per_s2
+        rb[_kern.RB_IZZ3] = l3.izz_about_axis_kg_m2
+        # The closed forms must be this rigid body (any model feature they ignore would show):
+        # M and h + g against pinocchio at a few seeded states.
+        rng = np.random.default_rng(0)
+        lo = np.where(self.continuous, -math.pi, self.lower)
+        hi = np.where(self.continuous, math.pi, self.upper)
+        qs = lo + (hi - lo) * rng.random((4, self.dof))
+        qds = rng.normal(size=(4, self.dof))
+        Ms = _kern.mass_batch(rb, qs)
+        bs = _kern.bias_batch(rb, qs, qds)
+        rbody = self.rigid_body
+        for k in range(qs.shape[0]):
+            M_ref = rbody.mass_matrix(qs[k])
+            b_ref = rbody.bias(qs[k], qds[k])
+            scale_M = max(1.0, float(np.max(np.abs(M_ref))))
+            scale_b = max(1.0, float(np.max(np.abs(b_ref))))
+            if np.max(np.abs(Ms[k] - M_ref)) > 1e-9 * scale_M or (
+                np.max(np.abs(bs[k] - b_ref)) > 1e-9 * scale_b
+            ):
+                return "the closed-form dynamics do not match the pinocchio model of this arm"
+        self._rb_closed = rb
+        return ""
+
+    def _run_compiled(
+        self,
+        t: FloatArray,
+        V_in: FloatArray,
+        q0: FloatArray,
+        qd0: FloatArray,
+        closed_loop: bool = False,
+        th_ref: FloatArray | None = None,
+        w_ref: FloatArray | None = None,
+        ctl: FloatArray | None = None,
+        gains: FloatArray | None = None,
+    ) -> tuple[_CompiledRecord, _CompiledRun]:
+        """One run in the compiled kernel (see :func:`planner.sim.arm_kernel.run`)."""
+        rb = self._rb_closed
+        assert rb is not None  # only called when self.engine == "compiled"
+        a, eff, nj = self.actuators, self.effects, self.dof
+        K = t.size
+        tb = eff.two_body
+        P = np.zeros((_kern.N_PARAMS, nj))
+        P[_kern.P_N], P[_kern.P_ETA], P[_kern.P_NETA] = a.n, a.efficiency, a.n * a.efficiency
+        P[_kern.P_JM] = a.J_motor_kg_m2
+        P[_kern.P_ARM0] = a.efficiency * a.n**2 * a.J_motor_kg_m2
+        P[_kern.P_KM], P[_kern.P_KB], P[_kern.P_RA], P[_kern.P_LA] = a.Km, a.Kb, a.Ra, a.La
+        P[_kern.P_CP], P[_kern.P_CN] = a.coulomb_pos_Nm, a.coulomb_neg_Nm
+        P[_kern.P_BP], P[_kern.P_BN] = a.viscous_pos, a.viscous_neg
+        brk_pos = np.maximum(a.stiction_Nm, a.coulomb_pos_Nm + eff.stribeck_excess_Nm)
+        brk_neg = np.maximum(a.stiction_Nm, -a.coulomb_neg_Nm + eff.stribeck_excess_Nm)
+        P[_kern.P_BRKP] = np.where(tb, 1e-12, brk_pos)
+        P[_kern.P_BRKN] = np.where(tb, 1e-12, brk_neg)
+        P[_kern.P_SX], P[_kern.P_SV] = eff.stribeck_excess_Nm, eff.stribeck_speed_rad_per_s
+        P[_kern.P_RA_A], P[_kern.P_RK] = eff.ripple_amplitude_Nm, eff.ripple_cycles_per_rev
+        P[_kern.P_RP] = eff.ripple_phase_rad
+        P[_kern.P_GA], P[_kern.P_GP] = eff.gravity_amplitude_Nm, eff.gravity_phase_rad
+        P[_kern.P_TB], P[_kern.P_FS] = tb, a.stiction_Nm
+        P[_kern.P_KC], P[_kern.P_CC] = self.coupling_stiffness, self.coupling_damping
+        P[_kern.P_HG] = 0.5 * eff.backlash_gap_rad
+        P[_kern.P_LOW], P[_kern.P_UPP] = self.lower, self.upper
+        P[_kern.P_BND] = ~self.continuous
+        M0 = self.rigid_body.mass_matrix(q0)
+        lock = _LOCK_FACTOR * max(
+            1.0, float(np.max(np.diag(M0) + a.efficiency * a.n**2 * a.J_motor_kg_m2))
+        )
+        C = np.array(
+            [
+                lock,
+                self.dt_s,
+                float(np.any(a.La > 0.0)),
+                float(np.any(eff.ripple_amplitude_Nm != 0.0)),
+                float(np.any(eff.gravity_amplitude_Nm != 0.0)),
+                float(np.any(eff.stribeck_excess_Nm != 0.0)),
+                float(np.any(tb)),
+            ]
+        )
+        S = np.zeros((_kern.N_STATE, nj))
+        S[_kern.S_Q], S[_kern.S_QD] = q0, qd0
+        S[_kern.S_S] = np.where(tb, 1.0, np.sign(qd0))
+        S[_kern.S_THM], S[_kern.S_WM] = a.n * q0, a.n * qd0
+        Z = np.array([float(t[0]), 0.0, 0.0])
+        ext = self.external_load
+        if isinstance(ext, TabulatedLoad):
+            li, lf, xs, ys = ext.packed()
+        else:
+            li, lf = np.zeros((0, 7), dtype=np.int64), np.zeros((0, 3))
+            xs, ys = np.zeros(0), np.zeros(0)
+        z2 = np.zeros((K, nj))
+        args = (
+            closed_loop,
+            np.ascontiguousarray(t, dtype=float),
+            np.ascontiguousarray(V_in, dtype=float),
+            z2 if th_ref is None else np.ascontiguousarray(th_ref, dtype=float),
+            z2 if w_ref is None else np.ascontiguousarray(w_ref, dtype=float),
+            np.zeros(4) if ctl is None else ctl,
+            np.zeros((5, nj)) if gains is None else gains,
+            P,
+        )
+        cap = 256 + K // 8
+        while True:
+            S_run, Z_run = S.copy(), Z.copy()
+            out_f = np.empty((8, K, nj))
+            out_b = np.empty((2, K, nj), dtype=np.bool_)
+            ev = np.empty((cap, 3))
+            evn = np.zeros(1, dtype=np.int64)
+            _kern.run(*args, S_run, C, Z_run, rb, li, lf, xs, ys, out_f, out_b, ev, evn)
+            if evn[0] <= cap:
+                break
+            cap = int(evn[0])  # the run is deterministic: again with room for every event
+        S, Z = S_run, Z_run
+        et, ej, ek = ev[: evn[0], 0], ev[: evn[0], 1], ev[: evn[0], 2]
+        kinds = ("stick", "breakaway", "limit")
+        names = self.joint_names
+        events = [
+            SimEvent(float(te), int(j), names[int(j)], kinds[int(kd)])
+            for te, j, kd in zip(et, ej, ek, strict=True)
+        ]
+        rec = _CompiledRecord(
+            q=out_f[0],
+            qd=out_f[1],
+            motor_angle=out_f[2],
+            motor_speed=out_f[3],
+            voltage=out_f[4],
+            current=out_f[5],
+            i2=out_f[6],
+            imax=out_f[7],
+            stuck=out_b[0],
+            saturated=out_b[1],
+        )
+        run = _CompiledRun(
+            sim=self,
+            e_in=S[_kern.S_EIN].copy(),
+            e_cu=S[_kern.S_ECU].copy(),
+            e_mag=S[_kern.S_EMAG].copy(),
+            e_conv=S[_kern.S_ECONV].copy(),
+            e_fr=S[_kern.S_EFR].copy(),
+            e_tr=S[_kern.S_ETR].copy(),
+            e_ext=S[_kern.S_EEXT].copy(),
+            e_imp=float(Z[_kern.Z_EIMP]),
+            events=events,
+        )
+        return rec, run
+
+    def _tool_positions(self, q: FloatArray) -> FloatArray:
+        """Tool tips of states q (T, n): (T, 3), m, base axes — vectorised D-H chain (the
+        pinocchio model's joint placements, see planner.dynamics.rigid_body) for the compiled
+        engine, pinocchio's forward kinematics for the Python one."""
+        if self.engine != "compiled":
+            return self.p_tool_in_base_m(q)
+        qq = np.ascontiguousarray(np.atleast_2d(q), dtype=float)
+        rows = np.array(
+            [[j.dh.a_m.v, j.dh.alpha_rad.v, j.dh.d_m.v, j.dh.theta_rad.v] for j in self.arm.joints]
+        )
+        prismatic = np.array([j.type == "prismatic" for j in self.arm.joints])
+        tip = np.asarray(self.arm.tool.tip_m.vec, dtype=float)
+        return np.asarray(_kern.tool_positions(rows, prismatic, tip, qq), dtype=float)
 
     # ------------------------------------------------------------- checking
     def _check_load(self, x: object) -> FloatArray:
@@ -1231,6 +1615,9 @@ class ArmSimulator:
         q = self._vec(q0, "q0")
         qd = np.zeros(self.dof) if qd0 is None else self._vec(qd0, "qd0")
         self._check_start(q)
+        if self.engine == "compiled":
+            crec, crun = self._run_compiled(t, V, q, qd)
+            return self._result(t, crec, crun, q)
         eng = _Engine(self, float(t[0]), q, qd)
         rec = _Recorder()
         V_l = V.tolist()
@@ -1258,8 +1645,8 @@ class ArmSimulator:
     def _result(
         self,
         t: FloatArray,
-        rec: _Recorder,
-        eng: _Engine,
+        rec: _Recorder | _CompiledRecord,
+        eng: _Engine | _CompiledRun,
         q_start: FloatArray,
         q_ref: FloatArray | None = None,
         gains: ControllerGains | None = None,
@@ -1268,10 +1655,10 @@ class ArmSimulator:
         theta = rec.motor_angle
         res = 2.0 * math.pi / a.counts_per_rev
         counts = np.floor(theta / res + 1e-9).astype(np.int64)
-        p = self.p_tool_in_base_m(rec.q)
+        p = self._tool_positions(rec.q)
         p_ref = err = None
         if q_ref is not None:
-            p_ref = self.p_tool_in_base_m(q_ref)
+            p_ref = self._tool_positions(q_ref)
             err = np.linalg.norm(p - p_ref, axis=1)
         rb = self.rigid_body
         ke = eng._kinetic
@@ -1363,6 +1750,14 @@ class ArmSimulator:
         ``ActuatorSet.voltage_for`` + the effects' motor torques (:meth:`ArmEffects.motor_load_Nm`,
         rigid) (+ La·di/dt), with the expected loads when ``loads``."""
         rb = self.rigid_body
+        if self.engine == "compiled" and self._rb_closed is not None:
+            # the closed forms, vectorised: M(q)·q̈ + h(q, q̇) + g(q) (= RNEA to rounding)
+            qc, qdc = np.ascontiguousarray(q, dtype=float), np.ascontiguousarray(qd, dtype=float)
+            Mq = _kern.mass_batch(self._rb_closed, qc)
+            tau = np.einsum("kij,kj->ki", Mq, qdd) + _kern.bias_batch(self._rb_closed, qc, qdc)
+            if loads and isinstance(self.external_load, TabulatedLoad):
+                tau = tau - self.external_load.evaluate(t_s, q, qd)
+            return self._voltage_of(t_s, q, qd, qdd, tau)
         tau = np.empty_like(q)
         model, data = self._fk_model, self._fk_data
         for k in range(q.shape[0]):
@@ -1373,6 +1768,12 @@ class ArmSimulator:
                 J = rb.tool_jacobian(q[k])
                 p = rb.p_tool_in_base_m(q[k])
                 tau[k] -= J.T @ self._check_force(self.tool_force(float(t_s[k]), p, J @ qd[k]))
+        return self._voltage_of(t_s, q, qd, qdd, tau)
+
+    def _voltage_of(
+        self, t_s: FloatArray, q: FloatArray, qd: FloatArray, qdd: FloatArray, tau: FloatArray
+    ) -> FloatArray:
+        """Voltages (K, n), V, for joint forces ``tau`` (K, n) along the states."""
         a = self.actuators
         st = a.voltage_for(qd, qdd, tau)
         v = np.asarray(st.voltage_V, dtype=float)
@@ -1436,6 +1837,24 @@ class ArmSimulator:
             v_ff = np.zeros((K, self.dof))
         q0 = reference.q[0].copy()
         self._check_start(q0)
+        if self.engine == "compiled":
+            beta_c = 1.0 - math.exp(-2.0 * math.pi * gains.velocity_filter_hz * T)
+            ctl_a = np.array(
+                [T, beta_c, float(ctl.quantised_encoder), float(ctl.filter_reference_velocity)]
+            )
+            g_a = np.vstack(
+                [
+                    gains.kp_V_per_unit / a.n,
+                    gains.kd_V_s_per_unit / a.n,
+                    a.V_max_V,
+                    2.0 * math.pi / a.counts_per_rev,
+                    reference.qd[0] * a.n,
+                ]
+            )
+            crec, crun = self._run_compiled(
+                t, v_ff, q0, reference.qd[0].copy(), True, q_ref * a.n, qd_ref * a.n, ctl_a, g_a
+            )
+            return self._result(t, crec, crun, q0, q_ref=q_ref, gains=gains)
         eng = _Engine(self, t0, q0, reference.qd[0].copy())
         rec = _Recorder()
         rng = range(self.dof)
@@ -1485,6 +1904,47 @@ class ArmSimulator:
                 rec.interval(eng)
         rec.finish(eng)
         return self._result(t, rec, eng, q0, q_ref=q_ref, gains=gains)
+
+
+@dataclass(frozen=True)
+class _CompiledRecord:
+    """Sample buffers of a compiled run, (T, n) each (the fields of :class:`_Recorder`)."""
+
+    q: FloatArray
+    qd: FloatArray
+    motor_angle: FloatArray
+    motor_speed: FloatArray
+    voltage: FloatArray
+    current: FloatArray
+    i2: FloatArray
+    imax: FloatArray
+    stuck: NDArray[np.bool_]
+    saturated: NDArray[np.bool_]
+
+
+@dataclass(frozen=True)
+class _CompiledRun:
+    """The ledger and events of a compiled run (the fields of :class:`_Engine` that
+    ``ArmSimulator._result`` reads), J per joint (n,)."""
+
+    sim: ArmSimulator
+    e_in: FloatArray
+    e_cu: FloatArray
+    e_mag: FloatArray
+    e_conv: FloatArray
+    e_fr: FloatArray
+    e_tr: FloatArray
+    e_ext: FloatArray
+    e_imp: float
+    events: list[SimEvent]
+
+    def _kinetic(self, q: FloatArray, qd: FloatArray, rotor_speed: FloatArray) -> float:
+        """Kinetic energy, J: links + rotors (rotor speeds (n,), rad/s)."""
+        qa, qda = np.asarray(q, dtype=float), np.asarray(qd, dtype=float)
+        M = self.sim.rigid_body.mass_matrix(qa)
+        wm = np.asarray(rotor_speed, dtype=float)
+        jm = self.sim.actuators.J_motor_kg_m2
+        return 0.5 * float(qda @ M @ qda) + 0.5 * float(np.sum(jm * wm**2))
 
 
 class _Recorder:

@@ -606,6 +606,7 @@ def plan_move(
         current_limit_A=limits.current_A,
         simulated=simulated,
         extra=extra,
+        simulation=chk.simulation if verify and tr.duration_s > 0.0 else None,
     )
 
 

@@ -9,10 +9,13 @@ from __future__ import annotations
 import csv
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
+
+if TYPE_CHECKING:
+    from planner.sim import SimResult
 
 __all__ = ["CSV_RATE_HZ", "Binding", "JointTrajectory", "MoveResult", "Violation"]
 
@@ -144,6 +147,8 @@ class MoveResult:
         voltage_limit_V, current_limit_A: the limits the plan was made to, shape (n,).
         extra: method-specific figures (e.g. ``toppra_duration_s`` and ``ocp_duration_s`` for
             ``compare``).
+        simulation: the verification's simulated run (``planner.sim.SimResult``; None when
+            not simulated). Not part of :meth:`to_json`.
     """
 
     duration_s: float
@@ -167,6 +172,7 @@ class MoveResult:
     current_limit_A: FloatArray
     simulated: bool = False
     extra: dict[str, Any] = field(default_factory=dict)
+    simulation: SimResult | None = None
 
     def to_json(self) -> dict[str, Any]:
         """Summary as plain JSON types (the CLI's ``--json``); the samples are in the CSV."""

@@ -30,7 +30,7 @@ from planner.trajectory.constraints import ExternalLoad, ToolForce
 from planner.trajectory.result import JointTrajectory, Violation
 
 if TYPE_CHECKING:
-    from planner.sim import ArmReference, ArmSimulator, ControllerConfig
+    from planner.sim import ArmReference, ArmSimulator, ControllerConfig, SimResult
 
 __all__ = [
     "SPEED_TOLERANCE",
@@ -64,6 +64,7 @@ class SimulationCheck:
         max_joint_error: largest |q_sim − q_plan| per joint, (n,), m|rad.
         saturated_share: per joint, fraction of controller ticks that clipped at V_max, (n,).
         time_s: simulation wall time, s.
+        simulation: the simulated run itself.
     """
 
     verified: bool
@@ -75,6 +76,7 @@ class SimulationCheck:
     max_joint_error: FloatArray
     saturated_share: FloatArray
     time_s: float
+    simulation: SimResult | None = None
 
 
 def default_controller() -> ControllerConfig:
@@ -319,4 +321,5 @@ def verify_trajectory(
         max_joint_error=joint_err,
         saturated_share=sat,
         time_s=time.perf_counter() - t0,
+        simulation=res,
     )
