@@ -32,6 +32,7 @@ from pydantic import ValidationError
 from planner.batch.study import Case, expand_wildcards
 from planner.errors import InputError
 from planner.machines.loader import format_validation_error, read_yaml
+from planner.machines.paths import PathError, resolve_parent
 from planner.machines.units import UNITS, UnitError, to_si
 
 __all__ = [
@@ -109,49 +110,24 @@ def _convert(field: str, value: Any, origin: str, path: str) -> Any:
     )
 
 
-def _child_index(node: list[Any], key: str) -> int | None:
-    for k, item in enumerate(node):
-        if isinstance(item, dict) and key in (item.get("id"), item.get("name")):
-            return k
-    if key.isdigit() and int(key) < len(node):
-        return int(key)
-    return None
+def _expand_soil(node: dict[str, Any], key: str) -> None:
+    # A soil preset name stands for its torque and thrust; an axis may set either.
+    if key == "soil" and isinstance(node[key], str):
+        from planner.mission.schema import SOIL_PRESETS
+
+        torque, thrust = SOIL_PRESETS[node[key]]
+        node[key] = {"torque_Nm": torque, "thrust_N": thrust}
 
 
 def _set(data: dict[str, Any], path: str, value: Any, origin: str) -> None:
-    parts = path.split(".")
-    node: Any = data
-    for i, part in enumerate(parts):
-        last = i == len(parts) - 1
-        here = ".".join(parts[: i + 1])
-        if isinstance(node, list):
-            idx = _child_index(node, part)
-            if idx is None:
-                ids = [x.get("id", x.get("name", k)) for k, x in enumerate(node)]
-                raise MissionOverrideError(origin, path, f"no item {part!r} at {here}", f"{ids}")
-            if last:
-                node[idx] = copy.deepcopy(value)
-                return
-            node = node[idx]
-        elif isinstance(node, dict):
-            if part not in node:
-                raise MissionOverrideError(
-                    origin,
-                    path,
-                    f"unknown key {part!r} at {here}",
-                    f"keys there are {sorted(node)}",
-                )
-            if last:
-                node[part] = _convert(part, value, origin, path)
-                return
-            if part == "soil" and isinstance(node[part], str):
-                from planner.mission.schema import SOIL_PRESETS
-
-                torque, thrust = SOIL_PRESETS[node[part]]
-                node[part] = {"torque_Nm": torque, "thrust_N": thrust}
-            node = node[part]
-        else:
-            raise MissionOverrideError(origin, path, f"{here} is a value, not a mapping")
+    try:
+        node, key = resolve_parent(data, path, item_keys=("id", "name"), on_enter=_expand_soil)
+    except PathError as exc:
+        raise MissionOverrideError(origin, path, exc.message, exc.hint) from exc
+    if isinstance(node, list):
+        node[int(key)] = copy.deepcopy(value)
+    else:
+        node[str(key)] = _convert(str(key), value, origin, path)
 
 
 def _wildcard_view(data: Any) -> Any:

@@ -25,6 +25,7 @@ import yaml
 from pydantic import ValidationError
 
 from planner.errors import ModelFileError
+from planner.machines.paths import PathError, resolve_parent
 from planner.machines.schema import ArmModel, VehicleModel
 
 __all__ = [
@@ -121,38 +122,14 @@ def apply_overrides(
     """
     out = _tree_copy(data)
     for path, value in overrides.items():
-        parts = str(path).split(".")
-        node: Any = out
-        for i, part in enumerate(parts):
-            last = i == len(parts) - 1
-            here = ".".join(parts[: i + 1])
-            if isinstance(node, list):
-                idx = _list_index(node, part)
-                if idx is None:
-                    names = [
-                        str(x.get("name", k)) for k, x in enumerate(node) if isinstance(x, dict)
-                    ]
-                    raise ModelFileError(
-                        origin, str(path), f"no item {part!r} at {here}", f"items are {names}"
-                    )
-                if last:
-                    node[idx] = _wrap_override(value)
-                else:
-                    node = node[idx]
-            elif isinstance(node, dict):
-                if part not in node:
-                    raise ModelFileError(
-                        origin,
-                        str(path),
-                        f"unknown key {part!r} at {here}",
-                        f"keys there are {sorted(node)}",
-                    )
-                if last:
-                    node[part] = _merge_quantity(node[part], value)
-                else:
-                    node = node[part]
-            else:
-                raise ModelFileError(origin, str(path), f"{here} is a value, not a mapping")
+        try:
+            node, key = resolve_parent(out, str(path), item_keys=("name",))
+        except PathError as exc:
+            raise ModelFileError(origin, str(path), exc.message, exc.hint) from exc
+        if isinstance(node, list):
+            node[int(key)] = _wrap_override(value)
+        else:
+            node[str(key)] = _merge_quantity(node[str(key)], value)
     return out
 
 
@@ -174,15 +151,6 @@ def _merge_quantity(old: Any, value: Any) -> Any:
         if src == "user override" and "source" in old:
             new["source"] = f"user override (was {old.get('value')}: {old['source']})"
     return new
-
-
-def _list_index(items: list[Any], key: str) -> int | None:
-    for k, item in enumerate(items):
-        if isinstance(item, dict) and item.get("name") == key:
-            return k
-    if key.isdigit() and int(key) < len(items):
-        return int(key)
-    return None
 
 
 def format_validation_error(exc: ValidationError, data: Any = None) -> str:

@@ -35,6 +35,7 @@ from pydantic import BaseModel, ValidationError
 
 from planner.errors import InfeasibleError, InputError
 from planner.machines import ArmModel, VehicleModel, load_arm, load_vehicle, read_yaml
+from planner.machines.paths import PathError, resolve_parent
 from planner.mission.cycle import (
     AblationGeometry,
     AugerGeometry,
@@ -103,31 +104,15 @@ class MissionError(InputError):
 
 
 def _set_path(data: dict[str, Any], dotted: str, value: Any, origin: str) -> None:
-    parts = dotted.split(".")
-    node: Any = data
-    for i, part in enumerate(parts):
-        last = i == len(parts) - 1
-        here = ".".join(parts[: i + 1])
-        if isinstance(node, list):
-            idx = next(
-                (k for k, it in enumerate(node) if isinstance(it, dict) and it.get("id") == part),
-                None,
-            )
-            if idx is None and part.isdigit() and int(part) < len(node):
-                idx = int(part)
-            if idx is None:
-                raise MissionError(origin, dotted, f"no item {part!r} at {here}")
-            if last:
-                node[idx] = value
-            else:
-                node = node[idx]
-        elif isinstance(node, dict):
-            if last:
-                node[part] = value
-            else:
-                node = node.setdefault(part, {})
-        else:
-            raise MissionError(origin, dotted, f"{here} is a value, not a mapping")
+    # Missing keys are created: the schema then says whether the field exists.
+    try:
+        node, key = resolve_parent(data, dotted, create=True, item_keys=("id",))
+    except PathError as exc:
+        raise MissionError(origin, dotted, exc.message, exc.hint) from exc
+    if isinstance(node, list):
+        node[int(key)] = value
+    else:
+        node[str(key)] = value
 
 
 def _model_at(loc: tuple[Any, ...]) -> type[BaseModel] | None:

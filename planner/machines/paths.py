@@ -1,0 +1,97 @@
+"""Dotted paths into raw YAML trees (``joints.shoulder.motor.Ra_ohm``, ``points.A1.soil``).
+
+Model overrides, mission overrides and batch-study axes all address a value the same way: keys
+of mappings, and list items by their ``name`` or ``id`` (or by index). One walker serves them,
+so that they agree on what a path means and on how a wrong one is reported.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+__all__ = ["PathError", "list_index", "resolve_parent"]
+
+
+class PathError(Exception):
+    """A dotted path that does not lead anywhere.
+
+    Attributes:
+        where: the part of the path that failed (``joints.elbow``).
+        message: what is wrong there.
+        hint: what exists there instead.
+    """
+
+    def __init__(self, where: str, message: str, hint: str) -> None:
+        self.where = where
+        self.message = message
+        self.hint = hint
+        super().__init__(f"{message} ({hint})" if hint else message)
+
+
+def list_index(items: list[Any], key: str, item_keys: Sequence[str] = ("name", "id")) -> int | None:
+    """Index of the item whose ``name``/``id`` is ``key`` (or of index ``key``), else None."""
+    for k, item in enumerate(items):
+        if isinstance(item, dict) and any(item.get(f) == key for f in item_keys):
+            return k
+    if key.isdigit() and int(key) < len(items):
+        return int(key)
+    return None
+
+
+def resolve_parent(
+    data: Any,
+    path: str,
+    *,
+    create: bool = False,
+    item_keys: Sequence[str] = ("name", "id"),
+    on_enter: Callable[[dict[str, Any], str], None] | None = None,
+) -> tuple[dict[str, Any] | list[Any], str | int]:
+    """Walk ``path`` in ``data`` and return ``(container, key)`` of its last part.
+
+    Args:
+        data: the raw tree (mappings and lists), changed in place only by ``create``/``on_enter``.
+        path: dotted path.
+        create: make missing mapping keys on the way (the schema validates the result later);
+            otherwise a missing key is a :class:`PathError` listing the keys that exist.
+        item_keys: fields that name a list item.
+        on_enter: called as ``on_enter(mapping, key)`` before descending into ``mapping[key]``
+            (to expand shorthand values such as a soil preset into a mapping).
+
+    Raises:
+        PathError: the path leaves the tree (unknown key or item, or through a plain value).
+    """
+    parts = str(path).split(".")
+    node: Any = data
+    for i, part in enumerate(parts):
+        last = i == len(parts) - 1
+        here = ".".join(parts[: i + 1])
+        if isinstance(node, list):
+            idx = list_index(node, part, item_keys)
+            if idx is None:
+                names = [
+                    next((str(x[f]) for f in item_keys if f in x), str(k))
+                    if isinstance(x, dict)
+                    else str(k)
+                    for k, x in enumerate(node)
+                ]
+                raise PathError(here, f"no item {part!r} at {here}", f"items are {names}")
+            if last:
+                return node, idx
+            node = node[idx]
+        elif isinstance(node, dict):
+            if part not in node:
+                if not create:
+                    raise PathError(
+                        here, f"unknown key {part!r} at {here}", f"keys there are {sorted(node)}"
+                    )
+                if not last:
+                    node[part] = {}
+            if last:
+                return node, part
+            if on_enter is not None:
+                on_enter(node, part)
+            node = node[part]
+        else:
+            raise PathError(here, f"{here} is a value, not a mapping", "")
+    raise PathError(str(path), "empty path", "give a dotted path such as joints.shoulder.link")
