@@ -257,6 +257,15 @@ def test_written_model_plans_verifies_and_is_no_faster(written_ripple_model: Pat
     # the ripple bound takes current/voltage from the forearm: never faster, here slower
     assert with_ripple.duration_s >= nominal.duration_s
     assert with_ripple.duration_s > nominal.duration_s * (1 + 1e-3)
+    assert "warnings" not in with_ripple.to_json()
+
+
+def test_methods_without_effect_constraints_say_so(written_ripple_model: Path) -> None:
+    # ruckig plans with the nominal joint model: the result must say that the effects enter
+    # only its verification (no silent default).
+    res = plan_move(written_ripple_model, Q0, [0.3, 0.0, 1.0], method="ruckig", verify=False)
+    warnings = res.to_json()["warnings"]
+    assert any("forearm.position_ripple" in w and "verification" in w for w in warnings)
 
 
 def test_verification_simulates_backlash() -> None:

@@ -483,6 +483,14 @@ def plan_move(
     _check_holding(rigid, act, q1, "the goal", external_load, tool_force)
     has_via = via is not None and len(via) > 0
     extra: dict[str, Any] = {}
+    with_effects = sorted({f"{j.name}.{e}" for j in model.joints for e in j.effects})
+    if with_effects and method in ("ocp", "ruckig", "compare"):
+        # Only toppra's constraints bound the extra effects; the others plan with the nominal
+        # joint model and rely on the verification, which simulates the effects: say so.
+        extra["warnings"] = [
+            f"method {method!r} plans with the nominal joint model; the effects "
+            f"{', '.join(with_effects)} enter only the verification by simulation"
+        ]
     if not has_via and np.all(np.abs(q1 - q0) <= 1e-12):
         t = np.zeros(1)
         z = np.zeros((1, q0.size))
