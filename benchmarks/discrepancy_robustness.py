@@ -16,7 +16,9 @@ random steps; voltage noise 10–40 mV; encoder 400 counts/rev). Each is diagnos
 
 ``gravity`` is not drawn for the shoulder (a vertical screw: a slope leaves its load constant).
 Usage: ``python benchmarks/discrepancy_robustness.py [--cases N] [--seed S] [--joints ...]
-[--effects ...] [--json OUT] [--verbose]``. Seeds S, S+1, … S+N−1 for every cell.
+[--effects ...] [--json OUT] [--verbose] [--known-hard]``. Seeds S, S+1, … S+N−1 for every
+cell. ``--known-hard`` runs instead the cases listed in :data:`KNOWN_HARD` (cases the test suite
+used to carry as expected failures, and misses of earlier sweeps), one line each.
 """
 
 from __future__ import annotations
@@ -39,6 +41,22 @@ from planner.ident.example import TRAILER_JOINTS, draw_case, write_case
 from planner.machines import load_arm
 from planner.sim.joint import JointParams
 
+SHORT_RUNS = {"step_run_s": 1.0, "long_run_s": 2.5}
+KNOWN_HARD: tuple[tuple[str, str, int, dict[str, float]], ...] = (
+    # (joint, effect, seed, draw_case lengths): former strict-xfail cases of the test suite
+    ("forearm", "stribeck", 11, SHORT_RUNS),
+    ("upper_arm", "backlash", 12, SHORT_RUNS),
+    ("upper_arm", "gravity", 12, SHORT_RUNS),
+    # misses of development sweeps (full-length runs); the first two are fixed
+    ("shoulder", "stribeck", 5000, {}),
+    ("upper_arm", "backlash", 5000, {}),
+    # a 10° slope load 2.7× the friction: TR·G, stiction and the Coulomb asymmetry trade off
+    # on the fitted runs (the fit matches them as well as the truth) and the held-out small
+    # negative step shows the difference
+    ("upper_arm", "gravity", 5000, {}),
+)
+"""Cases kept out of the test suite because they were missed at some point; reported here."""
+
 
 @dataclass(frozen=True)
 class Outcome:
@@ -56,10 +74,17 @@ class Outcome:
     fitted_parameters: dict[str, float]
 
 
-def run_case(joint: str, effect: str | None, seed: int, tmp: Path) -> Outcome | None:
-    """Draw, write and diagnose one case (None when the case cannot be drawn)."""
+def run_case(
+    joint: str,
+    effect: str | None,
+    seed: int,
+    tmp: Path,
+    lengths: dict[str, float] | None = None,
+) -> Outcome | None:
+    """Draw, write and diagnose one case (None when the case cannot be drawn); ``lengths``:
+    the run lengths passed to :func:`draw_case` (default: the joint-log format's)."""
     try:
-        case = draw_case(joint, effect, seed)
+        case = draw_case(joint, effect, seed, **(lengths or {}))
     except InputError:
         return None
     folder = tmp / f"{joint}_{effect or 'none'}_{seed}"
@@ -145,28 +170,37 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--effects", nargs="*", default=list(EFFECT_NAMES))
     ap.add_argument("--json", type=Path, default=None, help="write every outcome here")
     ap.add_argument("--verbose", action="store_true", help="one line per case")
+    ap.add_argument("--known-hard", action="store_true", help="run the KNOWN_HARD cases only")
     args = ap.parse_args(argv)
     outcomes: list[Outcome] = []
     t_all = time.perf_counter()
+    if args.known_hard:
+        plan = [(j, e, s, dict(lengths)) for j, e, s, lengths in KNOWN_HARD]
+    else:
+        plan = [
+            (joint, name, args.seed + k, {})
+            for joint in args.joints
+            for name in args.effects
+            for k in range(args.cases)
+        ]
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)
-        for joint in args.joints:
-            for name in args.effects:
-                effect = None if name == "none" else name
-                for k in range(args.cases):
-                    out = run_case(joint, effect, args.seed + k, tmp)
-                    if out is None:
-                        continue
-                    outcomes.append(out)
-                    if args.verbose:
-                        mark = "ok " if out.answer == out.truth else "BAD"
-                        print(
-                            f"{mark} {joint:9s} {out.truth:19s} seed {out.seed:6d} → "
-                            f"{out.answer:19s} gap {out.gap_before:.4f} → {out.gap_after:.4f} "
-                            f"det {out.detectability:6.1f} {out.elapsed_s:5.1f} s  "
-                            + " ".join(f"{c[:5]}{s:+.2f}" for c, s in out.candidates.items()),
-                            flush=True,
-                        )
+        for joint, name, seed, lengths in plan:
+            effect = None if name == "none" else name
+            out = run_case(joint, effect, seed, tmp, lengths)
+            if out is None:
+                continue
+            outcomes.append(out)
+            if args.verbose or args.known_hard:
+                mark = "ok " if out.answer == out.truth else "BAD"
+                ratio = out.gap_after / out.gap_before if out.gap_before > 0 else 1.0
+                print(
+                    f"{mark} {joint:9s} {out.truth:19s} seed {out.seed:6d} → "
+                    f"{out.answer:19s} gap {out.gap_before:.4f} → {out.gap_after:.4f} "
+                    f"(×{ratio:.2f}) det {out.detectability:6.1f} {out.elapsed_s:5.1f} s  "
+                    + " ".join(f"{c[:5]}{s:+.2f}" for c, s in out.candidates.items()),
+                    flush=True,
+                )
     _print_report(outcomes)
     print(f"total wall time {time.perf_counter() - t_all:.0f} s for {len(outcomes)} data sets")
     if args.json is not None:

@@ -3,12 +3,14 @@ input answered with the file at fault and exit code 2."""
 
 from __future__ import annotations
 
+import io
 import os
 import shutil
 from pathlib import Path
 
 import numpy as np
 import pytest
+from rich.console import Console
 from typer.testing import CliRunner
 
 from planner.cli.main import app
@@ -172,11 +174,13 @@ def test_too_few_moving_steps(good_dataset: Path, tmp_path: Path) -> None:
 
 
 def test_bundled_demo_dataset_identifies() -> None:
-    from planner.cli.ident_cmd import demo_dataset_dir
+    from planner.cli.ident_cmd import demo_dataset_dir, demo_identification
 
-    res = identify_chapter7(read_dataset(demo_dataset_dir()))
+    buf = io.StringIO()
+    res = demo_identification(Console(file=buf, width=120))
     # made from table 7.1 perturbed by at most ±10 %: the table must land there
     assert 0.85 * 73.85 < res.coulomb_pos_Nm * OZ_IN_PER_NM < 1.15 * 73.85
-    result = CliRunner().invoke(app, ["demo"])
-    assert result.exit_code == 0 and "Stiction" in result.output
+    assert "Stiction" in buf.getvalue()
     assert np.isfinite(res.inertia_kg_m2)
+    result = CliRunner().invoke(app, ["identify", str(demo_dataset_dir())])
+    assert result.exit_code == 0 and "Stiction" in result.output

@@ -5,18 +5,26 @@ logs, name the missing effect, add it, refit, and show the held-out gap shrink.
    the rest are fitted. The order depends only on what the runs contain, never on file names.
 2. Nominal fit: the seed's model (6.31 with 7.11: I_eq, asymmetric Coulomb and viscous friction,
    stiction, constant TR·G where the joint carries gravity), started from the chapter-7 table and
-   refined by scipy least squares on the simulated motor angle of the fitted runs.
+   refined by scipy least squares on the simulated motor angle of the fitted runs; then the runs
+   whose RMS error under that fit is above the median run's are down-weighted to the median (a
+   chaotic stick-slip run must not drive every later fit) and the fit is polished.
 3. Diagnosis: residuals of the nominal simulation (velocity, smoothed like the data) by regime —
    low speed and reversals, steady speed, transients after voltage steps — and the inverse-dynamics
    torque residual against motor angle (periodogram over whole cycles per revolution), against
    joint angle (one sine), and against speed (low-speed excess). These rank the candidates and
-   give their starting points. The period of ``position_ripple`` is screened by simulation
-   (probe ripples of each whole number of cycles per revolution on the fitted runs), because
-   the ripple shows mostly at low speed where inverse dynamics cannot see it.
-4. Each candidate of :mod:`planner.ident.effects` is added and everything is refitted (least
-   squares from the best of a few starts). Its score is ln(gap/gap_nominal) + 0.05 per added
-   parameter on the held-out runs; the best candidate is named only if its score is below 0 and
-   it removes at least a quarter of the held-out gap, otherwise the answer is ``none``.
+   give their starting points. A linear screen of the *angle* residual (the linearised joint's
+   response to sin/cos of n·θ for every whole n, and to sin/cos of the joint angle) gives the
+   ripple periods and the slope load's (a, b) where inverse dynamics cannot see them (the ripple
+   shows mostly at low speed); the best few periods are scored by simulation.
+4. Each candidate of :mod:`planner.ident.effects` is added to two nominal bases — the nominal
+   fit, and the chapter-7 table (steady-state friction, which low-speed effects leave nearly
+   alone, while the nominal fit has bent its terms to mimic the missing effect) — at each of its
+   starting points, and scored with the nominal part re-optimised to first order (one
+   Gauss–Newton step on the nominal fit's Jacobian: two simulations per start). The three best
+   candidates are then refitted whole (least squares from their best start); the others keep
+   their best start. Its score is ln(gap/gap_nominal) + 0.05 per added parameter on the
+   held-out runs; the best candidate is named only if its score is below 0 and it removes at
+   least a quarter of the held-out gap, otherwise the answer is ``none``.
    Nested models: before judging, the nominal model is refitted from the nominal part of the
    two best candidates' fits and kept if that fits the fitted runs better — a candidate must
    not win only because the first nominal fit stopped in a worse basin.
@@ -45,7 +53,7 @@ from planner.errors import DatasetError, InputError
 from planner.ident.chapter7 import Chapter7Result, identify_chapter7
 from planner.ident.effects import CANDIDATES, Candidate, Hints
 from planner.ident.logs import JointDataset, Run
-from planner.sim.joint import JointParams, run_kernel_windows
+from planner.sim.joint import JointParams, linear_torque_response, run_kernel_windows
 
 __all__ = [
     "GAP_METRIC",
@@ -72,6 +80,7 @@ GAP_METRIC = (
 )
 _PENALTY_PER_PARAM = 0.05
 _RESIDUAL_POINTS = 3000
+_FULL_REFITS = 3  # candidates that get the full least-squares refit (best profiled cost)
 _MIN_GAIN = 0.75  # a named effect must leave at most 75 % of the nominal held-out gap
 _NOMINAL_NAMES = (
     "inertia_kg_m2",
@@ -226,6 +235,7 @@ class _Prepared:
     run: Run
     starts: NDArray[np.int64]
     speed0_rad_per_s: FloatArray
+    x0s: FloatArray  # (windows, 5) initial states, see _initial_states
 
 
 def _prepare(run: Run, quantum_rad: float, horizon_s: float = HORIZON_S) -> _Prepared:
@@ -246,17 +256,17 @@ def _prepare(run: Run, quantum_rad: float, horizon_s: float = HORIZON_S) -> _Pre
     still = np.abs(w0) < 2.0 * quantum_rad / (_window(run.dt_s, 0.031) * run.dt_s)
     w0[still] = 0.0  # at rest: start stuck, as the joint is
     w0[0] = 0.0  # every run starts at rest
-    return _Prepared(run, starts, w0)
+    return _Prepared(run, starts, w0, _initial_states(run.motor_angle_rad[starts], w0))
 
 
-def _initial_states(p: JointParams, prep: _Prepared) -> FloatArray:
-    """Measured motor state at each window start; row 0 (the run's start, at rest) is complete:
-    no current, load centred in any backlash. Later rows' hidden states come from the
-    simulation (see :func:`planner.sim.joint.run_kernel_windows`)."""
-    a = prep.run.motor_angle_rad[prep.starts]
-    w = prep.speed0_rad_per_s
-    zeros = np.zeros_like(a)
-    return np.column_stack([a, w, zeros, a, w])
+def _initial_states(angle_rad: FloatArray, speed_rad_per_s: FloatArray) -> FloatArray:
+    """Measured motor state at each window start, shape (windows, 5); row 0 (the run's start,
+    at rest) is complete: no current, load centred in any backlash. Later rows' hidden states
+    come from the simulation (see :func:`planner.sim.joint.run_kernel_windows`)."""
+    zeros = np.zeros_like(angle_rad)
+    return np.ascontiguousarray(
+        np.column_stack([angle_rad, speed_rad_per_s, zeros, angle_rad, speed_rad_per_s])
+    )
 
 
 def simulate_run(params: JointParams, run: Run, quantum_rad: float | None = None) -> FloatArray:
@@ -267,16 +277,24 @@ def simulate_run(params: JointParams, run: Run, quantum_rad: float | None = None
     return _simulate(params, params.pack(), prep)
 
 
-def _simulate(params: JointParams, packed: FloatArray, prep: _Prepared) -> FloatArray:
+def _simulate(
+    params: JointParams, packed: FloatArray, prep: _Prepared, substeps: int | None = None
+) -> FloatArray:
     run = prep.run
-    n_sub = params.substeps_for(run.dt_s)
-    x0s = _initial_states(params, prep)
-    return run_kernel_windows(packed, run.voltage_V, run.dt_s, n_sub, prep.starts, x0s)[:, 0]
+    n_sub = params.substeps_for(run.dt_s) if substeps is None else substeps
+    return run_kernel_windows(packed, run.voltage_V, run.dt_s, n_sub, prep.starts, prep.x0s)[:, 0]
 
 
 def _run_errors(params: JointParams, preps: tuple[_Prepared, ...]) -> list[FloatArray]:
     packed = params.pack()
-    return [_simulate(params, packed, pr) - pr.run.motor_angle_rad for pr in preps]
+    cache: dict[float, int] = {}
+    out = []
+    for pr in preps:
+        dt = pr.run.dt_s
+        if dt not in cache:
+            cache[dt] = params.substeps_for(dt)
+        out.append(_simulate(params, packed, pr, cache[dt]) - pr.run.motor_angle_rad)
+    return out
 
 
 def _gap(params: JointParams, preps: tuple[_Prepared, ...]) -> float:
@@ -333,6 +351,63 @@ class _Fitter:
             1.0 / math.sqrt(r.run.time_s[:: self.stride].size * len(runs)) for r in runs
         ]
         self.evaluations = 0
+        self._gauss_newton: FloatArray | None = None
+        self.last_jacobian: FloatArray | None = None
+        self.last_status = 0
+
+    def reweight(self, p: JointParams, floor_rad: float) -> None:
+        """Down-weight the fitted runs whose RMS error under ``p`` is above the median run's.
+
+        The runs have very different predictability: where the joint sticks and slips through
+        a chaotic sequence (a chirp near the dead band) the prediction error is large whatever
+        the model, and with equal weights that one run would drive the fit — and overfit it.
+        A run whose error exceeds the median gets weight median/error (its error counts as if
+        it were the median's); the others keep weight 1, so a run the nominal model happens to
+        fit well is not made to dominate either. ``floor_rad`` floors the median."""
+        rms = [float(np.sqrt(np.mean(e**2))) for e in _run_errors(p, self.runs)]
+        ref = max(float(np.median(rms)), floor_rad)
+        self.weights = [
+            min(1.0, ref / max(e, 1e-30))
+            / math.sqrt(r.run.time_s[:: self.stride].size * len(self.runs))
+            for r, e in zip(self.runs, rms, strict=True)
+        ]
+
+    def set_nominal_jacobian(self, jac: FloatArray) -> None:
+        """Keep the nominal fit's Jacobian (residual by nominal z, shape (m, k)) for
+        :meth:`profile`: Δz = −(JᵀJ + λ·diag JᵀJ)⁻¹ Jᵀ r, λ = 10⁻³."""
+        jtj = jac.T @ jac
+        reg = jtj + 1e-3 * np.diag(np.diag(jtj)) + 1e-12 * np.eye(jtj.shape[0])
+        self._gauss_newton = np.asarray(np.linalg.solve(reg, jac.T), dtype=np.float64)
+
+    def profile(
+        self,
+        z_nom: FloatArray,
+        z_eff: FloatArray,
+        cand: Candidate,
+        hints: Hints,
+        period: int,
+    ) -> tuple[float, FloatArray]:
+        """Cost of adding an effect at ``z_eff`` with the nominal part re-optimised to first
+        order (one Gauss–Newton step on the nominal fit's Jacobian; kept only if it helps).
+
+        The nominal fit has absorbed part of any missing effect into friction, inertia or
+        TR·G, so an effect scored with the nominal part frozen looks worse than it is. Costs
+        two simulations. Returns (cost, whole z)."""
+        lo_e, hi_e = np.array(cand.lower), np.array(cand.upper)
+        z_eff = np.clip(z_eff, lo_e + 1e-9 * (hi_e - lo_e), hi_e - 1e-9 * (hi_e - lo_e))
+        z = np.concatenate([z_nom, z_eff])
+        r = self.residual(self.params_of(z, cand, hints, period))
+        best = (float(r @ r), z)
+        if self._gauss_newton is not None:
+            lo, hi = (np.array(b) for b in self.bounds())
+            z_c = np.clip(
+                z_nom - self._gauss_newton @ r, lo + 1e-9 * (hi - lo), hi - 1e-9 * (hi - lo)
+            )
+            z2 = np.concatenate([z_c, z_eff])
+            c2 = self.cost(z2, cand, hints, period)
+            if c2 < best[0]:
+                best = (c2, z2)
+        return best
 
     def z_of(self, p: JointParams) -> FloatArray:
         z = [
@@ -441,6 +516,8 @@ class _Fitter:
             xtol=1e-6,
             ftol=1e-6,
         )
+        self.last_jacobian = np.asarray(sol.jac)
+        self.last_status = int(sol.status)
         return np.asarray(sol.x), float(math.sqrt(2.0 * sol.cost))
 
 
@@ -469,12 +546,15 @@ def _step_times(v: FloatArray, peak: float) -> NDArray[np.int64]:
 
 
 def _diagnose(
-    ds: JointDataset, runs: tuple[Run, ...], nominal: JointParams
+    ds: JointDataset, runs: tuple[Run, ...], nominal: JointParams, friction_floor_Nm: float
 ) -> tuple[tuple[RegimeStat, ...], dict[str, float], Hints, tuple[str, ...]]:
     peak_v = max(float(np.max(np.abs(r.voltage_V))) for r in runs)
     km_ra = nominal.Km_Nm_per_A / nominal.Ra_ohm
+    # the torque scale of the effects' parameters: the fitted Coulomb level, but never below
+    # the chapter-7 one — a nominal fit bent by a strong missing load can drive its Coulomb
+    # terms near 0, and the effects' bounds (multiples of this scale) must still hold them
     fric = 0.5 * (nominal.coulomb_pos_Nm - nominal.coulomb_neg_Nm)
-    fric = max(fric, 1e-6)
+    fric = max(fric, friction_floor_Nm, 1e-6)
     res_v, masks_low, masks_tr, taus, thetas, omegas = [], [], [], [], [], []
     rip_tau, rip_theta, rip_omega = [], [], []
     # speed resolution: two counts over the 31 ms velocity filter
@@ -587,6 +667,7 @@ def _diagnose(
         ind["ripple_peak_over_median"] = tstats[best] / max(float(np.median(tstats)), 1e-12)
         top = [int(k) for k in order[:4]]
         periods = tuple(k + 1 for k in top)
+        # tau = drive − I·θ̈ − friction − TR·G is the missing *load* torque itself
         ripple_ab = tuple(abs_[k] for k in top)
     else:
         periods, ripple_ab = (2,), ((0.0, 0.0),)
@@ -601,7 +682,7 @@ def _diagnose(
         ind["joint_angle_amplitude_rel"] = math.hypot(coef[0], coef[1]) / fric
         ind["joint_angle_torque_rms_rel"] = float(np.sqrt(np.mean(explained**2))) / fric
         ind["joint_angle_span_rad"] = float(np.ptp(q))
-        grav_ab = (float(coef[0]), float(coef[1]))
+        grav_ab = (float(coef[0]), float(coef[1]))  # a load torque, as the ripple
         # against speed: friction excess at low speed over high speed
         speed = np.abs(om_all)
         lo_m = speed < np.percentile(speed, 20)
@@ -635,6 +716,7 @@ def _diagnose(
         ripple_ab_Nm=ripple_ab,
         gravity_ab_Nm=grav_ab,
         oscillation_hz=osc_hz,
+        speed_scale_rad_per_s=float(np.median(np.abs(om_all))) if om_all.size else 20.0,
     )
     suspicion = {
         "stribeck": max(ind.get("low_speed_excess_rel", 0.0), 0.0)
@@ -652,74 +734,173 @@ def _diagnose(
     return tuple(regimes), ind, hints, ranking
 
 
-def _fit_candidate(
-    fitter: _Fitter, z_nom: FloatArray, cand: Candidate, hints: Hints, max_nfev: int
-) -> tuple[FloatArray, int]:
-    """Refit with ``cand`` added: the best of its starts, the effect alone, then everything;
-    stick-slip makes the cost rough, so the stage that fits the *fitted* runs best is kept."""
-    best_by_period: dict[int, tuple[float, FloatArray]] = {}
+def _speed_floor(ds: JointDataset, dt_s: float) -> float:
+    """Speed resolution of the logs: two counts over the 31 ms velocity filter, rad/s."""
+    return 2.0 * ds.angle_quantum_rad / (_window(dt_s, 0.031) * dt_s)
+
+
+def _profile_candidate(
+    fitter: _Fitter, z_bases: tuple[FloatArray, ...], cand: Candidate, hints: Hints
+) -> list[tuple[float, FloatArray, int]]:
+    """Every start of ``cand`` on every nominal base, scored by :meth:`_Fitter.profile`; the
+    best per period (a period found from the data is a discrete choice), best first:
+    (cost, z, period).
+
+    Two bases: the nominal fit, and the chapter-7 table. The nominal fit has bent friction,
+    inertia and TR·G to mimic the missing effect; the chapter-7 table measures friction at
+    steady step speeds, which the low-speed effects (Stribeck, ripple, backlash) leave
+    nearly alone, so an effect added to it often starts much closer to the truth."""
+    best_by_period: dict[int, tuple[float, FloatArray, int]] = {}
     for z_eff, period in cand.starts(hints):
-        z = np.concatenate([z_nom, z_eff])
-        cost = fitter.cost(z, cand, hints, period)
-        if period not in best_by_period or cost < best_by_period[period][0]:
-            best_by_period[period] = (cost, z)
+        for z_base in z_bases:
+            cost, z = fitter.profile(z_base, z_eff, cand, hints, period)
+            if period not in best_by_period or cost < best_by_period[period][0]:
+                best_by_period[period] = (cost, z, period)
     if not best_by_period:  # pragma: no cover - every candidate has starts
         raise RuntimeError(f"candidate {cand.name} has no starting point")
-    # a period found from the data is a discrete choice: refit the effect at each one offered
-    best: tuple[float, FloatArray, int, FloatArray] | None = None
-    for period, (_, z_start) in best_by_period.items():
-        z_eff = fitter.fit_effect(z_nom, z_start[z_nom.size :], cand, hints, period, max_nfev)
-        z_one = np.concatenate([z_nom, z_eff])
-        cost = fitter.cost(z_one, cand, hints, period)
-        if best is None or cost < best[0]:
-            best = (cost, z_one, period, z_start)
-    assert best is not None  # best_by_period is not empty
-    _, z_one, period, z_start = best
-    z_all, _ = fitter.fit(z_one, cand, hints, period, max_nfev=max_nfev)
-    stages = [z_start, z_one, z_all]
-    costs = [fitter.cost(z, cand, hints, period) for z in stages]
-    return stages[int(np.argmin(costs))], period
+    return sorted(best_by_period.values(), key=lambda f: f[0])
+
+
+def _refit_candidate(
+    fitter: _Fitter,
+    staged: list[tuple[float, FloatArray, int]],
+    cand: Candidate,
+    hints: Hints,
+    max_nfev: int,
+) -> tuple[FloatArray, int]:
+    """Least squares of everything (nominal + effect) from the best profiled start. With
+    several periods on offer the effect alone is refitted first at the best two, and the
+    better one goes on. Stick-slip makes the cost rough: the stage that fits the *fitted*
+    runs best is kept."""
+    k_nom = staged[0][1].size - len(cand.lower)
+    cost0, z0, period = staged[0]
+    if len(staged) > 1:
+        tries = []
+        for cost_s, z_s, n in staged[:2]:
+            z_eff = fitter.fit_effect(
+                z_s[:k_nom], z_s[k_nom:], cand, hints, n, max(4, max_nfev // 2)
+            )
+            z_one = np.concatenate([z_s[:k_nom], z_eff])
+            c_one = fitter.cost(z_one, cand, hints, n)
+            tries.append((c_one, z_one, n) if c_one < cost_s else (cost_s, z_s, n))
+        cost0, z0, period = min(tries, key=lambda f: f[0])
+    # An effect can be nearly collinear with a nominal term over the travel of the logs (a slope
+    # load with TR·G, a Stribeck excess with stiction): the trust region then shrinks and the
+    # iterations run out while the cost still falls. One restart (fresh Jacobian and trust
+    # region) is allowed when that happened and the last round still gained.
+    z_best, cost_best = z0, cost0
+    for _ in range(2):
+        z_all, _ = fitter.fit(z_best, cand, hints, period, max_nfev=max_nfev)
+        cost_all = fitter.cost(z_all, cand, hints, period)
+        gained = cost_all < 0.95 * cost_best
+        if cost_all < cost_best:
+            z_best, cost_best = z_all, cost_all
+        if not (gained and fitter.last_status == 0):
+            break
+    return z_best, period
 
 
 def _screen_ripple(
-    fitter: _Fitter, z_nom: FloatArray, hints: Hints, counts_per_rev: float
-) -> Hints:
-    """Periods of ``position_ripple`` ranked by simulation, not by inverse dynamics alone.
+    fitter: _Fitter,
+    nominal: JointParams,
+    z_nom: FloatArray,
+    hints: Hints,
+    counts_per_rev: float,
+    speed_floor_rad_per_s: float,
+    z_bases: tuple[FloatArray, ...],
+    keep: int = 3,
+) -> tuple[Hints, dict[str, float]]:
+    """Periods of ``position_ripple`` ranked by a linear screen, then by simulation.
 
-    A ripple of n cycles per revolution shows mostly at low speed, where it moves the stick
-    positions and the break-away times (at speed its frequency n·θ̇/2π is filtered by the
-    inertia and by any derivative of the encoder signal). So each n is screened on the
-    simulated fitted runs: probes of amplitude 20 % of the friction level at phases
-    0, 120°, 240°; the four n with the lowest probe cost get a short least-squares fit of the
-    amplitude and phase; those, best first, are the refit's starts, followed by the best
-    period of the torque periodogram.
+    The ripple shows mostly at low speed, where it bends the trajectory and moves the stick
+    positions (at speed its frequency n·θ̇/2π is filtered by the inertia and by any derivative
+    of the encoder signal, so inverse dynamics sees little of it). The screen therefore works
+    on the *angle*: the nominal simulation's angle residual on the fitted runs (restarted as
+    the gap metric is) is regressed, for each whole number n of cycles per revolution, on the
+    linearised joint's response to sin(n·θ) and cos(n·θ) of the measured angle
+    (:func:`planner.sim.joint.linear_torque_response`); the residual-sum-of-squares drop ranks
+    n, and the coefficients are the ripple torque's (a, b). The five best n and the two best of
+    the torque periodogram are then scored by simulation (:meth:`_Fitter.profile`, on each of
+    ``z_bases``, at that amplitude and larger ones); the best ``keep`` become the refit's
+    starts. Costs one pass of a linear filter and a few dozen
+    simulations, whatever the number of periods screened.
     """
-    cand = CANDIDATES["position_ripple"]
     n_max = int(max(1, min(48, counts_per_rev // 8)))  # ≥ 8 counts per ripple cycle
-    probes = [
-        np.array([r * math.cos(u), r * math.sin(u)])
-        for r in (0.2,)
-        for u in (0.0, 2.0 * math.pi / 3.0, 4.0 * math.pi / 3.0)
-    ]
-    found: list[tuple[float, int, FloatArray]] = []
-    for n in range(1, n_max + 1):
-        costs = [fitter.cost(np.concatenate([z_nom, zp]), cand, hints, n) for zp in probes]
-        k = int(np.argmin(costs))
-        found.append((costs[k], n, probes[k]))
-    found.sort(key=lambda f: f[0])
-    refined = []
-    for _, n, zp in found[:4]:
-        z_eff = fitter.fit_effect(z_nom, zp, cand, hints, n, 4)
-        refined.append((fitter.cost(np.concatenate([z_nom, z_eff]), cand, hints, n), n, z_eff))
-    refined.sort(key=lambda f: f[0])
+    ks = np.arange(1, n_max + 1, dtype=np.float64)
+    b_el = nominal.Km_Nm_per_A * nominal.Kb_V_s_per_rad / nominal.Ra_ohm
+    packed = nominal.pack()
+    ys, regs = [], []
+    for prep, weight in zip(fitter.runs, fitter.weights, strict=True):
+        run = prep.run
+        y = run.motor_angle_rad - _simulate(nominal, packed, prep)
+        speed, _ = _smooth(run.motor_angle_rad, run.dt_s)
+        moving = np.abs(speed) > speed_floor_rad_per_s
+        damping = b_el + np.where(
+            speed > 0.0, nominal.viscous_pos_Nm_s_per_rad, nominal.viscous_neg_Nm_s_per_rad
+        )
+        phase = np.outer(run.motor_angle_rad, ks)
+        q = run.motor_angle_rad / nominal.motor_rad_per_joint_unit
+        torque = np.concatenate(
+            [
+                np.sin(phase),
+                np.cos(phase),
+                np.sin(q)[:, None],
+                np.cos(q)[:, None],
+                np.ones((q.size, 1)),
+            ],
+            axis=1,
+        )
+        resp = linear_torque_response(
+            torque, moving, damping, nominal.inertia_kg_m2, run.dt_s, prep.starts
+        )
+        ys.append(weight * y[:: fitter.stride])
+        regs.append(weight * resp[:: fitter.stride])
+    y_all = np.concatenate(ys)
+    r_all = np.concatenate(regs, axis=0)
+    drops, coefs = [], []
+    for j in range(n_max):
+        x = r_all[:, [j, n_max + j]]
+        coef, *_ = np.linalg.lstsq(x, y_all, rcond=None)
+        drops.append(float(y_all @ (x @ coef)))
+        coefs.append((-float(coef[0]), -float(coef[1])))  # drive torque → ripple load
+    # the same regression against joint angle: the ``gravity`` effect's (a, b); with a constant
+    # torque too, which TR·G would take (over a short travel cos q is nearly constant)
+    x = r_all[:, 2 * n_max :]
+    coef_g, *_ = np.linalg.lstsq(x, y_all, rcond=None)
+    gravity_ab = (-float(coef_g[0]), -float(coef_g[1]))
+    order = [int(k) for k in np.argsort(drops)[::-1]]
+    # both estimates of a period's (a, b) are tried when both screens offer it
+    offered = [(k + 1, coefs[k]) for k in order[:5]]
+    offered += list(zip(hints.ripple_cycles_per_rev[:2], hints.ripple_ab_Nm[:2], strict=False))
+    cand = CANDIDATES["position_ripple"]
     fr = hints.friction_Nm
-    periods = [n for _, n, _ in refined]
-    abs_nm = [(float(z[0]) * fr, float(z[1]) * fr) for _, _, z in refined]
-    if hints.ripple_cycles_per_rev[0] not in periods:
-        periods.append(hints.ripple_cycles_per_rev[0])
-        abs_nm.append(hints.ripple_ab_Nm[0])
-    return dataclasses.replace(
-        hints, ripple_cycles_per_rev=tuple(periods), ripple_ab_Nm=tuple(abs_nm)
+    best_of: dict[int, tuple[float, FloatArray]] = {}
+    for n, (a, b) in offered:
+        z_ab = np.array([a, b]) / fr
+        r = max(float(np.hypot(*z_ab)), 0.1)
+        u = math.atan2(z_ab[1], z_ab[0])
+        # the linear estimate underestimates a ripple that sticks the joint: larger ones too
+        for scale in (1.0, 1.3, 1.7, 2.5):
+            z_eff = scale * r * np.array([math.cos(u), math.sin(u)])
+            for z_base in z_bases:
+                cost, z = fitter.profile(z_base, z_eff, cand, hints, n)
+                if n not in best_of or cost < best_of[n][0]:
+                    best_of[n] = (cost, z)
+    scored = sorted(((c, n, z[z_nom.size :]) for n, (c, z) in best_of.items()), key=lambda f: f[0])
+    kept = scored[:keep]
+    ind = {
+        "ripple_screen_cycles_per_rev": float(kept[0][1]),
+        "ripple_linear_screen_cycles_per_rev": float(order[0] + 1),
+        "ripple_linear_screen_drop_share": drops[order[0]] / max(float(y_all @ y_all), 1e-30),
+    }
+    return (
+        dataclasses.replace(
+            hints,
+            ripple_cycles_per_rev=tuple(n for _, n, _ in kept),
+            ripple_ab_Nm=tuple((float(z[0]) * fr, float(z[1]) * fr) for _, _, z in kept),
+            gravity_more_ab_Nm=(gravity_ab,),
+        ),
+        ind,
     )
 
 
@@ -817,23 +998,50 @@ def diagnose_dataset(
     b_el = start.Km_Nm_per_A * start.Kb_V_s_per_rad / start.Ra_ohm
     scales = _Scales(friction_Nm=fric0, viscous=0.05 * b_el, inertia_kg_m2=start.inertia_kg_m2)
     fitter = _Fitter(start, fit_runs, fit_gravity, scales)
+    z_table = fitter.z_of(start) if ch7 is not None else None
     z_nom, _ = fitter.fit(fitter.z_of(start), None, None, 0, max_nfev=3 * max_nfev)
+    # outlying runs down-weighted from here on (see _Fitter.reweight); the nominal
+    # fit is polished under those weights, which also gives the Jacobian the profiles use
+    fitter.reweight(fitter.params_of(z_nom, None, None, 0), 2.0 * q / math.sqrt(12.0))
+    z_nom, _ = fitter.fit(z_nom, None, None, 0, max_nfev=max(4, max_nfev // 2))
     nominal = fitter.params_of(z_nom, None, None, 0)
-    regimes, indicators, hints, ranking = _diagnose(ds, ds.runs, nominal)
-    if "position_ripple" in names:
-        hints = _screen_ripple(fitter, z_nom, hints, ds.encoder_counts_per_rev)
-        indicators["ripple_screen_cycles_per_rev"] = float(hints.ripple_cycles_per_rev[0])
+    if fitter.last_jacobian is not None:
+        fitter.set_nominal_jacobian(fitter.last_jacobian)
+    bases = (z_nom, z_table) if z_table is not None else (z_nom,)
+    regimes, indicators, hints, ranking = _diagnose(ds, ds.runs, nominal, scales.friction_Nm)
+    if {"position_ripple", "gravity"} & set(names):
+        hints, screen = _screen_ripple(
+            fitter,
+            nominal,
+            z_nom,
+            hints,
+            ds.encoder_counts_per_rev,
+            _speed_floor(ds, ds.runs[0].dt_s),
+            bases,
+        )
+        indicators.update(screen)
+    # Every candidate's starts are scored with the nominal part re-optimised to first order;
+    # only the most promising get the full least-squares refit (the others keep their best
+    # profiled start: a candidate that cannot beat them there will not be named).
+    profiled = {name: _profile_candidate(fitter, bases, CANDIDATES[name], hints) for name in names}
+    order = sorted(names, key=lambda n: profiled[n][0][0])
     fits: list[tuple[str, FloatArray, int, JointParams]] = []
     for name in names:
-        z_fit, period = _fit_candidate(fitter, z_nom, CANDIDATES[name], hints, max_nfev)
-        fits.append((name, z_fit, period, fitter.params_of(z_fit, CANDIDATES[name], hints, period)))
+        cand = CANDIDATES[name]
+        if name in order[:_FULL_REFITS]:
+            z_fit, period = _refit_candidate(fitter, profiled[name], cand, hints, max_nfev)
+        else:
+            _, z_fit, period = profiled[name][0]
+        fits.append((name, z_fit, period, fitter.params_of(z_fit, cand, hints, period)))
     # Nested models: the nominal structure is the candidates' with the effect removed, so it
     # must fit at least as well as from any candidate's nominal part. A candidate that "wins"
     # only because the nominal fit stopped in a worse basin is not a missing effect.
-    k_nom = z_nom.size
     cost_nom = fitter.cost(z_nom, None, hints, 0)
-    for name, z_fit, _, _ in sorted(fits, key=lambda f: _gap(f[3], held_runs))[:2]:
-        z_try, _ = fitter.fit(z_fit[:k_nom], None, None, 0, max_nfev=max_nfev)
+    for name, _, _, p_fit in sorted(fits, key=lambda f: _gap(f[3], held_runs))[:2]:
+        # the candidate's nominal terms as they act (with Stribeck the stiction is tied to the
+        # break-away level, not the free stiction parameter)
+        z_from = fitter.z_of(p_fit)
+        z_try, _ = fitter.fit(z_from, None, None, 0, max_nfev=max(4, max_nfev // 2))
         cost_try = fitter.cost(z_try, None, hints, 0)
         if cost_try < cost_nom:
             z_nom, cost_nom = z_try, cost_try

@@ -39,15 +39,20 @@ class Hints:
     """What the fitter knows about the joint and what the diagnosis found (SI).
 
     Attributes:
-        friction_Nm: typical friction level (mean Coulomb magnitude), sets torque scales.
+        friction_Nm: typical friction level (mean Coulomb magnitude of the nominal fit, at
+            least the chapter-7 one), sets the effects' torque scales and bounds.
         inertia_kg_m2: I_eq of the nominal fit.
         motor_inertia_kg_m2: motor-side inertia of the two-body effects.
         Ra_ohm: armature resistance (sets the inductance scale via L/Ra).
         ripple_cycles_per_rev: best periods of the torque residual against motor angle, best
             first.
         ripple_ab_Nm: (a, b) of a·sin(nθ) + b·cos(nθ) for each of those periods.
-        gravity_ab_Nm: (a, b) of a·sin(q) + b·cos(q) against joint angle q.
+        gravity_ab_Nm: (a, b) of a·sin(q) + b·cos(q) against joint angle q (load torque).
+        gravity_more_ab_Nm: further (a, b) starting points of ``gravity`` (e.g. from the
+            linear screen of the angle residual).
         oscillation_hz: frequency of the strongest oscillation in post-step residuals, Hz.
+        speed_scale_rad_per_s: median motor speed while moving in the logs, rad/s (sets the
+            range of Stribeck speeds tried).
     """
 
     friction_Nm: float
@@ -57,7 +62,9 @@ class Hints:
     ripple_cycles_per_rev: tuple[int, ...] = (2,)
     ripple_ab_Nm: tuple[tuple[float, float], ...] = ((0.0, 0.0),)
     gravity_ab_Nm: tuple[float, float] = (0.0, 0.0)
+    gravity_more_ab_Nm: tuple[tuple[float, float], ...] = ()
     oscillation_hz: float | None = None
+    speed_scale_rad_per_s: float = 20.0
 
     @property
     def reduced_inertia_kg_m2(self) -> float:
@@ -93,11 +100,14 @@ def _stribeck_si(z: FloatArray, h: Hints, _: int) -> dict[str, float]:
 
 
 def _stribeck_starts(h: Hints) -> list[tuple[FloatArray, int]]:
-    return [
-        (np.array([x, math.log(v)]), 0)
-        for x in (0.2, 0.4, 0.7)
-        for v in (0.3, 0.7, 1.5, 3.0, 6.0, 12.0)
-    ]
+    # Stribeck speeds from 0.3 rad/s (about the speed resolution of the encoder) to half the
+    # typical speed of the logs (above it the term is a Coulomb/viscous change), ×2 apart;
+    # the excess as a fraction of the Coulomb level. Each start is scored with the nominal
+    # part re-optimised (the nominal fit has absorbed part of the effect).
+    top = max(0.5 * h.speed_scale_rad_per_s, 1.0)
+    n = max(2, math.ceil(math.log(top / 0.3) / math.log(2.0)) + 1)
+    speeds = np.exp(np.linspace(math.log(0.3), math.log(top), n))
+    return [(np.array([x, math.log(v)]), 0) for x in (0.3, 0.7) for v in speeds]
 
 
 def _ripple_si(z: FloatArray, h: Hints, n: int) -> dict[str, float]:
@@ -110,9 +120,25 @@ def _ripple_si(z: FloatArray, h: Hints, n: int) -> dict[str, float]:
 
 
 def _ripple_starts(h: Hints) -> list[tuple[FloatArray, int]]:
+    # The screened (a, b) of each period, then larger amplitudes (×1.3 apart at first: past a
+    # threshold a ripple sticks the joint and the cost jumps) and two more phases: the
+    # screen is a first-order estimate and underestimates a ripple strong enough to stick the
+    # joint in its valleys, where the cost is far from quadratic (there the amplitude matters
+    # more than the phase).
     out = []
     for n, (a, b) in zip(h.ripple_cycles_per_rev, h.ripple_ab_Nm, strict=True):
-        out.append((np.array([a, b]) / h.friction_Nm, n))
+        z = np.array([a, b]) / h.friction_Nm
+        r = max(float(np.hypot(z[0], z[1])), 0.1)
+        u0 = math.atan2(z[1], z[0])
+        out.append((z, n))
+        for scale, du in (
+            (1.3, 0.0),
+            (1.7, 0.0),
+            (2.5, 0.0),
+            (1.3, 2.0 * math.pi / 3),
+            (1.3, -2.0 * math.pi / 3),
+        ):
+            out.append((scale * r * np.array([math.cos(u0 + du), math.sin(u0 + du)]), n))
     return out
 
 
@@ -138,9 +164,13 @@ def _gravity_si(z: FloatArray, h: Hints, _: int) -> dict[str, float]:
 
 
 def _gravity_starts(h: Hints) -> list[tuple[FloatArray, int]]:
-    a, b = h.gravity_ab_Nm
-    base = np.array([a, b]) / h.friction_Nm
-    return [(base, 0), (0.5 * base, 0)]
+    out = []
+    for a, b in (h.gravity_ab_Nm, *h.gravity_more_ab_Nm):
+        base = np.array([a, b]) / h.friction_Nm
+        out += [(base, 0), (0.5 * base, 0)]
+    # and four phases at a tenth of the friction level: the amplitude-phase cost is not convex
+    out += [(0.1 * np.array([math.cos(u), math.sin(u)]), 0) for u in np.arange(4) * math.pi / 2]
+    return out
 
 
 def _compliance_si(z: FloatArray, h: Hints, _: int) -> dict[str, float]:
@@ -151,7 +181,9 @@ def _compliance_si(z: FloatArray, h: Hints, _: int) -> dict[str, float]:
 
 
 def _compliance_starts(h: Hints) -> list[tuple[FloatArray, int]]:
-    freqs = [2.0, 4.0, 7.0, 12.0, 20.0, 35.0]
+    # resonances from 2 Hz to half the upper bound, ×1.7 apart (a stiff screw and column, or a
+    # stiff harmonic drive, rings at 50–150 Hz and shows only in the transients)
+    freqs = [2.0 * 1.7**k for k in range(9)]
     if h.oscillation_hz is not None and 1.0 < h.oscillation_hz < 200.0:
         freqs.insert(0, h.oscillation_hz)
     return [(np.array([math.log(f), math.log(z)]), 0) for f in freqs for z in (0.05, 0.2)]
@@ -197,8 +229,8 @@ CANDIDATES: dict[str, Candidate] = {
     "gravity": Candidate(
         "gravity",
         2,
-        (-5.0, -5.0),
-        (5.0, 5.0),
+        (-10.0, -10.0),
+        (10.0, 10.0),
         _gravity_si,
         _gravity_starts,
         "load torque periodic in joint angle (gravity with the base tilted, e.g. on a slope)",

@@ -44,12 +44,13 @@ from numba import njit
 from numpy.typing import NDArray
 
 from planner.errors import InputError
-from planner.machines.schema import ArmModel
+from planner.machines.schema import EFFECT_PARAMETERS, ArmModel
 
 __all__ = [
     "EFFECT_PARAMETERS",
     "JointParams",
     "JointResponse",
+    "linear_torque_response",
     "quantise",
     "run_kernel",
     "run_kernel_windows",
@@ -58,15 +59,8 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 
-EFFECT_PARAMETERS: dict[str, tuple[str, ...]] = {
-    "stribeck": ("excess_Nm", "speed_rad_per_s"),
-    "position_ripple": ("amplitude_Nm", "cycles_per_rev", "phase_rad"),
-    "backlash": ("gap_rad",),
-    "armature_inductance": ("inductance_H",),
-    "gravity": ("amplitude_Nm", "phase_rad"),
-    "joint_compliance": ("stiffness_Nm_per_rad", "damping_Nm_s_per_rad"),
-}
-"""Parameter names (SI) of each candidate effect, in the order the fitter uses."""
+# EFFECT_PARAMETERS (imported above): parameter names (SI) of each effect, in the order the
+# fitter uses; one table for the model schema, both simulators and the discrepancy workflow.
 
 _CONTACT_HZ = 150.0  # backlash contact: stiff enough to look rigid at 1 kHz sampling
 _N_PACK = 24
@@ -314,6 +308,13 @@ def _kernel(
     half = 0.5 * gap
     h = dt / n_sub
     decay = math.exp(-h * ra / la) if la > 0.0 else 0.0
+    # loop invariants: the semi-implicit update's denominators by sense, reciprocals
+    b_el = 0.0 if la > 0.0 else km * kb / ra
+    inv_pos = 1.0 / (jm + h * (bvp + b_el))
+    inv_neg = 1.0 / (jm + h * (bvn + b_el))
+    inv_sv = 1.0 / sv if sx != 0.0 else 0.0
+    inv_jl = 1.0 / jl if two else 0.0
+    inv_ratio = 1.0 / ratio
     th, w, cur, thl, wl = x0[0], x0[1], x0[2], x0[3], x0[4]
     if not two:
         thl = th
@@ -325,15 +326,14 @@ def _kernel(
         out[k, 1] = w
         out[k, 2] = cur if la > 0.0 else (vk - kb * w) / ra
         out[k, 3] = thl if two else th
+        tau_v = km * vk / ra
         for _ in range(n_sub):
             if la > 0.0:
                 i_inf = (vk - kb * w) / ra
                 cur = i_inf + (cur - i_inf) * decay
                 tau_m = km * cur
-                b_el = 0.0
             else:
-                tau_m = km * vk / ra
-                b_el = km * kb / ra
+                tau_m = tau_v
             load = 0.0
             if r_a != 0.0:
                 load += r_a * math.sin(r_n * th + r_ph)
@@ -357,7 +357,7 @@ def _kernel(
             else:
                 load += trg
                 if g_a != 0.0:
-                    load += g_a * math.sin(th / ratio + g_ph)
+                    load += g_a * math.sin(th * inv_ratio + g_ph)
             drive = tau_m - load
             if w == 0.0:
                 if drive > fs:
@@ -371,13 +371,14 @@ def _kernel(
             if sgn != 0.0:
                 if sgn > 0.0:
                     fr = fcp
-                    bv = bvp
+                    inv = inv_pos
                 else:
                     fr = fcn
-                    bv = bvn
+                    inv = inv_neg
                 if sx != 0.0:
-                    fr += sgn * sx * math.exp(-((w / sv) ** 2))
-                w_new = (jm * w + h * (drive - fr)) / (jm + h * (bv + b_el))
+                    x = w * inv_sv
+                    fr += sgn * sx * math.exp(-x * x)
+                w_new = (jm * w + h * (drive - fr)) * inv
                 if w_new * sgn <= 0.0:
                     frac = w / (w - w_new) if w != 0.0 else 0.0
                     th += 0.5 * w * frac * h
@@ -388,8 +389,8 @@ def _kernel(
             if two:
                 gl = trg
                 if g_a != 0.0:
-                    gl += g_a * math.sin(thl / ratio + g_ph)
-                wl += h * (tc - gl) / jl
+                    gl += g_a * math.sin(thl * inv_ratio + g_ph)
+                wl += h * (tc - gl) * inv_jl
                 thl += h * wl
     xf[0] = th
     xf[1] = w
@@ -444,6 +445,67 @@ def run_kernel_windows(
         packed,
         np.ascontiguousarray(starts, dtype=np.int64),
         np.ascontiguousarray(x0s, dtype=np.float64),
+        out,
+    )
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _linear_kernel(
+    torque: FloatArray,
+    moving: NDArray[np.bool_],
+    damping: FloatArray,
+    inertia: float,
+    dt: float,
+    starts: NDArray[np.int64],
+    out: FloatArray,
+) -> None:  # pragma: no cover - compiled
+    n, m = torque.shape
+    th = np.zeros(m)
+    w = np.zeros(m)
+    nxt = 0
+    for k in range(n):
+        if nxt < starts.shape[0] and k == starts[nxt]:
+            th[:] = 0.0
+            w[:] = 0.0
+            nxt += 1
+        out[k, :] = th
+        if moving[k]:
+            b = damping[k]
+            a = math.exp(-b * dt / inertia)
+            g = (1.0 - a) / b
+            for c in range(m):
+                w[c] = a * w[c] + g * torque[k, c]
+                th[c] += dt * w[c]
+        else:
+            w[:] = 0.0
+
+
+def linear_torque_response(
+    torque_Nm: FloatArray,
+    moving: NDArray[np.bool_],
+    damping_Nm_s_per_rad: FloatArray,
+    inertia_kg_m2: float,
+    dt_s: float,
+    starts: NDArray[np.int64],
+) -> FloatArray:
+    """Motor-angle response of the nominal joint, linearised while it moves, to extra torques.
+
+    Each column of ``torque_Nm`` (shape (n, m), N·m at the motor, held over each sample) drives
+    I·δω̇ + b·δω = τ while ``moving`` (shape (n,)) is true, with b = ``damping_Nm_s_per_rad``
+    (shape (n,): viscous of the sense of motion + Kb·Km/Ra); the joint holds δω = 0 when it is
+    not moving (stuck, so an extra torque below the stiction margin moves nothing). States reset
+    to 0 at each index of ``starts`` (the prediction windows). Returns δθ at the samples,
+    shape (n, m), rad — the first-order sensitivity of the simulated angle to each torque.
+    """
+    out = np.empty(torque_Nm.shape)
+    _linear_kernel(
+        np.ascontiguousarray(torque_Nm, dtype=np.float64),
+        np.ascontiguousarray(moving, dtype=np.bool_),
+        np.ascontiguousarray(np.maximum(damping_Nm_s_per_rad, 1e-12), dtype=np.float64),
+        float(inertia_kg_m2),
+        float(dt_s),
+        np.ascontiguousarray(starts, dtype=np.int64),
         out,
     )
     return out
