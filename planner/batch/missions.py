@@ -453,4 +453,6 @@ def plan_case_mission(case: Case) -> Any:
         )
         path = work / "mission.yaml"
         path.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
-        return mission_pkg.plan_mission(mission_pkg.load_mission(path))
+        # One process per case: the study's pool (or Dask) already spreads cases over the
+        # cores, and a mission's own arm-move workers on top would oversubscribe them.
+        return mission_pkg.plan_mission(mission_pkg.load_mission(path), workers=1)
