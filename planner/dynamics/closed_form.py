@@ -34,7 +34,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.dynamics.rigid_body import dh_transform, inertia_matrix
+from planner.dynamics.rigid_body import dh_transform, inertia_matrix, resolve_payload_kg
 from planner.errors import InputError
 from planner.machines.schema import ArmModel
 
@@ -72,24 +72,6 @@ class LinkParameters:
         """Inertia about the joint axis z_i: I_zz + m (xc² + yc²), kg·m²."""
         x, y = float(self.com_m[0]), float(self.com_m[1])
         return float(self.inertia_com_kg_m2[2, 2]) + self.mass_kg * (x * x + y * y)
-
-
-def resolve_payload_kg(arm: ArmModel, payload_kg: float | None) -> float:
-    """The payload to use, kg: ``payload_kg`` or the arm's default, checked against capacity.
-
-    Raises:
-        InputError: a negative or non-finite payload, or one above the arm's capacity.
-    """
-    m = arm.payload.default_kg.v if payload_kg is None else float(payload_kg)
-    if not math.isfinite(m) or m < 0.0:
-        raise InputError(f"payload_kg must be ≥ 0, got {m}")
-    cap = arm.payload.capacity_kg.v
-    if m > cap:
-        raise InputError(
-            f"payload {m:g} kg exceeds {arm.name}'s capacity of {cap:g} kg",
-            "reduce the payload or override payload.capacity_kg in a model file of your own",
-        )
-    return m
 
 
 def _link(mass: float, com: list[float], six: list[float]) -> LinkParameters:

@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 from planner.errors import InputError
 from planner.machines.schema import ArmModel
 
-__all__ = ["RigidBody", "dh_transform", "inertia_matrix"]
+__all__ = ["RigidBody", "dh_transform", "inertia_matrix", "resolve_payload_kg"]
 
 FloatArray = NDArray[np.float64]
 
@@ -44,6 +44,24 @@ def inertia_matrix(six: list[float]) -> FloatArray:
     """3×3 inertia tensor (kg·m²) from ``[Ixx, Iyy, Izz, Ixy, Ixz, Iyz]``."""
     ixx, iyy, izz, ixy, ixz, iyz = six
     return np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+
+
+def resolve_payload_kg(arm: ArmModel, payload_kg: float | None) -> float:
+    """The payload to use, kg: ``payload_kg`` or the arm's default, checked against capacity.
+
+    Raises:
+        InputError: a negative or non-finite payload, or one above the arm's capacity.
+    """
+    m = arm.payload.default_kg.v if payload_kg is None else float(payload_kg)
+    if not np.isfinite(m) or m < 0.0:
+        raise InputError(f"payload_kg must be ≥ 0, got {m}")
+    cap = arm.payload.capacity_kg.v
+    if m > cap:
+        raise InputError(
+            f"payload {m:g} kg exceeds {arm.name}'s capacity of {cap:g} kg",
+            "reduce the payload or override payload.capacity_kg in a model file of your own",
+        )
+    return m
 
 
 @dataclass(frozen=True)
@@ -131,15 +149,7 @@ class RigidBody:
     def __init__(
         self, arm: ArmModel, payload_kg: float | None = None, with_armature: bool = False
     ) -> None:
-        m = arm.payload.default_kg.v if payload_kg is None else float(payload_kg)
-        if not np.isfinite(m) or m < 0.0:
-            raise InputError(f"payload_kg must be ≥ 0, got {m}")
-        cap = arm.payload.capacity_kg.v
-        if m > cap:
-            raise InputError(
-                f"payload {m:g} kg exceeds {arm.name}'s capacity of {cap:g} kg",
-                "reduce the payload or override payload.capacity_kg in a model file of your own",
-            )
+        m = resolve_payload_kg(arm, payload_kg)
         self.arm = arm
         self.payload_kg = m
         built = _build(arm, m, with_armature)
