@@ -51,7 +51,7 @@ def _wall(study: Study, path: Path, workers: int, cases: list, scheduler: object
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--mission-cases", type=int, default=3, help="mission cases to time")
+    ap.add_argument("--mission-cases", type=int, default=8, help="mission cases to time")
     ap.add_argument("--full", action="store_true", help="run a 1,000-case study for real")
     args = ap.parse_args()
 
