@@ -500,7 +500,8 @@ def plan_move(
     else:
         path = joint_path(model, q0, q1, via if has_via else None, limits.speed)
         used = method
-        if method in ("toppra", "compare"):
+        if method in ("toppra", "compare", "ocp"):
+            # toppra is the plan itself, or the OCP's warm start (its path notes not kept then)
             tr, iterations, top_T = _best_toppra(
                 rigid,
                 act,
@@ -512,7 +513,7 @@ def plan_move(
                 external_load,
                 tool_force,
                 path_shape,
-                extra,
+                extra if method != "ocp" else {},
             )
             if method == "compare":
                 t_ocp = time.perf_counter()
@@ -526,23 +527,10 @@ def plan_move(
                 extra["straight_line_over_ocp"] = line_T / ocp_T if ocp_T > 0 else float("nan")
                 extra["ocp_compute_time_s"] = time.perf_counter() - t_ocp
                 extra["_ocp_trajectory"] = ocp_tr
-        elif method == "ocp":
-            warm, _, _ = _best_toppra(
-                rigid,
-                act,
-                path,
-                q0,
-                q1,
-                limits,
-                grid_points,
-                external_load,
-                tool_force,
-                path_shape,
-                {},
-            )
-            tr, iterations, _ = _ocp_trajectory(
-                model, rigid, act, q0, q1, warm, external_load, tool_force, limits
-            )
+            elif method == "ocp":
+                tr, iterations, _ = _ocp_trajectory(
+                    model, rigid, act, q0, q1, tr, external_load, tool_force, limits
+                )
         else:
             tr, iterations, _ = _ruckig_trajectory(
                 model, rigid, act, q0, q1, external_load, tool_force
