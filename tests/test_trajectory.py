@@ -416,3 +416,56 @@ def test_ocp_and_toppra_plans_both_verify(
     assert np.all(np.asarray(e["ocp_max_current_A"]) <= act.I_peak_A)
     assert np.all(res.max_current_A <= act.I_peak_A)
     assert 1.0 - 1e-3 <= e["toppra_over_ocp"] <= 1.10
+
+
+@pytest.mark.parametrize("name,seed", [("trailer_arm", 31), ("auger_arm", 32)])
+def test_path_terms_equal_pinocchio_rnea(arms: dict[str, ArmModel], name: str, seed: int) -> None:
+    """The compiled closed forms along a path (M·q', M·q'' + C·q', g) equal pinocchio's RNEA
+    point by point, with and without a payload."""
+    from planner.trajectory.constraints import _path_terms
+
+    arm = arms[name]
+    rng = np.random.default_rng(seed)
+    ((q0, q1),) = _random_moves(arm, 1, seed)
+    for payload in (None, 0.5):
+        rb = RigidBody(arm, payload_kg=payload)
+        q = q0 + (q1 - q0) * rng.random((50, 1))
+        dq = rng.normal(size=q.shape)
+        ddq = rng.normal(size=q.shape)
+        Mdq, h, g = _path_terms(rb, q, dq, ddq)
+        zero = np.zeros(arm.dof)
+        for k in range(q.shape[0]):
+            gk = rb.rnea(q[k], zero, zero)
+            scale = 1.0 + np.max(np.abs(gk))
+            np.testing.assert_allclose(g[k], gk, atol=1e-9 * scale)
+            np.testing.assert_allclose(Mdq[k], rb.rnea(q[k], zero, dq[k]) - gk, atol=1e-9 * scale)
+            np.testing.assert_allclose(h[k], rb.rnea(q[k], dq[k], ddq[k]) - gk, atol=1e-9 * scale)
+
+
+def test_reused_toppra_equals_stock_toppra(arms: dict[str, ArmModel]) -> None:
+    """The lean, reused TOPPRA driver gives stock toppra's profile to rounding, also after the
+    constraint's reference has moved."""
+    from toppra.algorithm import TOPPRA
+
+    from planner.trajectory.constraints import MotorLimitConstraint, PathDynamics
+    from planner.trajectory.toppra_backend import _ReusedTOPPRA, path_grid
+
+    arm = arms["trailer_arm"]
+    rb, act = RigidBody(arm), ActuatorSet(arm)
+    limits = PlanningLimits.from_actuators(act)
+    for q0, q1 in _random_moves(arm, 3, 33):
+        path = joint_path(arm, q0, q1, None, limits.speed)
+        s = path_grid(path.length_s, 100)
+        con = MotorLimitConstraint(PathDynamics(rb, act, path, s, limits.speed), limits)
+        reused: _ReusedTOPPRA | None = None
+        for x_ref in (np.full(s.size, 1.0), np.full(s.size, 4.0)):
+            con.set_reference(x_ref)
+            if reused is None:
+                reused = _ReusedTOPPRA(con, path, s)
+            else:
+                reused.refresh()
+            _, sd, _ = reused.compute_parameterization(0.0, 0.0)
+            stock = TOPPRA([con], path, gridpoints=s, solver_wrapper="seidel")
+            _, sd_ref, _ = stock.compute_parameterization(0.0, 0.0)
+            assert sd is not None and sd_ref is not None
+            np.testing.assert_allclose(sd, sd_ref, rtol=0.0, atol=1e-12)

@@ -82,6 +82,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import weakref
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -109,6 +110,7 @@ __all__ = [
     "SimResult",
     "TabulatedLoad",
     "ToolForce",
+    "closed_form_packed",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -1262,6 +1264,66 @@ class _Engine:
         self.acc_t = 0.0
 
 
+_CLOSED_FORM_CACHE: weakref.WeakKeyDictionary[RigidBody, tuple[FloatArray | None, str]] = (
+    weakref.WeakKeyDictionary()
+)
+
+
+def closed_form_packed(rigid: RigidBody) -> tuple[FloatArray | None, str]:
+    """The closed-form parameters of ``rigid`` as :mod:`planner.sim.arm_kernel` reads them
+    (RB_SIZE,), or None and why they do not apply.
+
+    They apply to the seed's two structures
+    (:func:`planner.dynamics.closed_form.closed_form_params`) and only if M and h + g equal
+    pinocchio's (to 1e-9 relative) at a few seeded states, so any model feature the closed
+    forms ignore shows. Computed once per rigid body.
+    """
+    hit = _CLOSED_FORM_CACHE.get(rigid)
+    if hit is not None:
+        return hit
+    arm = rigid.arm
+    try:
+        p = closed_form_params(arm, rigid.payload_kg)
+    except InputError as exc:
+        out: tuple[FloatArray | None, str] = (None, f"no closed-form dynamics ({exc})")
+        _CLOSED_FORM_CACHE[rigid] = out
+        return out
+    l1, l2, l3 = p.links
+    rb = np.zeros(_kern.RB_SIZE)
+    rb[_kern.RB_CODE] = _kern.CODE_PRR if p.structure == "PRR" else _kern.CODE_PPR
+    rb[_kern.RB_M1], rb[_kern.RB_M2], rb[_kern.RB_M3] = l1.mass_kg, l2.mass_kg, l3.mass_kg
+    rb[_kern.RB_XC2], rb[_kern.RB_YC2] = l2.com_m[0], l2.com_m[1]
+    rb[_kern.RB_XC3], rb[_kern.RB_YC3] = l3.com_m[0], l3.com_m[1]
+    rb[_kern.RB_I2] = l2.inertia_com_kg_m2[2, 2]
+    rb[_kern.RB_I3] = l3.inertia_com_kg_m2[2, 2]
+    rb[_kern.RB_L2], rb[_kern.RB_OFF] = p.l2_m, p.theta3_offset_rad
+    rb[_kern.RB_GZ1] = p.gravity_along_z1_m_per_s2
+    rb[_kern.RB_EX], rb[_kern.RB_EY] = p.z1_in_frame2[0], p.z1_in_frame2[1]
+    rb[_kern.RB_GX], rb[_kern.RB_GY], rb[_kern.RB_GZ] = p.gravity_in_frame2_m_per_s2
+    rb[_kern.RB_IZZ3] = l3.izz_about_axis_kg_m2
+    rng = np.random.default_rng(0)
+    continuous = np.array([j.continuous for j in arm.joints], dtype=bool)
+    lo = np.where(continuous, -math.pi, [j.lower.v for j in arm.joints])
+    hi = np.where(continuous, math.pi, [j.upper.v for j in arm.joints])
+    qs = lo + (hi - lo) * rng.random((4, arm.dof))
+    qds = rng.normal(size=(4, arm.dof))
+    Ms = _kern.mass_batch(rb, qs)
+    bs = _kern.bias_batch(rb, qs, qds)
+    out = (rb, "")
+    for k in range(qs.shape[0]):
+        M_ref = rigid.mass_matrix(qs[k])
+        b_ref = rigid.bias(qs[k], qds[k])
+        scale_M = max(1.0, float(np.max(np.abs(M_ref))))
+        scale_b = max(1.0, float(np.max(np.abs(b_ref))))
+        if np.max(np.abs(Ms[k] - M_ref)) > 1e-9 * scale_M or (
+            np.max(np.abs(bs[k] - b_ref)) > 1e-9 * scale_b
+        ):
+            out = (None, "the closed-form dynamics do not match the pinocchio model of this arm")
+            break
+    _CLOSED_FORM_CACHE[rigid] = out
+    return out
+
+
 class ArmSimulator:
     """Forward simulator of the full coupled model of an arm (see the module docstring).
 
@@ -1387,42 +1449,9 @@ class ArmSimulator:
             return "the external_load is an arbitrary callable (declare it as a TabulatedLoad)"
         if isinstance(ext, TabulatedLoad) and ext.dof != self.dof:
             return f"the TabulatedLoad has {ext.dof} joints, the arm {self.dof}"
-        try:
-            p = closed_form_params(self.arm, self.rigid_body.payload_kg)
-        except InputError as exc:
-            return f"no closed-form dynamics ({exc})"
-        l1, l2, l3 = p.links
-        rb = np.zeros(_kern.RB_SIZE)
-        rb[_kern.RB_CODE] = _kern.CODE_PRR if p.structure == "PRR" else _kern.CODE_PPR
-        rb[_kern.RB_M1], rb[_kern.RB_M2], rb[_kern.RB_M3] = l1.mass_kg, l2.mass_kg, l3.mass_kg
-        rb[_kern.RB_XC2], rb[_kern.RB_YC2] = l2.com_m[0], l2.com_m[1]
-        rb[_kern.RB_XC3], rb[_kern.RB_YC3] = l3.com_m[0], l3.com_m[1]
-        rb[_kern.RB_I2] = l2.inertia_com_kg_m2[2, 2]
-        rb[_kern.RB_I3] = l3.inertia_com_kg_m2[2, 2]
-        rb[_kern.RB_L2], rb[_kern.RB_OFF] = p.l2_m, p.theta3_offset_rad
-        rb[_kern.RB_GZ1] = p.gravity_along_z1_m_per_s2
-        rb[_kern.RB_EX], rb[_kern.RB_EY] = p.z1_in_frame2[0], p.z1_in_frame2[1]
-        rb[_kern.RB_GX], rb[_kern.RB_GY], rb[_kern.RB_GZ] = p.gravity_in_frame2_m_per_s2
-        rb[_kern.RB_IZZ3] = l3.izz_about_axis_kg_m2
-        # The closed forms must be this rigid body (any model feature they ignore would show):
-        # M and h + g against pinocchio at a few seeded states.
-        rng = np.random.default_rng(0)
-        lo = np.where(self.continuous, -math.pi, self.lower)
-        hi = np.where(self.continuous, math.pi, self.upper)
-        qs = lo + (hi - lo) * rng.random((4, self.dof))
-        qds = rng.normal(size=(4, self.dof))
-        Ms = _kern.mass_batch(rb, qs)
-        bs = _kern.bias_batch(rb, qs, qds)
-        rbody = self.rigid_body
-        for k in range(qs.shape[0]):
-            M_ref = rbody.mass_matrix(qs[k])
-            b_ref = rbody.bias(qs[k], qds[k])
-            scale_M = max(1.0, float(np.max(np.abs(M_ref))))
-            scale_b = max(1.0, float(np.max(np.abs(b_ref))))
-            if np.max(np.abs(Ms[k] - M_ref)) > 1e-9 * scale_M or (
-                np.max(np.abs(bs[k] - b_ref)) > 1e-9 * scale_b
-            ):
-                return "the closed-form dynamics do not match the pinocchio model of this arm"
+        rb, why = closed_form_packed(self.rigid_body)
+        if rb is None:
+            return why
         self._rb_closed = rb
         return ""
 

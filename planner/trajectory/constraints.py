@@ -34,9 +34,11 @@ Both bounds are exact at x = x_r. The iteration (:mod:`planner.trajectory.toppra
 starts from a cruise-speed guess x_r (the steady speed at which each joint's voltage reaches its
 limit), solves, sets x_r to the solution x at every grid point (floored at 1e-6·X_max so the
 tangent stays finite where the move is at rest) and solves again, until the duration changes by
-less than ``tol``. Since both bounds are exact at the previous solution, the previous solution
-stays feasible for the next problem, so the duration never grows (a convex–concave procedure);
-it converges in a few iterations. The discretisation is toppra's "interpolation" scheme: the rows
+less than ``tol``, or until at every row that binds the bound is within ``tol`` of the limit of
+the exact √x (:meth:`MotorLimitConstraint.linearisation_gap`; one solve fewer, typically).
+Since both bounds are exact at the previous solution, the previous solution stays feasible
+for the next problem, so the duration never grows (a convex–concave procedure); it converges in
+a few iterations. The discretisation is toppra's "interpolation" scheme: the rows
 hold at both ends of each segment with that segment's u, and the backend then checks the exact
 model at every segment midpoint and tightens the limits locally where it is exceeded.
 
@@ -77,7 +79,8 @@ from toppra.constraint.linear_constraint import canlinear_colloc_to_interpolate
 
 from planner.dynamics import ActuatorSet, RigidBody
 from planner.errors import InputError
-from planner.sim.arm import ArmEffects
+from planner.sim.arm import ArmEffects, closed_form_packed
+from planner.sim.arm_kernel import bias_batch, mass_batch
 from planner.trajectory.path import JointPath
 
 __all__ = [
@@ -174,6 +177,36 @@ def sqrt_bound_line(b_lo: FloatArray, b_hi: FloatArray) -> tuple[FloatArray, Flo
     return np.sqrt(b_lo) - r * b_lo, r
 
 
+def _path_terms(
+    rigid: RigidBody, q: FloatArray, dq: FloatArray, ddq: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """M(q)·q', M(q)·q'' + C(q, q')·q' and g(q) along a path, each (P, n), for path points
+    q, q', q'' (each (P, n)): the seed's closed forms, compiled and vectorised, where they are
+    this rigid body (checked against pinocchio, :func:`planner.sim.arm.closed_form_packed`);
+    pinocchio's RNEA point by point otherwise."""
+    rb, _why = closed_form_packed(rigid)
+    if rb is not None:
+        qc = np.ascontiguousarray(q, dtype=float)
+        M = mass_batch(rb, qc)
+        g = bias_batch(rb, qc, np.zeros_like(qc))
+        h = bias_batch(rb, qc, np.ascontiguousarray(dq, dtype=float)) - g
+        h += np.einsum("kij,kj->ki", M, ddq)
+        return np.einsum("kij,kj->ki", M, dq), h, g
+    model = rigid.pinocchio_model
+    data = model.createData()
+    P, n = q.shape
+    Mdq = np.empty((P, n))
+    h = np.empty((P, n))
+    g = np.empty((P, n))
+    zero = np.zeros(n)
+    for k in range(P):
+        gk = np.array(pin.rnea(model, data, q[k], zero, zero))
+        g[k] = gk
+        h[k] = np.array(pin.rnea(model, data, q[k], dq[k], ddq[k])) - gk
+        Mdq[k] = np.array(pin.rnea(model, data, q[k], zero, dq[k])) - gk
+    return Mdq, h, g
+
+
 class PathDynamics:
     """Motor current and voltage along a path, affine in (u, x, √x), at path points ``s``.
 
@@ -208,19 +241,8 @@ class PathDynamics:
         self.q = path(self.s, 0)
         self.dq = path(self.s, 1)
         self.ddq = path(self.s, 2)
-        P, n = self.q.shape
-        model = rigid.pinocchio_model
-        data = model.createData()
-        Mdq = np.empty((P, n))
-        h = np.empty((P, n))
-        g = np.empty((P, n))
-        zero = np.zeros(n)
-        for k in range(P):
-            qk = self.q[k]
-            gk = np.array(pin.rnea(model, data, qk, zero, zero))
-            g[k] = gk
-            h[k] = np.array(pin.rnea(model, data, qk, self.dq[k], self.ddq[k])) - gk
-            Mdq[k] = np.array(pin.rnea(model, data, qk, zero, self.dq[k])) - gk
+        P = self.q.shape[0]
+        Mdq, h, g = _path_terms(rigid, self.q, self.dq, self.ddq)
         ne = act.n * act.efficiency
         self.Ia = (Mdq / ne + act.J_motor_kg_m2 * act.n * self.dq) / act.Km
         self.Ib = (h / ne + act.J_motor_kg_m2 * act.n * self.ddq) / act.Km
@@ -374,6 +396,10 @@ class MotorLimitConstraint(LinearConstraint):
         self.load_A = np.zeros((P, n))
         self.scale_V = np.ones((P, n))
         self.scale_I = np.ones((P, n))
+        self._rows_cache: (
+            tuple[FloatArray, FloatArray, FloatArray, list[tuple[FloatArray, FloatArray, int]]]
+            | None
+        ) = None
         self._format_string = "    Kind: DC motor voltage/current/speed limits\n"
 
     def set_reference(
@@ -393,14 +419,32 @@ class MotorLimitConstraint(LinearConstraint):
             self.scale_V = scale_V
         if scale_I is not None:
             self.scale_I = scale_I
+        self._rows_cache = None
 
     def rows(self) -> tuple[FloatArray, FloatArray, FloatArray]:
         """a, b, c of the rows a·u + b·x + c ≤ 0 at the grid points, each shape (P, m)."""
+        a, b, c, _ = self._rows()
+        return a, b, c
+
+    def _rows(
+        self,
+    ) -> tuple[FloatArray, FloatArray, FloatArray, list[tuple[FloatArray, FloatArray, int]]]:
+        """:meth:`rows`, and per block of n columns: (|δ| (P, n), the limit L (P, n), which
+        √x bound it takes: 0 tangent, 1 the chord on [0, x_r], 2 the chord on [x_r, X_max]).
+        Computed once per reference."""
+        if self._rows_cache is None:
+            self._rows_cache = self._build_rows()
+        return self._rows_cache
+
+    def _build_rows(
+        self,
+    ) -> tuple[FloatArray, FloatArray, FloatArray, list[tuple[FloatArray, FloatArray, int]]]:
         dyn, lim = self.dyn, self.limits
         xr = self.x_ref
         xm = np.maximum(dyn.x_max, xr)
         lines = [sqrt_bound_line(xr, xr), sqrt_bound_line(0.0 * xr, xr), sqrt_bound_line(xr, xm)]
         a_out, b_out, c_out = [], [], []
+        meta: list[tuple[FloatArray, FloatArray, int]] = []
         # A second friction sense only where a joint reverses (never on a straight line).
         senses = (self.d_lo, self.d_hi) if np.any(self.d_lo != self.d_hi) else (self.d_lo,)
         Ra = dyn.act.Ra
@@ -425,15 +469,46 @@ class MotorLimitConstraint(LinearConstraint):
                 a_out.append(sg * A)
                 b_out.append(sg * (B + D * r))
                 c_out.append(sg * (G + D * p) + worst - L)
+                meta.append((np.abs(D), L, 0))
                 for k in (1, 2):
                     p, r = lines[k][0][:, None], lines[k][1][:, None]
                     a_out.append(-sg * A)
                     b_out.append(-sg * (B + D * r))
                     c_out.append(-sg * (G + D * p) + worst_neg - L)
+                    meta.append((np.abs(D), L, k))
         a = np.concatenate(a_out, axis=1)
         b = np.concatenate(b_out, axis=1)
         c = np.concatenate(c_out, axis=1)
-        return a, b, c
+        return a, b, c, meta
+
+    def linearisation_gap(self, u: FloatArray, x: FloatArray, active_tol: float = 1e-3) -> float:
+        """How much the √x bounds around the current reference cost at a solution (u (P−1,),
+        x (P,)): the largest |δ|·|bound − √x| / L over the rows that bind there (linear slack
+        ≤ ``active_tol``·L, with the u of the segment before and after each point). Rows that
+        do not bind cost nothing; 0 when x = x_ref. Once it is below the convexification's
+        ``tol``, no new reference can free more than that fraction of a binding limit."""
+        a, b, c, meta = self._rows()
+        xx = np.clip(np.asarray(x, dtype=float), 0.0, self.dyn.x_max)
+        sq = np.sqrt(xx)
+        xr = self.x_ref
+        xm = np.maximum(self.dyn.x_max, xr)
+        err = []
+        for k, (lo, hi) in enumerate(((xr, xr), (0.0 * xr, xr), (xr, xm))):
+            p, r = sqrt_bound_line(lo, hi)
+            err.append((p + r * xx - sq) if k == 0 else (sq - p - r * xx))
+        uu = np.asarray(u, dtype=float)
+        gap = 0.0
+        for u_pt in (np.concatenate([uu, uu[-1:]]), np.concatenate([uu[:1], uu])):
+            val = a * u_pt[:, None] + b * xx[:, None] + c
+            col = 0
+            for dabs, L, line in meta:
+                w = dabs.shape[1]
+                binding = -val[:, col : col + w] <= active_tol * L
+                cost = dabs * err[line][:, None] / L
+                if np.any(binding):
+                    gap = max(gap, float(np.max(np.where(binding, cost, 0.0))))
+                col += w
+        return gap
 
     def compute_constraint_params(
         self, path: JointPath, gridpoints: FloatArray, *args: object, **kwargs: object

@@ -1,8 +1,9 @@
 """Time-optimal path parametrisation with toppra under the DC-motor limits.
 
 The √x terms of back-EMF and viscous friction are convexified around a reference profile and the
-reference is moved to each solution until the duration settles (see
-:mod:`planner.trajectory.constraints` for exactly how, and why it is conservative). After it
+reference is moved to each solution until the duration settles or the bounds cost less than
+``tol`` of a limit at every row that binds (see :mod:`planner.trajectory.constraints` for
+exactly how, and why it is conservative). After it
 settles, the exact model is evaluated at every segment midpoint; where it exceeds a limit, that
 joint's limit is tightened at the two ends of the segment and the iteration resumes.
 """
@@ -15,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 from toppra.algorithm import TOPPRA
+from toppra.solverwrapper.cy_seidel_solverwrapper import seidelWrapper
 
 from planner.dynamics import ActuatorSet, RigidBody
 from planner.errors import InfeasibleError
@@ -64,6 +66,62 @@ class ToppraSolution:
     voltage_ratio: FloatArray
     speed_ratio: FloatArray
     midpoint_voltage_ratio: FloatArray
+
+
+class _ReusedTOPPRA(TOPPRA):
+    """toppra's TOPPRA with its seidel solver, built once per path and re-solved after the
+    constraint's reference moves (:meth:`refresh`), with lean driver loops.
+
+    Why: a toppra solve of 100 stages costs about 0.1 ms in its Cython LP solver and 4–5 ms in
+    the Python around it (an array allocated and NaN-checked per stage, the solver-availability
+    probe on every construction). The overrides below make the same calls to the same solver
+    in the same order, so the result is toppra's to the last bit (tested against the stock
+    class); ``compute_parameterization`` (the forward pass with its retries) is toppra's own.
+    """
+
+    def __init__(self, constraint: MotorLimitConstraint, path: JointPath, s: FloatArray) -> None:
+        super().__init__([constraint], path, gridpoints=s, solver_wrapper="seidel")
+        deltas = np.diff(np.asarray(s, dtype=float))
+        self._g_forward = np.zeros((deltas.size, 2))
+        self._g_forward[:, 0] = -2.0 * deltas
+        self._g_forward[:, 1] = -1.0
+        self._g_up = np.array([1e-9, -1.0])
+        self._g_down = -self._g_up
+
+    def refresh(self) -> None:
+        """Take the constraint's current rows (after ``set_reference``)."""
+        self.solver_wrapper = seidelWrapper(
+            self.constraints, self.path, self.gridpoints, solve_lp1d=True
+        )
+
+    def compute_controllable_sets(self, sdmin: float, sdmax: float) -> FloatArray:
+        """toppra's backward pass: K (N+1, 2) of controllable ṡ² (NaN rows once it fails)."""
+        N = self._N
+        K = np.zeros((N + 1, 2))
+        lo, hi = sdmin**2, sdmax**2
+        K[N] = lo, hi
+        solver = self.solver_wrapper
+        solve = solver.solve_stagewise_optim
+        g_up, g_down, nan = self._g_up, self._g_down, np.nan
+        solver.setup_solver()
+        for i in range(N - 1, -1, -1):
+            hi = solve(i, None, g_up, nan, nan, lo, hi)[1]
+            lo = solve(i, None, g_down, nan, nan, K[i + 1, 0], K[i + 1, 1])[1]
+            lo = max(lo, 0.0) if lo == lo else lo
+            K[i] = lo, hi
+            if lo != lo or hi != hi:
+                return K
+        solver.close_solver()
+        return K
+
+    def _forward_step(self, i: int, x: float, K_next: FloatArray) -> FloatArray:
+        if x != x:
+            return np.array([np.nan, np.nan])
+        return np.asarray(
+            self.solver_wrapper.solve_stagewise_optim(
+                i, None, self._g_forward[i], x, x, K_next[0], K_next[1]
+            )
+        )
 
 
 def _times(s: FloatArray, x: FloatArray) -> FloatArray:
@@ -184,11 +242,15 @@ def solve_toppra(
     x = x_ref
     iterations = 0
     mid_ratio_V = np.zeros(len(names))
+    algo: _ReusedTOPPRA | None = None
     for _round in range(max_tighten + 1):
         prev = np.inf
         for _ in range(max_iter):
             con.set_reference(x_ref, load_A, scale_V, scale_I)
-            algo = TOPPRA([con], path, gridpoints=s, solver_wrapper="seidel", parametrizer=None)
+            if algo is None:
+                algo = _ReusedTOPPRA(con, path, s)
+            else:
+                algo.refresh()
             _sdd, sd, _v = algo.compute_parameterization(0.0, 0.0)
             iterations += 1
             if sd is None or not np.all(np.isfinite(sd)):
@@ -196,10 +258,16 @@ def solve_toppra(
             x = np.maximum(np.asarray(sd, dtype=float) ** 2, 0.0)
             dur = float(_times(s, x)[-1])
             durations.append(dur)
+            # Converged when the duration has settled, or (without loads, which move with the
+            # reference) when the rows around this reference are within tol of the exact model
+            # at the solution: a new reference could not free more than that.
+            settled = abs(prev - dur) <= tol * dur or (
+                not has_loads and con.linearisation_gap(np.diff(x) / (2.0 * np.diff(s)), x) <= tol
+            )
             x_ref = x
             if has_loads:
                 load_A = dyn.load_current_A(x, _times(s, x), external_load, tool_force)
-            if abs(prev - dur) <= tol * dur:
+            if settled:
                 break
             prev = dur
         # Exact model at the segment midpoints (the rows hold only at the segment ends).
