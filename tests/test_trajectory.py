@@ -469,3 +469,33 @@ def test_reused_toppra_equals_stock_toppra(arms: dict[str, ArmModel]) -> None:
             _, sd_ref, _ = stock.compute_parameterization(0.0, 0.0)
             assert sd is not None and sd_ref is not None
             np.testing.assert_allclose(sd, sd_ref, rtol=0.0, atol=1e-12)
+
+
+def test_convexification_stops_without_losing_duration(arms: dict[str, ArmModel]) -> None:
+    """Stopping when the √x bounds cost < tol at the binding rows (usually after 2 solves)
+    loses < 0.2 % of duration against iterating the reference to convergence."""
+    from planner.trajectory.constraints import MotorLimitConstraint, PathDynamics
+    from planner.trajectory.toppra_backend import path_grid
+
+    for name, seed in (("trailer_arm", 41), ("auger_arm", 42)):
+        arm = arms[name]
+        rb, act = RigidBody(arm), ActuatorSet(arm)
+        limits = PlanningLimits.from_actuators(act, 0.0, 0.02)
+        for q0, q1 in _random_moves(arm, 4, seed):
+            path = joint_path(arm, q0, q1, None, limits.speed)
+            fast = solve_toppra(rb, act, path, limits, 100)
+            slow = solve_toppra(rb, act, path, limits, 100, tol=1e-12, max_iter=8)
+            assert fast.iterations <= slow.iterations
+            assert fast.duration_s == pytest.approx(slow.duration_s, rel=2e-3)
+            assert fast.duration_s >= slow.duration_s * (1.0 - 1e-9)
+    # The gap is zero at the reference itself.
+    arm = arms["trailer_arm"]
+    rb, act = RigidBody(arm), ActuatorSet(arm)
+    limits = PlanningLimits.from_actuators(act)
+    q0, q1 = _random_moves(arm, 1, 43)[0]
+    path = joint_path(arm, q0, q1, None, limits.speed)
+    s = path_grid(path.length_s, 100)
+    con = MotorLimitConstraint(PathDynamics(rb, act, path, s, limits.speed), limits)
+    x = np.full(s.size, 2.0)
+    con.set_reference(x)
+    assert con.linearisation_gap(np.zeros(s.size - 1), x) == pytest.approx(0.0, abs=1e-12)
