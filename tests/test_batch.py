@@ -427,3 +427,16 @@ def test_generated_sites_are_deterministic_and_usable() -> None:
         assert site.where(float(x), float(y)) == "open ground"
         assert min(o.polygon.distance(p) for o in site.obstacles) >= gen["clearance_m"] - 1e-6
         assert site.boundary.exterior.distance(p) >= 8.0 - 1e-6
+
+
+def test_worker_warm_up_plans_its_move_and_route() -> None:
+    """The fork server's warm-up (planner.batch.warm) really runs: it raises here if the stack
+    could not plan its move or route (in the fork server a failure only costs time)."""
+    from planner.batch import warm
+    from planner.batch.runner import _mp_context
+
+    warm.warm_up()
+    if sys.platform.startswith("linux"):
+        assert warm.tune_malloc()
+    ctx = _mp_context("planner.batch.cases:mission_case")
+    assert ctx.get_start_method() in ("forkserver", "spawn")

@@ -287,12 +287,14 @@ def _take(queue: deque[Case], n: int) -> list[Case]:
 
 
 def _mp_context(func_spec: str) -> multiprocessing.context.BaseContext:
-    # fork is unsafe with threads (BLAS, casadi); the fork server imports the stack once (it
-    # starts with the first pool, so the first study's case function is preloaded) and every
-    # worker forks from it.
+    # fork is unsafe with threads (BLAS, casadi); the fork server imports the stack and loads
+    # the compiled kernels once (planner.batch.warm; it starts with the first pool, so the
+    # first study's case function is preloaded) and every worker forks from it warm.
     if sys.platform.startswith("linux"):
         ctx = multiprocessing.get_context("forkserver")
-        ctx.set_forkserver_preload(["planner.batch.runner", func_spec.partition(":")[0]])
+        ctx.set_forkserver_preload(
+            ["planner.batch.runner", "planner.batch.warm", func_spec.partition(":")[0]]
+        )
         return ctx
     return multiprocessing.get_context("spawn")
 
