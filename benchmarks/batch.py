@@ -68,7 +68,7 @@ def _timed(
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--mission-cases", type=int, default=8, help="mission cases to time")
+    ap.add_argument("--mission-cases", type=int, default=12, help="mission cases to time")
     ap.add_argument("--full", action="store_true", help="run a 1,000-case study for real")
     ap.add_argument("--rounds", type=int, default=3, help="interleaved rounds (median shown)")
     args = ap.parse_args()

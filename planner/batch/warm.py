@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import ctypes
 import ctypes.util
-import gc
 import logging
 import sys
 
@@ -81,8 +80,3 @@ try:
     warm_up()
 except Exception as exc:  # never break the pool: the workers then warm up in their first case
     _log.warning("batch warm-up skipped (workers will warm up in their first case): %s", exc)
-# Workers fork from the process that imported this: keep the collector away from the
-# inherited objects, so that a worker's collections neither scan nor copy them (the gc
-# module's advice for servers that fork).
-gc.collect()
-gc.freeze()
