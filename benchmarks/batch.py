@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import multiprocessing
 import statistics
 import tempfile
 import time
@@ -64,6 +65,27 @@ def _timed(
             pd.read_parquet(Path(tmp) / "out" / "results.parquet")["compute_time_s"].sum()
         )
     return wall, compute
+
+
+def _spin(seconds_hint: float) -> float:
+    """CPU time of a fixed pure-Python loop (about ``seconds_hint`` s on this machine), s."""
+    t0 = time.process_time()
+    acc = 0
+    for i in range(int(8e6 * seconds_hint)):
+        acc += i * i % 7
+    return time.process_time() - t0
+
+
+def machine_ceiling(seconds_hint: float = 1.0) -> float:
+    """How much faster two processes finish a fixed pure-Python job than one, on this machine
+    now: 2 × (time alone) / (time of each of two at once). The most any study can show."""
+    alone = _spin(seconds_hint)
+    ctx = multiprocessing.get_context("spawn")
+    with ctx.Pool(2) as pool:
+        t0 = time.perf_counter()
+        pool.map(_spin, [seconds_hint, seconds_hint])
+        both = time.perf_counter() - t0
+    return 2.0 * alone / both
 
 
 def main() -> None:
@@ -139,7 +161,8 @@ def main() -> None:
     print(
         f"mission study: 1 worker {n / statistics.median([p for p, _ in pool1]) * 60:.1f} "
         f"cases/min, 2 workers {n / tp2 * 60:.1f} cases/min, speed-up "
-        f"{spread(speed_up, '.2f')}x (target >= 1.7x on 2 cores)"
+        f"{spread(speed_up, '.2f')}x (target >= 1.7x on 2 cores); this machine's ceiling now "
+        f"(two pure-Python processes against one): {machine_ceiling():.2f}x"
     )
     # Overhead against in-process, and the part of it that is the backend's own (start,
     # scheduling, transfer, writing rows: wall time beyond the cases' own compute time).
