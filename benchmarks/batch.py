@@ -29,6 +29,7 @@ import statistics
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import pandas as pd
 
@@ -68,24 +69,43 @@ def _timed(
 
 
 def _spin(seconds_hint: float) -> float:
-    """CPU time of a fixed pure-Python loop (about ``seconds_hint`` s on this machine), s."""
-    t0 = time.process_time()
+    """Wall time of a fixed pure-Python loop (about ``seconds_hint`` s on this machine), s."""
+    t0 = time.perf_counter()
     acc = 0
     for i in range(int(8e6 * seconds_hint)):
         acc += i * i % 7
-    return time.process_time() - t0
+    return time.perf_counter() - t0
+
+
+def _spin_together(barrier: Any, out: Any, seconds_hint: float) -> None:
+    barrier.wait()  # both loops start together, after both processes have started
+    out.put(_spin(seconds_hint))
+
+
+def _spin_in(processes: int, seconds_hint: float) -> float:
+    """Mean wall time of the loop in each of ``processes`` fresh processes running at once."""
+    ctx = multiprocessing.get_context("spawn")
+    barrier, out = ctx.Barrier(processes), ctx.Queue()
+    procs = [
+        ctx.Process(target=_spin_together, args=(barrier, out, seconds_hint))
+        for _ in range(processes)
+    ]
+    for p in procs:
+        p.start()
+    times = [out.get() for _ in procs]
+    for p in procs:
+        p.join()
+    return statistics.mean(times)
 
 
 def machine_ceiling(seconds_hint: float = 1.0) -> float:
     """How much faster two processes finish a fixed pure-Python job than one, on this machine
-    now: 2 × (time alone) / (time of each of two at once). The most any study can show."""
-    alone = _spin(seconds_hint)
-    ctx = multiprocessing.get_context("spawn")
-    with ctx.Pool(2) as pool:
-        t0 = time.perf_counter()
-        pool.map(_spin, [seconds_hint, seconds_hint])
-        both = time.perf_counter() - t0
-    return 2.0 * alone / both
+    now: 2 × (time alone) / (time of each of two at once), alone measured before and after.
+    The most a study of pure-Python cases could show."""
+    alone = [_spin_in(1, seconds_hint)]
+    both = _spin_in(2, seconds_hint)
+    alone.append(_spin_in(1, seconds_hint))
+    return 2.0 * statistics.mean(alone) / both
 
 
 def main() -> None:
