@@ -20,6 +20,7 @@ import yaml
 from numpy.typing import NDArray
 
 from planner.errors import InputError
+from planner.ident.logs import write_run
 from planner.machines import load_arm
 from planner.sim.joint import EFFECT_PARAMETERS, JointParams, simulate_joint
 
@@ -199,15 +200,7 @@ def make_example_dataset(
             voltage_noise_V=voltage_noise_V,
             seed=seed * 1000 + k,
         )
-        table = np.column_stack([res.time_s, res.voltage_measured_V, res.motor_angle_measured_rad])
-        np.savetxt(
-            out / name,
-            table,
-            delimiter=",",
-            fmt=("%.4f", "%.4f", "%.6f"),
-            header="time_s,voltage_V,motor_angle_rad",
-            comments="",
-        )
+        write_run(out / name, res.time_s, res.voltage_measured_V, res.motor_angle_measured_rad)
     manifest = {
         "joint": joint,
         "description": (
@@ -584,15 +577,7 @@ def write_case(case: RandomCase, out_dir: str | Path) -> ExampleDataset:
         if np.ptp(res.motor_angle_measured_rad) <= 0.0:
             continue  # the joint never left its dead band: an experimenter drops the run
         written.append(name)
-        table = np.column_stack([res.time_s, res.voltage_measured_V, res.motor_angle_measured_rad])
-        np.savetxt(
-            out / name,
-            table,
-            delimiter=",",
-            fmt=("%.4f", "%.4f", "%.6f"),
-            header="time_s,voltage_V,motor_angle_rad",
-            comments="",
-        )
+        write_run(out / name, res.time_s, res.voltage_measured_V, res.motor_angle_measured_rad)
     kind = "ball_screw" if case.joint == "shoulder" else "harmonic_drive"
     transmission: dict[str, object] = {"kind": kind}
     if kind == "ball_screw":

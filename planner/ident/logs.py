@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 
 from planner.errors import DatasetError
 
-__all__ = ["COLUMNS", "JointDataset", "MotorConstants", "Run", "read_dataset"]
+__all__ = ["COLUMNS", "JointDataset", "MotorConstants", "Run", "read_dataset", "write_run"]
 
 FloatArray = NDArray[np.float64]
 
@@ -172,6 +172,23 @@ def _read_transmission(data: dict[str, Any], file: str) -> tuple[str | None, flo
     if "lead_m_per_rev" in tr:
         return kind, 2.0 * math.pi / _number(tr["lead_m_per_rev"], file, "transmission.lead")
     return kind, None
+
+
+def write_run(
+    path: Path, time_s: FloatArray, voltage_V: FloatArray, motor_angle_rad: FloatArray
+) -> None:
+    """Write one run in the format :func:`read_dataset` reads: a CSV with the header
+    ``time_s,voltage_V,motor_angle_rad`` and one row per sample (each array shape (T,): s, V,
+    rad at the motor)."""
+    table = np.column_stack([time_s, voltage_V, motor_angle_rad])
+    np.savetxt(
+        path,
+        table,
+        delimiter=",",
+        fmt=("%.4f", "%.4f", "%.6f"),
+        header=",".join(COLUMNS),
+        comments="",
+    )
 
 
 def _read_run(path: Path, quantum_rad: float) -> Run:

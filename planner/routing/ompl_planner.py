@@ -350,13 +350,21 @@ class OmplCarPlanner:
         self._vp = vp
 
     def _make_checker(self) -> Callable[[float, float, float], bool]:
-        vp, clear = self._vp, self.clearance.clear_m
-        dzdx, dzdy = self.terrain.dzdx, self.terrain.dzdy
-        circ, tdist, tneed, hitch = self._circ, self._tdist, self._tneed, self._hitch
-        sv = K.state_valid
+        # The arrays every validity kernel takes after its poses, in its order.
+        self._valid_args = (
+            self._vp,
+            self.clearance.clear_m,
+            self.terrain.dzdx,
+            self.terrain.dzdy,
+            self._circ,
+            self._tdist,
+            self._tneed,
+            self._hitch,
+        )
+        args, sv = self._valid_args, K.state_valid
 
         def valid(x: float, y: float, yaw: float) -> bool:
-            return bool(sv(x, y, yaw, vp, clear, dzdx, dzdy, circ, tdist, tneed, hitch))
+            return bool(sv(x, y, yaw, *args))
 
         return valid
 
@@ -408,20 +416,7 @@ class OmplCarPlanner:
         hit = self._valid_cache.get(key)
         if hit is not None:
             return hit
-        ok = bool(
-            K.motion_valid(
-                *a,
-                *b,
-                self._vp,
-                self.clearance.clear_m,
-                self.terrain.dzdx,
-                self.terrain.dzdy,
-                self._circ,
-                self._tdist,
-                self._tneed,
-                self._hitch,
-            )
-        )
+        ok = bool(K.motion_valid(*a, *b, *self._valid_args))
         if len(self._valid_cache) > 200_000:
             self._valid_cache.clear()
         self._valid_cache[key] = ok
@@ -430,22 +425,7 @@ class OmplCarPlanner:
     def path_valid(self, path: CurvePath) -> bool:
         """Check every state ≤ ``check_step_m`` apart along ``path``."""
         kinds, lens = _arrays(path.segments)
-        return bool(
-            K.chain_valid(
-                *path.start,
-                kinds,
-                lens,
-                len(lens),
-                self._vp,
-                self.clearance.clear_m,
-                self.terrain.dzdx,
-                self.terrain.dzdy,
-                self._circ,
-                self._tdist,
-                self._tneed,
-                self._hitch,
-            )
-        )
+        return bool(K.chain_valid(*path.start, kinds, lens, len(lens), *self._valid_args))
 
     # ---------------------------------------------------------------- cost
 
