@@ -499,3 +499,38 @@ def test_convexification_stops_without_losing_duration(arms: dict[str, ArmModel]
     x = np.full(s.size, 2.0)
     con.set_reference(x)
     assert con.linearisation_gap(np.zeros(s.size - 1), x) == pytest.approx(0.0, abs=1e-12)
+
+
+def test_cli_tool_tip_goal_and_via_by_ik(tmp_path: Path) -> None:
+    """--to-tool / --via-tool plan to tool-tip positions through IK; an unreachable point and a
+    doubled goal are bad input (exit 2) naming the option."""
+    arm = load_arm("trailer_arm")
+    rb = RigidBody(arm)
+    via = rb.p_tool_in_base_m(np.array([0.3, 0.0, 0.8]))
+    goal = rb.p_tool_in_base_m(np.array([0.5, 0.2, 0.9]))
+    out = tmp_path / "o.json"
+    csv_out = tmp_path / "o.csv"
+    r = CliRunner().invoke(
+        app,
+        [
+            "trajectory", "--robot", "trailer_arm", "--from", "0.1,-0.3,-0.5",
+            "--via-tool", ",".join(map(str, via)), "--to-tool", ",".join(map(str, goal)),
+            "--no-verify", "--json", str(out), "--csv", str(csv_out),
+        ],
+    )  # fmt: skip
+    assert r.exit_code == 0, r.output
+    rows = list(csv.DictReader(csv_out.open()))
+    q_end = np.array([float(rows[-1][f"q{j}"]) for j in (1, 2, 3)])
+    np.testing.assert_allclose(rb.p_tool_in_base_m(q_end), goal, atol=1e-6)
+    for args, needle in (
+        (["--to-tool", "50,0,0"], "reach"),
+        (["--to", "0.2,0,0", "--to-tool", ",".join(map(str, goal))], "goal once"),
+        (["--to-tool", "0.1,0.2"], "3 coordinates"),
+    ):
+        r = CliRunner().invoke(
+            app,
+            ["trajectory", "--robot", "trailer_arm", "--from", "0.1,-0.3,-0.5", *args,
+             "--no-verify", "--json", str(out)],
+        )  # fmt: skip
+        assert r.exit_code == 2, r.output
+        assert needle in r.output and "Traceback" not in r.output

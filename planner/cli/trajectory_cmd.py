@@ -15,6 +15,7 @@ import typer
 from planner.cli.common import EXIT_INFEASIBLE, cli_errors, write_json
 from planner.errors import InfeasibleError, InputError
 from planner.trajectory.api import METHODS, plan_move, resolve_arm
+from planner.trajectory.path import joints_for_tool_points
 from planner.trajectory.result import MoveResult
 
 __all__ = ["parse_joints", "register", "write_plot"]
@@ -26,18 +27,32 @@ def parse_joints(text: str, option: str, n: int) -> list[float]:
     Raises:
         InputError: not n comma-separated numbers.
     """
+    return _parse_numbers(text, option, n, "joint values in m and rad", "the arm has")
+
+
+def parse_point(text: str, option: str) -> list[float]:
+    """``"x,y,z"`` → a tool-tip position in the arm's base frame, m.
+
+    Raises:
+        InputError: not 3 comma-separated numbers.
+    """
+    return _parse_numbers(text, option, 3, "tool-tip coordinates x,y,z in m", "a point has")
+
+
+def _parse_numbers(text: str, option: str, n: int, what: str, has: str) -> list[float]:
     parts = [p.strip() for p in text.split(",") if p.strip()]
     try:
         values = [float(p) for p in parts]
     except ValueError:
         raise InputError(
             f"{option} {text!r} is not a list of numbers",
-            f"give {n} comma-separated joint values in m and rad, e.g. 0.1,0.2,0.3",
+            f"give {n} comma-separated {what}, e.g. 0.1,0.2,0.3",
         ) from None
     if len(values) != n:
+        noun = "joints" if "joint" in what else "coordinates"
         raise InputError(
-            f"{option} {text!r} has {len(values)} values, the arm has {n} joints",
-            f"give {n} comma-separated joint values in m and rad",
+            f"{option} {text!r} has {len(values)} values, {has} {n} {noun}",
+            f"give {n} comma-separated {what}",
         )
     return values
 
@@ -88,14 +103,28 @@ def register(app: typer.Typer) -> None:
     def trajectory(
         robot: Annotated[str, typer.Option("--robot", help="bundled arm name or model file")],
         q_from: Annotated[str, typer.Option("--from", help="start joints q1,q2,q3 (m, rad)")],
-        q_to: Annotated[str, typer.Option("--to", help="goal joints q1,q2,q3 (m, rad)")],
         json_out: Annotated[Path, typer.Option("--json", help="summary JSON file")],
+        q_to: Annotated[
+            str | None, typer.Option("--to", help="goal joints q1,q2,q3 (m, rad)")
+        ] = None,
+        tool_to: Annotated[
+            str | None,
+            typer.Option(
+                "--to-tool", help="goal as a tool-tip position x,y,z (m, base frame), by IK"
+            ),
+        ] = None,
         csv_out: Annotated[
             Path | None, typer.Option("--csv", help="trajectory CSV at 1 kHz")
         ] = None,
         via: Annotated[
             list[str] | None,
             typer.Option("--via", help="joint via point q1,q2,q3 (repeat for more)"),
+        ] = None,
+        via_tool: Annotated[
+            list[str] | None,
+            typer.Option(
+                "--via-tool", help="tool-tip via point x,y,z (m, base frame; repeat), by IK"
+            ),
         ] = None,
         method: Annotated[
             str, typer.Option("--method", help="toppra | ocp | ruckig | compare")
@@ -133,8 +162,28 @@ def register(app: typer.Typer) -> None:
         arm = resolve_arm(robot)
         n = arm.dof
         q0 = parse_joints(q_from, "--from", n)
-        q1 = parse_joints(q_to, "--to", n)
-        vias = [parse_joints(v, "--via", n) for v in (via or [])]
+        if (q_to is None) == (tool_to is None):
+            raise InputError(
+                "give the goal once: --to (joints) or --to-tool (a tool-tip position)",
+                "e.g. --to 0.3,0.2,0.5 or --to-tool 0.9,0.1,0.4",
+            )
+        if via and via_tool:
+            raise InputError(
+                "--via and --via-tool cannot be mixed",
+                "give every via point as joints (--via) or every one as a tool tip (--via-tool)",
+            )
+        # Tool-tip points become joints by IK, each on the elbow branch nearest the one before.
+        if via_tool:
+            pts = np.array([parse_point(v, "--via-tool") for v in via_tool])
+            vias = [list(q) for q in joints_for_tool_points(arm, pts, np.array(q0))]
+        else:
+            vias = [parse_joints(v, "--via", n) for v in (via or [])]
+        if tool_to is not None:
+            last = np.array(vias[-1] if vias else q0)
+            pt = np.array([parse_point(tool_to, "--to-tool")])
+            q1 = list(joints_for_tool_points(arm, pt, last)[0])
+        else:
+            q1 = parse_joints(str(q_to), "--to", n)
         try:
             res = plan_move(
                 arm,
