@@ -23,7 +23,7 @@ import numpy as np
 
 from planner.machines import load_arm
 from planner.mission.cycle import LoadSpec
-from planner.sim.arm import ArmReference, ArmSimulator, SimResult
+from planner.sim import ArmReference, ArmSimulator, SimResult
 
 CASES = {
     "trailer_arm": ("trailer_arm", None, [0.2, -0.3, 0.4], [0.35, 0.3, -0.5], 2.5),

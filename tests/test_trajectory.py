@@ -17,7 +17,6 @@ from planner.errors import InfeasibleError, InputError
 from planner.machines.loader import load_arm
 from planner.machines.schema import ArmModel
 from planner.trajectory import (
-    MoveCache,
     PlanningLimits,
     joint_path,
     plan_move,
@@ -193,16 +192,11 @@ def test_loads_and_cache(arms: dict[str, ArmModel]) -> None:
     def soil(t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         return np.array([0.0, 44.5, -5.1 * np.sign(qd[2])])
 
-    cache = MoveCache()
-    kw = {"external_load": soil, "load_key": "rocky"}
-    a = cache.plan_move(arm, [0.2, 0.2, 0.0], [0.2, 0.06, 20.0], **kw)
-    b = cache.plan_move(arm, [0.2, 0.2, 0.0], [0.2, 0.06, 20.0], **kw)
-    assert a is b and cache.hits == 1 and cache.misses == 1
+    # (the cache of planned moves is planner.mission.MoveCache, tested with the mission stage)
+    a = plan_move(arm, [0.2, 0.2, 0.0], [0.2, 0.06, 20.0], external_load=soil)
     assert a.verified, [v.message for v in a.violations]
     free = plan_move(arm, [0.2, 0.2, 0.0], [0.2, 0.06, 20.0], verify=False)
     assert a.duration_s >= free.duration_s - 1e-9
-    with pytest.raises(InputError, match="load_key"):
-        cache.plan_move(arm, [0.2, 0.2, 0.0], [0.2, 0.1, 0.0], external_load=soil)
 
 
 def test_library_errors(arms: dict[str, ArmModel]) -> None:

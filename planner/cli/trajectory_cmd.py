@@ -14,7 +14,7 @@ import typer
 
 from planner.cli.common import EXIT_INFEASIBLE, cli_errors, write_json
 from planner.errors import InfeasibleError, InputError
-from planner.trajectory.api import METHODS, plan_move, resolve_arm
+from planner.trajectory.api import METHODS, plan_move, plan_tool_move, resolve_arm
 from planner.trajectory.path import joints_for_tool_points
 from planner.trajectory.result import MoveResult
 
@@ -172,32 +172,45 @@ def register(app: typer.Typer) -> None:
                 "--via and --via-tool cannot be mixed",
                 "give every via point as joints (--via) or every one as a tool tip (--via-tool)",
             )
-        # Tool-tip points become joints by IK, each on the elbow branch nearest the one before.
-        if via_tool:
-            pts = np.array([parse_point(v, "--via-tool") for v in via_tool])
-            vias = [list(q) for q in joints_for_tool_points(arm, pts, np.array(q0))]
-        else:
-            vias = [parse_joints(v, "--via", n) for v in (via or [])]
-        if tool_to is not None:
-            last = np.array(vias[-1] if vias else q0)
-            pt = np.array([parse_point(tool_to, "--to-tool")])
-            q1 = list(joints_for_tool_points(arm, pt, last)[0])
-        else:
-            q1 = parse_joints(str(q_to), "--to", n)
+        tool_vias = [parse_point(v, "--via-tool") for v in via_tool or []]
+        joint_vias = [parse_joints(v, "--via", n) for v in via or []]
         try:
-            res = plan_move(
-                arm,
-                q0,
-                q1,
-                via=vias or None,
-                method=method,
-                payload_kg=payload_kg,
-                verify=verify,
-                grid_points=grid_points,
-                voltage_headroom=voltage_headroom,
-                current_headroom=current_headroom,
-                path_shape=path_shape,
-            )
+            if tool_to is not None:
+                # the library solves the tool-tip points by IK, each on the elbow branch
+                # nearest the point before
+                res = plan_tool_move(
+                    arm,
+                    q0,
+                    parse_point(tool_to, "--to-tool"),
+                    tool_vias or None,
+                    method=method,
+                    payload_kg=payload_kg,
+                    verify=verify,
+                    q_via=joint_vias or None,
+                    grid_points=grid_points,
+                    voltage_headroom=voltage_headroom,
+                    current_headroom=current_headroom,
+                    path_shape=path_shape,
+                )
+            else:
+                vias = (
+                    joints_for_tool_points(arm, np.array(tool_vias), np.array(q0))
+                    if tool_vias
+                    else np.array(joint_vias).reshape(-1, n)
+                )
+                res = plan_move(
+                    arm,
+                    q0,
+                    parse_joints(str(q_to), "--to", n),
+                    via=vias if len(vias) else None,
+                    method=method,
+                    payload_kg=payload_kg,
+                    verify=verify,
+                    grid_points=grid_points,
+                    voltage_headroom=voltage_headroom,
+                    current_headroom=current_headroom,
+                    path_shape=path_shape,
+                )
         except InfeasibleError as exc:
             doc: dict[str, Any] = {
                 "feasible": False,

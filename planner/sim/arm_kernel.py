@@ -25,13 +25,14 @@ import math
 import numpy as np
 from numba import njit
 
+from planner.dynamics.closed_form_kernel import bias_into as _bias
+from planner.dynamics.closed_form_kernel import mass_into as _mass
+
 __all__ = [
     "N_PARAMS",
     "N_STATE",
-    "RB_SIZE",
-    "bias_batch",
-    "mass_batch",
     "run",
+    "tool_positions",
 ]
 
 # --- rows of the per-joint parameter array P (N_PARAMS, n)
@@ -51,83 +52,10 @@ N_STATE = 21
 C_LOCK, C_DT, C_HAS_L, C_HAS_RIP, C_HAS_GEF, C_HAS_STR, C_ANY_TB = 0, 1, 2, 3, 4, 5, 6
 Z_T, Z_EIMP, Z_ACCT = 0, 1, 2
 
-# --- rigid-body closed-form parameters rb (RB_SIZE,)
-RB_CODE, RB_M1, RB_M2, RB_M3, RB_XC2, RB_YC2, RB_XC3, RB_YC3, RB_I2, RB_I3 = range(10)
-RB_L2, RB_OFF, RB_GZ1, RB_EX, RB_EY, RB_GX, RB_GY, RB_GZ, RB_IZZ3 = range(10, 19)
-RB_SIZE = 19
-CODE_PRR, CODE_PPR = 0.0, 1.0
+# --- rigid-body closed-form parameters rb: planner.dynamics.closed_form_kernel (RB_* rows)
 
 EV_STICK, EV_BREAKAWAY, EV_LIMIT = 0, 1, 2
 _EPS_T = 1e-12
-
-
-# ----------------------------------------------------------------------------- rigid body
-@njit(cache=True, error_model="numpy")
-def _mass(rb: np.ndarray, q: np.ndarray, M: np.ndarray) -> None:
-    """M(q) (3, 3) of the closed form (no rotors) into ``M``."""
-    m1, m2, m3 = rb[RB_M1], rb[RB_M2], rb[RB_M3]
-    th3 = q[2] + rb[RB_OFF]
-    C, S = math.cos(th3), math.sin(th3)
-    if rb[RB_CODE] == CODE_PRR:
-        xc2, yc2, xc3, yc3 = rb[RB_XC2], rb[RB_YC2], rb[RB_XC3], rb[RB_YC3]
-        I2, I3, L2 = rb[RB_I2], rb[RB_I3], rb[RB_L2]
-        M[0, 0] = m1 + m2 + m3
-        M[0, 1] = M[1, 0] = M[0, 2] = M[2, 0] = 0.0
-        M[1, 1] = (
-            m2 * (xc2**2 + yc2**2)
-            + m3 * (xc3**2 + 2 * L2 * xc3 * C - 2 * L2 * yc3 * S + yc3**2 + L2**2)
-            + I2
-            + I3
-        )
-        M[1, 2] = M[2, 1] = m3 * (xc3**2 + L2 * xc3 * C - L2 * yc3 * S + yc3**2) + I3
-        M[2, 2] = m3 * (xc3**2 + yc3**2) + I3
-    else:
-        xc, yc, ex, ey = rb[RB_XC3], rb[RB_YC3], rb[RB_EX], rb[RB_EY]
-        vx, vy = -C * yc - S * xc, -S * yc + C * xc
-        M13 = m3 * (ex * vx + ey * vy)
-        M[0, 0] = m1 + m2 + m3
-        M[0, 1] = M[1, 0] = M[1, 2] = M[2, 1] = 0.0
-        M[0, 2] = M[2, 0] = M13
-        M[1, 1] = m2 + m3
-        M[2, 2] = rb[RB_IZZ3]
-
-
-@njit(cache=True, error_model="numpy")
-def _bias(rb: np.ndarray, q: np.ndarray, qd: np.ndarray, out: np.ndarray) -> None:
-    """h(q, q̇) + G(q) (3,) of the closed form (Coriolis, centrifugal, gravity) into ``out``."""
-    m1, m2, m3 = rb[RB_M1], rb[RB_M2], rb[RB_M3]
-    th3 = q[2] + rb[RB_OFF]
-    C, S = math.cos(th3), math.sin(th3)
-    if rb[RB_CODE] == CODE_PRR:
-        H23 = m3 * rb[RB_L2] * (rb[RB_XC3] * S + rb[RB_YC3] * C)
-        out[0] = -(m1 + m2 + m3) * rb[RB_GZ1]
-        out[1] = -2 * H23 * qd[1] * qd[2] - H23 * qd[2] ** 2
-        out[2] = H23 * qd[1] ** 2
-    else:
-        xc, yc = rb[RB_XC3], rb[RB_YC3]
-        vx, vy = -C * yc - S * xc, -S * yc + C * xc
-        ax, ay = -C * xc + S * yc, -S * xc - C * yc
-        out[0] = m3 * (rb[RB_EX] * ax + rb[RB_EY] * ay) * qd[2] ** 2 - (m1 + m2 + m3) * rb[RB_GZ1]
-        out[1] = -(m2 + m3) * rb[RB_GZ]
-        out[2] = -m3 * (rb[RB_GX] * vx + rb[RB_GY] * vy)
-
-
-@njit(cache=True, error_model="numpy")
-def mass_batch(rb: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """M(q) of the closed form for states q (K, 3): (K, 3, 3), kg|kg·m (no rotors)."""
-    out = np.empty((q.shape[0], 3, 3))
-    for k in range(q.shape[0]):
-        _mass(rb, q[k], out[k])
-    return out
-
-
-@njit(cache=True, error_model="numpy")
-def bias_batch(rb: np.ndarray, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-    """h(q, q̇) + G(q) of the closed form for states (K, 3): (K, 3), N|N·m."""
-    out = np.empty((q.shape[0], 3))
-    for k in range(q.shape[0]):
-        _bias(rb, q[k], qd[k], out[k])
-    return out
 
 
 @njit(cache=True, error_model="numpy")

@@ -7,7 +7,7 @@ Data flows one way: a joint path (:mod:`~planner.trajectory.path`) → motor-lim
 (:mod:`~planner.trajectory.verify`). :func:`plan_move` does all of it.
 """
 
-from planner.trajectory.api import METHODS, MoveCache, inverse_model, plan_move, plan_tool_move
+from planner.trajectory.api import METHODS, inverse_model, plan_move, plan_tool_move
 from planner.trajectory.constraints import MotorLimitConstraint, PathDynamics, PlanningLimits
 from planner.trajectory.ocp import OcpSolution, OcpSolver, solve_ocp
 from planner.trajectory.online import MotionLimits, OnlineMotion, OnlineOutput, plan_online
@@ -23,7 +23,6 @@ __all__ = [
     "JointTrajectory",
     "MotionLimits",
     "MotorLimitConstraint",
-    "MoveCache",
     "MoveResult",
     "OcpSolution",
     "OcpSolver",

@@ -14,8 +14,6 @@ rest-to-rest. Methods:
 
 from __future__ import annotations
 
-import hashlib
-import json
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -26,11 +24,13 @@ import pinocchio as pin
 from numpy.typing import NDArray
 
 from planner.dynamics import ActuatorSet, RigidBody
+from planner.dynamics.effects import ArmEffects
+from planner.dynamics.loads import ExternalLoad, ToolForce
 from planner.errors import InfeasibleError, InputError
 from planner.machines.loader import load_arm
 from planner.machines.schema import ArmModel
-from planner.sim.arm import ArmEffects
-from planner.trajectory.constraints import ExternalLoad, PlanningLimits, ToolForce
+from planner.trajectory import ocp, online
+from planner.trajectory.constraints import PlanningLimits
 from planner.trajectory.path import (
     JointPath,
     ShapedPath,
@@ -41,11 +41,15 @@ from planner.trajectory.path import (
 )
 from planner.trajectory.result import CSV_RATE_HZ, Binding, JointTrajectory, MoveResult
 from planner.trajectory.toppra_backend import ToppraSolution, sample_profile, solve_toppra
-from planner.trajectory.verify import TRACKING_TOLERANCE_M, feedback_reserve_A, verify_trajectory
+from planner.trajectory.verify import (
+    TRACKING_TOLERANCE_M,
+    ControllerConfig,
+    feedback_reserve_A,
+    verify_trajectory,
+)
 
 __all__ = [
     "METHODS",
-    "MoveCache",
     "inverse_model",
     "plan_move",
     "plan_tool_move",
@@ -341,8 +345,6 @@ def _ocp_trajectory(
     tool_force: ToolForce | None,
     limits: PlanningLimits,
 ) -> tuple[JointTrajectory, int, float]:
-    from planner.trajectory import ocp
-
     if external_load is not None or tool_force is not None:
         raise InputError(
             "method 'ocp' does not model external loads",
@@ -372,20 +374,9 @@ def _ruckig_trajectory(
     external_load: ExternalLoad | None,
     tool_force: ToolForce | None,
 ) -> tuple[JointTrajectory, int, float]:
-    try:
-        from planner.trajectory import online
-    except ImportError as exc:
-        raise InputError(
-            "method 'ruckig' is not available in this build (planner.trajectory.online is missing)",
-            "use --method toppra",
-        ) from exc
-    fn = getattr(online, "plan_online_move", None)
-    if fn is None:
-        raise InputError(
-            "method 'ruckig' is not available: planner.trajectory.online has no plan_online_move()",
-            "use --method toppra",
-        )
-    t, q, qd, qdd = fn(arm, q0, q1, payload_kg=rigid.payload_kg, rate_hz=CSV_RATE_HZ)
+    t, q, qd, qdd = online.plan_online_move(
+        arm, q0, q1, payload_kg=rigid.payload_kg, rate_hz=CSV_RATE_HZ
+    )
     tr = _trajectory(
         rigid,
         act,
@@ -413,7 +404,7 @@ def plan_move(
     grid_points: int = 100,
     voltage_headroom: float = 0.0,
     current_headroom: float = 0.02,
-    controller: object | None = None,
+    controller: ControllerConfig | None = None,
     tracking_tolerance_m: float = TRACKING_TOLERANCE_M,
     path_shape: str = "auto",
 ) -> MoveResult:
@@ -438,8 +429,9 @@ def plan_move(
             its grid points). On top of it, the current the controller's PD asks for in answer
             to a one-count encoder step (:func:`~planner.trajectory.verify.feedback_reserve_A`)
             is kept free per joint.
-        controller: ``planner.sim.ControllerConfig`` for the verification and the feedback
-            reserve (default :func:`~planner.trajectory.verify.default_controller`).
+        controller: the controller (``planner.trajectory.verify.ControllerConfig``) for the
+            verification and the feedback reserve (default
+            :func:`~planner.trajectory.verify.default_controller`).
         tracking_tolerance_m: tool-tip error a verified plan may have, m.
         path_shape: ``"auto"``: for a move without via points whose straight-line profile is
             limited by more than one joint, also try monotone re-timings of the joints
@@ -611,105 +603,54 @@ def plan_tool_move(
     q_from: JointInput,
     p_tool_to_m: Sequence[float] | FloatArray,
     p_tool_via_m: Sequence[Sequence[float]] | FloatArray | None = None,
-    **kwargs: Any,
+    method: str = "toppra",
+    payload_kg: float | None = None,
+    verify: bool = True,
+    external_load: ExternalLoad | None = None,
+    tool_force: ToolForce | None = None,
+    *,
+    q_via: Sequence[JointInput] | FloatArray | None = None,
+    grid_points: int = 100,
+    voltage_headroom: float = 0.0,
+    current_headroom: float = 0.02,
+    controller: ControllerConfig | None = None,
+    tracking_tolerance_m: float = TRACKING_TOLERANCE_M,
+    path_shape: str = "auto",
 ) -> MoveResult:
     """Like :func:`plan_move` with the goal and via points given as tool-tip positions (base
     frame, m, shapes (3,) and (V, 3)); each is turned into joints by inverse kinematics, staying
-    on the elbow branch nearest to the previous point."""
+    on the elbow branch nearest to the previous point.
+
+    Args:
+        q_via: joint via points (V, n), m|rad, passed before the tool-tip ones (the tool goal
+            is solved on the branch nearest to the last of them); the other arguments as
+            :func:`plan_move`.
+
+    Raises:
+        InputError: a tool point outside the workspace or reachable only outside the limits,
+            and as :func:`plan_move`.
+    """
     model = resolve_arm(arm)
     q0 = as_joint_vector(model, q_from, "from")
+    joints = [] if q_via is None else [as_joint_vector(model, q, "via") for q in q_via]
     pts = [] if p_tool_via_m is None else [np.asarray(p, dtype=float) for p in p_tool_via_m]
     pts.append(np.asarray(p_tool_to_m, dtype=float))
-    qs = joints_for_tool_points(model, np.vstack(pts), q0)
-    return plan_move(model, q0, qs[-1], via=qs[:-1] if len(qs) > 1 else None, **kwargs)
-
-
-class MoveCache:
-    """Plans each distinct move once: identical (machine, start, goal, via, method, payload,
-    load) requests return the same :class:`MoveResult`.
-
-    Loads are callables and cannot be compared, so a caller that passes loads also passes a
-    ``load_key`` string that identifies them (e.g. ``"soil=rocky,depth=0.14"``).
-    """
-
-    def __init__(self) -> None:
-        self._store: dict[str, MoveResult] = {}
-        self.hits = 0
-        self.misses = 0
-
-    @staticmethod
-    def key(
-        arm: ArmModel,
-        q_from: JointInput,
-        q_to: JointInput,
-        via: Sequence[JointInput] | FloatArray | None,
-        method: str,
-        payload_kg: float | None,
-        load_key: str,
-        options: dict[str, Any],
-    ) -> str:
-        """A digest of everything that determines a plan (positions rounded to 1e-9)."""
-
-        def r(x: Any) -> list[float]:
-            return [round(float(v), 9) for v in np.asarray(x, dtype=float).reshape(-1)]
-
-        doc = {
-            "arm": arm.model_dump(mode="json"),
-            "from": r(q_from),
-            "to": r(q_to),
-            "via": [] if via is None else [r(v) for v in via],
-            "method": method,
-            "payload": None if payload_kg is None else float(payload_kg),
-            "load": load_key,
-            "options": {k: repr(v) for k, v in sorted(options.items())},
-        }
-        return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()
-
-    def plan_move(
-        self,
-        arm: ArmModel | str | Path,
-        q_from: JointInput,
-        q_to: JointInput,
-        via: Sequence[JointInput] | FloatArray | None = None,
-        method: str = "toppra",
-        payload_kg: float | None = None,
-        verify: bool = True,
-        external_load: ExternalLoad | None = None,
-        tool_force: ToolForce | None = None,
-        *,
-        load_key: str = "",
-        **options: Any,
-    ) -> MoveResult:
-        """:func:`plan_move`, cached.
-
-        Raises:
-            InputError: loads given without a ``load_key``.
-        """
-        model = resolve_arm(arm)
-        if (external_load is not None or tool_force is not None) and not load_key:
-            raise InputError("a cached move with loads needs a load_key that names the loads")
-        k = self.key(
-            model, q_from, q_to, via, method, payload_kg, load_key, {"verify": verify, **options}
-        )
-        hit = self._store.get(k)
-        if hit is not None:
-            self.hits += 1
-            return hit
-        self.misses += 1
-        res = plan_move(
-            model,
-            q_from,
-            q_to,
-            via,
-            method,
-            payload_kg,
-            verify,
-            external_load,
-            tool_force,
-            **options,
-        )
-        self._store[k] = res
-        return res
-
-    def __len__(self) -> int:
-        return len(self._store)
+    qs = joints_for_tool_points(model, np.vstack(pts), joints[-1] if joints else q0)
+    vias = [*joints, *qs[:-1]]
+    return plan_move(
+        model,
+        q0,
+        qs[-1],
+        via=np.vstack(vias) if vias else None,
+        method=method,
+        payload_kg=payload_kg,
+        verify=verify,
+        external_load=external_load,
+        tool_force=tool_force,
+        grid_points=grid_points,
+        voltage_headroom=voltage_headroom,
+        current_headroom=current_headroom,
+        controller=controller,
+        tracking_tolerance_m=tracking_tolerance_m,
+        path_shape=path_shape,
+    )

@@ -43,8 +43,8 @@ hold at both ends of each segment with that segment's u, and the backend then ch
 model at every segment midpoint and tightens the limits locally where it is exceeded.
 
 **Effects** (``Joint.effects`` of a model written by ``planner discrepancy --write-model``; the
-equations of :mod:`planner.sim.joint`, read by :class:`planner.sim.arm.ArmEffects`). The rows
-stay conservative:
+equations of :mod:`planner.sim.joint`, read by :class:`planner.dynamics.effects.ArmEffects`).
+The rows stay conservative:
 
 - ``gravity`` (load A·sin(q + φ) at the motor, periodic in the joint angle) is a known function
   of q(s): it is added to the gravity part of γ exactly, like the rigid body's g(q).
@@ -68,7 +68,6 @@ The midpoint check (:meth:`PathDynamics.exact`) takes the worst case of the boun
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -78,25 +77,20 @@ from toppra.constraint import DiscretizationType, LinearConstraint
 from toppra.constraint.linear_constraint import canlinear_colloc_to_interpolate
 
 from planner.dynamics import ActuatorSet, RigidBody
+from planner.dynamics.closed_form_kernel import bias_batch, closed_form_packed, mass_batch
+from planner.dynamics.effects import ArmEffects
+from planner.dynamics.loads import ExternalLoad, ToolForce
 from planner.errors import InputError
-from planner.sim.arm import ArmEffects, closed_form_packed
-from planner.sim.arm_kernel import bias_batch, mass_batch
 from planner.trajectory.path import JointPath
 
 __all__ = [
-    "ExternalLoad",
     "MotorLimitConstraint",
     "PathDynamics",
     "PlanningLimits",
-    "ToolForce",
     "sqrt_bound_line",
 ]
 
 FloatArray = NDArray[np.float64]
-ExternalLoad = Callable[[float, FloatArray, FloatArray], FloatArray]
-"""(t_s, q (n,), qd (n,)) -> joint-side force/torque of the environment, (n,), N|N·m, along +q."""
-ToolForce = Callable[[float, FloatArray, FloatArray], FloatArray]
-"""(t_s, p_tool_in_base_m (3,), v_tool_in_base_m_per_s (3,)) -> force on the tool tip, (3,), N."""
 
 
 @dataclass(frozen=True)
@@ -182,8 +176,9 @@ def _path_terms(
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """M(q)·q', M(q)·q'' + C(q, q')·q' and g(q) along a path, each (P, n), for path points
     q, q', q'' (each (P, n)): the seed's closed forms, compiled and vectorised, where they are
-    this rigid body (checked against pinocchio, :func:`planner.sim.arm.closed_form_packed`);
-    pinocchio's RNEA point by point otherwise."""
+    this rigid body (checked against pinocchio,
+    :func:`planner.dynamics.closed_form_kernel.closed_form_packed`); pinocchio's RNEA point by
+    point otherwise."""
     rb, _why = closed_form_packed(rigid)
     if rb is not None:
         qc = np.ascontiguousarray(q, dtype=float)

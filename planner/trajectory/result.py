@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 if TYPE_CHECKING:
-    from planner.sim import SimResult
+    from planner.trajectory.verify import SimResult
 
 __all__ = ["CSV_RATE_HZ", "Binding", "JointTrajectory", "MoveResult", "Violation"]
 

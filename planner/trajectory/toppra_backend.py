@@ -19,14 +19,9 @@ from toppra.algorithm import TOPPRA
 from toppra.solverwrapper.cy_seidel_solverwrapper import seidelWrapper
 
 from planner.dynamics import ActuatorSet, RigidBody
+from planner.dynamics.loads import ExternalLoad, ToolForce
 from planner.errors import InfeasibleError
-from planner.trajectory.constraints import (
-    ExternalLoad,
-    MotorLimitConstraint,
-    PathDynamics,
-    PlanningLimits,
-    ToolForce,
-)
+from planner.trajectory.constraints import MotorLimitConstraint, PathDynamics, PlanningLimits
 from planner.trajectory.path import JointPath
 
 __all__ = ["ProfileSamples", "ToppraSolution", "path_grid", "sample_profile", "solve_toppra"]

@@ -1,5 +1,9 @@
 """Verification of a plan by forward simulation of the full model with a realistic controller.
 
+This module is the trajectory and mission stages' only door to the simulator
+(:mod:`planner.sim`): it re-exports the controller's configuration (``ControllerConfig``) and
+the simulated run (``SimResult``) for their type annotations.
+
 The plan is handed to :class:`planner.sim.ArmSimulator` as an :class:`ArmReference`; the
 simulator's controller is the one a real cabinet runs: feedforward voltage from the inverse model
 plus PD on the quantised encoder at 1 kHz, saturating at V_max (``ControllerConfig``). A plan is
@@ -18,23 +22,26 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
 from planner.dynamics import ActuatorSet
-from planner.errors import PlannerError
+from planner.dynamics.loads import ExternalLoad, ToolForce
+from planner.errors import InputError, PlannerError
 from planner.machines.schema import ArmModel
-from planner.trajectory.constraints import ExternalLoad, ToolForce
+from planner.sim import controller as _controller_design
+from planner.sim.arm import ArmSimulator
+from planner.sim.controller import ControllerConfig
+from planner.sim.reference import ArmReference
+from planner.sim.result import SimResult
 from planner.trajectory.result import JointTrajectory, Violation
-
-if TYPE_CHECKING:
-    from planner.sim import ArmReference, ArmSimulator, ControllerConfig, SimResult
 
 __all__ = [
     "SPEED_TOLERANCE",
     "TRACKING_TOLERANCE_M",
+    "ControllerConfig",
+    "SimResult",
     "SimulationCheck",
     "default_controller",
     "feedback_reserve_A",
@@ -45,7 +52,8 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 
 TRACKING_TOLERANCE_M = 1e-3
-"""Largest tool-tip tracking error of a verified plan, m (issue 3)."""
+"""Largest tool-tip tracking error of a verified plan, m (assumed: 1 mm, well inside the
+sampling tools' capture and the ablation cell's spot)."""
 SPEED_TOLERANCE = 0.02
 """Overshoot of the no-load speed the check tolerates (the feedback's transient), fraction."""
 _TOL = 1e-6
@@ -100,14 +108,12 @@ def default_controller() -> ControllerConfig:
       to a one-count step, (kp + kd·β/T)·Δθ/Ra, is the current the planner keeps free for the
       feedback (:func:`feedback_reserve_A`).
     """
-    from planner.sim import ControllerConfig
-
     return ControllerConfig(filter_reference_velocity=True)
 
 
 def feedback_reserve_A(
     arm: ArmModel,
-    controller: object | None = None,
+    controller: ControllerConfig | None = None,
     q_samples: FloatArray | None = None,
     payload_kg: float | None = None,
 ) -> FloatArray:
@@ -118,31 +124,22 @@ def feedback_reserve_A(
     this much current can add to the plan's at any time; the planner keeps it free.
 
     Args:
-        controller: a ``planner.sim.ControllerConfig`` (default: :func:`default_controller`).
+        controller: the controller (default: :func:`default_controller`).
         q_samples: configurations (K, n), m|rad, whose mean inertia sets the derived gains
             (as the simulator does with the reference; default mid-travel).
     """
-    from planner.sim import ArmSimulator
-
     ctl = _controller(controller)
-    sim = ArmSimulator(arm, payload_kg=payload_kg)
-    g = sim.derive_gains(ctl, q_samples)
-    act = sim.actuators
-    T = 1.0 / float(ctl.rate_hz)
-    beta = 1.0 - float(np.exp(-2.0 * np.pi * g.velocity_filter_hz * T))
-    count = 2.0 * np.pi / act.counts_per_rev
-    kp_m = g.kp_V_per_unit / act.n
-    kd_m = g.kd_V_s_per_unit / act.n
-    return np.asarray((kp_m + kd_m * beta / T) * count / act.Ra, dtype=float)
+    return _controller_design.feedback_reserve_A(arm, ctl, q_samples, payload_kg)
 
 
-def _controller(controller: object | None) -> ControllerConfig:
-    from planner.sim import ControllerConfig as _Config
-
+def _controller(controller: ControllerConfig | None) -> ControllerConfig:
     if controller is None:
         return default_controller()
-    if not isinstance(controller, _Config):
-        raise PlannerError(f"controller must be a planner.sim.ControllerConfig, got {controller!r}")
+    if not isinstance(controller, ControllerConfig):
+        raise InputError(
+            f"controller must be a planner.sim.ControllerConfig, got {controller!r}",
+            "pass planner.trajectory.verify.ControllerConfig(...) or None for the default",
+        )
     return controller
 
 
@@ -167,8 +164,6 @@ def sampled_reference(
     (2 × ``rate_hz``); its ``voltage_ff_V`` is meant at the midpoints, where the simulator
     reads it.
     """
-    from planner.sim import ArmReference
-
     base = ArmReference(
         time_s=trajectory.time_s, q=trajectory.q, qd=trajectory.qd, qdd=trajectory.qdd
     )
@@ -202,20 +197,18 @@ def verify_trajectory(
     payload_kg: float | None = None,
     external_load: ExternalLoad | None = None,
     tool_force: ToolForce | None = None,
-    controller: object | None = None,
+    controller: ControllerConfig | None = None,
     tracking_tolerance_m: float = TRACKING_TOLERANCE_M,
     settle_s: float = 0.1,
 ) -> SimulationCheck:
     """Simulate ``trajectory`` with the realistic controller and check it (module docstring).
 
     Args:
-        controller: a ``planner.sim.ControllerConfig`` (default: :func:`default_controller`).
+        controller: the controller (default: :func:`default_controller`).
 
     Raises:
         PlannerError: the simulator failed (its message is kept).
     """
-    from planner.sim import ArmSimulator
-
     t0 = time.perf_counter()
     ctl = _controller(controller)
     act = ActuatorSet(arm)
