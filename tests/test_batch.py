@@ -32,7 +32,7 @@ from planner.batch import (
 from planner.batch.runner import WORKER_DIED
 from planner.batch.study import Case, StudyError
 from planner.cli.main import app
-from planner.dynamics import ActuatorSet
+from planner.dynamics import ActuatorSet, RigidBody
 from planner.machines import load_arm, repo_root
 
 TESTS = Path(__file__).resolve().parent
@@ -82,29 +82,52 @@ def _same_table(a: pd.DataFrame, b: pd.DataFrame) -> None:
 
 
 def test_drill_steady_matches_the_actuator_model() -> None:
-    """The closed form's top speed puts the binding motor exactly at V_max in the (independent)
-    vectorised actuator model, and its currents are the model's currents."""
-    arm = load_arm("auger_arm", {"joints.spindle.transmission.ratio": 50.0})
-    act = ActuatorSet(arm)
-    for lead, binds in ((0.005, "voltage:spindle"), (1.0, "voltage:vertical")):
+    """The screen's top speed puts the binding limit exactly at its planning value in the
+    (independent) vectorised actuator model — the no-load (rated) speed on the bundled 60 V
+    supply, the voltage limit (V_max less the 10 % headroom) on a 24 V one — and its currents
+    are the model's currents."""
+    from planner.trajectory import PlanningLimits
+
+    cases = (
+        ({"joints.spindle.transmission.ratio": 50.0}, 0.005, "speed:spindle"),
+        ({"joints.spindle.motor.V_max_V": 24.0}, 0.005, "voltage:spindle"),
+        ({"joints.spindle.transmission.ratio": 50.0}, 1.0, "speed:vertical"),
+    )
+    for over, lead, binds in cases:
+        arm = load_arm("auger_arm", over)
+        act = ActuatorSet(arm)
+        body = RigidBody(arm, payload_kg=0.0)
+        lim = PlanningLimits.from_actuators(act, 0.1, 0.1)
         r = drill_steady(arm, 5.1, 44.5, 0.14, lead)
-        assert r.feasible and r.binding == binds
+        assert r.feasible and r.binding == binds, r
         assert r.feed_m_per_s == pytest.approx(lead / (2 * math.pi) * r.spindle_speed_rad_per_s)
-        # drilling goes down: the vertical joint moves and pushes along -d2 (y0 points down)
+        # drilling goes down: the vertical joint moves along -d2 (y0 points down) against the
+        # thrust, the spindle against the torque; gravity as the rigid body has it
         qd = np.array([0.0, -r.feed_m_per_s, r.spindle_speed_rad_per_s])
-        st = act.voltage_for(qd, np.zeros(3), np.array([0.0, -44.5, 5.1]))
-        v = np.abs(st.voltage_V)
+        q = np.array([0.3, 0.1, 0.0])
+        tau = body.rnea(q, qd, np.zeros(3)) + np.array([0.0, -44.5, 5.1])
+        st = act.voltage_for(qd, np.zeros(3), tau)
         k = 2 if binds.endswith("spindle") else 1
-        assert v[k] == pytest.approx(60.0, rel=1e-9)
-        assert v[3 - k] < 60.0
+        if binds.startswith("speed"):
+            assert abs(qd[k]) == pytest.approx(lim.speed[k], rel=1e-12)
+        else:
+            assert abs(st.voltage_V[k]) == pytest.approx(lim.voltage_V[k], rel=1e-9)
+            assert lim.voltage_V[k] == pytest.approx(0.9 * 24.0)
+        assert np.all(np.abs(st.voltage_V[1:]) <= lim.voltage_V[1:] * (1 + 1e-9))
         assert abs(st.current_A[2]) == pytest.approx(r.spindle_current_A, rel=1e-9)
         assert abs(st.current_A[1]) == pytest.approx(r.vertical_current_A, rel=1e-9)
         assert r.duration_s == pytest.approx(0.14 / r.feed_m_per_s)
+    # the bundled arm drills 140 mm (28 turns at 5 mm) at the E-0642's 4800 rpm through 50:1
+    r = drill_steady(load_arm("auger_arm"), 1.7, 44.5, 0.14, 0.005)
+    assert r.duration_s == pytest.approx(28 * 50 / (4800 / 60))  # 17.5 s
     # 20 N·m through 10:1 asks the E-0642 for more than its continuous current
     weak = load_arm("auger_arm", {"joints.spindle.transmission.ratio": 10.0})
     r = drill_steady(weak, 20.0, 44.5, 0.14, 0.005)
     assert not r.feasible and r.binding == "current_cont:spindle"
     assert r.spindle_current_A > weak.joint("spindle").motor.I_cont_A
+    # beyond the planning current (I_peak less headroom and reserve) the soil is refused
+    r = drill_steady(weak, 60.0, 44.5, 0.14, 0.005)
+    assert not r.feasible and r.binding == "auger_torque:spindle"
 
 
 # --------------------------------------------------------------------------- studies and ids

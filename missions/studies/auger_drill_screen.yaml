@@ -1,8 +1,10 @@
 # Which spindle motor and harmonic-drive ratio lets the auger arm drill which soil within 60 V?
-# Closed-form steady drilling (planner.batch.cases:auger_drill_case): the spindle motor against
-# the soil torque through the gear, the vertical axis feeding at the auger's lead against the
-# thrust; feasible when both motors stay within V_max and their continuous current. Fast: a
-# screen before planning whole missions (see auger_mission_motor_vs_soil.yaml).
+# Closed-form steady drilling (planner.batch.cases:auger_drill_case), the mission planner's own
+# model (planner.mission.drilling): the spindle motor against the soil torque through the gear,
+# the vertical axis feeding at the auger's lead against the thrust, as fast as the planning
+# limits (V_max and I_peak less the 10 % headroom and the feedback reserve) and the rated speed
+# allow; feasible when both motors also stay within their continuous current. Fast: a screen
+# before planning whole missions (see auger_motor_vs_soil.yaml).
 name: auger_drill_screen
 description: >-
   Auger-arm spindle motor (Electro-Craft E-0642 or E-0644, table D.3) × harmonic-drive ratio ×

@@ -7,9 +7,10 @@ be importable by ``module:function`` in every worker.
 
 - :func:`mission_case` (the default): load the base mission with the case's overrides and plan
   it with :func:`planner.mission.plan_mission`.
-- :func:`auger_drill_case`: closed-form steady drilling of the auger arm: can the spindle and
-  vertical motors hold the soil's torque and thrust within their voltage and continuous current,
-  and how long does drilling to depth take. Fast (no planning), for motor and gear screening.
+- :func:`auger_drill_case`: closed-form steady drilling of the auger arm (the mission planner's
+  model, :mod:`planner.mission.drilling`): can the spindle and vertical motors hold the soil's
+  torque and thrust within the planning limits and their continuous current, and how long does
+  drilling to depth take. Fast (no planning), for motor and gear screening.
 """
 
 from __future__ import annotations
@@ -20,8 +21,10 @@ from pathlib import Path
 from typing import Any
 
 from planner.batch.study import Case, CaseParam
+from planner.errors import InfeasibleError
 from planner.machines.loader import load_arm
-from planner.machines.schema import ArmModel, Joint
+from planner.machines.schema import ArmModel
+from planner.mission.drilling import DrillSteady, auger_drilling
 
 __all__ = [
     "CaseOutcome",
@@ -54,15 +57,20 @@ class CaseOutcome:
 
 @dataclass(frozen=True)
 class DrillResult:
-    """Steady drilling of one joint pair at constant speed.
+    """Steady drilling of the auger arm at constant speed (the screen's verdict).
 
     Attributes:
-        feasible: both motors within V_max and their continuous current.
+        feasible: both motors within the planning limits (as the mission planner) and, for
+            sustained drilling, their continuous current rating.
         spindle_speed_rad_per_s: spindle (joint) speed while drilling, rad/s (0 if infeasible).
-        feed_m_per_s: vertical feed, m/s.
+        feed_m_per_s: the vertical joint's speed, m/s.
         duration_s: time to drill ``depth_m``, s (inf if infeasible).
-        binding: ``"<limit>:<joint>"`` of the limit that sets the speed or makes it infeasible.
-        spindle_current_A, vertical_current_A: steady motor currents, A.
+        binding: ``"<limit>:<joint>"`` of the limit that sets the speed (``speed`` — the rated
+            speed —, ``voltage``) or makes it infeasible (``auger_torque``, ``auger_thrust``,
+            ``current_cont``).
+        spindle_current_A, vertical_current_A: steady motor currents, A (NaN when the soil
+            is beyond the planning limits).
+        steady: the mission planner's steady drilling (None when beyond its limits).
     """
 
     feasible: bool
@@ -72,23 +80,7 @@ class DrillResult:
     binding: str
     spindle_current_A: float
     vertical_current_A: float
-
-
-def _motor_line(j: Joint, load_joint: float) -> tuple[float, float, float]:
-    """Steady motor of joint ``j`` carrying ``load_joint`` (N|N·m): V = a + b·ω_joint, I, n.
-
-    From V = Ra·i + Kb·ω_m, i = (τ_joint/(n·η) + c + β·ω_m)/Km, ω_m = n·ω_joint (6.7–6.23,
-    7.11 with Coulomb c and viscous β for positive motion).
-    """
-    n = j.motor_rad_per_joint_unit
-    eta = j.transmission.efficiency.v
-    km, kb, ra = j.motor.Km_Nm_per_A.v, j.motor.Kb_V_s_per_rad.v, j.motor.Ra_ohm.v
-    c = j.friction.coulomb_pos_Nm.v
-    beta = j.friction.viscous_pos_Nm_s_per_rad.v
-    i0 = (load_joint / (n * eta) + c) / km
-    a = ra * i0
-    b = (kb + ra * beta / km) * n
-    return a, b, i0
+    steady: DrillSteady | None = None
 
 
 def drill_steady(
@@ -99,13 +91,18 @@ def drill_steady(
     auger_lead_m_per_rev: float,
     spindle: str = "spindle",
     vertical: str = "vertical",
+    headroom: float = 0.1,
 ) -> DrillResult:
-    """Fastest steady drilling the motors allow, in closed form.
+    """Fastest steady drilling the motors allow: the mission planner's model
+    (:func:`planner.mission.drilling.auger_drilling`), plus the continuous current.
 
     The spindle turns at ω against ``soil_torque_Nm`` while the vertical axis feeds at
-    v = lead·ω/(2π) pushing ``thrust_N`` (gravity's help ignored: conservative). Each motor's
-    voltage is linear in ω, so the top speed is the smaller root of V = V_max; the current is
-    checked against the continuous rating (drilling is sustained).
+    v = lead·ω/(2π) pushing ``thrust_N``; ω is the largest speed at which both motors stay
+    within the limits the planner plans to (V_max and I_peak less ``headroom`` and the
+    feedback reserve, and the rated no-load speed), so the screen's drilling time is the one a
+    planned mission takes. Drilling is sustained, so the screen also refuses a steady current
+    above a motor's continuous rating (``current_cont``), which the mission planner reports
+    but does not refuse.
 
     Args:
         arm: the auger arm.
@@ -114,31 +111,35 @@ def drill_steady(
         thrust_N: downward force the auger needs, N (seed: about 44.5 N).
         depth_m: depth to drill, m.
         auger_lead_m_per_rev: auger advance per turn, m/rev.
+        spindle, vertical: names of the two joints.
+        headroom: fraction of V_max and I_peak kept free for the feedback controller (as the
+            mission's ``planning.headroom``, default 10 %).
     """
-    js, jv = arm.joint(spindle), arm.joint(vertical)
-    lead_rad = auger_lead_m_per_rev / (2.0 * math.pi)  # m per rad of spindle
-    a_s, b_s, i_s0 = _motor_line(js, soil_torque_Nm)
-    a_v, b_v, i_v0 = _motor_line(jv, thrust_N)
-    b_v *= lead_rad  # vertical joint speed = lead_rad · ω
-    beta_s = js.friction.viscous_pos_Nm_s_per_rad.v / js.motor.Km_Nm_per_A.v
-    beta_v = jv.friction.viscous_pos_Nm_s_per_rad.v / jv.motor.Km_Nm_per_A.v
-    limits = []
-    for name, a, b, j in (("spindle", a_s, b_s, js), ("vertical", a_v, b_v, jv)):
-        w = (j.motor.V_max_V.v - a) / b
-        limits.append((w, f"voltage:{name}"))
-    w, binding = min(limits)
-    # Continuous current limits the torque, not the speed (viscous terms add a little with ω).
-    n_s = js.motor_rad_per_joint_unit
-    n_v = jv.motor_rad_per_joint_unit * lead_rad
-    i_s = i_s0 + beta_s * n_s * max(w, 0.0)
-    i_v = i_v0 + beta_v * n_v * max(w, 0.0)
-    if w <= 0.0:
-        return DrillResult(False, 0.0, 0.0, math.inf, binding, i_s, i_v)
-    for name, i, j in (("spindle", i_s, js), ("vertical", i_v, jv)):
-        if i > j.motor.I_cont_A:
-            return DrillResult(False, 0.0, 0.0, math.inf, f"current_cont:{name}", i_s, i_v)
-    feed = lead_rad * w
-    return DrillResult(True, w, feed, depth_m / feed, binding, i_s, i_v)
+    names = [j.name for j in arm.joints]
+    isp, ivt = names.index(arm.joint(spindle).name), names.index(arm.joint(vertical).name)
+    try:
+        st = auger_drilling(
+            arm, soil_torque_Nm, thrust_N, auger_lead_m_per_rev, headroom,
+            vertical=ivt, spindle=isp,
+        )  # fmt: skip
+    except InfeasibleError as exc:
+        joint = spindle if exc.constraint == "auger_torque" else vertical
+        nan = math.nan
+        return DrillResult(False, 0.0, 0.0, math.inf, f"{exc.constraint}:{joint}", nan, nan)
+    i_s, i_v = float(abs(st.current_A[isp])), float(abs(st.current_A[ivt]))
+    for name, k, i in ((spindle, isp, i_s), (vertical, ivt, i_v)):
+        if i > st.continuous_current_A[k]:
+            return DrillResult(False, 0.0, 0.0, math.inf, f"current_cont:{name}", i_s, i_v, st)
+    return DrillResult(
+        True,
+        st.spindle_speed_rad_per_s,
+        st.feed_m_per_s,
+        st.time_to_drill_s(depth_m, auger_lead_m_per_rev),
+        f"{st.binding}:{st.binding_joint}",
+        i_s,
+        i_v,
+        st,
+    )
 
 
 _DRILL_PARAMS = {
@@ -149,6 +150,9 @@ _DRILL_PARAMS = {
         "lead", 0.005, "assumed: 5 mm per turn, as the mission's auger.pitch_m_per_rev"
     ),
     "arm": CaseParam("text", "auger_arm", "models.<key> of the auger arm"),
+    "headroom": CaseParam(
+        "dimensionless", 0.1, "share of V_max and I_peak kept for the feedback (planning.headroom)"
+    ),
 }
 
 
@@ -167,6 +171,7 @@ def auger_drill_case(case: Case) -> CaseOutcome:
         float(p["thrust_N"]),
         float(p["depth_m"]),
         float(p["auger_lead_m_per_rev"]),
+        headroom=float(p["headroom"]),
     )
     return CaseOutcome(r.feasible, r.duration_s if r.feasible else math.nan, r.binding)
 

@@ -52,7 +52,7 @@ from planner.mission.ablation import (
     simulate_contact,
     solve_ik,
 )
-from planner.mission.drilling import DrillSteady, LoadSpec, steady_drilling
+from planner.mission.drilling import DrillSteady, LoadSpec, auger_drilling, steady_drilling
 from planner.mission.moves import (
     TRACE_BLOCK_S,
     CycleResult,
@@ -204,18 +204,23 @@ def check_auger_motor(
     headroom: float,
     where: str,
 ) -> DrillSteady:
-    """The steady drilling of this soil (:func:`steady_drilling`), refusing soil the motors
-    cannot drill within the limits the planner plans to.
+    """The steady drilling of this soil (:func:`planner.mission.drilling.auger_drilling`),
+    refusing soil the motors cannot drill within the limits the planner plans to.
 
     Raises:
         InfeasibleError: constraint ``auger_torque`` or ``auger_thrust`` at ``where``.
     """
-    load = LoadSpec(torque_Nm, thrust_N, geom.surface_q2_m)
-    below = 0.01 / geom.height_per_q2  # 10 mm deep: past the loads' 5 mm ramp
-    q_soil = np.array([geom.drill_m, geom.surface_q2_m - below, 0.0])
-    per_rad = auger.pitch_m_per_rev / (2.0 * math.pi) / geom.height_per_q2
     try:
-        return steady_drilling(arm, load, q_soil, np.array([0.0, -per_rad, 1.0]), headroom)
+        return auger_drilling(
+            arm,
+            torque_Nm,
+            thrust_N,
+            auger.pitch_m_per_rev,
+            headroom,
+            drill_position_m=geom.drill_m,
+            surface_q2_m=geom.surface_q2_m,
+            height_per_q2=geom.height_per_q2,
+        )
     except InfeasibleError as exc:
         raise InfeasibleError(
             exc.constraint, where, exc.message.split(": ", 2)[-1], exc.hint

@@ -21,6 +21,7 @@ changes the current, not the time.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,7 +34,14 @@ from planner.machines import ArmModel
 from planner.trajectory.constraints import PlanningLimits
 from planner.trajectory.verify import feedback_reserve_A
 
-__all__ = ["DrillSteady", "LoadSpec", "steady_drilling"]
+__all__ = [
+    "SOIL_PROBE_DEPTH_M",
+    "DrillSteady",
+    "LoadSpec",
+    "auger_drilling",
+    "steady_drilling",
+    "tip_rise_per_vertical",
+]
 
 FloatArray = NDArray[np.float64]
 
@@ -101,6 +109,9 @@ class DrillSteady:
             taken off), shape (n,).
         max_torque_Nm: the largest soil torque the spindle can drill against at all (its
             current limit, with the thrust as given), N·m.
+        continuous_current_A: the motors' continuous (thermal) current rating, shape (n,), A:
+            information for sustained drilling (the planner refuses only what the planning
+            limits refuse; a screen may also ask for the continuous rating).
     """
 
     spindle_speed_rad_per_s: float
@@ -113,6 +124,12 @@ class DrillSteady:
     current_limit_A: FloatArray
     voltage_limit_V: FloatArray
     max_torque_Nm: float
+    continuous_current_A: FloatArray
+
+    def time_to_drill_s(self, depth_m: float, pitch_m_per_rev: float) -> float:
+        """Time to drill ``depth_m`` (m) at the steady speed with an auger advancing
+        ``pitch_m_per_rev`` (m per turn), s: the spindle turns depth·2π/pitch rad."""
+        return depth_m * 2.0 * math.pi / pitch_m_per_rev / self.spindle_speed_rad_per_s
 
 
 def steady_drilling(
@@ -211,4 +228,67 @@ def steady_drilling(
         current_limit_A=np.asarray(lim.current_A, float),
         voltage_limit_V=np.asarray(lim.voltage_V, float),
         max_torque_Nm=float(max_torque),
+        continuous_current_A=np.asarray(act.I_cont_A, float),
     )
+
+
+SOIL_PROBE_DEPTH_M = 0.01
+"""Depth at which the steady drilling is evaluated, m: past the loads' 5 mm ramp."""
+
+
+def tip_rise_per_vertical(arm: ArmModel, q: FloatArray, vertical: int = 1) -> float:
+    """How far the tool tip rises (along −y0: y0 points down, seed 8.13) per unit of the
+    vertical joint at configuration ``q`` (n,), m per m. Linear in the joint (a prismatic
+    axis), so two evaluations of the forward kinematics give it exactly."""
+    body = RigidBody(arm, payload_kg=0.0)
+    q0 = np.asarray(q, float).copy()
+    q1 = q0.copy()
+    q0[vertical], q1[vertical] = 0.0, 1.0
+    return float(body.p_tool_in_base_m(q0)[1] - body.p_tool_in_base_m(q1)[1])
+
+
+def auger_drilling(
+    arm: ArmModel,
+    torque_Nm: float,
+    thrust_N: float,
+    pitch_m_per_rev: float,
+    headroom: float,
+    *,
+    drill_position_m: float | None = None,
+    surface_q2_m: float | None = None,
+    height_per_q2: float | None = None,
+    vertical: int = 1,
+    spindle: int = 2,
+) -> DrillSteady:
+    """The steady drilling of the auger arm in soil of ``torque_Nm`` and ``thrust_N``
+    (:func:`steady_drilling`), :data:`SOIL_PROBE_DEPTH_M` below the surface, the spindle and
+    the vertical axis coupled by the auger's ``pitch_m_per_rev``.
+
+    Args:
+        headroom: fraction of V_max and I_peak kept free for the feedback (the mission's
+            ``planning.headroom``).
+        drill_position_m: the first joint's position over the point (default mid-travel:
+            the arm's dynamics at constant speed do not depend on it).
+        surface_q2_m: the vertical joint's position with the tip at the ground (default
+            mid-travel; the loads depend only on the depth below it).
+        height_per_q2: tip rise per unit of the vertical joint (default: from the
+            kinematics, :func:`tip_rise_per_vertical`).
+        vertical, spindle: joint indices.
+
+    Raises:
+        InfeasibleError: as :func:`steady_drilling`.
+    """
+    lo = np.array([j.lower.v for j in arm.joints])
+    hi = np.array([j.upper.v for j in arm.joints])
+    q = np.where([j.continuous for j in arm.joints], 0.0, 0.5 * (lo + hi))
+    q[spindle] = 0.0
+    if drill_position_m is not None:
+        q[0] = drill_position_m
+    slope = tip_rise_per_vertical(arm, q, vertical) if height_per_q2 is None else height_per_q2
+    surface = float(q[vertical]) if surface_q2_m is None else surface_q2_m
+    load = LoadSpec(torque_Nm, thrust_N, surface, vertical=vertical, spindle=spindle)
+    q[vertical] = surface - SOIL_PROBE_DEPTH_M / slope
+    d = np.zeros(arm.dof)
+    d[vertical] = -pitch_m_per_rev / (2.0 * math.pi) / slope
+    d[spindle] = 1.0
+    return steady_drilling(arm, load, q, d, headroom)
