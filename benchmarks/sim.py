@@ -22,7 +22,7 @@ import time
 import numpy as np
 
 from planner.machines import load_arm
-from planner.mission.cycle import LoadSpec
+from planner.mission.drilling import LoadSpec
 from planner.sim import ArmReference, ArmSimulator, SimResult
 
 CASES = {

@@ -21,8 +21,7 @@ from planner.cli.main import app
 from planner.errors import InputError, ModelFileError
 from planner.ident.example import make_example_dataset
 from planner.machines import ArmModel, load_arm
-from planner.sim import JointParams, simulate_joint
-from planner.sim import ArmSimulator
+from planner.sim import ArmSimulator, JointParams, simulate_joint
 from planner.trajectory import plan_move
 from planner.trajectory.constraints import PathDynamics
 from planner.trajectory.path import joint_path

@@ -14,8 +14,7 @@ import pytest
 
 from planner.errors import InputError
 from planner.machines import ArmModel, load_arm
-from planner.sim import JointParams, simulate_joint
-from planner.sim import ArmReference, ArmSimulator, ControllerConfig
+from planner.sim import ArmReference, ArmSimulator, ControllerConfig, JointParams, simulate_joint
 
 OZ_IN = 7.0615518e-3
 LOCK = 1000.0  # N·m of stiction at the motor: holds a joint whatever the coupling
@@ -571,8 +570,8 @@ def _soil(t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
 
 
 def test_tabulated_load_is_the_mission_soil_load_and_runs_compiled() -> None:
-    from planner.mission.cycle import LoadSpec
     from planner.dynamics.loads import LoadTerm, TabulatedLoad
+    from planner.mission.drilling import LoadSpec
 
     load = LoadSpec(torque_Nm=1.7, thrust_N=44.5, surface_q=0.295).external_load(3)
     assert isinstance(load, TabulatedLoad)

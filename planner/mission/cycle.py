@@ -12,9 +12,10 @@
 8. ``deposit``: lower the tool into its soil-recovery liner, 9. ``thread_tool``: unthread
    (turn back while rising), 10. ``arm_move`` back to stow.
 
-**Ablation cycle** (trailer arm): ``arm_move`` stow → over the spot (IK), ``arm_move`` approach to
-contact, ``ablation``: hold contact for the dwell with a bounded force (an impedance model of the
-contact, simulated), ``retract``, ``arm_move`` back to stow.
+**Ablation cycle** (trailer arm, :mod:`planner.mission.ablation`): ``arm_move`` stow → over the
+spot (IK), ``arm_move`` approach to contact, ``ablation``: hold contact for the dwell with a
+bounded force (simulated with the ground under the tool tip), ``retract``, ``arm_move`` back to
+stow.
 
 Moves that are identical (same machine, start, goal, load, payload, method) are planned once:
 :class:`MoveCache`. The spindle of the auger arm is a continuous joint at the end of the chain
@@ -48,8 +49,8 @@ from planner.machines import ArmModel
 from planner.mission.ablation import (
     AblationGeometry,
     ablation_cycle_requests,
+    dwell_request,
     plan_ablation_cycle_moves,
-    simulate_contact,
     solve_ik,
 )
 from planner.mission.drilling import DrillSteady, LoadSpec, auger_drilling, steady_drilling
@@ -86,9 +87,9 @@ __all__ = [
     "auger_geometry",
     "check_auger_motor",
     "check_auger_point",
+    "dwell_request",
     "plan_ablation_cycle_moves",
     "plan_auger_cycle_moves",
-    "simulate_contact",
     "solve_ik",
     "steady_drilling",
 ]

@@ -26,11 +26,13 @@ from planner.errors import PlannerError
 from planner.machines import ArmModel
 from planner.mission.drilling import DrillSteady, LoadSpec
 from planner.trajectory import MoveResult, plan_move
+from planner.trajectory.contact import plan_contact_hold
 from planner.trajectory.verify import SimResult
 
 __all__ = [
     "TRACE_BLOCK_S",
     "CycleResult",
+    "HoldSpec",
     "MoveCache",
     "MoveRequest",
     "PendingMoves",
@@ -105,14 +107,33 @@ def trace_of(
 
 
 @dataclass(frozen=True)
+class HoldSpec:
+    """A hold in contact with the ground (the ablation dwell; hashable: part of the cache key).
+
+    Attributes:
+        dwell_s: time in contact at the target force, s.
+        target_force_N, max_force_N: force aimed for and its bound, N.
+        stiffness_N_per_m: the ground's stiffness, N/m.
+    """
+
+    dwell_s: float
+    target_force_N: float
+    max_force_N: float
+    stiffness_N_per_m: float
+
+
+@dataclass(frozen=True)
 class MoveRequest:
     """One arm move a cycle needs (before it is planned).
 
     Attributes:
         kind: timeline activity kind; label: what it does.
-        q_from, q_to: joint positions, shape (n,), m|rad.
+        q_from, q_to: joint positions, shape (n,), m|rad. For a hold: q_to the contact pose
+            and q_from the pose the approach came from (it gives the ground's normal).
         payload_kg: payload at the tool, kg.
         load: soil loads (drilling only).
+        hold: a hold in contact at q_to (:func:`planner.trajectory.contact.plan_contact_hold`)
+            instead of a move.
     """
 
     kind: str
@@ -121,6 +142,7 @@ class MoveRequest:
     q_to: FloatArray
     payload_kg: float
     load: LoadSpec | None = None
+    hold: HoldSpec | None = None
 
 
 @dataclass(frozen=True)
@@ -189,6 +211,7 @@ class _Entry:
     error: _ErrorInfo | None
     plan_time_s: float
     cpu_time_s: float = 0.0
+    contact: dict[str, float] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -205,10 +228,14 @@ class _MoveJob:
     method: str
     verify: bool
     headroom: float
+    hold: HoldSpec | None = None
 
     @property
     def cost_s(self) -> float:
-        """A rough cost for ordering the jobs, longest first (longest spindle turn / stroke)."""
+        """A rough cost for ordering the jobs, longest first (longest spindle turn / stroke;
+        a hold: its dwell, simulated with the Python engine)."""
+        if self.hold is not None:
+            return 100.0 * self.hold.dwell_s
         return float(np.max(np.abs(self.q_to - self.q_from)))
 
 
@@ -216,18 +243,35 @@ def _run_job(job: _MoveJob) -> _Entry:
     """Plan one distinct move (in this process or a worker): the result, its simulated traces,
     or the planner error it raised."""
     t0, c0 = time.perf_counter(), time.process_time()
+    contact: dict[str, float] = {}
     try:
-        res = _plan_move(
-            job.arm,
-            job.q_from,
-            job.q_to,
-            job.via,
-            job.method,
-            job.payload_kg,
-            job.verify,
-            job.load,
-            job.headroom,
-        )
+        if job.hold is not None:
+            h = job.hold
+            held = plan_contact_hold(
+                job.arm,
+                job.q_to,
+                job.q_from,
+                h.dwell_s,
+                h.target_force_N,
+                h.max_force_N,
+                h.stiffness_N_per_m,
+                payload_kg=job.payload_kg,
+                verify=job.verify,
+                headroom=job.headroom,
+            )
+            res, contact = held.result, held.to_json()
+        else:
+            res = _plan_move(
+                job.arm,
+                job.q_from,
+                job.q_to,
+                job.via,
+                job.method,
+                job.payload_kg,
+                job.verify,
+                job.load,
+                job.headroom,
+            )
     except PlannerError as exc:
         err = _ErrorInfo.of(exc)
         return _Entry(None, None, err, time.perf_counter() - t0, time.process_time() - c0)
@@ -237,7 +281,8 @@ def _run_job(job: _MoveJob) -> _Entry:
     trace = trace_of(sim, res, job.arm) if sim is not None else None
     if sim is not None:
         res = replace(res, simulation=None)
-    return _Entry(res, trace, None, time.perf_counter() - t0, time.process_time() - c0)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    return _Entry(res, trace, None, wall, cpu, contact)
 
 
 @dataclass
@@ -322,6 +367,7 @@ class MoveCache:
         via: FloatArray | None,
         payload_kg: float,
         load: LoadSpec | None,
+        hold: HoldSpec | None = None,
     ) -> tuple[str, FloatArray]:
         """Cache key and the offset (shape (n,)) subtracted from the shift-invariant joints."""
         a, b, v, offset = self._canonical(np.asarray(q_from, float), np.asarray(q_to, float), via)
@@ -331,17 +377,16 @@ class MoveCache:
         load_key = None
         if load is not None:
             load_key = replace(load, surface_q=round(load.surface_q - offset[load.vertical], 7))
-        text = repr(
-            (
-                self._fingerprint,
-                self.method,
-                self.verify,
-                self.headroom,
-                [r.tolist() for r in rel],
-                round(payload_kg, 6),
-                load_key,
-            )
+        parts: tuple[object, ...] = (
+            self._fingerprint,
+            self.method,
+            self.verify,
+            self.headroom,
+            [r.tolist() for r in rel],
+            round(payload_kg, 6),
+            load_key,
         )
+        text = repr(parts if hold is None else (*parts, hold))
         return hashlib.sha1(text.encode(), usedforsecurity=False).hexdigest()[:16], offset
 
     def _jobs(self, requests: list[MoveRequest]) -> list[_MoveJob]:
@@ -349,7 +394,7 @@ class MoveCache:
         jobs: dict[str, _MoveJob] = {}
         for r in requests:
             q_from, q_to = np.asarray(r.q_from, float), np.asarray(r.q_to, float)
-            key, offset = self.key(q_from, q_to, None, r.payload_kg, r.load)
+            key, offset = self.key(q_from, q_to, None, r.payload_kg, r.load, r.hold)
             if key in self.store or key in jobs:
                 continue
             a, b, _, _ = self._canonical(q_from, q_to, None)
@@ -358,7 +403,7 @@ class MoveCache:
                 load = replace(r.load, surface_q=r.load.surface_q - offset[r.load.vertical])
             jobs[key] = _MoveJob(
                 key, self.arm, a, b, None, r.payload_kg, load, self.method, self.verify,
-                self.headroom,
+                self.headroom, r.hold,
             )  # fmt: skip
         return sorted(jobs.values(), key=lambda j: (-j.cost_s, j.key))
 
@@ -414,23 +459,26 @@ class MoveCache:
         payload_kg: float,
         via: FloatArray | None = None,
         load: LoadSpec | None = None,
+        hold: HoldSpec | None = None,
     ) -> PlannedMove:
-        """Plan (or reuse) the move ``q_from`` → ``q_to`` (shape (n,), m|rad).
+        """Plan (or reuse) the move ``q_from`` → ``q_to`` (shape (n,), m|rad), or with ``hold``
+        the hold in contact at ``q_to`` (approached from ``q_from``).
 
         Raises:
             PlannerError: the one ``plan_move`` raised for this move (e.g. InfeasibleError).
         """
         q_from = np.asarray(q_from, float)
         q_to = np.asarray(q_to, float)
-        key, offset = self.key(q_from, q_to, via, payload_kg, load)
+        key, offset = self.key(q_from, q_to, via, payload_kg, load, hold)
         if key not in self.store:
             a, b, v, _ = self._canonical(q_from, q_to, via)
             lo = None if load is None else replace(
                 load, surface_q=load.surface_q - offset[load.vertical]
             )  # fmt: skip
             job = _MoveJob(
-                key, self.arm, a, b, v, payload_kg, lo, self.method, self.verify, self.headroom
-            )
+                key, self.arm, a, b, v, payload_kg, lo, self.method, self.verify, self.headroom,
+                hold,
+            )  # fmt: skip
             self._put(key, _run_job(job))
         entry = self.store[key]
         hit = key not in self._fresh
@@ -444,12 +492,14 @@ class MoveCache:
         base = entry.result
         assert base is not None  # an entry holds a result or an error
         result = _shifted(base, offset) if np.any(offset != 0.0) else base
-        return PlannedMove(kind, label, result, key, hit, payload_kg, simulation=entry.simulation)
+        return PlannedMove(
+            kind, label, result, key, hit, payload_kg, dict(entry.contact), entry.simulation
+        )
 
     def plan_request(self, request: MoveRequest) -> PlannedMove:
         """:meth:`plan` of a :class:`MoveRequest`."""
         r = request
-        return self.plan(r.kind, r.label, r.q_from, r.q_to, r.payload_kg, load=r.load)
+        return self.plan(r.kind, r.label, r.q_from, r.q_to, r.payload_kg, load=r.load, hold=r.hold)
 
 
 def _shift_invariant_joints(arm: ArmModel) -> list[str]:
