@@ -7,7 +7,7 @@ Exit codes: 0 planned and verified; 1 infeasible or not verified (the reason is 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated
 
 import numpy as np
 import typer
@@ -212,7 +212,7 @@ def register(app: typer.Typer) -> None:
                     path_shape=path_shape,
                 )
         except InfeasibleError as exc:
-            doc: dict[str, Any] = {
+            doc: dict[str, object] = {
                 "feasible": False,
                 "verified": False,
                 "method": method,

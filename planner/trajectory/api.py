@@ -17,7 +17,6 @@ from __future__ import annotations
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -292,13 +291,13 @@ def _best_toppra(
     external_load: ExternalLoad | None,
     tool_force: ToolForce | None,
     path_shape: str,
-    extra: dict[str, Any],
+    extra: dict[str, object],
 ) -> tuple[JointTrajectory, int, float]:
     """toppra on the straight line and, with ``path_shape="auto"``, on the best
     :class:`ShapedPath` when that is shorter by more than 0.1 %; reports both in ``extra``."""
     t0 = time.perf_counter()
     sol = solve_toppra(rigid, act, path, limits, grid_points, external_load, tool_force)
-    info: dict[str, Any] = {
+    info: dict[str, object] = {
         "shape": "line",
         "straight_line_duration_s": sol.duration_s,
         "straight_line_compute_time_s": time.perf_counter() - t0,
@@ -474,7 +473,8 @@ def plan_move(
     _check_holding(rigid, act, q0, "the start", external_load, tool_force)
     _check_holding(rigid, act, q1, "the goal", external_load, tool_force)
     has_via = via is not None and len(via) > 0
-    extra: dict[str, Any] = {}
+    extra: dict[str, object] = {}
+    compare_tr: JointTrajectory | None = None  # method "compare": the OCP's plan, verified too
     with_effects = sorted({f"{j.name}.{e}" for j in model.joints for e in j.effects})
     if with_effects and method in ("ocp", "ruckig", "compare"):
         # Only toppra's constraints bound the extra effects; the others plan with the nominal
@@ -512,13 +512,15 @@ def plan_move(
                 ocp_tr, _, ocp_T = _ocp_trajectory(
                     model, rigid, act, q0, q1, tr, external_load, tool_force, limits
                 )
-                line_T = float(extra["path"]["straight_line_duration_s"])
+                path_info = extra["path"]
+                assert isinstance(path_info, dict)  # set by _best_toppra
+                line_T = float(path_info["straight_line_duration_s"])
                 extra["toppra_duration_s"] = top_T
                 extra["ocp_duration_s"] = ocp_T
                 extra["toppra_over_ocp"] = top_T / ocp_T if ocp_T > 0 else float("nan")
                 extra["straight_line_over_ocp"] = line_T / ocp_T if ocp_T > 0 else float("nan")
                 extra["ocp_compute_time_s"] = time.perf_counter() - t_ocp
-                extra["_ocp_trajectory"] = ocp_tr
+                compare_tr = ocp_tr
             elif method == "ocp":
                 tr, iterations, _ = _ocp_trajectory(
                     model, rigid, act, q0, q1, tr, external_load, tool_force, limits
@@ -536,7 +538,6 @@ def plan_move(
         "speed": speed,
     }
     bindings = _bindings(tr.time_s, ratios, names, tr.duration_s)
-    ocp_tr = extra.pop("_ocp_trajectory", None)
     nan = np.full(len(names), np.nan)
     max_v = np.max(np.abs(tr.voltage_V), axis=0)
     max_i = np.max(np.abs(tr.current_A), axis=0)
@@ -557,9 +558,9 @@ def plan_move(
         max_v, max_i, rms_i = chk.max_voltage_V, chk.max_current_A, chk.rms_current_A
         track, joint_err, verify_s = chk.max_tracking_error_m, chk.max_joint_error, chk.time_s
         extra["saturated_share"] = [float(x) for x in chk.saturated_share]
-        if isinstance(ocp_tr, JointTrajectory):
+        if compare_tr is not None:
             ocp_chk = verify_trajectory(
-                model, ocp_tr, rigid.payload_kg, None, None, controller, tracking_tolerance_m
+                model, compare_tr, rigid.payload_kg, None, None, controller, tracking_tolerance_m
             )
             extra["toppra_verified"] = verified
             extra["ocp_verified"] = ocp_chk.verified

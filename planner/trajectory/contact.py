@@ -82,8 +82,18 @@ class GroundContact:
         return np.asarray(np.where(x > 0.0, np.maximum(f, 0.0), 0.0), dtype=float)
 
     def __call__(self, t_s: float, p: FloatArray, v: FloatArray) -> FloatArray:
-        """The force on the tool tip, (3,), N, base axes (the ``ToolForce`` contract)."""
-        return np.asarray(self.normal_force_N(p, v) * self.normal_in_base, dtype=float)
+        """The force on the tool tip, (3,), N, base axes (the ``ToolForce`` contract).
+
+        Written out in floats (the simulator calls it every substep): the same numbers as
+        :meth:`normal_force_N` times the normal."""
+        nx, ny, nz = (float(c) for c in self.normal_in_base)
+        sx, sy, sz = (float(c) for c in self.surface_point_in_base_m)
+        x = -((p[0] - sx) * nx + (p[1] - sy) * ny + (p[2] - sz) * nz)
+        if x <= 0.0:
+            return np.zeros(3)
+        xd = -(v[0] * nx + v[1] * ny + v[2] * nz)
+        f = max(self.stiffness_N_per_m * x + self.damping_N_s_per_m * xd, 0.0)
+        return np.array([f * nx, f * ny, f * nz])
 
 
 @dataclass(frozen=True)

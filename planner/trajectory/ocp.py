@@ -115,8 +115,8 @@ CHECK_TOL = 5.0e-4
 class WarmStart(Protocol):
     """Anything with a sampled joint trajectory (e.g. toppra's ``JointTrajectory``).
 
-    Attributes: ``time_s`` (T,), s, from 0; ``q`` (T, n), m|rad; ``qd`` (T, n), m/s|rad/s.
-    An optional ``qdd`` (T, n), m/s²|rad/s², is used when present (a second-order guess).
+    Attributes: ``time_s`` (T,), s, from 0; ``q`` (T, n), m|rad; ``qd`` (T, n), m/s|rad/s;
+    ``qdd`` (T, n), m/s²|rad/s² (for a second-order guess).
     """
 
     @property
@@ -125,6 +125,8 @@ class WarmStart(Protocol):
     def q(self) -> FloatArray: ...
     @property
     def qd(self) -> FloatArray: ...
+    @property
+    def qdd(self) -> FloatArray: ...
 
 
 class OcpSolveError(InfeasibleError):
@@ -414,8 +416,8 @@ class OcpSolver:
             wq = np.asarray(warm.q, dtype=float).reshape(t.size, n)
             wv = np.asarray(warm.qd, dtype=float).reshape(t.size, n)
             if t.size >= 2 and t[-1] > 0.0 and np.all(np.isfinite(wq)) and np.all(np.isfinite(wv)):
-                wa = getattr(warm, "qdd", None)
-                Q, V, T0 = _warm_nodes(t, wq, wv, None if wa is None else np.asarray(wa), w)
+                wa = np.asarray(warm.qdd, dtype=float).reshape(t.size, n)
+                Q, V, T0 = _warm_nodes(t, wq, wv, wa, w)
                 Q[0], Q[-1], V[0], V[-1] = q0, q1, 0.0, 0.0
                 return np.concatenate([[T0], Q.reshape(-1), V.reshape(-1)]), True
         # Smooth-step straight line at ~half the no-load speed of the slowest joint.

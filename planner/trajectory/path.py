@@ -12,7 +12,6 @@ Paths implement toppra's ``AbstractGeometricPath`` interface (``__call__(s, orde
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -33,6 +32,8 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
+PathPositions = float | Sequence[float] | FloatArray
+"""Path parameter(s) s: a scalar or a series (K,), in [0, length_s]."""
 
 _LIMIT_TOL = 1e-9
 
@@ -132,7 +133,7 @@ class JointPath(AbstractGeometricPath):
         """True for a straight line (two waypoints)."""
         return self._spline is None
 
-    def __call__(self, path_positions: Any, order: int = 0) -> FloatArray:
+    def __call__(self, path_positions: PathPositions, order: int = 0) -> FloatArray:
         """q(s) (order 0), q'(s) (1) or q''(s) (2); shape (n,) for a scalar s, (len(s), n)."""
         s = np.asarray(path_positions, dtype=float)
         scalar = s.ndim == 0
@@ -189,7 +190,7 @@ class ShapedPath(JointPath):
         """True only when every coefficient is 0."""
         return bool(np.all(self.shape == 0.0))
 
-    def __call__(self, path_positions: Any, order: int = 0) -> FloatArray:
+    def __call__(self, path_positions: PathPositions, order: int = 0) -> FloatArray:
         """q(s), q'(s) or q''(s) (order 0, 1, 2); shape (n,) for a scalar s, (len(s), n)."""
         s = np.asarray(path_positions, dtype=float)
         scalar = s.ndim == 0
@@ -287,7 +288,7 @@ def joints_for_tool_points(
             sols = kinematics.inverse_kinematics(arm, p)
         except InputError as exc:
             raise InputError(f"tool point {k} {p.tolist()} m: {exc.message}", exc.hint) from exc
-        qs = [np.asarray(getattr(s, "q", s), dtype=float).reshape(-1) for s in sols]
+        qs = [np.asarray(s.q, dtype=float).reshape(-1) for s in sols]
         if not qs:
             raise InputError(f"tool point {k} {p.tolist()} m has no inverse-kinematics solution")
         best = min(qs, key=lambda q: float(np.sum((q - prev) ** 2)))

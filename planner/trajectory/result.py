@@ -171,12 +171,12 @@ class MoveResult:
     voltage_limit_V: FloatArray
     current_limit_A: FloatArray
     simulated: bool = False
-    extra: dict[str, Any] = field(default_factory=dict)
+    extra: dict[str, object] = field(default_factory=dict)
     simulation: SimResult | None = None
 
-    def to_json(self) -> dict[str, Any]:
+    def to_json(self) -> dict[str, object]:
         """Summary as plain JSON types (the CLI's ``--json``); the samples are in the CSV."""
-        out: dict[str, Any] = {
+        out: dict[str, object] = {
             "duration_s": self.duration_s,
             "method": self.method,
             "verified": self.verified,
