@@ -38,7 +38,8 @@ error is about (h/τ)²/12 ≈ 0.3 % per time constant, and it is A-stable. Stif
 ``tool_force`` are evaluated explicitly once per substep: pass a smaller ``dt_s`` when
 h·√(k/m_eff) is not small.
 
-Effects (``Joint.effects``, :class:`ArmEffects`; the equations of :mod:`planner.sim.joint`).
+Effects (``Joint.effects``, :class:`planner.dynamics.effects.ArmEffects`; the equations of
+:mod:`planner.sim.joint`).
 ``stribeck`` adds s·excess·exp(−(θ̇m/speed)²) to the sliding friction (evaluated at the
 substep's starting speed) and raises the breakaway torque to max(stiction, |c_s| + excess);
 ``position_ripple`` is a load A·sin(k·θm + φ) at the motor, averaged over each substep's travel
@@ -57,13 +58,14 @@ stores and dissipates as ``transmission_J``; with a two-body joint the explicit 
 leaves a residual of order h (≈ 0.5 % of the energy in at the default step). A link side that
 reaches an end stop is held there until the coupling pulls it away.
 
-Engines. The equations above run in one of two engines that agree to rounding: the Python
-engine (``_Engine``, pinocchio's ABA per substep: any arm, any load) — the reference — and
-the compiled one (:mod:`planner.sim.arm_kernel`, numba), which runs a whole ``run_voltage`` or
-``track`` in one kernel with the rigid-body terms from the seed's closed forms (PRR trailer
-arm B.22–B.24, PPR auger arm 8.11–8.13) and is chosen by default where it applies: a bundled
-structure, no ``tool_force``, and an ``external_load`` that is None or a
-:class:`TabulatedLoad` (a declared form the kernel evaluates without calling Python).
+Engines. The equations above run in one of two engines that agree to rounding: the Python engine
+(:class:`planner.sim.engine.PythonEngine`, pinocchio's ABA per substep: any arm, any load) — the
+reference — and the compiled one (:mod:`planner.sim.arm_kernel`, numba), which runs a whole
+``run_voltage`` or ``track`` in one kernel with the rigid-body terms from the seed's closed forms
+(PRR trailer arm B.22–B.24, PPR auger arm 8.11–8.13) and is chosen by default where it applies: a
+bundled structure, no ``tool_force``, and an ``external_load`` that is None or a
+:class:`planner.dynamics.loads.TabulatedLoad` (a declared form the kernel evaluates without calling
+Python).
 
 Controller (:meth:`ArmSimulator.track`). Sampled at ``rate_hz`` with a zero-order hold; per tick
 V = V_ff + kp·(q_ref − q_enc) + kd·(q̇_ref − q̇_enc), clipped to ±V_max. q_enc is the quantised
@@ -72,10 +74,11 @@ a first-order low-pass (with ``filter_reference_velocity``, q̇_ref goes through
 estimator, so the derivative term is the filtered rate of the position error). V_ff is the
 inverse model (``RigidBody.rnea`` + ``ActuatorSet.voltage_for``, with the expected loads along
 the reference) at the middle of the hold interval.
-Gains derived from the model when not given: per joint, the motor-side plant I_eq·θ̈ + B·θ̇ =
-(Km/Ra)·V with I_eq = Jm + M_ii/n² (mean over the reference) and B = b + Km·Kb/Ra gets a closed
-loop of natural frequency ω_n = 2π·``bandwidth_hz`` and damping ``damping_ratio``:
-Kp = ω_n²·I_eq·Ra/Km, Kd = max(0, 2ζω_n·I_eq − B)·Ra/Km (per motor radian; ×n per joint unit).
+Gains derived from the model when not given (:func:`planner.sim.controller.derive_gains`): per
+joint, the motor-side plant I_eq·θ̈ + B·θ̇ = (Km/Ra)·V with I_eq = Jm + M_ii/n² (mean over the
+reference) and B = b + Km·Kb/Ra gets a closed loop of natural frequency ω_n = 2π·``bandwidth_hz``
+and damping ``damping_ratio``: Kp = ω_n²·I_eq·Ra/Km, Kd = max(0, 2ζω_n·I_eq − B)·Ra/Km (per motor
+radian; ×n per joint unit).
 """
 
 from __future__ import annotations

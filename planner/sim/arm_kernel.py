@@ -1,11 +1,11 @@
 """Compiled (numba) run of the coupled arm simulator: the same equations, in one kernel.
 
-:class:`planner.sim.arm.ArmSimulator` runs this kernel instead of its Python engine when the
-arm is one of the seed's two closed-form structures and every load has a tabulated form (see
-``planner.sim.arm``). It is a line-by-line port of ``_Engine`` and of the controller loop of
-``ArmSimulator.track`` — same substeps, same stick–slip iteration with the locked joints' huge
-reflected inertia, same event splitting, same ledger — with pinocchio's ABA and RNEA replaced
-by the closed forms of ``planner.dynamics.closed_form``:
+:class:`planner.sim.arm.ArmSimulator` runs this kernel instead of its Python engine when the arm is
+one of the seed's two closed-form structures and every load has a tabulated form (see
+``planner.sim.arm``). It is a line-by-line port of ``PythonEngine`` (planner.sim.engine) and of the
+controller loop of ``ArmSimulator.track`` — same substeps, same stick–slip iteration with the locked
+joints' huge reflected inertia, same event splitting, same ledger — with pinocchio's ABA and RNEA
+replaced by the closed forms of ``planner.dynamics.closed_form``:
 
 - ``PRR`` (B.22–B.24): M(q) depends on q3 only; h from H23 = m3·l2·(xc3·S3 + yc3·C3);
   G = (−m123·gᵀz1, 0, 0).
@@ -179,7 +179,7 @@ def _solve(
     i_mid: np.ndarray,
     f: np.ndarray,
 ) -> None:
-    """``_Engine._solve``: mid-step solution with the stuck set, releasing joints whose
+    """``PythonEngine._solve``: mid-step solution with the stuck set, releasing joints whose
     holding torque exceeds breakaway; w, u, i_mid, f out."""
     nj = V.size
     half = 0.5 * h
@@ -276,7 +276,7 @@ def _commit(
     S: np.ndarray,
     Z: np.ndarray,
 ) -> None:
-    """``_Engine._commit``: advance the link states by h and book the energies."""
+    """``PythonEngine._commit``: advance the link states by h and book the energies."""
     for j in range(V.size):
         nj = P[P_N, j]
         qd_j = S[S_QD, j]
@@ -320,7 +320,7 @@ def _commit(
 
 @njit(cache=True, error_model="numpy")
 def _effect_loads(h: float, qm: np.ndarray, P: np.ndarray, S: np.ndarray, C: np.ndarray) -> None:
-    """``_Engine._effect_loads``: ripple, joint-angle load, Stribeck excess, coupling."""
+    """``PythonEngine._effect_loads``: ripple, joint-angle load, Stribeck excess, coupling."""
     nj = qm.size
     if C[C_HAS_RIP] != 0.0:
         for j in range(nj):
@@ -367,7 +367,8 @@ def _advance_rotors(
     ev: np.ndarray,
     evn: np.ndarray,
 ) -> None:
-    """``_Engine._advance_rotors``: the two-body joints' rotors over h (single-joint kernel)."""
+    """``PythonEngine._advance_rotors``: the two-body joints' rotors over h (as the single-joint
+    kernel)."""
     for j in range(V.size):
         if P[P_TB, j] == 0.0:
             continue
@@ -448,7 +449,7 @@ def _substep_links(
     ev: np.ndarray,
     evn: np.ndarray,
 ) -> None:
-    """``_Engine._substep_links``: the links over h, split at zero-velocity and end-stop
+    """``PythonEngine._substep_links``: the links over h, split at zero-velocity and end-stop
     events."""
     nj = V.size
     tau_ext = np.empty(nj)
@@ -539,7 +540,7 @@ def _advance(
     ev: np.ndarray,
     evn: np.ndarray,
 ) -> None:
-    """``_Engine.advance``: equal substeps ≤ dt_s with V held."""
+    """``PythonEngine.advance``: equal substeps ≤ dt_s with V held."""
     k = max(1, math.ceil(duration / C[C_DT] - 1e-9))
     h = duration / k
     nj = V.size
@@ -564,7 +565,7 @@ def _record_state(
     out_th: np.ndarray,
     out_wm: np.ndarray,
 ) -> None:
-    """The sample k of the state (the fields of ``_Recorder.state``)."""
+    """The sample k of the state (the fields of ``Recorder.state``)."""
     for j in range(S.shape[1]):
         tb = P[P_TB, j] != 0.0
         out_q[k, j] = S[S_Q, j]
