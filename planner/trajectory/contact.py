@@ -45,9 +45,11 @@ PRESS_S = 0.2
 controller's 10 Hz position loop, so the arm follows the ramp)."""
 DAMPER_SHARE = 0.5
 """The press is slow enough that the ground's damper takes at most this share of the target
-force at the ramp's fastest (1.875·δ/press_s): a faster press overshoots the force bound."""
+force at the ramp's fastest (1.875·δ/press_s) (assumed: with the default bound at twice the
+target, a faster press overshoots it)."""
 MIN_FORCE_SHARE = 0.5
-"""The contact counts as kept while the force stays above this share of the target."""
+"""The contact counts as kept while the force stays above this share of the target (assumed:
+the ablation cell seals on the ground at half its nominal force)."""
 
 
 @dataclass(frozen=True)
