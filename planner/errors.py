@@ -7,12 +7,15 @@ nothing a user can cause reaches them as a traceback.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 __all__ = [
     "DatasetError",
     "InfeasibleError",
     "InputError",
     "ModelFileError",
     "PlannerError",
+    "Violation",
 ]
 
 
@@ -83,3 +86,46 @@ class InfeasibleError(PlannerError):
         self.constraint = constraint
         self.where = where
         super().__init__(f"infeasible: {constraint} at {where}: {message}", hint)
+
+
+@dataclass(frozen=True)
+class Violation:
+    """One limit a plan, or the simulation of a plan, did not keep: the one type the trajectory,
+    routing and mission stages report failures with (``plan.json`` ``violations``).
+
+    Attributes:
+        constraint: what failed (``"voltage"``, ``"tracking"``, ``"clearance"``,
+            ``"route:unreachable"``, ``"stop_pose"`` ...).
+        where: where it failed (a joint, a leg, a point, a time), for people.
+        message: a sentence for the user.
+        joint: the joint, for a joint limit ("" for the tool tip or the whole arm; None when
+            no joint is concerned).
+        time_s: when it happened first, s (None when not a simulated limit).
+        value: the worst value reached, in the SI unit of the limit (None when not measured).
+        limit: the limit, SI (None when not a numeric limit).
+    """
+
+    constraint: str
+    where: str
+    message: str
+    joint: str | None = None
+    time_s: float | None = None
+    value: float | None = None
+    limit: float | None = None
+
+    def to_json(self) -> dict[str, str | float]:
+        """Plain-JSON form; the figures that do not apply (None) are left out."""
+        out: dict[str, str | float] = {
+            "constraint": self.constraint,
+            "where": self.where,
+            "message": self.message,
+        }
+        for key, value in (
+            ("joint", self.joint),
+            ("time_s", self.time_s),
+            ("value", self.value),
+            ("limit", self.limit),
+        ):
+            if value is not None:
+                out[key] = value
+        return out

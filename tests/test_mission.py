@@ -5,8 +5,8 @@ from __future__ import annotations
 import itertools
 import json
 import math
+from dataclasses import dataclass
 from pathlib import Path
-from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -15,19 +15,23 @@ import yaml
 from typer.testing import CliRunner
 
 from planner.cli.main import app
-from planner.errors import InfeasibleError, InputError, PlannerError
+from planner.errors import InfeasibleError, InputError, PlannerError, Violation
 from planner.machines import repo_root
 from planner.mission import (
     KINDS,
     MissionError,
     MoveCache,
+    Prepared,
+    Route,
     Timeline,
     load_mission,
     mission_json_schema,
     plan_auger_cycle,
     plan_mission,
+    prepare_mission,
     write_outputs,
 )
+from planner.mission.prepare import Pose
 from planner.mission.scheduler import (
     TravelEstimator,
     brute_force_schedule,
@@ -56,22 +60,34 @@ def _write(tmp_path: Path, data: dict[str, Any] | str, name: str = "m.yaml") -> 
     return p
 
 
-def _straight_router(prep: Any, a: tuple[float, ...], b: tuple[float, ...]) -> Any:
+@dataclass(frozen=True)
+class _StraightRoute:
     """A route along the straight line at 2 m/s (test double: routing has its own tests)."""
+
+    x_m: np.ndarray
+    y_m: np.ndarray
+    yaw_rad: np.ndarray
+    duration_s: float
+    length_m: float
+    feasible: bool = True
+    verified: bool = True
+    reason: str = ""
+    violations: tuple[Violation, ...] = ()
+    binding: tuple[str, ...] = ()
+    stopped_by: str = "direct"
+
+    def write_csv(self, path: str | Path) -> Path:
+        p = Path(path)
+        rows = zip(self.x_m, self.y_m, self.yaw_rad, strict=True)
+        p.write_text("x_m,y_m,yaw_rad\n" + "".join(f"{x},{y},{w}\n" for x, y, w in rows))
+        return p
+
+
+def _straight_router(prep: Prepared, a: Pose, b: Pose) -> Route:
     n = 20
     xs, ys = np.linspace(a[0], b[0], n), np.linspace(a[1], b[1], n)
     length = float(math.hypot(b[0] - a[0], b[1] - a[1]))
-    return SimpleNamespace(
-        feasible=True,
-        verified=True,
-        reason="",
-        violations=(),
-        x_m=xs,
-        y_m=ys,
-        yaw_rad=np.full(n, a[2]),
-        duration_s=length / 2.0,
-        length_m=length,
-    )
+    return _StraightRoute(xs, ys, np.full(n, a[2]), length / 2.0, length)
 
 
 # ----------------------------------------------------------------------------- schema & errors
@@ -199,7 +215,7 @@ def test_soil_beyond_the_auger_motor(tmp_path: Path) -> None:
     plan = plan_mission(m, router=_straight_router)
     assert not plan.feasible
     assert plan.binding_constraint == "auger_torque"
-    assert plan.violations[0]["where"] == "point A1"
+    assert plan.violations[0].where == "point A1"
 
 
 # ----------------------------------------------------------------------------- scheduler
@@ -364,18 +380,22 @@ def test_plan_small_mission_json_and_timeline(tmp_path: Path) -> None:
     assert len(plan.moves) == plan.cache["misses"]
 
 
-def test_outputs_never_half_written(tmp_path: Path) -> None:
+def test_outputs_never_half_written(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     m = load_mission(_write(tmp_path, _mission_dict(1)))
     plan = plan_mission(m, router=_straight_router)
     out = tmp_path / "out"
     write_outputs(plan, out, report=False)
     before = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}
 
-    def boom(stage: str) -> None:
+    def boom(*args: object) -> None:
         raise OSError("disk full (simulated)")
 
-    with pytest.raises(OSError):
-        write_outputs(plan, out, report=False, _fail_after=boom)
+    import planner.mission.outputs as outputs
+
+    with monkeypatch.context() as mp:  # the trajectories are written, then plan.json fails
+        mp.setattr(outputs, "write_json", boom)
+        with pytest.raises(OSError):
+            write_outputs(plan, out, report=False)
     after = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}
     assert after == before
     assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".out")] == []
@@ -474,7 +494,6 @@ def test_bundled_spindle_is_speed_bound_so_soil_changes_current_not_time() -> No
 
 def test_soil_torque_beyond_the_spindle_current_limit_is_infeasible(tmp_path: Path) -> None:
     from planner.mission.cycle import check_auger_motor
-    from planner.mission.plan import prepare_mission
 
     m = load_mission(_write(tmp_path, _mission_dict(1)))
     prep = prepare_mission(m)
@@ -550,7 +569,7 @@ def test_stops_the_router_would_refuse_are_dropped(tmp_path: Path) -> None:
     # router's (margin + 0.25 m tracking allowance, circle cover) disagree: 3 of its 12 stops
     # used to be chosen and then no leg could start or end there.
     from planner.machines import load_vehicle
-    from planner.mission.plan import _routable_stops, prepare_mission
+    from planner.mission.legs import routable_stops
     from planner.routing import LocalPose, plan_route, prepare_site
 
     data = _mission_dict(1)
@@ -558,7 +577,7 @@ def test_stops_the_router_would_refuse_are_dropped(tmp_path: Path) -> None:
     prep = prepare_mission(load_mission(_write(tmp_path, data)))
     ctx = prepare_site(prep.site, prep.terrain)
     before = prep.stops[0].candidates
-    after = _routable_stops(prep, ctx)[0]
+    after = routable_stops(prep, ctx)[0]
     dropped = [c for c in before if c not in after.candidates]
     assert len(before) == 12 and len(dropped) == after.refused["router (footprint)"] == 3
     for c in dropped:  # the router itself refuses each as a start

@@ -3,18 +3,16 @@
 from __future__ import annotations
 
 import functools
-import json
-import math
 import os
 import sys
 import traceback
 from collections.abc import Callable
-from pathlib import Path
-from typing import Any, ParamSpec, TypeVar
+from typing import ParamSpec, TypeVar
 
 import typer
 
 from planner.errors import PlannerError
+from planner.jsonio import write_json
 
 __all__ = ["EXIT_BAD_INPUT", "EXIT_INFEASIBLE", "EXIT_INTERNAL", "cli_errors", "write_json"]
 
@@ -53,27 +51,3 @@ def cli_errors(func: Callable[P, R]) -> Callable[P, R]:
             raise typer.Exit(EXIT_INTERNAL) from None
 
     return wrapper
-
-
-def _clean(obj: Any) -> Any:
-    # JSON has no NaN/inf: write null so every reader can parse the file.
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {str(k): _clean(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_clean(v) for v in obj]
-    if hasattr(obj, "tolist"):
-        return _clean(obj.tolist())
-    return obj
-
-
-def write_json(obj: Any, path: Path | None) -> str:
-    """Serialise ``obj`` (NaN/inf become null); write it to ``path`` if given (atomically)."""
-    text = json.dumps(_clean(obj), indent=2, sort_keys=False)
-    if path is not None:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(text + "\n", encoding="utf-8")
-        tmp.replace(path)
-    return text

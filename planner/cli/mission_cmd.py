@@ -9,8 +9,7 @@ import typer
 
 from planner.cli.common import EXIT_INFEASIBLE, cli_errors
 from planner.machines import repo_root
-from planner.mission import load_mission, plan_mission, prepare_mission, write_outputs
-from planner.mission.plan import MissionPlan
+from planner.mission import MissionPlan, load_mission, plan_mission, prepare_mission, write_outputs
 
 __all__ = ["DEMO_MISSION", "DEMO_OUT", "demo_mission", "register"]
 
@@ -35,7 +34,7 @@ def _summary(plan: MissionPlan, out: Path) -> str:
         f"{plan.cache.get('hits', 0)} reused)",
     ]
     for v in plan.violations[:10]:
-        lines.append(f"  {v['constraint']} at {v['where']}: {v['message']}")
+        lines.append(f"  {v.constraint} at {v.where}: {v.message}")
     if len(plan.violations) > 10:
         lines.append(f"  ... {len(plan.violations) - 10} more in plan.json")
     lines.append(f"wrote {out}/plan.json, {out}/trajectories/; report: {out}/report.html")

@@ -27,6 +27,7 @@ from pydantic import ValidationError
 from planner.errors import ModelFileError
 from planner.machines.paths import PathError, resolve_parent
 from planner.machines.schema import ArmModel, VehicleModel
+from planner.machines.validation import format_validation_error
 
 __all__ = [
     "apply_overrides",
@@ -151,34 +152,6 @@ def _merge_quantity(old: Any, value: Any) -> Any:
         if src == "user override" and "source" in old:
             new["source"] = f"user override (was {old.get('value')}: {old['source']})"
     return new
-
-
-def format_validation_error(exc: ValidationError, data: Any = None) -> str:
-    """One line per problem: ``dotted.path: message``.
-
-    With the raw ``data``, list indices in the path become item names where the items have one
-    (``joints.forearm.motor`` rather than ``joints.2.motor``).
-    """
-    lines = []
-    for err in exc.errors():
-        parts: list[str] = []
-        node = data
-        for p in err["loc"]:
-            label = str(p)
-            if isinstance(node, list) and isinstance(p, int) and p < len(node):
-                item = node[p]
-                if isinstance(item, dict) and isinstance(item.get("name"), str):
-                    label = item["name"]
-                node = item
-            elif isinstance(node, dict):
-                node = node.get(p)
-            else:
-                node = None
-            parts.append(label)
-        loc = ".".join(parts)
-        msg = err["msg"].removeprefix("Value error, ")
-        lines.append(f"{loc or '(top level)'}: {msg}")
-    return "; ".join(lines)
 
 
 def _raw(

@@ -275,6 +275,10 @@ class _Entry:
     cpu_time_s: float = 0.0
 
 
+MoveStore = dict[str, _Entry]
+"""A move cache's content (keep one across plans to reuse moves: ``plan_mission(move_store=)``)."""
+
+
 @dataclass(frozen=True)
 class _MoveJob:
     """Everything ``plan_move`` needs for one distinct move (picklable: runs in workers)."""
@@ -360,7 +364,7 @@ class MoveCache:
     misses: int = 0
     plan_time_s: float = 0.0
     cpu_time_s: float = 0.0
-    store: dict[str, _Entry] = field(default_factory=dict)
+    store: MoveStore = field(default_factory=dict)
     _fingerprint: str = ""
     _free: list[str] = field(default_factory=list)
     _lower: FloatArray = field(default_factory=lambda: np.zeros(0))

@@ -21,6 +21,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from planner.mission.cycle import TRACE_BLOCK_S, PlannedMove
+from planner.mission.results import StopRecord
 from planner.mission.timeline import KINDS
 
 if TYPE_CHECKING:
@@ -85,7 +86,7 @@ def _map_figure(plan: MissionPlan) -> str:
 
         towing = prep.mission.mode == "trailer_ablation"
         for stop in plan.stops.values():
-            fp = footprint(prep.vehicle, (stop["x_m"], stop["y_m"], _yaw(plan, stop)), towing)
+            fp = footprint(prep.vehicle, (stop.x_m, stop.y_m, _yaw(plan, stop)), towing)
             fx, fy = fp.exterior.xy
             ax.plot(fx, fy, color="navy", lw=0.8)
     ax.set_aspect("equal")
@@ -96,10 +97,10 @@ def _map_figure(plan: MissionPlan) -> str:
     return _png(fig)
 
 
-def _yaw(plan: MissionPlan, stop: dict[str, float]) -> float:
+def _yaw(plan: MissionPlan, stop: StopRecord) -> float:
     prep = plan.prepared
     assert prep is not None  # only called with a prepared plan
-    return prep.site.frame.yaw_from_heading(stop["lon_deg"], stop["lat_deg"], stop["heading_deg"])
+    return prep.site.frame.yaw_from_heading(stop.lon_deg, stop.lat_deg, stop.heading_deg)
 
 
 def _gantt_figure(plan: MissionPlan) -> str:
@@ -115,7 +116,7 @@ def _gantt_figure(plan: MissionPlan) -> str:
             height=0.7,
         )
     for t in plan.trips:
-        ax.axvline(t["end_s"] / 60.0, color="k", lw=0.5, ls="--")
+        ax.axvline(t.end_s / 60.0, color="k", lw=0.5, ls="--")
     ax.set_yticks(range(len(KINDS)), KINDS)
     ax.set_xlabel("mission time, min")
     ax.set_title("Timeline of the vehicle (dashed: end of a trip; red edge: not verified)")
@@ -140,19 +141,19 @@ def _featured_sample(plan: MissionPlan) -> str | None:
     """The sample whose cycle the figure shows: the hardest drilling (largest soil torque,
     then the deepest); without drilling, the cycle whose simulated currents come closest to
     the motors' peak (ties: the first)."""
-    drills = [s for s in plan.samples if s.get("drill")]
+    drills = [(s, s.drill) for s in plan.samples if s.drill is not None]
     if drills:
-        best = max(drills, key=lambda s: (s["drill"]["torque_Nm"], s["depth_m"]))
-        return str(best["id"])
+        best = max(drills, key=lambda sd: (sd[1].torque_Nm, sd[0].depth_m))
+        return best[0].id
     best_ratio, best_id = -1.0, None
     for smp in plan.samples:
         ratio = 0.0
-        for _, mv in _cycle_moves(plan, smp["id"]):
+        for _, mv in _cycle_moves(plan, smp.id):
             tr = mv.simulation
             if tr is not None and tr.time_s.size:
                 ratio = max(ratio, float(np.max(tr.current_abs_A / tr.current_max_A)))
         if ratio > best_ratio:
-            best_ratio, best_id = ratio, smp["id"]
+            best_ratio, best_id = ratio, smp.id
     return best_id
 
 
@@ -288,12 +289,12 @@ def render_report(plan: MissionPlan) -> str:
         ["", ""],
     )
     trips = _table(
-        [[t["index"], t["start_s"], t["end_s"], ", ".join(t["sample_ids"])] for t in plan.trips],
+        [[t.index, t.start_s, t.end_s, ", ".join(t.sample_ids)] for t in plan.trips],
         ["trip", "start, s", "end, s", "samples"],
     )
     viol = (
         _table(
-            [[v["constraint"], v["where"], v["message"]] for v in plan.violations],
+            [[v.constraint, v.where, v.message] for v in plan.violations],
             ["constraint", "where", "message"],
         )
         if plan.violations
@@ -338,21 +339,21 @@ def render_report(plan: MissionPlan) -> str:
         if lim is not None
         else "max |V| and |I| are the planned (inverse-model) extremes: not simulated"
     )
-    drills = [s for s in plan.samples if s.get("drill")]
+    drills = [(s, s.drill) for s in plan.samples if s.drill is not None]
     drill_html = (
         _table(
             [
                 [
-                    s["id"],
-                    s["depth_m"],
-                    s["drill"]["torque_Nm"],
-                    s["drill"]["thrust_N"],
-                    s["drill"]["spindle_speed_rad_per_s"],
-                    f"{s['drill']['binding']} ({s['drill']['binding_joint']})",
-                    s["drill"]["duration_s"],
-                    s["drill"]["max_torque_Nm"],
+                    s.id,
+                    s.depth_m,
+                    d.torque_Nm,
+                    d.thrust_N,
+                    d.spindle_speed_rad_per_s,
+                    f"{d.binding} ({d.binding_joint})",
+                    d.duration_s,
+                    d.max_torque_Nm,
                 ]
-                for s in drills
+                for s, d in drills
             ],
             [
                 "sample",

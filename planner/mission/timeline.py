@@ -7,7 +7,9 @@ Each activity starts when the previous one ends; :class:`Timeline` builds them t
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Literal
+
+from pydantic import JsonValue
 
 from planner.errors import PlannerError
 
@@ -52,16 +54,16 @@ class Activity:
     verified: bool
     label: str
     ref: str = ""
-    detail: dict[str, Any] = field(default_factory=dict)
+    detail: dict[str, JsonValue] = field(default_factory=dict)
 
     @property
     def duration_s(self) -> float:
         """end − start, s."""
         return self.end_s - self.start_s
 
-    def to_json(self) -> dict[str, Any]:
+    def to_json(self) -> dict[str, JsonValue]:
         """plan.json form."""
-        out: dict[str, Any] = {
+        out: dict[str, JsonValue] = {
             "kind": self.kind,
             "start_s": self.start_s,
             "end_s": self.end_s,
@@ -97,7 +99,7 @@ class Timeline:
         verified: bool,
         label: str,
         ref: str = "",
-        detail: dict[str, Any] | None = None,
+        detail: dict[str, JsonValue] | None = None,
     ) -> Activity:
         """Append an activity of ``duration_s`` (≥ 0) starting now."""
         if kind not in KINDS:
@@ -131,6 +133,6 @@ class Timeline:
                 raise PlannerError(f"activity {k} ends before it starts")
             prev = a.end_s
 
-    def to_json(self) -> list[dict[str, Any]]:
+    def to_json(self) -> list[JsonValue]:
         """plan.json ``activities``."""
         return [a.to_json() for a in self.activities]

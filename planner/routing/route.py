@@ -27,7 +27,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.errors import InputError
+from planner.errors import InputError, Violation
 from planner.machines.schema import VehicleModel
 from planner.routing.curves import CurvePath, sample_segments
 from planner.routing.ompl_planner import (
@@ -77,15 +77,6 @@ class LocalPose:
     x_m: float
     y_m: float
     yaw_rad: float
-
-
-@dataclass(frozen=True)
-class Violation:
-    """One reason a route is not feasible or not verified."""
-
-    constraint: str
-    where: str
-    message: str
 
 
 @dataclass(frozen=True)

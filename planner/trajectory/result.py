@@ -14,6 +14,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from planner.errors import Violation
+
 if TYPE_CHECKING:
     from planner.sim import SimResult
 
@@ -82,39 +84,6 @@ class Binding:
             "time_s": self.time_s,
             "until_s": self.until_s,
             "share": self.share,
-        }
-
-
-@dataclass(frozen=True)
-class Violation:
-    """A limit the simulated execution exceeded, or a tracking requirement it missed.
-
-    Attributes:
-        constraint: ``"voltage"``, ``"current"``, ``"joint_limit"``, ``"speed"``,
-            ``"tracking"``, ``"stuck"`` or ``"simulation"``.
-        joint: joint name ("" for the tool tip or the whole arm).
-        time_s: when it happened first, s.
-        value: the worst value reached (SI unit of the limit).
-        limit: the limit (SI).
-        message: a sentence for the user.
-    """
-
-    constraint: str
-    joint: str
-    time_s: float
-    value: float
-    limit: float
-    message: str
-
-    def to_json(self) -> dict[str, Any]:
-        """Plain-JSON form."""
-        return {
-            "constraint": self.constraint,
-            "joint": self.joint,
-            "time_s": self.time_s,
-            "value": self.value,
-            "limit": self.limit,
-            "message": self.message,
         }
 
 

@@ -24,10 +24,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planner.dynamics import ActuatorSet
-from planner.errors import PlannerError
+from planner.errors import PlannerError, Violation
 from planner.machines.schema import ArmModel
 from planner.trajectory.constraints import ExternalLoad, ToolForce
-from planner.trajectory.result import JointTrajectory, Violation
+from planner.trajectory.result import JointTrajectory
 
 if TYPE_CHECKING:
     from planner.sim import ArmReference, ArmSimulator, ControllerConfig, SimResult
@@ -272,12 +272,13 @@ def verify_trajectory(
                 violations.append(
                     Violation(
                         constraint,
-                        name,
-                        first(over),
-                        float(val.max()),
-                        float(limit),
+                        f"joint {name}, t = {first(over):.3f} s",
                         f"joint {name}: simulated {constraint} reaches {val.max():.4g} {u}, "
                         f"limit {limit:.4g} {u}",
+                        joint=name,
+                        time_s=first(over),
+                        value=float(val.max()),
+                        limit=float(limit),
                     )
                 )
         out = (q[:, j] < lo[j] - _TOL) | (q[:, j] > hi[j] + _TOL)
@@ -288,24 +289,26 @@ def verify_trajectory(
             violations.append(
                 Violation(
                     "joint_limit",
-                    name,
-                    first(out),
-                    worst,
-                    float(hi[j] if worst > hi[j] else lo[j]),
+                    f"joint {name}, t = {first(out):.3f} s",
                     f"joint {name} leaves its travel [{lo[j]:.4g}, {hi[j]:.4g}] {unit}: "
                     f"reaches {worst:.4g} {unit}",
+                    joint=name,
+                    time_s=first(out),
+                    value=worst,
+                    limit=float(hi[j] if worst > hi[j] else lo[j]),
                 )
             )
     if err.max() > tracking_tolerance_m:
         violations.append(
             Violation(
                 "tracking",
-                "",
-                first(err > tracking_tolerance_m),
-                float(err.max()),
-                tracking_tolerance_m,
+                f"tool tip, t = {first(err > tracking_tolerance_m):.3f} s",
                 f"the tool tip strays {1e3 * err.max():.3g} mm from the plan "
                 f"(tolerance {1e3 * tracking_tolerance_m:.3g} mm)",
+                joint="",
+                time_s=first(err > tracking_tolerance_m),
+                value=float(err.max()),
+                limit=tracking_tolerance_m,
             )
         )
     T = trajectory.duration_s

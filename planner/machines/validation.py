@@ -1,0 +1,111 @@
+"""Pydantic validation errors as one line per problem: ``dotted.path: message``.
+
+Machine descriptions, mission files and batch studies all report a failed validation the same
+way: the path of the failing field (list items by name where the raw data gives them one), what
+is wrong, and for an unknown or missing field the keys allowed there or the field's description.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from pydantic import BaseModel, ValidationError
+
+__all__ = ["Problem", "format_validation_error", "validation_problems"]
+
+
+@dataclass(frozen=True)
+class Problem:
+    """One failed field: its dotted ``path`` ("(top level)" for the whole document) and
+    ``message``."""
+
+    path: str
+    message: str
+
+
+def _union_tag(part: object) -> bool:
+    # pydantic names the branch of a union in the location ("ExplicitSoil", "literal['dry']")
+    return isinstance(part, str) and ("[" in part or part[:1].isupper())
+
+
+def _model_at(root: type[BaseModel] | None, loc: Sequence[int | str]) -> type[BaseModel] | None:
+    model: object = root
+    for part in loc:
+        if isinstance(part, int):
+            continue
+        if not (isinstance(model, type) and issubclass(model, BaseModel)):
+            return None
+        info = model.model_fields.get(str(part))
+        if info is None:
+            return None
+        model = _inner_model(info.annotation)
+    return model if isinstance(model, type) and issubclass(model, BaseModel) else None
+
+
+def _inner_model(annotation: object) -> type[BaseModel] | None:
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return annotation
+    for arg in getattr(annotation, "__args__", ()) or ():
+        inner = _inner_model(arg)
+        if inner is not None:
+            return inner
+    return None
+
+
+def _labels(loc: Sequence[int | str], data: object) -> list[str]:
+    # list indices become the item's name (or id) where the raw data gives one
+    out: list[str] = []
+    node = data
+    for p in loc:
+        label = str(p)
+        if isinstance(node, list) and isinstance(p, int) and p < len(node):
+            item = node[p]
+            if isinstance(item, dict) and isinstance(item.get("name"), str):
+                label = item["name"]
+            node = item
+        elif isinstance(node, dict):
+            node = node.get(p)
+        else:
+            node = None
+        out.append(label)
+    return out
+
+
+def validation_problems(
+    exc: ValidationError, model: type[BaseModel] | None = None, data: object = None
+) -> list[Problem]:
+    """The problems of ``exc``, in order, duplicates dropped.
+
+    Args:
+        exc: the error of ``model.model_validate(data)``.
+        model: the validated model: unknown fields then list the allowed keys, and missing
+            ones their description.
+        data: the raw data: list items in paths then show their ``name``.
+    """
+    out: list[Problem] = []
+    for err in exc.errors():
+        loc = tuple(p for p in err["loc"] if not _union_tag(p))
+        path = ".".join(_labels(loc, data)) or "(top level)"
+        msg = str(err["msg"]).removeprefix("Value error, ")
+        if model is not None and err["type"] == "extra_forbidden":
+            parent = _model_at(model, loc[:-1])
+            allowed = sorted(parent.model_fields) if parent is not None else []
+            msg = f"unknown field; allowed here: {', '.join(allowed)}"
+        elif model is not None and err["type"] == "missing":
+            parent = _model_at(model, loc[:-1])
+            info = parent.model_fields.get(str(loc[-1])) if parent is not None and loc else None
+            desc = f" ({info.description})" if info is not None and info.description else ""
+            msg = f"required field missing{desc}"
+        problem = Problem(path, msg)
+        if problem not in out:
+            out.append(problem)
+    return out
+
+
+def format_validation_error(
+    exc: ValidationError, data: object = None, model: type[BaseModel] | None = None
+) -> str:
+    """One line per problem, ``dotted.path: message``, joined by "; " (see
+    :func:`validation_problems`)."""
+    return "; ".join(f"{p.path}: {p.message}" for p in validation_problems(exc, model, data))
