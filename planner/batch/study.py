@@ -43,6 +43,7 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from planner.data import missions_dir
 from planner.errors import InputError, PlannerError
 from planner.machines.loader import format_validation_error, load_model, read_yaml
 from planner.machines.units import DIMENSIONS, UNITS, UnitError, to_si
@@ -774,8 +775,6 @@ def study_json_schema() -> dict[str, Any]:
 def write_study_schema(path: Path | None = None) -> Path:
     """Write :func:`study_json_schema` to ``path`` (default: the published one in
     ``missions/studies/study.schema.json``)."""
-    from planner.machines.loader import repo_root
-
-    target = path or repo_root() / "missions" / "studies" / "study.schema.json"
+    target = path or missions_dir() / "studies" / "study.schema.json"
     target.write_text(json.dumps(study_json_schema(), indent=2) + "\n", encoding="utf-8")
     return target

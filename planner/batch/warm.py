@@ -31,13 +31,14 @@ def warm_up() -> None:
     """Load the compiled kernels a mission case calls: a short verified arm move (the arm
     simulator's compiled engine and the toppra path dynamics) and a route over the bundled
     example site (the routing kernels)."""
-    from planner.machines.loader import load_arm, load_vehicle, repo_root
+    from planner.data import missions_dir
+    from planner.machines.loader import load_arm, load_vehicle
 
     arm = load_arm("auger_arm")
     q0 = np.array([0.0 if j.continuous else 0.5 * (j.lower.v + j.upper.v) for j in arm.joints])
     q1 = q0 + np.array([0.01, 0.01, 0.1])
     planner.trajectory.plan_move(arm, q0, q1, method="toppra", verify=True)
-    sites = repo_root() / "missions" / "sites"
+    sites = missions_dir() / "sites"
     ctx = planner.routing.prepare_site(
         planner.routing.load_site(sites / "hanford_200w.geojson"),
         terrain_path=sites / "hanford_200w_dem.asc",

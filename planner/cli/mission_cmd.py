@@ -8,7 +8,7 @@ from typing import Annotated
 import typer
 
 from planner.cli.common import EXIT_INFEASIBLE, cli_errors
-from planner.machines import repo_root
+from planner.data import example_mission
 from planner.mission import MissionPlan, load_mission, plan_mission, prepare_mission, write_outputs
 
 __all__ = ["DEMO_MISSION", "DEMO_OUT", "demo_mission", "register"]
@@ -44,7 +44,7 @@ def _summary(plan: MissionPlan, out: Path) -> str:
 def demo_mission(out_dir: Path = DEMO_OUT, workers: int | None = None) -> MissionPlan:
     """Plan the bundled auger mission (``missions/auger_3x3.yaml``), write its outputs to
     ``out_dir`` and print a short summary (feasible, total time, trips, samples, the report)."""
-    mission = load_mission(repo_root() / "missions" / DEMO_MISSION)
+    mission = load_mission(example_mission(DEMO_MISSION))
     plan = plan_mission(mission, workers=workers)
     write_outputs(plan, Path(out_dir))
     typer.echo(_summary(plan, Path(out_dir)))

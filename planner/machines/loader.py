@@ -24,6 +24,8 @@ from typing import Any
 import yaml
 from pydantic import ValidationError
 
+from planner.data import data_dir
+from planner.data import models_dir as bundled_models_dir
 from planner.errors import ModelFileError
 from planner.machines.paths import PathError, resolve_parent
 from planner.machines.schema import ArmModel, VehicleModel
@@ -45,14 +47,17 @@ MachineModel = ArmModel | VehicleModel
 
 
 def repo_root() -> Path:
-    """The project folder that holds ``models/``, ``missions/`` and ``config/``."""
-    return Path(__file__).resolve().parents[2]
+    """The folder that holds the bundled ``models/``, ``missions/`` and ``config/``: the
+    package data (:func:`planner.data.data_dir`), so that it is there in an installed package
+    too (in the repository, its entries link to the folders at the top). Kept for existing
+    callers; new code uses :mod:`planner.data`."""
+    return data_dir()
 
 
 def models_dir() -> Path:
     """Folder of the bundled machine descriptions (``$PLANNER_MODELS_DIR`` overrides it)."""
     env = os.environ.get("PLANNER_MODELS_DIR")
-    return Path(env) if env else repo_root() / "models"
+    return Path(env) if env else bundled_models_dir()
 
 
 def bundled_models() -> list[str]:

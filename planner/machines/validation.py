@@ -29,6 +29,20 @@ def _union_tag(part: object) -> bool:
     return isinstance(part, str) and ("[" in part or part[:1].isupper())
 
 
+def _clean_loc(loc: Sequence[int | str], model: type[BaseModel] | None) -> tuple[int | str, ...]:
+    # Without the model, a field name cannot be told from a union tag: keep every part.
+    if model is None:
+        return tuple(loc)
+    out: list[int | str] = []
+    for part in loc:
+        if _union_tag(part):
+            here = _model_at(model, out)
+            if here is None or str(part) not in here.model_fields:
+                continue
+        out.append(part)
+    return tuple(out)
+
+
 def _model_at(root: type[BaseModel] | None, loc: Sequence[int | str]) -> type[BaseModel] | None:
     model: object = root
     for part in loc:
@@ -85,7 +99,7 @@ def validation_problems(
     """
     out: list[Problem] = []
     for err in exc.errors():
-        loc = tuple(p for p in err["loc"] if not _union_tag(p))
+        loc = _clean_loc(err["loc"], model)
         path = ".".join(_labels(loc, data)) or "(top level)"
         msg = str(err["msg"]).removeprefix("Value error, ")
         if model is not None and err["type"] == "extra_forbidden":

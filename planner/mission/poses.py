@@ -25,8 +25,9 @@ from numpy.typing import NDArray
 from shapely.geometry import MultiPoint, Point, Polygon
 from shapely.ops import unary_union
 
+from planner.data import config_file
 from planner.errors import InputError, ModelFileError
-from planner.machines import ArmModel, VehicleModel, read_yaml, repo_root
+from planner.machines import ArmModel, VehicleModel, read_yaml
 from planner.mission.schema import Mission, MountSpec
 from planner.routing.site import Site
 from planner.routing.terrain import Terrain
@@ -98,7 +99,7 @@ def load_mount(arm: ArmModel, spec: MountSpec | None, drill_position_m: float) -
         return ArmMount(
             np.asarray(spec.origin_m, float), _rotation(arm, yaw), reach, "mission file: mount"
         )
-    path = repo_root() / "config" / "arm_mounts.yaml"
+    path = config_file("arm_mounts.yaml")
     data: Any = read_yaml(path)
     key = "auger_arm" if _is_auger(arm) else "trailer_arm"
     entry = data.get(key) if isinstance(data, dict) else None

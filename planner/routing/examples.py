@@ -146,7 +146,7 @@ def write_example_site(folder: Path) -> list[Path]:
 
 
 if __name__ == "__main__":  # pragma: no cover - a generator script
-    from planner.machines.loader import repo_root
+    from planner.data import missions_dir
 
-    for written in write_example_site(repo_root() / "missions" / "sites"):
+    for written in write_example_site(missions_dir() / "sites"):
         print(written)
