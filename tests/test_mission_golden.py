@@ -12,7 +12,10 @@ import json
 import math
 from pathlib import Path
 
+import jsonschema
 import pytest
+
+from planner.mission import plan_json_schema
 
 GOLDEN = Path(__file__).resolve().parent / "golden"
 _spec = importlib.util.spec_from_file_location("golden_regenerate", GOLDEN / "regenerate.py")
@@ -59,6 +62,7 @@ def differences(expected: object, actual: object, path: str = "") -> list[str]:
 def test_bundled_mission_plan_matches_golden(name: str, tmp_path: Path) -> None:
     expected = json.loads((GOLDEN / f"{name}.plan.json").read_text(encoding="utf-8"))
     actual = json.loads(regenerate.golden_plan(name, tmp_path / name).read_text(encoding="utf-8"))
+    jsonschema.validate(actual, plan_json_schema())
     diff = differences(expected, actual)
     assert not diff, (
         f"{len(diff)} differences from tests/golden/{name}.plan.json (if intended, run "
