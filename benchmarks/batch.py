@@ -33,8 +33,9 @@ from typing import Any
 
 import pandas as pd
 
+from planner.batch.loading import load_study
 from planner.batch.runner import run_cases_inline, run_study
-from planner.batch.study import Study, expand_cases, load_study, resolve_case_function
+from planner.batch.study import Study, expand_cases, resolve_case_function
 from planner.machines import repo_root
 
 STUDIES = repo_root() / "missions" / "studies"

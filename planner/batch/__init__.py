@@ -1,7 +1,8 @@
 """Batch feasibility studies: sweeps over mission and machine values, run in a local process pool
 or on a Dask cluster, results in a parquet table that survives interruptions, and a summary page.
 
-Stages: :mod:`~planner.batch.study` (the study file, its cases and their ids) →
+Stages: :mod:`~planner.batch.study` (the study file, its cases and their ids; read and checked
+by :mod:`~planner.batch.loading`) →
 :mod:`~planner.batch.runner` (workers) → :mod:`~planner.batch.store` (``results.parquet``) →
 :mod:`~planner.batch.summary` (``summary.html``). Case functions are in
 :mod:`~planner.batch.cases`; building a case's mission in :mod:`~planner.batch.missions`.
@@ -10,10 +11,11 @@ Stages: :mod:`~planner.batch.study` (the study file, its cases and their ids) �
 from __future__ import annotations
 
 import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from planner.batch.cases import CaseOutcome, auger_drill_case, drill_steady, mission_case
+    from planner.batch.loading import load_study
     from planner.batch.runner import StudyInterrupted, StudyRun, default_workers, run_study
     from planner.batch.store import ResultStore, StudyChangedError, read_results
     from planner.batch.study import (
@@ -23,7 +25,6 @@ if TYPE_CHECKING:
         StudyError,
         case_id_for,
         expand_cases,
-        load_study,
         study_hash,
         study_json_schema,
     )
@@ -49,14 +50,14 @@ _WHERE = {
     "StudyError": "study",
     "case_id_for": "study",
     "expand_cases": "study",
-    "load_study": "study",
+    "load_study": "loading",
     "study_hash": "study",
     "study_json_schema": "study",
     "write_summary": "summary",
 }
 
 
-def __getattr__(name: str) -> Any:
+def __getattr__(name: str) -> object:
     module = _WHERE.get(name)
     if module is None:
         raise AttributeError(f"module 'planner.batch' has no attribute {name!r}")

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from planner.batch.missions import load_case_mission, plan_case_mission
 from planner.batch.study import Case, CaseParam
 from planner.machines.loader import load_arm
 from planner.machines.schema import ArmModel, Joint
@@ -183,13 +184,9 @@ def check_mission_override(mission_path: Path, path: str, value: Any) -> None:
     Raises:
         PlannerError: unknown path, a value the mission schema refuses (naming the field).
     """
-    from planner.batch.missions import load_case_mission
-
     load_case_mission(mission_path, {path: value}, {})
 
 
 def mission_case(case: Case) -> Any:
     """Plan the case's mission: the base (or generated) mission with the case's overrides."""
-    from planner.batch.missions import plan_case_mission
-
     return plan_case_mission(case)

@@ -16,8 +16,6 @@ and planar terrain, then validated and planned by :mod:`planner.mission`.
 
 from __future__ import annotations
 
-import copy
-import importlib
 import json
 import math
 import tempfile
@@ -27,19 +25,23 @@ from typing import Any
 
 import numpy as np
 import yaml
-from pydantic import ValidationError
 
-from planner.batch.study import Case, expand_wildcards
+from planner.batch.study import Case
 from planner.errors import InputError
-from planner.machines.loader import format_validation_error, read_yaml
-from planner.machines.paths import PathError, resolve_parent
-from planner.machines.units import UNITS, UnitError, to_si
+from planner.machines.paths import expand_wildcards
+from planner.machines.units import to_si
+from planner.mission import Mission, MissionError, MissionPlan, load_mission, plan_mission
+from planner.mission.loading import read_mission_tree, validate_mission
+from planner.mission.overrides import RawTree
+from planner.mission.overrides import apply_mission_overrides as set_mission_values
+from planner.mission.schema import SiteSpec
 
 __all__ = [
     "TERRAIN_FIELDS",
     "MissionOverrideError",
     "apply_mission_overrides",
     "case_mission_dict",
+    "check_mission_override",
     "generate_site",
     "load_case_mission",
     "model_slot",
@@ -50,84 +52,11 @@ __all__ = [
 TERRAIN_FIELDS = {"slope_deg": 0.0, "aspect_deg": 0.0}
 """``terrain.*`` case parameters and their defaults (level ground)."""
 
-# field-name suffix -> (dimension, unit the field is in); longest suffixes first
-_SUFFIX_UNITS = (
-    ("_m_per_rev", "lead", "m/rev"),
-    ("_m_per_s", "speed", "m/s"),
-    ("_Nm", "torque", "N*m"),
-    ("_kg", "mass", "kg"),
-    ("_deg", "angle", "deg"),
-    ("_N", "force", "N"),
-    ("_m", "length", "m"),
-    ("_s", "time", "s"),
-)
-
-
-class MissionOverrideError(InputError):
-    """A ``mission.*`` override that does not fit the mission file.
-
-    Attributes:
-        path: the dotted path in the mission file.
-    """
-
-    def __init__(self, origin: str, path: str, message: str, hint: str = "") -> None:
-        self.path = path
-        super().__init__(f"{origin}: mission.{path}: {message}", hint)
+MissionOverrideError = MissionError
+"""A ``mission.*`` override that does not fit the mission file (the mission stage's error)."""
 
 
 # --------------------------------------------------------------------------- overrides
-
-
-def _mission_model() -> Any:
-    from planner.mission.schema import Mission
-
-    return Mission
-
-
-def _validated_dump(data: Any, origin: str) -> dict[str, Any]:
-    if not isinstance(data, dict):
-        raise InputError(f"{origin}: a mission file must be a mapping at the top level")
-    try:
-        mission = _mission_model().model_validate(data)
-    except ValidationError as exc:
-        raise InputError(f"{origin}: {format_validation_error(exc)}") from exc
-    out: dict[str, Any] = mission.model_dump(mode="json")
-    return out
-
-
-def _convert(field: str, value: Any, origin: str, path: str) -> Any:
-    if not (isinstance(value, Mapping) and "value" in value and "unit" in value):
-        return copy.deepcopy(value)
-    for suffix, dim, unit in _SUFFIX_UNITS:
-        if field.endswith(suffix):
-            try:
-                si = to_si(float(value["value"]), str(value["unit"]), dim)
-            except UnitError as exc:
-                raise MissionOverrideError(origin, path, str(exc)) from exc
-            return si / UNITS[unit][1]
-    raise MissionOverrideError(
-        origin, path, f"field {field!r} takes a plain number", "give the value without a unit"
-    )
-
-
-def _expand_soil(node: dict[str, Any], key: str) -> None:
-    # A soil preset name stands for its torque and thrust; an axis may set either.
-    if key == "soil" and isinstance(node[key], str):
-        from planner.mission.schema import SOIL_PRESETS
-
-        torque, thrust = SOIL_PRESETS[node[key]]
-        node[key] = {"torque_Nm": torque, "thrust_N": thrust}
-
-
-def _set(data: dict[str, Any], path: str, value: Any, origin: str) -> None:
-    try:
-        node, key = resolve_parent(data, path, item_keys=("id", "name"), on_enter=_expand_soil)
-    except PathError as exc:
-        raise MissionOverrideError(origin, path, exc.message, exc.hint) from exc
-    if isinstance(node, list):
-        node[int(key)] = copy.deepcopy(value)
-    else:
-        node[str(key)] = _convert(str(key), value, origin, path)
 
 
 def _wildcard_view(data: Any) -> Any:
@@ -145,44 +74,49 @@ def _wildcard_view(data: Any) -> Any:
     return data
 
 
-def apply_mission_overrides(
-    data: dict[str, Any], overrides: Mapping[str, Any], origin: str
-) -> dict[str, Any]:
-    """A copy of the (defaults-filled) mission dict with dotted-path ``overrides`` applied.
+def apply_mission_overrides(data: RawTree, overrides: Mapping[str, object], origin: str) -> RawTree:
+    """A copy of the (defaults-filled) mission dict with dotted-path ``overrides`` applied; a
+    ``*`` in a path stands for every item (:func:`planner.machines.paths.expand_wildcards`),
+    each value is set by the mission stage's setter
+    (:func:`planner.mission.overrides.set_mission_value`).
 
     Raises:
-        MissionOverrideError: unknown path or a unit that does not fit the field.
+        MissionError: unknown path or a unit that does not fit the field.
     """
-    out = copy.deepcopy(data)
     try:
-        concrete = expand_wildcards(_wildcard_view(out), overrides, origin)
+        concrete = expand_wildcards(_wildcard_view(data), overrides, origin)
     except InputError as exc:
-        raise MissionOverrideError(origin, "", exc.message) from exc
-    for path, value in concrete.items():
-        _set(out, path, value, origin)
-    return out
+        raise MissionError(origin, "", exc.message) from exc
+    return set_mission_values(data, concrete, origin)
 
 
-def model_slot(data: Mapping[str, Any], key: str, mission_dir: Path) -> tuple[str, str]:
+def model_slot(mission: Mission, key: str, mission_dir: Path) -> tuple[str, str]:
     """Which machine of the mission ``models.<key>`` means: ("arm" | "vehicle", its source).
 
     Raises:
         InputError: the key names neither the mission's arm nor its vehicle.
     """
-    machines = data.get("machines") or {}
-    arm = machines.get("arm") or (
-        "auger_arm" if data.get("mode") == "onboard_auger" else "trailer_arm"
+    arm = mission.machines.arm or (
+        "auger_arm" if mission.mode == "onboard_auger" else "trailer_arm"
     )
-    vehicle = machines.get("vehicle") or "guide_vehicle"
-    for slot, source in (("arm", str(arm)), ("vehicle", str(vehicle))):
+    vehicle = mission.machines.vehicle
+    for slot, source in (("arm", arm), ("vehicle", vehicle)):
         if key in (slot, source, Path(source).stem):
             path = mission_dir / source
             return slot, str(path) if path.is_file() else source
     raise InputError(
-        f"models.{key}: the mission uses arm {Path(str(arm)).stem!r} and vehicle "
-        f"{Path(str(vehicle)).stem!r}",
+        f"models.{key}: the mission uses arm {Path(arm).stem!r} and vehicle {Path(vehicle).stem!r}",
         "write models.arm.<path> / models.vehicle.<path>, or models.<that name>.<path>",
     )
+
+
+def check_mission_override(mission_path: Path, path: str, value: object) -> None:
+    """Check that ``mission.<path> = value`` applies to the base mission and validates.
+
+    Raises:
+        PlannerError: unknown path, a value the mission schema refuses (naming the field).
+    """
+    load_case_mission(mission_path, {path: value}, {})
 
 
 # --------------------------------------------------------------------------- generated sites
@@ -343,62 +277,63 @@ def write_plane_terrain(
 
 def case_mission_dict(
     mission_path: Path,
-    mission_overrides: Mapping[str, Any],
-    model_overrides: Mapping[str, Mapping[str, Any]],
+    mission_overrides: Mapping[str, object],
+    model_overrides: Mapping[str, Mapping[str, object]],
     work_dir: Path,
     site: Mapping[str, Any] | None = None,
-    terrain: Mapping[str, Any] | None = None,
-) -> dict[str, Any]:
+    terrain: Mapping[str, float] | None = None,
+) -> RawTree:
     """The case's mission as a dict (paths absolute), files it needs written to ``work_dir``.
 
     Raises:
         InputError: a bad base mission, override, model key or generated site.
     """
     origin = str(mission_path)
-    raw = read_yaml(mission_path)
     base_dir = mission_path.parent
-    data = _validated_dump(raw, origin)
-    site_spec = data["site"]
-    site_spec["map"] = str((base_dir / site_spec["map"]).resolve())
-    if site_spec.get("terrain"):
-        site_spec["terrain"] = str((base_dir / site_spec["terrain"]).resolve())
-    machines = data["machines"]
-    for slot in ("arm", "vehicle"):
-        if machines.get(slot) and (base_dir / machines[slot]).is_file():
-            machines[slot] = str((base_dir / machines[slot]).resolve())
+    m = validate_mission(read_mission_tree(mission_path), origin)
+    site_spec = SiteSpec(
+        map=str((base_dir / m.site.map).resolve()),
+        terrain=str((base_dir / m.site.terrain).resolve()) if m.site.terrain else None,
+    )
+    machines = m.machines.model_copy(
+        update={
+            slot: str((base_dir / name).resolve())
+            for slot, name in (("arm", m.machines.arm), ("vehicle", m.machines.vehicle))
+            if name and (base_dir / name).is_file()
+        }
+    )
+    generated: dict[str, Any] | None = None
     if site is not None:
-        gen = generate_site(site)
+        generated = generate_site(site)
         map_path = work_dir / "site.geojson"
-        map_path.write_text(json.dumps(gen["geojson"]), encoding="utf-8")
-        site_spec["map"] = str(map_path)
-        site_spec["terrain"] = None
-        data["base"] = gen["base"]
-        template = data["points"][0]
-        data["points"] = [
-            {**template, **p, "soil": site["soil"], "depth_m": site["depth_sample_m"]}
-            for p in gen["points"]
-        ]
+        map_path.write_text(json.dumps(generated["geojson"]), encoding="utf-8")
+        site_spec = SiteSpec(map=str(map_path), terrain=None)
     if terrain is not None and any(terrain.get(k, 0.0) for k in TERRAIN_FIELDS):
         dem = write_plane_terrain(
-            Path(site_spec["map"]),
+            Path(site_spec.map),
             float(terrain.get("slope_deg", 0.0)),
             float(terrain.get("aspect_deg", 0.0)),
             work_dir / "terrain.asc",
         )
-        site_spec["terrain"] = str(dem)
+        site_spec = site_spec.model_copy(update={"terrain": str(dem)})
     for key, ov in model_overrides.items():
-        slot, _ = model_slot(data, key, base_dir)
-        machines[f"{slot}_overrides"] = {**machines.get(f"{slot}_overrides", {}), **ov}
+        slot, _ = model_slot(m, key, base_dir)
+        if slot == "arm":
+            update = {"arm_overrides": {**machines.arm_overrides, **ov}}
+        else:
+            update = {"vehicle_overrides": {**machines.vehicle_overrides, **ov}}
+        machines = machines.model_copy(update=update)
+    data: RawTree = m.model_copy(update={"site": site_spec, "machines": machines}).model_dump(
+        mode="json"
+    )
+    if generated is not None and site is not None:
+        template = m.points[0].model_dump(mode="json")
+        data["base"] = generated["base"]
+        data["points"] = [
+            {**template, **p, "soil": site["soil"], "depth_m": site["depth_sample_m"]}
+            for p in generated["points"]
+        ]
     return apply_mission_overrides(data, mission_overrides, origin)
-
-
-def _load_mission_file(path: Path) -> Any:
-    mission_pkg = importlib.import_module("planner.mission")
-    loader = getattr(mission_pkg, "load_mission", None)
-    if loader is not None:
-        return loader(path)
-    data = read_yaml(path)
-    return _mission_model().model_validate(data)
 
 
 def load_case_mission(
@@ -407,7 +342,7 @@ def load_case_mission(
     model_overrides: Mapping[str, Mapping[str, Any]],
     site: Mapping[str, Any] | None = None,
     terrain: Mapping[str, Any] | None = None,
-) -> Any:
+) -> Mission:
     """Validate the case's mission through the mission loader (see :func:`case_mission_dict`).
 
     Raises:
@@ -420,7 +355,7 @@ def load_case_mission(
         )
         path = work / "mission.yaml"
         path.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
-        return _load_mission_file(path)
+        return load_mission(path)
 
 
 def _terrain_of(case: Case) -> dict[str, Any] | None:
@@ -435,9 +370,8 @@ def _terrain_of(case: Case) -> dict[str, Any] | None:
     return out
 
 
-def plan_case_mission(case: Case) -> Any:
-    """Plan the case's mission with :func:`planner.mission.plan_mission` (a ``MissionPlan``)."""
-    mission_pkg = importlib.import_module("planner.mission")
+def plan_case_mission(case: Case) -> MissionPlan:
+    """Plan the case's mission with :func:`planner.mission.plan_mission`."""
     if case.mission_path is None:
         raise InputError("the study has no base mission", "add mission: <file> to the study")
     model_ov = {k: case.model_overrides(k) for k in case.model_keys()}
@@ -455,4 +389,4 @@ def plan_case_mission(case: Case) -> Any:
         path.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
         # One process per case: the study's pool (or Dask) already spreads cases over the
         # cores, and a mission's own arm-move workers on top would oversubscribe them.
-        return mission_pkg.plan_mission(mission_pkg.load_mission(path), workers=1)
+        return plan_mission(load_mission(path), workers=1)

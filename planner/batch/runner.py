@@ -22,14 +22,22 @@ import signal
 import sys
 import time
 from collections import deque
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from planner.batch.study import Case, Study, expand_cases, resolve_case_function, study_hash
+from planner.batch.study import (
+    Case,
+    CaseFunction,
+    CaseResult,
+    Study,
+    expand_cases,
+    resolve_case_function,
+    study_hash,
+)
 from planner.errors import InfeasibleError, InputError, PlannerError
 
 if TYPE_CHECKING:
@@ -99,40 +107,44 @@ def default_workers() -> int:
 
 # --------------------------------------------------------------------------- one case
 
-_FUNCS: dict[str, Callable[[Case], Any]] = {}
+_FUNCS: dict[str, CaseFunction] = {}
 
 
-def _func(spec: str) -> Callable[[Case], Any]:
+def _func(spec: str) -> CaseFunction:
     f = _FUNCS.get(spec)
     if f is None:
         f = _FUNCS[spec] = resolve_case_function(spec)
     return f
 
 
-def _get(result: Any, key: str) -> Any:
-    if isinstance(result, Mapping):
-        return result.get(key)
-    return getattr(result, key, None)
-
-
-def outcome_of(result: Any) -> dict[str, Any]:
-    """The outcome columns of whatever a case function returned (``MissionPlan``,
-    :class:`~planner.batch.cases.CaseOutcome`, a mapping).
+def outcome_of(result: object) -> dict[str, object]:
+    """The outcome columns of what a case function returned: a
+    :class:`~planner.batch.study.CaseResult` (``MissionPlan``,
+    :class:`~planner.batch.cases.CaseOutcome`) or a mapping with its keys.
 
     Raises:
-        TypeError: it has no ``feasible``.
+        TypeError: it has no ``feasible``, or a duration that is not a number.
     """
-    feasible = _get(result, "feasible")
+    if isinstance(result, Mapping):
+        feasible, dur, binding = (
+            result.get(k) for k in ("feasible", "total_duration_s", "binding_constraint")
+        )
+    elif isinstance(result, CaseResult):
+        feasible, dur, binding = (
+            result.feasible,
+            result.total_duration_s,
+            result.binding_constraint,
+        )
+    else:
+        feasible = dur = binding = None
     if feasible is None:
         raise TypeError(f"the case function returned {type(result).__name__} without 'feasible'")
-    dur = _get(result, "total_duration_s")
-    binding = _get(result, "binding_constraint")
-    if binding is not None and not isinstance(binding, str):
-        binding = str(_get(binding, "constraint") or binding)
+    if dur is not None and not isinstance(dur, int | float):
+        raise TypeError(f"the case function returned total_duration_s = {dur!r}, not a number")
     return {
         "feasible": bool(feasible),
         "total_duration_s": float(dur) if dur is not None else math.nan,
-        "binding_constraint": binding if binding else None,
+        "binding_constraint": str(binding) if binding else None,
         "error": None,
     }
 

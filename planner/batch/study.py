@@ -38,15 +38,16 @@ import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, Protocol, runtime_checkable
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from planner.data import missions_dir
-from planner.errors import InputError, PlannerError
-from planner.machines.loader import format_validation_error, load_model, read_yaml
-from planner.machines.units import DIMENSIONS, UNITS, UnitError, to_si
+from planner.errors import InputError
+from planner.machines.loader import load_model
+from planner.machines.paths import expand_wildcards
+from planner.machines.units import DIMENSIONS, UNITS, to_si
 
 __all__ = [
     "NAMESPACES",
@@ -62,7 +63,6 @@ __all__ = [
     "canonical_json",
     "case_id_for",
     "expand_cases",
-    "load_study",
     "resolve_case_function",
     "study_hash",
     "study_json_schema",
@@ -342,31 +342,6 @@ def case_id_for(parameters: Mapping[str, Any]) -> str:
 # --------------------------------------------------------------------------- loading
 
 
-def load_study(path: str | Path) -> tuple[Study, Path]:
-    """Read, validate and check a study file: every axis path, range and unit.
-
-    Returns:
-        the study and its absolute path.
-
-    Raises:
-        StudyError: bad YAML, an unknown field, an axis with an unknown path, an empty range,
-            a value in a unit of the wrong dimension, a case function that cannot be imported.
-    """
-    p = Path(path).resolve()
-    try:
-        data = read_yaml(p)
-    except PlannerError as exc:
-        raise StudyError(str(path), "", exc.message, exc.hint) from exc
-    if not isinstance(data, dict):
-        raise StudyError(str(path), "", "a study file must be a mapping at the top level")
-    try:
-        study = Study.model_validate(data)
-    except ValidationError as exc:
-        raise StudyError(str(path), "", format_validation_error(exc)) from exc
-    check_study(study, p)
-    return study, p
-
-
 def _axis_label(i: int, axis: Axis) -> str:
     return f"axes[{i}] ({axis.column})"
 
@@ -424,16 +399,37 @@ def _check_unit_values(values: list[Any], file: str, label: str) -> None:
             )
 
 
-def resolve_case_function(spec: str) -> Callable[[Case], Any]:
+@runtime_checkable
+class CaseResult(Protocol):
+    """What a case function returns (``MissionPlan`` and
+    :class:`~planner.batch.cases.CaseOutcome` are ones); a mapping with these keys does too."""
+
+    @property
+    def feasible(self) -> bool | None: ...
+    @property
+    def total_duration_s(self) -> float: ...
+    @property
+    def binding_constraint(self) -> str | None: ...
+
+
+CaseFunction = Callable[[Case], CaseResult | Mapping[str, object]]
+"""A case function: ``module:function`` of a study's ``case_function``."""
+
+
+def resolve_case_function(spec: str) -> CaseFunction:
     """Import ``module:function``.
 
     Raises:
-        InputError: the module or function does not exist.
+        InputError: the module or function does not exist, or the module cannot be imported
+            (a module of this package that fails to import is a bug, and raises as such).
     """
     module_name, _, func_name = spec.partition(":")
     try:
         module = importlib.import_module(module_name)
     except ImportError as exc:
+        missing = isinstance(exc, ModuleNotFoundError) and exc.name == module_name
+        if module_name.split(".")[0] == "planner" and not missing:
+            raise
         raise InputError(
             f"case_function {spec!r}: cannot import {module_name!r}: {exc}",
             "give module:function of an importable module (installed or on PYTHONPATH)",
@@ -441,207 +437,16 @@ def resolve_case_function(spec: str) -> Callable[[Case], Any]:
     func = getattr(module, func_name, None)
     if not callable(func):
         raise InputError(f"case_function {spec!r}: {module_name} has no function {func_name!r}")
-    return func
-
-
-def check_study(study: Study, study_path: Path) -> None:
-    """Check every axis against what it overrides (see :func:`load_study`)."""
-    file = str(study_path)
-    try:
-        func = resolve_case_function(study.case_function)
-    except InputError as exc:
-        raise StudyError(file, "case_function", exc.message, exc.hint) from exc
-    case_params: Mapping[str, CaseParam] = getattr(func, "case_params", {})
-    if study.mission is not None and not (study_path.parent / study.mission).is_file():
-        raise StudyError(
-            file, "mission", f"no such file {study.mission!r}", "the path is relative to the study"
-        )
-    if study.sampling.method == "grid" and study.axes:
-        n = 1
-        for i, axis in enumerate(study.axes):
-            n *= len(_axis_values(axis, file, _axis_label(i, axis)))
-        if n > 10_000_000:
-            raise StudyError(file, "axes", f"the grid has {n} cases", "sample it (lhs/random)")
-    columns: set[str] = set()
-    for i, axis in enumerate(study.axes):
-        label = _axis_label(i, axis)
-        if axis.column in columns:
-            raise StudyError(file, label, f"column {axis.column!r} used twice", "set name:")
-        columns.add(axis.column)
-        if axis.range is not None:
-            _check_range(axis.range, file, label)
-            probe = [_from_unit(axis.range, 0.0), _from_unit(axis.range, 1.0)]
-            targets = [(str(axis.path), v) for v in probe]
-        elif axis.values is not None:
-            vals = _axis_values(axis, file, label)
-            _check_unit_values(vals, file, label)
-            targets = [(str(axis.path), v) for v in vals]
-        else:
-            assert axis.choices is not None
-            if not axis.choices:
-                raise StudyError(file, label, "choices is empty", "give at least one choice")
-            targets = [(p, v) for c in axis.choices for p, v in c.set.items()]
-            _check_unit_values([v for _, v in targets], file, label)
-        for path, value in targets:
-            _check_target(study, study_path, path, value, case_params, file, label)
-
-
-def _check_target(
-    study: Study,
-    study_path: Path,
-    path: str,
-    value: Any,
-    case_params: Mapping[str, CaseParam],
-    file: str,
-    label: str,
-) -> None:
-    ns, _, rest = path.partition(".")
-    if ns not in NAMESPACES or not rest:
-        raise StudyError(
-            file,
-            label,
-            f"path {path!r} does not start with a namespace",
-            f"start it with one of {', '.join(n + '.' for n in NAMESPACES)}",
-        )
-    if ns == "models":
-        key, _, model_path = rest.partition(".")
-        if not model_path:
-            raise StudyError(file, label, f"path {path!r} names no field of model {key!r}")
-        try:
-            source = _model_source(study, study_path, key)
-        except PlannerError as exc:
-            raise StudyError(file, label, exc.message, exc.hint) from exc
-        try:
-            load_model(source, expand_wildcards_model(source, {model_path: value}))
-        except PlannerError as exc:
-            raise StudyError(file, label, f"{path} = {_show(value)}: {exc}") from exc
-    elif ns == "case":
-        if rest not in case_params:
-            raise StudyError(
-                file,
-                label,
-                f"{study.case_function} takes no parameter {rest!r}",
-                f"its case parameters are {sorted(case_params) or 'none'}",
-            )
-        try:
-            _case_param_value(value, case_params[rest])
-        except (UnitError, ValueError, KeyError) as exc:
-            raise StudyError(file, label, f"{path} = {_show(value)}: {exc}") from exc
-    elif ns == "terrain":
-        from planner.batch.missions import TERRAIN_FIELDS
-
-        if rest not in TERRAIN_FIELDS:
-            raise StudyError(
-                file,
-                label,
-                f"no terrain field {rest!r}",
-                f"terrain fields are {sorted(TERRAIN_FIELDS)} (a plane replacing the terrain)",
-            )
-        if study.mission is None:
-            raise StudyError(file, label, "terrain.* axes need a base `mission:` file")
-        try:
-            _case_param_value(value, CaseParam("angle", 0.0))
-        except (UnitError, ValueError, KeyError) as exc:
-            raise StudyError(file, label, f"{path} = {_show(value)}: {exc}") from exc
-    elif ns == "site":
-        if study.generate is None:
-            raise StudyError(file, label, "site.* axes need a `generate:` section")
-        if rest not in SiteGenerator.model_fields:
-            raise StudyError(
-                file,
-                label,
-                f"the site generator has no field {rest!r}",
-                f"fields are {sorted(SiteGenerator.model_fields)}",
-            )
-        try:
-            SiteGenerator.model_validate({**study.generate.model_dump(), rest: _plain(value)})
-        except ValidationError as exc:
-            raise StudyError(file, label, format_validation_error(exc)) from exc
-    else:
-        if study.mission is None:
-            raise StudyError(file, label, "mission.* axes need a base `mission:` file")
-        # Imported here: the mission planner is a later stage, and only mission axes need it.
-        from planner.batch.cases import check_mission_override
-
-        try:
-            check_mission_override(study_path.parent / study.mission, rest, value)
-        except PlannerError as exc:
-            raise StudyError(file, label, f"{path} = {_show(value)}: {exc}") from exc
-
-
-def _model_source(study: Study, study_path: Path, key: str) -> str:
-    """The model file or bundled name behind ``models.<key>`` for checking an axis."""
-    if key in study.models:
-        candidate = study_path.parent / study.models[key]
-        return str(candidate) if candidate.is_file() else study.models[key]
-    if study.mission is not None and study.case_function == DEFAULT_CASE_FUNCTION:
-        from planner.batch.missions import model_slot
-
-        mission_path = study_path.parent / study.mission
-        data = read_yaml(mission_path)
-        return model_slot(data if isinstance(data, dict) else {}, key, mission_path.parent)[1]
-    return key
-
-
-def _show(value: Any) -> str:
-    if isinstance(value, Mapping) and "value" in value:
-        return f"{value['value']} {value.get('unit', '')}".strip()
-    return repr(value)
+    case_function: CaseFunction = func
+    return case_function
 
 
 def _plain(value: Any) -> Any:
+    """A ``{value, unit}`` as its SI number (a value in an unknown unit as given)."""
     if isinstance(value, Mapping) and "value" in value:
         unit = value.get("unit")
         return float(value["value"]) * UNITS[unit][1] if unit in UNITS else value["value"]
     return value
-
-
-def expand_wildcards(data: Any, overrides: Mapping[str, Any], origin: str) -> dict[str, Any]:
-    """Replace ``*`` in dotted paths by every key (mapping) or item name/index (list) of ``data``.
-
-    Raises:
-        InputError: a path whose part before ``*`` does not exist.
-    """
-    out: dict[str, Any] = {}
-    for path, value in overrides.items():
-        for concrete in _expand(data, str(path).split("."), [], origin, str(path)):
-            out[concrete] = value
-    return out
-
-
-def _expand(node: Any, parts: list[str], done: list[str], origin: str, path: str) -> list[str]:
-    if not parts:
-        return [".".join(done)]
-    head, tail = parts[0], parts[1:]
-    if head != "*":
-        if isinstance(node, dict):
-            child = node.get(head)
-        elif isinstance(node, list):
-            child = next((x for x in node if isinstance(x, dict) and x.get("name") == head), None)
-            if child is None and head.isdigit() and int(head) < len(node):
-                child = node[int(head)]
-        else:
-            child = None
-        if child is None or "*" not in tail:
-            return [".".join([*done, head, *tail])]
-        return _expand(child, tail, [*done, head], origin, path)
-    if isinstance(node, dict):
-        keys = list(node)
-        children = list(node.values())
-    elif isinstance(node, list):
-        keys = [
-            str(x["name"]) if isinstance(x, dict) and "name" in x else str(k)
-            for k, x in enumerate(node)
-        ]
-        children = list(node)
-    else:
-        raise InputError(f"{origin}: {path}: '*' at {'.'.join(done)}, which is not a list or map")
-    if not keys:
-        raise InputError(f"{origin}: {path}: '*' at {'.'.join(done)} matches nothing (empty)")
-    out: list[str] = []
-    for k, child in zip(keys, children, strict=True):
-        out.extend(_expand(child, tail, [*done, k], origin, path))
-    return out
 
 
 def expand_wildcards_model(source: str, overrides: Mapping[str, Any]) -> dict[str, Any]:

@@ -49,8 +49,9 @@ def register(app: typer.Typer) -> None:
         study file or folder, 130 when interrupted (rerun the same command to continue).
         """
         # Imported here so that `planner --help` stays fast.
+        from planner.batch.loading import load_study
         from planner.batch.runner import run_study
-        from planner.batch.study import expand_cases, load_study
+        from planner.batch.study import expand_cases
         from planner.errors import InputError
 
         study, path = load_study(study_file)

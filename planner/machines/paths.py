@@ -7,10 +7,12 @@ so that they agree on what a path means and on how a wrong one is reported.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
-__all__ = ["PathError", "list_index", "resolve_parent"]
+from planner.errors import InputError
+
+__all__ = ["PathError", "expand_wildcards", "list_index", "resolve_parent"]
 
 
 class PathError(Exception):
@@ -95,3 +97,57 @@ def resolve_parent(
         else:
             raise PathError(here, f"{here} is a value, not a mapping", "")
     raise PathError(str(path), "empty path", "give a dotted path such as joints.shoulder.link")
+
+
+def expand_wildcards(
+    data: object, overrides: Mapping[str, object], origin: str
+) -> dict[str, object]:
+    """Replace ``*`` in dotted paths by every key (mapping) or item name/index (list) of ``data``.
+
+    ``{"points.*.depth_m": 0.1}`` over a tree whose ``points`` are named A1 and A2 becomes
+    ``{"points.A1.depth_m": 0.1, "points.A2.depth_m": 0.1}``; a path without ``*`` is kept.
+
+    Raises:
+        InputError: a ``*`` at a plain value or at an empty list or mapping.
+    """
+    out: dict[str, object] = {}
+    for path, value in overrides.items():
+        for concrete in _expand(data, str(path).split("."), [], origin, str(path)):
+            out[concrete] = value
+    return out
+
+
+def _expand(node: object, parts: list[str], done: list[str], origin: str, path: str) -> list[str]:
+    if not parts:
+        return [".".join(done)]
+    head, tail = parts[0], parts[1:]
+    if head != "*":
+        child: object = None
+        if isinstance(node, dict):
+            child = node.get(head)
+        elif isinstance(node, list):
+            child = next((x for x in node if isinstance(x, dict) and x.get("name") == head), None)
+            if child is None and head.isdigit() and int(head) < len(node):
+                child = node[int(head)]
+        if child is None or "*" not in tail:
+            return [".".join([*done, head, *tail])]
+        return _expand(child, tail, [*done, head], origin, path)
+    keys: list[str]
+    children: list[object]
+    if isinstance(node, dict):
+        keys = [str(k) for k in node]
+        children = list(node.values())
+    elif isinstance(node, list):
+        keys = [
+            str(x["name"]) if isinstance(x, dict) and "name" in x else str(k)
+            for k, x in enumerate(node)
+        ]
+        children = list(node)
+    else:
+        raise InputError(f"{origin}: {path}: '*' at {'.'.join(done)}, which is not a list or map")
+    if not keys:
+        raise InputError(f"{origin}: {path}: '*' at {'.'.join(done)} matches nothing (empty)")
+    out: list[str] = []
+    for k, child in zip(keys, children, strict=True):
+        out.extend(_expand(child, tail, [*done, k], origin, path))
+    return out
