@@ -1,4 +1,4 @@
-"""Benchmark of issue 3: time-optimal arm moves under the DC-motor limits.
+"""Benchmark: time-optimal arm moves under the DC-motor limits.
 
 On seeded random moves per arm across the joint ranges it prints:
 

@@ -1,4 +1,4 @@
-"""Time-optimal trajectories under the DC-motor limits (issue 3): the √x convexification is
+"""Time-optimal trajectories under the DC-motor limits: the √x convexification is
 conservative in the exact model, plans track in the simulator, bad input is answered."""
 
 from __future__ import annotations

@@ -27,7 +27,7 @@ from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wai
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from planner.batch.study import (
     Case,
@@ -42,6 +42,7 @@ from planner.errors import InfeasibleError, InputError, PlannerError
 
 if TYPE_CHECKING:
     import pandas as pd
+    from distributed import Client
 
     from planner.batch.store import ResultStore
 
@@ -149,7 +150,7 @@ def outcome_of(result: object) -> dict[str, object]:
     }
 
 
-def evaluate_case(func_spec: str, case: Case) -> dict[str, Any]:
+def evaluate_case(func_spec: str, case: Case) -> dict[str, object]:
     """Run one case; never raises for an ``Exception`` (it becomes the row's ``error``).
 
     ``KeyboardInterrupt`` and ``SystemExit`` pass through: an interrupted case is not a result.
@@ -175,7 +176,7 @@ def evaluate_case(func_spec: str, case: Case) -> dict[str, Any]:
     return out
 
 
-def run_chunk(func_spec: str, cases: Sequence[Case]) -> list[tuple[str, dict[str, Any]]]:
+def run_chunk(func_spec: str, cases: Sequence[Case]) -> list[tuple[str, dict[str, object]]]:
     """Run a chunk of cases in a worker: ``[(case_id, outcome columns), ...]``."""
     return [(c.case_id, evaluate_case(func_spec, c)) for c in cases]
 
@@ -186,7 +187,7 @@ def _worker_init(func_spec: str) -> None:
     _func(func_spec)  # import the case function (and its stack) once per worker
 
 
-def run_cases_inline(func_spec: str, cases: Sequence[Case]) -> list[dict[str, Any]]:
+def run_cases_inline(func_spec: str, cases: Sequence[Case]) -> list[dict[str, object]]:
     """Outcome columns of every case, computed in this process (the in-process baseline)."""
     return [evaluate_case(func_spec, c) for c in cases]
 
@@ -258,11 +259,12 @@ class _Collector:
         self.n = 0
         self._time_sum = 0.0
 
-    def take(self, rows: Sequence[tuple[str, Mapping[str, Any]]]) -> None:
+    def take(self, rows: Sequence[tuple[str, Mapping[str, object]]]) -> None:
         failed = 0
         for cid, out in rows:
             self.store.add(self.cases[cid], out)
-            self._time_sum += float(out.get("compute_time_s") or 0.0)
+            t = out.get("compute_time_s")
+            self._time_sum += float(t) if isinstance(t, int | float) else 0.0
             failed += out.get("error") is not None
         self.n += len(rows)
         self.progress.advance(len(rows), failed)
@@ -276,7 +278,7 @@ class _Collector:
         return max(1, min(size, math.ceil(remaining / (2 * workers))))
 
 
-def _died(case: Case, elapsed_s: float) -> list[tuple[str, dict[str, Any]]]:
+def _died(case: Case, elapsed_s: float) -> list[tuple[str, dict[str, object]]]:
     return [
         (
             case.case_id,
@@ -333,7 +335,7 @@ def _run_pool(func_spec: str, todo: list[Case], workers: int, collect: _Collecto
         )
 
     ex = new_pool()
-    inflight: dict[Future[list[tuple[str, dict[str, Any]]]], tuple[list[Case], float]] = {}
+    inflight: dict[Future[list[tuple[str, dict[str, object]]]], tuple[list[Case], float]] = {}
 
     def submit(chunk: list[Case]) -> bool:
         try:
@@ -391,7 +393,7 @@ def _run_inline(func_spec: str, todo: list[Case], collect: _Collector) -> None:
         collect.take(run_chunk(func_spec, [c]))
 
 
-def _dask_client(scheduler: Any) -> Any:
+def _dask_client(scheduler: str | Client) -> tuple[Client, bool]:
     try:
         from distributed import Client
     except ImportError as exc:
@@ -410,16 +412,18 @@ def _dask_client(scheduler: Any) -> Any:
         ) from exc
 
 
-def _run_dask(func_spec: str, todo: list[Case], scheduler: Any, collect: _Collector) -> str:
+def _run_dask(
+    func_spec: str, todo: list[Case], scheduler: str | Client, collect: _Collector
+) -> str:
     from distributed import as_completed
 
     client, owned = _dask_client(scheduler)
     try:
-        address = str(client.scheduler.address)
+        address = str(client.scheduler.address) if client.scheduler is not None else "?"
         workers = max(1, sum(client.nthreads().values()))
         queue: deque[Case] = deque(todo)
         singles: deque[Case] = deque()
-        chunks: dict[str, list[Case]] = {}
+        chunks: dict[object, list[Case]] = {}
         stream = as_completed(loop=client.loop, with_results=False)
 
         def submit(chunk: list[Case]) -> None:
@@ -466,7 +470,7 @@ def run_study(
     study_path: Path,
     out_dir: Path,
     workers: int | None = None,
-    scheduler: Any = None,
+    scheduler: str | Client | None = None,
     force: bool = False,
     progress: bool = True,
     summary: bool = True,

@@ -22,7 +22,6 @@ import time
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import pandas as pd
 
@@ -69,7 +68,7 @@ def _write_atomic_parquet(df: pd.DataFrame, path: Path) -> None:
     _fsync_dir(path.parent)
 
 
-def _rows_frame(rows: list[dict[str, Any]], param_columns: list[str]) -> pd.DataFrame:
+def _rows_frame(rows: list[dict[str, object]], param_columns: list[str]) -> pd.DataFrame:
     cols = ["case_id", *param_columns, *OUTCOME_COLUMNS]
     df = pd.DataFrame(rows, columns=cols)
     df["feasible"] = df["feasible"].astype("boolean")
@@ -113,7 +112,7 @@ class ResultStore:
     flush_rows: int = 500
 
     def __post_init__(self) -> None:
-        self._pending: list[dict[str, Any]] = []
+        self._pending: list[dict[str, object]] = []
         self._last_flush = time.monotonic()
         self._next_part = 0
         self._parts = self.out_dir / "parts"
@@ -121,7 +120,7 @@ class ResultStore:
     # ---------------------------------------------------------------- opening
 
     def open(
-        self, study_hash: str, study_dump: Mapping[str, Any], n_cases: int, force: bool
+        self, study_hash: str, study_dump: Mapping[str, object], n_cases: int, force: bool
     ) -> None:
         """Start the folder, or check that it belongs to this study.
 
@@ -161,7 +160,7 @@ class ResultStore:
 
     # ---------------------------------------------------------------- writing
 
-    def add(self, case: Case, outcome: Mapping[str, Any]) -> None:
+    def add(self, case: Case, outcome: Mapping[str, object]) -> None:
         """Queue one finished case's row; flush if due."""
         row = {"case_id": case.case_id, **case.params}
         row.update({k: outcome.get(k) for k in OUTCOME_COLUMNS})

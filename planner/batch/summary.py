@@ -13,7 +13,6 @@ import base64
 import html
 import io
 from pathlib import Path
-from typing import Any
 
 import matplotlib
 
@@ -22,6 +21,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
 
 from planner.batch.study import Study
 
@@ -36,7 +37,7 @@ def summary_axes(study: Study) -> tuple[str | None, str | None]:
     return x, y
 
 
-def _png(fig: Any) -> str:
+def _png(fig: Figure) -> str:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
     plt.close(fig)
@@ -98,7 +99,7 @@ def _binding_map(df: pd.DataFrame, x: str, y: str | None, log: set[str]) -> str:
 
 
 def _label_axes(
-    ax: Any, x: str, y: str | None, xl: list[str] | None, yl: list[str] | None, log: set[str]
+    ax: Axes, x: str, y: str | None, xl: list[str] | None, yl: list[str] | None, log: set[str]
 ) -> None:
     ax.set_xlabel(x)
     if xl is None and x in log:

@@ -19,7 +19,6 @@ import copy
 import os
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
 
 import yaml
 from pydantic import ValidationError
@@ -65,7 +64,7 @@ def bundled_models() -> list[str]:
     return sorted(p.stem for p in models_dir().glob("*.yaml"))
 
 
-def read_yaml(path: Path) -> Any:
+def read_yaml(path: Path) -> object:
     """Read a YAML file; syntax errors name the line and column.
 
     Raises:
@@ -104,7 +103,7 @@ def _resolve(name_or_path: str | Path, relative_to: Path | None = None) -> Path:
     )
 
 
-def _wrap_override(value: Any) -> Any:
+def _wrap_override(value: object) -> object:
     if isinstance(value, bool):
         return value
     if isinstance(value, int | float):
@@ -119,14 +118,14 @@ def _wrap_override(value: Any) -> Any:
 
 
 def apply_overrides(
-    data: dict[str, Any], overrides: Mapping[str, Any], origin: str
-) -> dict[str, Any]:
+    data: dict[str, object], overrides: Mapping[str, object], origin: str
+) -> dict[str, object]:
     """Return a copy of the raw model ``data`` with ``overrides`` applied.
 
     Raises:
         ModelFileError: an override path that does not exist (naming the keys that do).
     """
-    out = _tree_copy(data)
+    out = {str(k): _tree_copy(v) for k, v in data.items()}
     for path, value in overrides.items():
         try:
             node, key = resolve_parent(out, str(path), item_keys=("name",))
@@ -139,7 +138,7 @@ def apply_overrides(
     return out
 
 
-def _tree_copy(obj: Any) -> Any:
+def _tree_copy(obj: object) -> object:
     # Not copy.deepcopy: YAML anchors/aliases (``motor: *E0644``) load as one shared object, and
     # deepcopy keeps the sharing, so an override of one joint's motor would change them all.
     if isinstance(obj, dict):
@@ -149,7 +148,7 @@ def _tree_copy(obj: Any) -> Any:
     return copy.deepcopy(obj)
 
 
-def _merge_quantity(old: Any, value: Any) -> Any:
+def _merge_quantity(old: object, value: object) -> object:
     new = _wrap_override(value)
     # An override of a number keeps nothing of the old provenance but says it was overridden.
     if isinstance(old, dict) and "value" in old and isinstance(new, dict) and "value" in new:
@@ -161,7 +160,7 @@ def _merge_quantity(old: Any, value: Any) -> Any:
 
 def _raw(
     name_or_path: str | Path, relative_to: Path | None, depth: int
-) -> tuple[dict[str, Any], str]:
+) -> tuple[dict[str, object], str]:
     if depth > 8:
         raise ModelFileError(str(name_or_path), "extends", "too many levels of 'extends'")
     path = _resolve(name_or_path, relative_to)
@@ -182,7 +181,7 @@ def _raw(
 
 
 def load_model(
-    name_or_path: str | Path, overrides: Mapping[str, Any] | None = None
+    name_or_path: str | Path, overrides: Mapping[str, object] | None = None
 ) -> MachineModel:
     """Load a machine description by bundled name (``trailer_arm``, ``auger_arm``,
     ``guide_vehicle``) or path, apply ``overrides``, validate it.
@@ -207,7 +206,7 @@ def load_model(
         raise ModelFileError(origin, "", format_validation_error(exc, data)) from exc
 
 
-def load_arm(name_or_path: str | Path, overrides: Mapping[str, Any] | None = None) -> ArmModel:
+def load_arm(name_or_path: str | Path, overrides: Mapping[str, object] | None = None) -> ArmModel:
     """Load an arm description (see :func:`load_model`)."""
     model = load_model(name_or_path, overrides)
     if not isinstance(model, ArmModel):
@@ -216,7 +215,7 @@ def load_arm(name_or_path: str | Path, overrides: Mapping[str, Any] | None = Non
 
 
 def load_vehicle(
-    name_or_path: str | Path, overrides: Mapping[str, Any] | None = None
+    name_or_path: str | Path, overrides: Mapping[str, object] | None = None
 ) -> VehicleModel:
     """Load a vehicle description (see :func:`load_model`)."""
     model = load_model(name_or_path, overrides)

@@ -8,7 +8,6 @@ so that they agree on what a path means and on how a wrong one is reported.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any
 
 from planner.errors import InputError
 
@@ -31,7 +30,9 @@ class PathError(Exception):
         super().__init__(f"{message} ({hint})" if hint else message)
 
 
-def list_index(items: list[Any], key: str, item_keys: Sequence[str] = ("name", "id")) -> int | None:
+def list_index(
+    items: list[object], key: str, item_keys: Sequence[str] = ("name", "id")
+) -> int | None:
     """Index of the item whose ``name``/``id`` is ``key`` (or of index ``key``), else None."""
     for k, item in enumerate(items):
         if isinstance(item, dict) and any(item.get(f) == key for f in item_keys):
@@ -42,13 +43,13 @@ def list_index(items: list[Any], key: str, item_keys: Sequence[str] = ("name", "
 
 
 def resolve_parent(
-    data: Any,
+    data: object,
     path: str,
     *,
     create: bool = False,
     item_keys: Sequence[str] = ("name", "id"),
-    on_enter: Callable[[dict[str, Any], str], None] | None = None,
-) -> tuple[dict[str, Any] | list[Any], str | int]:
+    on_enter: Callable[[dict[str, object], str], None] | None = None,
+) -> tuple[dict[str, object] | list[object], str | int]:
     """Walk ``path`` in ``data`` and return ``(container, key)`` of its last part.
 
     Args:
@@ -64,7 +65,7 @@ def resolve_parent(
         PathError: the path leaves the tree (unknown key or item, or through a plain value).
     """
     parts = str(path).split(".")
-    node: Any = data
+    node: object = data
     for i, part in enumerate(parts):
         last = i == len(parts) - 1
         here = ".".join(parts[: i + 1])

@@ -18,7 +18,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -100,7 +99,7 @@ def load_mount(arm: ArmModel, spec: MountSpec | None, drill_position_m: float) -
             np.asarray(spec.origin_m, float), _rotation(arm, yaw), reach, "mission file: mount"
         )
     path = config_file("arm_mounts.yaml")
-    data: Any = read_yaml(path)
+    data = read_yaml(path)
     key = "auger_arm" if _is_auger(arm) else "trailer_arm"
     entry = data.get(key) if isinstance(data, dict) else None
     if not isinstance(entry, dict):

@@ -12,13 +12,16 @@ import base64
 import html
 import io
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
+from shapely.geometry.base import BaseGeometry
 
 from planner.mission.cycle import TRACE_BLOCK_S, PlannedMove
 from planner.mission.results import StopRecord
@@ -42,20 +45,20 @@ _COLORS = {
 }
 
 
-def _png(fig: Any) -> str:
+def _png(fig: Figure) -> str:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=90, bbox_inches="tight")
     plt.close(fig)
     return base64.b64encode(buf.getvalue()).decode("ascii")
 
 
-def _poly(ax: Any, geom: Any, **kw: Any) -> None:
+def _poly(ax: Axes, geom: BaseGeometry, color: str, alpha: float) -> None:
     polys = list(geom.geoms) if hasattr(geom, "geoms") else [geom]
     for p in polys:
         if p.is_empty:
             continue
         x, y = p.exterior.xy
-        ax.fill(x, y, **kw)
+        ax.fill(x, y, color=color, alpha=alpha)
 
 
 def _map_figure(plan: MissionPlan) -> str:
@@ -230,7 +233,7 @@ def _electrical_figure(plan: MissionPlan) -> tuple[str, str] | None:
     return _png(fig), note
 
 
-def _table(rows: list[list[Any]], head: list[str]) -> str:
+def _table(rows: list[list[object]], head: list[str]) -> str:
     h = "".join(f"<th>{html.escape(str(x))}</th>" for x in head)
     body = "".join(
         "<tr>" + "".join(f"<td>{html.escape(_fmt(x))}</td>" for x in r) + "</tr>" for r in rows
@@ -238,7 +241,7 @@ def _table(rows: list[list[Any]], head: list[str]) -> str:
     return f"<table><thead><tr>{h}</tr></thead><tbody>{body}</tbody></table>"
 
 
-def _fmt(x: Any) -> str:
+def _fmt(x: object) -> str:
     if isinstance(x, float):
         if abs(x) < 1e-9:  # numerical dust of a joint that does not move
             return "0"

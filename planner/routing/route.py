@@ -1,6 +1,6 @@
 """The routing library API: plan one drive leg on a site, time it, verify it by simulation.
 
-Typical use (issue 5 plans many legs on one site, so the site is prepared once)::
+Typical use (a mission plans many legs on one site, so the site is prepared once)::
 
     ctx = prepare_site(load_site("missions/sites/hanford_200w.geojson"),
                        terrain_path="missions/sites/hanford_200w_dem.asc")
