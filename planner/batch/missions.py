@@ -21,20 +21,23 @@ import math
 import tempfile
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import TypedDict
 
 import numpy as np
 import yaml
+from pydantic import ValidationError
 
-from planner.batch.study import Case
+from planner.batch.study import Case, SiteGenerator
 from planner.errors import InputError
 from planner.machines.paths import expand_wildcards
 from planner.machines.units import to_si
+from planner.machines.validation import format_validation_error
 from planner.mission import Mission, MissionError, MissionPlan, load_mission, plan_mission
 from planner.mission.loading import read_mission_tree, validate_mission
 from planner.mission.overrides import RawTree
 from planner.mission.overrides import apply_mission_overrides as set_mission_values
 from planner.mission.schema import SiteSpec
+from planner.routing.site import LocalFrame
 
 __all__ = [
     "TERRAIN_FIELDS",
@@ -59,7 +62,7 @@ MissionOverrideError = MissionError
 # --------------------------------------------------------------------------- overrides
 
 
-def _wildcard_view(data: Any) -> Any:
+def _wildcard_view(data: object) -> object:
     """The mission with list items keyed by ``id`` for wildcard expansion (``name`` is used by
     :func:`expand_wildcards`)."""
     if isinstance(data, dict):
@@ -122,14 +125,22 @@ def check_mission_override(mission_path: Path, path: str, value: object) -> None
 # --------------------------------------------------------------------------- generated sites
 
 
-def _polygon_ll(frame: Any, xy: list[tuple[float, float]]) -> list[list[float]]:
+class GeneratedSite(TypedDict):
+    """A generated site: its GeoJSON map, the base pose and the points (lon/lat, deg)."""
+
+    geojson: dict[str, object]
+    base: dict[str, float]
+    points: list[dict[str, str | float]]
+
+
+def _polygon_ll(frame: LocalFrame, xy: list[tuple[float, float]]) -> list[list[float]]:
     xs = np.array([p[0] for p in xy] + [xy[0][0]])
     ys = np.array([p[1] for p in xy] + [xy[0][1]])
     lon, lat = frame.to_lonlat(xs, ys)
     return [[round(float(a), 8), round(float(b), 8)] for a, b in zip(lon, lat, strict=True)]
 
 
-def generate_site(gen: Mapping[str, Any]) -> dict[str, Any]:
+def generate_site(fields: Mapping[str, object]) -> GeneratedSite:
     """A random site from the generator fields (see :class:`~planner.batch.study.SiteGenerator`).
 
     The boundary is a rectangle ``width_m`` × ``depth_m`` with corners jittered by up to 5 %,
@@ -142,16 +153,19 @@ def generate_site(gen: Mapping[str, Any]) -> dict[str, Any]:
         "points": [{id, lon_deg, lat_deg}]}``.
 
     Raises:
-        InputError: the points do not fit on the open ground.
+        InputError: a generator field out of range, or the points do not fit on the open ground.
     """
+    try:
+        gen = SiteGenerator.model_validate(dict(fields))
+    except ValidationError as exc:
+        raise InputError(f"site generator: {format_validation_error(exc)}") from exc
+
     from shapely.geometry import Point, Polygon, box
     from shapely.ops import unary_union
 
-    from planner.routing.site import LocalFrame
-
-    rng = np.random.default_rng(int(gen["seed"]))
-    w, d = float(gen["width_m"]), float(gen["depth_m"])
-    frame = LocalFrame(lon0_deg=float(gen["lon_deg"]), lat0_deg=float(gen["lat_deg"]))
+    rng = np.random.default_rng(gen.seed)
+    w, d = gen.width_m, gen.depth_m
+    frame = LocalFrame(lon0_deg=gen.lon_deg, lat0_deg=gen.lat_deg)
     jit = rng.uniform(-0.05, 0.05, size=(4, 2)) * [w, d]
     corners = [(-w / 2, -d / 2), (w / 2, -d / 2), (w / 2, d / 2), (-w / 2, d / 2)]
     boundary_xy = [
@@ -161,9 +175,9 @@ def generate_site(gen: Mapping[str, Any]) -> dict[str, Any]:
     bx0, by0 = -w / 2 + 0.05 * w + 2.0, -d / 2 + 0.05 * d + 2.0
     base = box(bx0, by0, bx0 + 12.0, by0 + 10.0)
     obstacles: list[Polygon] = []
-    size = float(gen["obstacle_size_m"])
-    for _ in range(int(gen["n_obstacles"]) * 20):
-        if len(obstacles) >= int(gen["n_obstacles"]):
+    size = gen.obstacle_size_m
+    for _ in range(gen.n_obstacles * 20):
+        if len(obstacles) >= gen.n_obstacles:
             break
         cx, cy = rng.uniform(-w / 2, w / 2), rng.uniform(-d / 2, d / 2)
         lx, ly = rng.uniform(0.5, 1.5, size=2) * size
@@ -181,21 +195,19 @@ def generate_site(gen: Mapping[str, Any]) -> dict[str, Any]:
         poly = Polygon(pts)
         if boundary.buffer(-6.0).contains(poly) and poly.distance(base) > 8.0:
             obstacles.append(poly)
-    blocked = unary_union(
-        [o.buffer(float(gen["clearance_m"])) for o in obstacles] + [base.buffer(10.0)]
-    )
+    blocked = unary_union([o.buffer(gen.clearance_m) for o in obstacles] + [base.buffer(10.0)])
     free = boundary.buffer(-8.0).difference(blocked)
     points: list[tuple[float, float]] = []
     minx, miny, maxx, maxy = free.bounds if not free.is_empty else (0.0, 0.0, 0.0, 0.0)
-    for _ in range(int(gen["n_points"]) * 200):
-        if len(points) >= int(gen["n_points"]) or free.is_empty:
+    for _ in range(gen.n_points * 200):
+        if len(points) >= gen.n_points or free.is_empty:
             break
         x, y = float(rng.uniform(minx, maxx)), float(rng.uniform(miny, maxy))
         if free.contains(Point(x, y)) and all(math.hypot(x - a, y - b) >= 5.0 for a, b in points):
             points.append((x, y))
-    if len(points) < int(gen["n_points"]):
+    if len(points) < gen.n_points:
         raise InputError(
-            f"site generator (seed {gen['seed']}): only {len(points)} of {gen['n_points']} points "
+            f"site generator (seed {gen.seed}): only {len(points)} of {gen.n_points} points "
             "fit on the open ground",
             "enlarge width_m/depth_m, or lower n_points, n_obstacles or clearance_m",
         )
@@ -228,14 +240,14 @@ def generate_site(gen: Mapping[str, Any]) -> dict[str, Any]:
     c = base.centroid
     blon, blat = frame.to_lonlat(float(c.x), float(c.y))
     plon, plat = frame.to_lonlat(np.array([p[0] for p in points]), np.array([p[1] for p in points]))
-    return {
-        "geojson": {"type": "FeatureCollection", "name": "generated", "features": features},
-        "base": {"lon_deg": float(blon), "lat_deg": float(blat), "heading_deg": 45.0},
-        "points": [
+    return GeneratedSite(
+        geojson={"type": "FeatureCollection", "name": "generated", "features": features},
+        base={"lon_deg": float(blon), "lat_deg": float(blat), "heading_deg": 45.0},
+        points=[
             {"id": f"P{k + 1:02d}", "lon_deg": float(a), "lat_deg": float(b)}
             for k, (a, b) in enumerate(zip(plon, plat, strict=True))
         ],
-    }
+    )
 
 
 def write_plane_terrain(
@@ -280,7 +292,7 @@ def case_mission_dict(
     mission_overrides: Mapping[str, object],
     model_overrides: Mapping[str, Mapping[str, object]],
     work_dir: Path,
-    site: Mapping[str, Any] | None = None,
+    site: Mapping[str, object] | None = None,
     terrain: Mapping[str, float] | None = None,
 ) -> RawTree:
     """The case's mission as a dict (paths absolute), files it needs written to ``work_dir``.
@@ -302,7 +314,7 @@ def case_mission_dict(
             if name and (base_dir / name).is_file()
         }
     )
-    generated: dict[str, Any] | None = None
+    generated: GeneratedSite | None = None
     if site is not None:
         generated = generate_site(site)
         map_path = work_dir / "site.geojson"
@@ -338,10 +350,10 @@ def case_mission_dict(
 
 def load_case_mission(
     mission_path: Path,
-    mission_overrides: Mapping[str, Any],
-    model_overrides: Mapping[str, Mapping[str, Any]],
-    site: Mapping[str, Any] | None = None,
-    terrain: Mapping[str, Any] | None = None,
+    mission_overrides: Mapping[str, object],
+    model_overrides: Mapping[str, Mapping[str, object]],
+    site: Mapping[str, object] | None = None,
+    terrain: Mapping[str, float] | None = None,
 ) -> Mission:
     """Validate the case's mission through the mission loader (see :func:`case_mission_dict`).
 
@@ -358,15 +370,18 @@ def load_case_mission(
         return load_mission(path)
 
 
-def _terrain_of(case: Case) -> dict[str, Any] | None:
+def _terrain_of(case: Case) -> dict[str, float] | None:
     vals = {k[8:]: v for k, v in case.overrides.items() if k.startswith("terrain.")}
     if not vals:
         return None
     out = dict(TERRAIN_FIELDS)
     for k, v in vals.items():
         if isinstance(v, Mapping):
-            v = to_si(float(v["value"]), str(v["unit"]), "angle") * 180.0 / math.pi
-        out[k] = float(v)
+            out[k] = to_si(float(v["value"]), str(v["unit"]), "angle") * 180.0 / math.pi
+        elif isinstance(v, int | float):
+            out[k] = float(v)
+        else:
+            raise InputError(f"terrain.{k} = {v!r}: give a number (deg) or {{value, unit}}")
     return out
 
 

@@ -38,7 +38,7 @@ import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal, Protocol, runtime_checkable
+from typing import Literal, Protocol, runtime_checkable
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
@@ -121,7 +121,7 @@ class Choice(_Strict):
     """One option of a choice axis: a label and the overrides it sets together."""
 
     label: str = Field(min_length=1, description="the value of the axis' column for this choice")
-    set: dict[str, Any] = Field(
+    set: dict[str, object] = Field(
         min_length=1, description="full axis paths (models./mission./site./case.) to values"
     )
 
@@ -272,13 +272,13 @@ class Case:
 
     case_id: str
     index: int
-    params: dict[str, Any]
-    overrides: dict[str, Any]
+    params: dict[str, object]
+    overrides: dict[str, object]
     mission_path: str | None = None
     models: dict[str, str] = field(default_factory=dict)
-    site: dict[str, Any] | None = None
+    site: dict[str, object] | None = None
 
-    def model_overrides(self, key: str) -> dict[str, Any]:
+    def model_overrides(self, key: str) -> dict[str, object]:
         """Overrides of ``models.<key>.*`` as :func:`planner.machines.apply_overrides` takes."""
         prefix = f"models.{key}."
         return {k[len(prefix) :]: v for k, v in self.overrides.items() if k.startswith(prefix)}
@@ -287,7 +287,7 @@ class Case:
         """The model keys this case overrides."""
         return sorted({k.split(".")[1] for k in self.overrides if k.startswith("models.")})
 
-    def mission_overrides(self) -> dict[str, Any]:
+    def mission_overrides(self) -> dict[str, object]:
         """Overrides of ``mission.*`` (dotted paths in the mission file)."""
         return {k[8:]: v for k, v in self.overrides.items() if k.startswith("mission.")}
 
@@ -301,7 +301,7 @@ class Case:
         return _case_param_value(raw, spec)
 
 
-def _case_param_value(raw: Any, spec: CaseParam) -> float | str:
+def _case_param_value(raw: object, spec: CaseParam) -> float | str:
     if spec.dimension == "text":
         if not isinstance(raw, str):
             raise ValueError(f"expected a text value, got {raw!r}")
@@ -313,7 +313,7 @@ def _case_param_value(raw: Any, spec: CaseParam) -> float | str:
     return float(raw)
 
 
-def _norm(value: Any) -> Any:
+def _norm(value: object) -> object:
     """Canonical form for hashing: numbers as floats, {value, unit} as SI floats."""
     if isinstance(value, bool) or value is None or isinstance(value, str):
         return value
@@ -329,12 +329,12 @@ def _norm(value: Any) -> Any:
     return str(value)
 
 
-def canonical_json(obj: Any) -> str:
+def canonical_json(obj: object) -> str:
     """Canonical JSON: sorted keys, no spaces, numbers as floats (``repr``: exact, stable)."""
     return json.dumps(_norm(obj), sort_keys=True, separators=(",", ":"), allow_nan=False)
 
 
-def case_id_for(parameters: Mapping[str, Any]) -> str:
+def case_id_for(parameters: Mapping[str, object]) -> str:
     """The stable id of a case from its ``{path: value}`` mapping (16 hex digits)."""
     return hashlib.sha256(canonical_json(dict(parameters)).encode()).hexdigest()[:16]
 
@@ -346,7 +346,7 @@ def _axis_label(i: int, axis: Axis) -> str:
     return f"axes[{i}] ({axis.column})"
 
 
-def _axis_values(axis: Axis, file: str, label: str) -> list[Any]:
+def _axis_values(axis: Axis, file: str, label: str) -> list[object]:
     """Grid values of an axis (as override values; ranges as {value, unit} or SI floats)."""
     if axis.values is not None:
         if not axis.values:
@@ -365,7 +365,7 @@ def _axis_values(axis: Axis, file: str, label: str) -> list[Any]:
     return [_from_unit(r, u) for u in np.linspace(0.0, 1.0, r.steps)]
 
 
-def _from_unit(r: RangeSpec, u: float) -> Any:
+def _from_unit(r: RangeSpec, u: float) -> object:
     """The point at fraction ``u`` ∈ [0, 1] of a range, as an override value."""
     if r.log:
         x = math.exp(math.log(r.low) + u * (math.log(r.high) - math.log(r.low)))
@@ -391,7 +391,7 @@ def _check_range(r: RangeSpec, file: str, label: str) -> None:
         raise StudyError(file, label, f"unknown unit {r.unit!r}", "see planner.machines.units")
 
 
-def _check_unit_values(values: list[Any], file: str, label: str) -> None:
+def _check_unit_values(values: list[object], file: str, label: str) -> None:
     for v in values:
         if isinstance(v, Mapping) and v.get("unit") not in UNITS:
             raise StudyError(
@@ -441,7 +441,7 @@ def resolve_case_function(spec: str) -> CaseFunction:
     return case_function
 
 
-def _plain(value: Any) -> Any:
+def _plain(value: object) -> object:
     """A ``{value, unit}`` as its SI number (a value in an unknown unit as given)."""
     if isinstance(value, Mapping) and "value" in value:
         unit = value.get("unit")
@@ -449,7 +449,7 @@ def _plain(value: Any) -> Any:
     return value
 
 
-def expand_wildcards_model(source: str, overrides: Mapping[str, Any]) -> dict[str, Any]:
+def expand_wildcards_model(source: str, overrides: Mapping[str, object]) -> dict[str, object]:
     """:func:`expand_wildcards` against a machine model (validated, so list items have names)."""
     if not any("*" in str(k).split(".") for k in overrides):
         return dict(overrides)
@@ -471,10 +471,10 @@ def _sample_units(study: Study) -> np.ndarray:
     return np.random.default_rng(s.seed).random((s.n, d))
 
 
-def _sampled_value(axis: Axis, u: float) -> Any:
+def _sampled_value(axis: Axis, u: float) -> object:
     if axis.range is not None:
         return _from_unit(axis.range, u)
-    options: list[Any]
+    options: list[object]
     if axis.values is not None:
         options = [v.model_dump() if isinstance(v, UnitValue) else v for v in axis.values]
     else:
@@ -483,13 +483,15 @@ def _sampled_value(axis: Axis, u: float) -> Any:
     return options[min(int(u * len(options)), len(options) - 1)]
 
 
-def _column_value(value: Any) -> Any:
+def _column_value(value: object) -> float | str | bool:
     """The results-table value: SI float for numbers, the string/bool itself otherwise."""
     if isinstance(value, bool | str):
         return value
     if isinstance(value, Mapping):
         return float(value["value"]) * UNITS[str(value["unit"])][1]
-    return float(value)
+    if isinstance(value, int | float):
+        return float(value)
+    raise StudyError("", "", f"axis value {value!r} is not a number, text or {{value, unit}}")
 
 
 def expand_cases(study: Study, study_path: Path) -> list[Case]:
@@ -502,7 +504,7 @@ def expand_cases(study: Study, study_path: Path) -> list[Case]:
     axes = study.axes
     file = str(study_path)
     if not axes:
-        rows: list[list[Any]] = [[]]
+        rows: list[list[object]] = [[]]
     elif study.sampling.method == "grid":
         rows = [
             list(r)
@@ -521,8 +523,8 @@ def expand_cases(study: Study, study_path: Path) -> list[Case]:
     cases: list[Case] = []
     seen: set[str] = set()
     for row in rows:
-        overrides: dict[str, Any] = {}
-        params: dict[str, Any] = {}
+        overrides: dict[str, object] = {}
+        params: dict[str, object] = {}
         for axis, value in zip(axes, row, strict=True):
             params[axis.column] = _column_value(value)
             if axis.choices is not None:
@@ -555,7 +557,7 @@ def expand_cases(study: Study, study_path: Path) -> list[Case]:
     return cases
 
 
-def _choices(axes: list[Axis], params: dict[str, Any]) -> list[tuple[Axis, Any]]:
+def _choices(axes: list[Axis], params: dict[str, object]) -> list[tuple[Axis, object]]:
     return [(a, params[a.column]) for a in axes if a.choices is not None]
 
 
@@ -569,7 +571,7 @@ def study_hash(study: Study, study_path: Path) -> str:
     return h.hexdigest()
 
 
-def study_json_schema() -> dict[str, Any]:
+def study_json_schema() -> dict[str, object]:
     """The JSON Schema of study files (published as ``missions/studies/study.schema.json``)."""
     schema = Study.model_json_schema()
     schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"

@@ -51,6 +51,7 @@ from planner.dynamics import ActuatorSet, RigidBody
 from planner.errors import InfeasibleError, InputError, PlannerError
 from planner.machines import ArmModel
 from planner.mission.schema import AugerSpec, SafetySpec
+from planner.trajectory.result import MoveResult
 
 __all__ = [
     "TRACE_BLOCK_S",
@@ -226,7 +227,7 @@ class PlannedMove:
 
     kind: str
     label: str
-    result: Any
+    result: MoveResult
     cache_key: str
     cache_hit: bool
     payload_kg: float

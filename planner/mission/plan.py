@@ -52,6 +52,7 @@ from planner.mission.poses import StopPose, load_mount
 from planner.mission.prepare import Pose, Prepared, prepare_mission
 from planner.mission.results import (
     ActivityRecord,
+    BindingRecord,
     LegRecord,
     MoveRecord,
     PlanDocument,
@@ -198,7 +199,15 @@ def _move_record(key: str, mv: PlannedMove) -> MoveRecord:
         verified=mv.verified,
         max_voltage_V=[float(v) for v in res.max_voltage_V],
         max_current_A=[float(v) for v in res.max_current_A],
-        binding=None if res.binding is None else res.binding.to_json(),
+        binding=None
+        if res.binding is None
+        else BindingRecord(
+            constraint=res.binding.constraint,
+            joint=res.binding.joint,
+            time_s=res.binding.time_s,
+            until_s=res.binding.until_s,
+            share=res.binding.share,
+        ),
         trajectory=f"trajectories/move_{key}.csv",
         contact=dict(mv.contact) if mv.contact else None,
     )

@@ -13,9 +13,9 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, JsonValue, model_validator
 
 __all__ = [
     "SOIL_PRESETS",
@@ -133,7 +133,7 @@ class Machines(_Strict):
         description="arm model (name or path); null: `auger_arm` in onboard_auger mode, "
         "`trailer_arm` in trailer_ablation mode",
     )
-    vehicle_overrides: dict[str, Any] = Field(
+    vehicle_overrides: dict[str, object] = Field(
         default_factory=dict,
         description="dotted-path overrides of the vehicle model, e.g. "
         "`{limits.max_speed_m_per_s: 2.0}` (numbers SI; see `planner model`)",
@@ -144,7 +144,7 @@ class Machines(_Strict):
         description="load the vehicle carries besides itself, kg (assumed: the auger arm, "
         "fixture, tools and electronics, ~50 kg); sets the power-limited speed on grades",
     )
-    arm_overrides: dict[str, Any] = Field(
+    arm_overrides: dict[str, object] = Field(
         default_factory=dict,
         description="dotted-path overrides of the arm model, e.g. "
         "`{joints.spindle.motor.V_max_V: 48}`",
@@ -380,9 +380,9 @@ class Mission(_Strict):
         return len(self.auger.tool_slots_m) if self.mode == "onboard_auger" else None
 
 
-def mission_json_schema() -> dict[str, Any]:
+def mission_json_schema() -> dict[str, JsonValue]:
     """The JSON Schema of the mission file (draft 2020-12), from the pydantic models."""
-    schema = Mission.model_json_schema()
+    schema: dict[str, JsonValue] = Mission.model_json_schema()
     schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"
     schema["$id"] = "https://example.invalid/planner/mission.schema.json"
     return schema
