@@ -5,14 +5,24 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import jsonschema
+import numpy as np
 import pytest
+import yaml
 
+from planner.data import example_mission
 from planner.errors import Violation
 from planner.machines import repo_root
-from planner.mission import PlanDocument, plan_json_schema
+from planner.mission import (
+    PlanDocument,
+    load_mission,
+    plan_json_schema,
+    plan_mission,
+    write_outputs,
+)
 from planner.mission.results import SampleRecord, StopRecord
 
 GOLDEN = Path(__file__).resolve().parent / "golden"
@@ -76,3 +86,45 @@ def test_one_violation_type_keeps_the_json_shapes() -> None:
     from planner.trajectory import Violation as TrajectoryViolation
 
     assert RoutingViolation is Violation and TrajectoryViolation is Violation
+
+
+@dataclass(frozen=True)
+class _NoRoute:
+    """A router's answer when no path exists (test double)."""
+
+    feasible: bool = False
+    verified: bool = False
+    reason: str = "unreachable at goal: cut off"
+    violations: tuple[Violation, ...] = (Violation("unreachable", "goal", "cut off"),)
+    duration_s: float = math.nan
+    length_m: float = math.nan
+    x_m: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    y_m: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    yaw_rad: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    binding: tuple[str, ...] = ()
+    stopped_by: str = "iterations"
+
+    def write_csv(self, path: str | Path) -> Path:
+        Path(path).write_text("t_s\n", encoding="utf-8")
+        return Path(path)
+
+
+def test_an_infeasible_plan_validates_and_says_which_leg(tmp_path: Path) -> None:
+    data = yaml.safe_load(example_mission("trailer_ablation").read_text(encoding="utf-8"))
+    data["site"] = {"map": str(repo_root() / "missions" / "sites" / "hanford_200w.geojson")}
+    data["points"] = data["points"][:1]
+    data["planning"] = {"verify": False}
+    p = tmp_path / "m.yaml"
+    p.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
+    plan = plan_mission(load_mission(p), router=lambda prep, a, b: _NoRoute(), workers=1)
+    assert not plan.feasible and plan.binding_constraint == "route:unreachable"
+    assert plan.violations[0].where.startswith("leg 0 (base → ")
+    write_outputs(plan, tmp_path / "out", report=False)
+    doc = json.loads((tmp_path / "out" / "plan.json").read_text(encoding="utf-8"))
+    jsonschema.validate(doc, plan_json_schema())
+    assert doc["legs"][0]["length_m"] is None  # no route: no length (NaN is not JSON)
+    assert doc["violations"][0] == {
+        "constraint": "route:unreachable",
+        "where": plan.violations[0].where,
+        "message": "unreachable at goal: cut off",
+    }

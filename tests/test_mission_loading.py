@@ -1,0 +1,112 @@
+"""Reading mission files: the one override setter, paths relative to the file, the error lines
+shared with machine files, and the shipped example data."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+import yaml
+
+from planner.data import example_mission, example_missions, missions_dir
+from planner.errors import InputError
+from planner.jsonio import json_clean, write_json
+from planner.machines.paths import expand_wildcards
+from planner.mission import MissionError, apply_mission_overrides, load_mission
+from planner.mission.overrides import set_mission_value
+
+
+def _auger(tmp_path: Path, **changes: object) -> Path:
+    data = yaml.safe_load(example_mission("auger_3x3").read_text(encoding="utf-8"))
+    data["site"] = {"map": str(missions_dir() / "sites" / "hanford_200w.geojson")}
+    data.update(changes)
+    p = tmp_path / "m.yaml"
+    p.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
+    return p
+
+
+def test_override_with_a_unit_is_converted_to_the_fields_unit(tmp_path: Path) -> None:
+    m = load_mission(
+        _auger(tmp_path),
+        {
+            "points.A1.depth_m": {"value": 12.0, "unit": "cm"},
+            "service.unload_s": {"value": 2.0, "unit": "min"},
+            "planning.seed": 7,  # not in the file: created, then validated
+        },
+    )
+    a1 = next(p for p in m.points if p.id == "A1")
+    assert a1.depth_m == pytest.approx(0.12)
+    assert m.service.unload_s == pytest.approx(120.0)
+    assert m.planning.seed == 7
+
+
+def test_override_into_a_soil_preset_makes_it_explicit(tmp_path: Path) -> None:
+    m = load_mission(_auger(tmp_path), {"points.A3.soil.torque_Nm": 3.0})
+    a3 = next(p for p in m.points if p.id == "A3")
+    assert a3.soil_loads() == (3.0, 44.5)  # rocky's thrust kept (seed 8.1)
+
+
+def test_wrong_overrides_name_the_path(tmp_path: Path) -> None:
+    with pytest.raises(MissionError) as exc:
+        load_mission(_auger(tmp_path), {"points.Z9.depth_m": 0.1})
+    assert exc.value.field == "points.Z9.depth_m" and "A1" in str(exc.value)
+    with pytest.raises(MissionError) as exc:
+        load_mission(_auger(tmp_path), {"points.A1.depth_m": {"value": 3, "unit": "s"}})
+    assert "points.A1.depth_m" in str(exc.value) and "time" in str(exc.value)
+    with pytest.raises(MissionError) as exc:  # created, then refused by the schema
+        load_mission(_auger(tmp_path), {"planning.sed": 1})
+    assert exc.value.field == "planning.sed" and "allowed here" in str(exc.value)
+
+
+def test_strict_setter_refuses_unknown_keys_and_copies() -> None:
+    data: dict[str, object] = {"planning": {"seed": 0}, "points": [{"id": "A1", "depth_m": 0.1}]}
+    out = apply_mission_overrides(data, {"points.A1.depth_m": 0.2}, "m.yaml")
+    assert out["points"] == [{"id": "A1", "depth_m": 0.2}]
+    assert data["points"] == [{"id": "A1", "depth_m": 0.1}]  # the input is not changed
+    with pytest.raises(MissionError, match="keys there are"):
+        set_mission_value(data, "planning.sed", 1, "m.yaml")
+
+
+def test_wildcards_expand_over_names_and_indices() -> None:
+    tree = {"points": [{"name": "A1"}, {"name": "A2"}], "pair": [1, 2]}
+    assert expand_wildcards(tree, {"points.*.depth_m": 0.1, "x": 1}, "o") == {
+        "points.A1.depth_m": 0.1,
+        "points.A2.depth_m": 0.1,
+        "x": 1,
+    }
+    assert expand_wildcards(tree, {"pair.*": 0}, "o") == {"pair.0": 0, "pair.1": 0}
+    with pytest.raises(InputError, match="not a list or map"):
+        expand_wildcards(tree, {"points.A1.name.*": 0}, "o")
+
+
+def test_union_branch_names_stay_out_of_error_paths(tmp_path: Path) -> None:
+    data = yaml.safe_load(example_mission("auger_3x3").read_text(encoding="utf-8"))
+    data["points"][0]["soil"] = {"torque_Nm": -1.0, "thrust_N": 10.0}
+    p = tmp_path / "m.yaml"
+    p.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
+    with pytest.raises(MissionError) as exc:
+        load_mission(p)
+    assert exc.value.field.startswith("points.0.soil")
+    assert "ExplicitSoil" not in str(exc.value) and "literal" not in str(exc.value)
+
+
+def test_examples_ship_with_the_package() -> None:
+    assert {"auger_3x3", "trailer_ablation"} <= set(example_missions())
+    assert example_mission("auger_3x3.yaml") == example_mission("auger_3x3")
+    with pytest.raises(InputError, match="examples are"):
+        example_mission("nope")
+    m = load_mission(example_mission("trailer_ablation"))  # its site paths resolve
+    assert Path(m.site.map).is_file()
+
+
+def test_json_has_no_nan_and_is_written_whole(tmp_path: Path) -> None:
+    import numpy as np
+
+    doc = {"a": math.nan, "b": [np.float64(1.5), np.int64(2)], "c": np.array([math.inf, 1.0])}
+    assert json_clean(doc) == {"a": None, "b": [1.5, 2], "c": [None, 1.0]}
+    with pytest.raises(TypeError):
+        json_clean({"x": object()})
+    out = tmp_path / "d" / "x.json"
+    write_json(doc, out)
+    assert out.read_text(encoding="utf-8").startswith("{") and not list(out.parent.glob("*.tmp"))
