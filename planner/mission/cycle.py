@@ -59,12 +59,14 @@ from planner.mission.moves import (
     CycleResult,
     MoveCache,
     MoveRequest,
+    MoveStore,
     PendingMoves,
     PlannedMove,
     SimTrace,
     assemble_cycle,
 )
 from planner.mission.schema import AugerSpec, SafetySpec
+from planner.trajectory.result import MoveResult
 
 # The cycle's building blocks live in planner.mission.moves (requests, cache, planned moves),
 # planner.mission.drilling (soil loads, steady drilling) and planner.mission.ablation; they are
@@ -77,6 +79,7 @@ __all__ = [
     "DrillSteady",
     "LoadSpec",
     "MoveCache",
+    "MoveStore",
     "MoveRequest",
     "PendingMoves",
     "PlannedMove",

@@ -35,6 +35,7 @@ __all__ = [
     "HoldSpec",
     "MoveCache",
     "MoveRequest",
+    "MoveStore",
     "PendingMoves",
     "PlannedMove",
     "SimTrace",
@@ -214,6 +215,10 @@ class _Entry:
     contact: dict[str, float] = field(default_factory=dict)
 
 
+MoveStore = dict[str, _Entry]
+"""A move cache's content (keep one across plans to reuse moves: ``plan_mission(move_store=)``)."""
+
+
 @dataclass(frozen=True)
 class _MoveJob:
     """Everything ``plan_move`` needs for one distinct move (picklable: runs in workers)."""
@@ -321,7 +326,7 @@ class MoveCache:
     misses: int = 0
     plan_time_s: float = 0.0
     cpu_time_s: float = 0.0
-    store: dict[str, _Entry] = field(default_factory=dict)
+    store: MoveStore = field(default_factory=dict)
     _fingerprint: str = ""
     _free: list[str] = field(default_factory=list)
     _lower: FloatArray = field(default_factory=lambda: np.zeros(0))
