@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from planner.cli.common import cli_errors, write_json
+from planner.cli.common import JsonOption, cli_errors, emit_json, is_stdout, say
 
 __all__ = ["register"]
 
@@ -33,7 +33,7 @@ def register(app: typer.Typer) -> None:
         dry_run: Annotated[
             bool, typer.Option("--dry-run", help="check the study and count its cases only")
         ] = False,
-        json_out: Annotated[bool, typer.Option("--json", help="print JSON")] = False,
+        json_out: JsonOption = None,
         force: Annotated[
             bool,
             typer.Option(
@@ -56,10 +56,8 @@ def register(app: typer.Typer) -> None:
         study, path = load_study(study_file)
         cases = expand_cases(study, path)
         if dry_run:
-            if json_out:
-                typer.echo(write_json({"cases": len(cases)}, None))
-            else:
-                typer.echo(f"{study.name}: {len(cases)} cases")
+            emit_json({"cases": len(cases)}, json_out)
+            say(f"{study.name}: {len(cases)} cases", json_out)
             return
         if out is None:
             raise InputError("--out is required", "give the results folder: --out DIR")
@@ -70,7 +68,7 @@ def register(app: typer.Typer) -> None:
             workers=workers,
             scheduler=scheduler,
             force=force,
-            progress=not no_progress and not json_out,
+            progress=not no_progress and not is_stdout(json_out),
             cases=cases,
         )
         summary = {
@@ -84,11 +82,10 @@ def register(app: typer.Typer) -> None:
             "elapsed_s": run.elapsed_s,
             "backend": run.backend,
         }
-        if json_out:
-            typer.echo(write_json(summary, None))
-        else:
-            typer.echo(
-                f"{study.name}: {run.n_cases} cases ({run.n_computed} computed, "
-                f"{run.n_skipped} already done): {run.n_feasible} feasible, {run.n_errors} "
-                f"errors; {out / 'results.parquet'}, {out / 'summary.html'}"
-            )
+        emit_json(summary, json_out)
+        say(
+            f"{study.name}: {run.n_cases} cases ({run.n_computed} computed, "
+            f"{run.n_skipped} already done): {run.n_feasible} feasible, {run.n_errors} "
+            f"errors; {out / 'results.parquet'}, {out / 'summary.html'}",
+            json_out,
+        )

@@ -1,21 +1,127 @@
-"""Entry point of the ``planner`` command. Each command module registers itself here."""
+"""Entry point of the ``planner`` command.
+
+Command modules are imported only when their command runs (or its own ``--help`` is asked for):
+``planner --help`` and ``planner check`` must not pay for scipy, toppra, matplotlib or the
+identification code. :data:`COMMANDS` names each command's module and its one-line help; a test
+checks those lines against the commands' own docstrings so they cannot drift.
+
+A module may still register itself eagerly with ``module.register(app)`` (the older way); such
+commands work the same, they are just imported at start-up.
+"""
 
 from __future__ import annotations
 
-import typer
+import importlib
+import sys
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Annotated, Any
 
-from planner.cli import (
-    batch_cmd,
-    dynamics_cmd,
-    ident_cmd,
-    mission_cmd,
-    model_cmd,
-    route_cmd,
-    trajectory_cmd,
-)
+import typer
+import typer.core
+import typer.main
+
+from planner.cli.common import configure_logging, normalise_json_flag
+
+if TYPE_CHECKING:  # typer ships its own copy of click (pinned in pyproject for this reason)
+    from typer._click.core import Command, Context
+    from typer._click.formatting import HelpFormatter
+
+__all__ = ["COMMANDS", "LazyGroup", "app", "main"]
+
+COMMANDS: dict[str, tuple[str, str]] = {
+    # command: (module under planner.cli, one-line help). Keep sorted by module, then command.
+    "batch": (
+        "batch_cmd",
+        "Run every case of a study; results in OUT/results.parquet, plots in OUT/summary.html.",
+    ),
+    "export-urdf": (
+        "dynamics_cmd",
+        "Export an arm as URDF: links with inertias, joints with D-H origins and limits, the "
+        "tool, the tool tip and the payload.",
+    ),
+    "identify": (
+        "ident_cmd",
+        "Chapter-7 identification: friction and gravity from steady-state step speeds.",
+    ),
+    "discrepancy": (
+        "ident_cmd",
+        "Find where the nominal joint model and the logs disagree and name the missing effect.",
+    ),
+    "plan": ("mission_cmd", "Plan a mission: plan.json, trajectories/ and report.html in OUT."),
+    "check": (
+        "mission_cmd",
+        "Validate a mission file (schema, site, points, machines) without planning.",
+    ),
+    "demo": (
+        "mission_cmd",
+        "Plan the bundled 9-sample auger mission into out/demo/ and summarise it.",
+    ),
+    "model": ("model_cmd", "Print a machine description: every value in SI with its source."),
+    "route": (
+        "route_cmd",
+        "Plan a drive with OMPL, time it from the vehicle's limits, verify it by simulation.",
+    ),
+    "trajectory": (
+        "trajectory_cmd",
+        "Plan a time-optimal rest-to-rest arm move under the motor limits and verify it.",
+    ),
+}
+
+
+class LazyGroup(typer.core.TyperGroup):
+    """A typer group whose commands come from :data:`COMMANDS`, imported on first use.
+
+    The root ``--help`` lists them from the table (no import); resolving a command to run it,
+    or anything else asking for it, imports its module and builds the real click command.
+    """
+
+    _listing = False
+    _loaded: dict[str, typer.core.TyperGroup] = {}  # noqa: RUF012  # class-level cache of command modules
+
+    def list_commands(self, ctx: Context) -> list[str]:
+        eager = super().list_commands(ctx)
+        return eager + [n for n in COMMANDS if n not in eager]
+
+    def _load(self, name: str) -> Command | None:
+        module = COMMANDS[name][0]
+        group = self._loaded.get(module)
+        if group is None:
+            mod = importlib.import_module(f"planner.cli.{module}")
+            sub = typer.Typer(add_completion=False, pretty_exceptions_enable=False)
+            sub.callback()(_noop)  # always a group, even for a one-command module
+            mod.register(sub)
+            group = typer.main.get_group(sub)
+            self._loaded[module] = group
+        return group.commands.get(name)
+
+    def get_command(self, ctx: Context, cmd_name: str) -> Command | None:
+        eager = super().get_command(ctx, cmd_name)
+        if eager is not None or cmd_name not in COMMANDS:
+            return eager
+        if self._listing and COMMANDS[cmd_name][0] not in self._loaded:
+            short = COMMANDS[cmd_name][1]
+            return typer.core.TyperCommand(cmd_name, help=short, short_help=short)
+        return self._load(cmd_name)
+
+    def format_help(self, ctx: Context, formatter: HelpFormatter) -> None:
+        self._listing = True
+        try:
+            super().format_help(ctx, formatter)
+        finally:
+            self._listing = False
+
+    def main(self, args: Sequence[str] | None = None, *a: Any, **kw: Any) -> Any:
+        argv = list(sys.argv[1:] if args is None else args)
+        return super().main(normalise_json_flag(argv), *a, **kw)
+
+
+def _noop() -> None:
+    """(placeholder callback of a command module's own group)"""
+
 
 app = typer.Typer(
     name="planner",
+    cls=LazyGroup,
     help="Mission and trajectory planner for remote soil sampling in hazardous waste sites.",
     no_args_is_help=True,
     add_completion=False,
@@ -24,18 +130,24 @@ app = typer.Typer(
 
 
 @app.callback()
-def _root() -> None:
-    """Mission and trajectory planner for remote soil sampling in hazardous waste sites."""
+def _root(
+    verbose: Annotated[
+        int,
+        typer.Option(
+            "--verbose", "-v", count=True, help="more messages on stderr (-v info, -vv debug)"
+        ),
+    ] = 0,
+    quiet: Annotated[
+        bool, typer.Option("--quiet", "-q", help="errors only on stderr (no warnings)")
+    ] = False,
+) -> None:
+    """Mission and trajectory planner for remote soil sampling in hazardous waste sites.
 
-
-# One line per command module; keep them sorted.
-batch_cmd.register(app)
-dynamics_cmd.register(app)
-ident_cmd.register(app)
-mission_cmd.register(app)
-model_cmd.register(app)
-route_cmd.register(app)
-trajectory_cmd.register(app)
+    Every command writes JSON with ``--json PATH`` (``--json -`` or a bare ``--json``: stdout,
+    and the human summary goes to stderr). ``-v``/``-q`` come before the command:
+    ``planner -v plan mission.yaml --out out/``.
+    """
+    configure_logging(verbose, quiet)
 
 
 def main() -> None:

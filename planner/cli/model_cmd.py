@@ -10,7 +10,7 @@ from pydantic import BaseModel
 from rich.console import Console
 from rich.table import Table
 
-from planner.cli.common import cli_errors, write_json
+from planner.cli.common import JsonOption, cli_errors, emit_json, write_json
 from planner.machines import ArmModel, Quantity, load_model
 from planner.machines.schema import VehicleModel
 
@@ -80,22 +80,24 @@ def register(app: typer.Typer) -> None:
     @cli_errors
     def model(
         name_or_path: Annotated[str, typer.Argument(help="bundled name or path to a model YAML")],
-        json_out: Annotated[
-            bool, typer.Option("--json", help="print JSON instead of a table")
-        ] = False,
+        json_out: JsonOption = None,
         full: Annotated[
             bool, typer.Option("--full", help="with --json: every field and source")
         ] = False,
-        out: Annotated[Path | None, typer.Option("--out", help="also write the JSON here")] = None,
+        out: Annotated[
+            Path | None, typer.Option("--out", help="also write the full JSON here")
+        ] = None,
     ) -> None:
         """Print a machine description: every value in SI with its source."""
         m = load_model(name_or_path)
-        if json_out:
+        if json_out is not None:
             if full or isinstance(m, VehicleModel):
                 data: dict[str, Any] = m.model_dump()
             else:
                 data = arm_summary(m)
-            typer.echo(write_json(data, out))
+            emit_json(data, json_out)
+            if out is not None:
+                write_json(data, out)
             return
         rows: list[tuple[str, str, str, str]] = []
         _flat("", m, rows)

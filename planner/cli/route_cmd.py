@@ -8,11 +8,19 @@ from typing import Annotated, Any
 
 import typer
 
-from planner.cli.common import EXIT_INFEASIBLE, cli_errors, write_json
+from planner.cli.common import (
+    EXIT_INFEASIBLE,
+    JSON_HELP,
+    cli_errors,
+    emit_json,
+    is_stdout,
+    say,
+)
 from planner.errors import InputError
 from planner.machines import load_vehicle
 from planner.routing.route import Comms, GeoPose, RouteResult, plan_route, prepare_site
 from planner.routing.site import Site, load_site
+from planner.routing.terrain import VERTICAL_UNITS
 
 __all__ = ["parse_pose", "plot_route", "register"]
 
@@ -102,9 +110,28 @@ def register(app: typer.Typer) -> None:
             str, typer.Option("--from", help="start LON,LAT,HDG (deg, HDG clockwise from north)")
         ],
         to: Annotated[str, typer.Option("--to", help="goal LON,LAT,HDG")],
-        json_out: Annotated[Path, typer.Option("--json", help="write the result JSON here")],
+        json_out: Annotated[
+            Path | None, typer.Option("--json", help=JSON_HELP, metavar="PATH|-")
+        ] = None,
+        geojson_out: Annotated[
+            Path | None,
+            typer.Option(
+                "--geojson",
+                metavar="PATH|-",
+                help="write the route as GeoJSON (legs, tracked path, poses, site zones, radio "
+                "range; WGS84) for QGIS; - for stdout",
+            ),
+        ] = None,
         terrain: Annotated[
             Path | None, typer.Option("--terrain", help="DEM: GeoTIFF or ESRI ASCII grid with .prj")
+        ] = None,
+        vertical_unit: Annotated[
+            str | None,
+            typer.Option(
+                "--terrain-vertical-unit",
+                help=f"unit of the DEM's heights ({', '.join(VERTICAL_UNITS)}); default: the "
+                "file's own, else metre",
+            ),
         ] = None,
         towing: Annotated[
             bool, typer.Option("--towing", help="tow the trailer (forward only)")
@@ -137,10 +164,19 @@ def register(app: typer.Typer) -> None:
             raise InputError(f"--comms {comms!r}", "use radio, tether or none")
         if seed < 1:
             raise InputError(f"--seed {seed}", "use an integer ≥ 1")
+        if is_stdout(json_out) and is_stdout(geojson_out):
+            raise InputError("--json - and --geojson - both ask for stdout", "give one a file")
+        if vertical_unit is not None and terrain is None:
+            raise InputError("--terrain-vertical-unit needs --terrain", "give the DEM file")
         start = parse_pose(from_, "--from")
         goal = parse_pose(to, "--to")
         site = load_site(site_file)
-        ctx = prepare_site(site, terrain_path=terrain)
+        if terrain is not None:
+            from planner.routing.terrain import load_terrain
+
+            ctx = prepare_site(site, load_terrain(terrain, site, vertical_unit=vertical_unit))
+        else:
+            ctx = prepare_site(site)
         model = load_vehicle(vehicle)
         c: Comms = comms  # type: ignore[assignment]  # checked above
         result = plan_route(
@@ -156,15 +192,35 @@ def register(app: typer.Typer) -> None:
             max_iterations=iterations,
             seed=seed,
         )
-        write_json(result.to_json(), json_out)
+        emit_json(result.to_json(), json_out)
+        if geojson_out is not None:
+            from planner.routing.geojson import route_geojson
+
+            comms_range = {
+                "radio": model.comms.radio_range_m.v,
+                "tether": model.comms.tether_length_m.v,
+            }.get(c)
+            doc = route_geojson(result, site, comms_range, c)
+            if is_stdout(geojson_out):
+                emit_json(doc, geojson_out)
+            else:
+                from planner.gis import write_geojson
+
+                write_geojson(doc, geojson_out)
         if plot is not None:
             plot_route(site, result, plot)
+        written = [
+            str(p) for p in (json_out, geojson_out, plot) if p is not None and not is_stdout(p)
+        ]
+        to = f" -> {', '.join(written)}" if written else ""
+        stdout_used = json_out if is_stdout(json_out) else geojson_out
         if result.feasible and result.verified:
-            typer.echo(
+            say(
                 f"route: {result.length_m:.1f} m, {result.duration_s:.1f} s, "
                 f"{result.cusps} cusps, verified (min clearance "
-                f"{result.min_clearance_m:.2f} m) -> {json_out}"
+                f"{result.min_clearance_m:.2f} m){to}",
+                stdout_used,
             )
             return
-        typer.echo(f"route not usable: {result.reason} -> {json_out}", err=True)
+        say(f"route not usable: {result.reason}{to}", err=True)
         raise typer.Exit(EXIT_INFEASIBLE)

@@ -184,7 +184,6 @@ class RouteResult:
 
     def to_json(self) -> dict[str, Any]:
         """The JSON document of ``planner route --json`` (SI; angles in degrees where named)."""
-        tr = self.tracked
         return {
             "feasible": self.feasible,
             "verified": self.verified,
@@ -218,7 +217,7 @@ class RouteResult:
             "path_lonlat": self.path_lonlat(),
             "speed_m_per_s": [float(v) for v in self.v_m_per_s],
             "time_s": [float(t) for t in self.t_s],
-            "tracked_lonlat": [] if tr is None else [list(p) for p in self.tracked_lonlat],
+            "tracked_lonlat": [list(p) for p in self.tracked_lonlat],
         }
 
     def write_csv(self, path: str | Path) -> Path:
@@ -568,8 +567,8 @@ def plan_route(
         heading_deg=hdg,
         binding=prof.binding,
         tracked=tracked,
+        tracked_lonlat=tracked_ll,
     )
-    object.__setattr__(res, "_tracked_lonlat_tuple", tracked_ll)
     return res
 
 

@@ -1,24 +1,36 @@
 """Terrain elevation from a raster (GeoTIFF, or ESRI ASCII grid with its ``.prj``) via rasterio.
 
-The raster is resampled once (bilinear) onto a regular grid in the site's local frame that
-covers the site boundary; grade and side slope then come from the elevation gradient there.
+The raster is reprojected once (``rasterio.warp.reproject``, bilinear, nodata left out) onto a
+regular grid in the site's local frame that covers the site boundary, after the band's scale and
+offset and the conversion of its vertical unit to metres; grade and side slope then come from
+the elevation gradient there.
 """
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
-from pyproj import CRS, Transformer
+from pyproj import CRS
 from shapely import contains_xy
 
 from planner.errors import InputError
 from planner.routing.site import Site
 
-__all__ = ["Terrain", "TerrainError", "flat_terrain", "load_terrain"]
+__all__ = [
+    "VERTICAL_UNITS",
+    "Terrain",
+    "TerrainError",
+    "flat_terrain",
+    "load_terrain",
+    "vertical_unit_name",
+]
+
+_log = logging.getLogger(__name__)
 
 
 class TerrainError(InputError):
@@ -42,7 +54,9 @@ class Terrain:
         cell_m: grid spacing, m.
         z_m: elevation, shape (ny, nx), row i at y0 + i·cell, col j at x0 + j·cell, m.
         dzdx, dzdy: elevation gradient, same shape, m/m.
-        source: where it came from (file name, or "flat").
+        source: where it came from (file name and height unit, or "flat").
+        vertical_unit: unit the file's heights were converted from to metres
+            (:data:`VERTICAL_UNITS`).
     """
 
     x0_m: float
@@ -52,6 +66,7 @@ class Terrain:
     dzdx: NDArray[np.float64]
     dzdy: NDArray[np.float64]
     source: str
+    vertical_unit: str = "m"
 
     def _index(
         self, x_m: NDArray[np.float64], y_m: NDArray[np.float64]
@@ -103,25 +118,90 @@ def flat_terrain(site: Site, cell_m: float = 2.0) -> Terrain:
     return Terrain(x0, y0, cell_m, z, z.copy(), z.copy(), "flat (no DEM given)")
 
 
-def load_terrain(path: str | Path, site: Site, cell_m: float = 1.0) -> Terrain:
-    """Read a DEM and resample it onto the site's local frame.
+VERTICAL_UNITS: dict[str, float] = {
+    "m": 1.0,
+    "cm": 0.01,
+    "mm": 0.001,
+    "ft": 0.3048,
+    "us_ft": 1200.0 / 3937.0,
+}
+"""Vertical units a DEM may use → metres per unit (ft: international foot, 0.3048 m exactly;
+us_ft: US survey foot, 1200/3937 m, the unit of many US state-plane DEMs)."""
+
+_UNIT_ALIASES = {
+    "m": "m", "metre": "m", "meter": "m", "metres": "m", "meters": "m",
+    "cm": "cm", "centimetre": "cm", "centimeter": "cm",
+    "mm": "mm", "millimetre": "mm", "millimeter": "mm",
+    "ft": "ft", "foot": "ft", "feet": "ft", "international foot": "ft", "international_foot": "ft",
+    "us_ft": "us_ft", "us-ft": "us_ft", "ftus": "us_ft", "us survey foot": "us_ft",
+    "us_survey_foot": "us_ft", "foot_us": "us_ft", "us foot": "us_ft",
+}  # fmt: skip
+
+
+def vertical_unit_name(unit: str) -> str | None:
+    """The :data:`VERTICAL_UNITS` key for a unit name as files and users write it (``metre``,
+    ``feet``, ``US survey foot``…); None if unknown."""
+    key = unit.strip().lower()
+    return _UNIT_ALIASES.get(key) or _UNIT_ALIASES.get(key.replace("-", "_").replace(" ", "_"))
+
+
+def _file_vertical_unit(ds: object, crs: CRS) -> str | None:
+    """The unit the raster declares for its heights: the band's unit type, else the vertical
+    axis of a compound CRS; None if it declares none."""
+    units = getattr(ds, "units", None) or ()
+    if units and units[0]:
+        return str(units[0])
+    for sub in crs.sub_crs_list if crs.is_compound else []:
+        if sub.is_vertical and sub.axis_info:
+            return str(sub.axis_info[0].unit_name)
+    return None
+
+
+def load_terrain(
+    path: str | Path, site: Site, cell_m: float = 1.0, vertical_unit: str | None = None
+) -> Terrain:
+    """Read a DEM and reproject it onto the site's local frame (``rasterio.warp.reproject``,
+    bilinear), in metres.
+
+    Heights are ``raw · scale + offset`` (the band's own scale and offset), then converted from
+    the vertical unit to metres; nodata cells (and the band's mask) are left out of the
+    interpolation.
 
     Args:
         path: GeoTIFF, or ESRI ASCII grid (``.asc``) with a ``.prj`` beside it.
         site: the site the DEM must cover (its whole boundary).
         cell_m: spacing of the local grid, m.
+        vertical_unit: unit of the heights, a :data:`VERTICAL_UNITS` name or alias (``ft``,
+            ``us_ft``, ``m``…). None: the unit the file declares (band unit type, or the
+            vertical axis of a compound CRS), else metres. A declared unit that contradicts
+            the file's is used, with a warning on the ``planner`` log.
 
     Raises:
-        TerrainError: unreadable raster, no coordinate reference system, or the raster (or its
-            valid, non-nodata part) does not cover the site boundary — the message gives the
-            uncovered share and its lon/lat extent.
+        TerrainError: unreadable raster, no coordinate reference system, an unknown vertical
+            unit, or the raster (or its valid, non-nodata part) does not cover the site boundary
+            — the message gives the uncovered share and its lon/lat extent.
     """
     import rasterio  # heavy import: only when a DEM is used
+    from rasterio.crs import CRS as RioCRS
     from rasterio.errors import RasterioError
+    from rasterio.transform import Affine
+    from rasterio.warp import Resampling, reproject
 
     p = Path(path)
     if not p.is_file():
         raise TerrainError(str(p), "no such file")
+    if not (math.isfinite(cell_m) and cell_m > 0.0):
+        raise TerrainError(str(p), f"cell_m {cell_m} must be a positive number of metres")
+    declared = None
+    if vertical_unit is not None:
+        declared = vertical_unit_name(vertical_unit)
+        if declared is None:
+            raise TerrainError(
+                str(p),
+                f"vertical unit {vertical_unit!r} is unknown",
+                f"use one of {', '.join(VERTICAL_UNITS)}",
+            )
+    x0, y0, nx, ny = _grid_over(site, cell_m)
     try:
         with rasterio.open(p) as ds:
             if ds.crs is None:
@@ -131,37 +211,54 @@ def load_terrain(path: str | Path, site: Site, cell_m: float = 1.0) -> Terrain:
                     "put a .prj beside an ESRI ASCII grid, or use a GeoTIFF with its CRS",
                 )
             crs = CRS.from_wkt(ds.crs.to_wkt())
-            band = ds.read(1, masked=True).astype(float)
-            inv = ~ds.transform
-            nodata_mask = np.ma.getmaskarray(band)
-            elev = np.where(nodata_mask, np.nan, band.filled(np.nan))
+            band = ds.read(1, masked=True)
+            scale = float(ds.scales[0]) if ds.scales and ds.scales[0] is not None else 1.0
+            offset = float(ds.offsets[0]) if ds.offsets and ds.offsets[0] is not None else 0.0
+            src_transform, src_crs = ds.transform, ds.crs
+            file_unit_raw = _file_vertical_unit(ds, crs)
     except RasterioError as exc:
         raise TerrainError(str(p), f"cannot read the raster: {exc}") from exc
-
-    x0, y0, nx, ny = _grid_over(site, cell_m)
+    file_unit = vertical_unit_name(file_unit_raw) if file_unit_raw else None
+    if file_unit_raw and file_unit is None and declared is None:
+        raise TerrainError(
+            str(p),
+            f"the raster's heights are in {file_unit_raw!r}, a unit this reader does not know",
+            f"declare the vertical unit ({', '.join(VERTICAL_UNITS)}): terrain.vertical_unit "
+            "or --terrain-vertical-unit",
+        )
+    if declared is not None and file_unit is not None and declared != file_unit:
+        _log.warning(
+            "%s: the raster says its heights are in %s; using the declared %s",
+            p.name,
+            file_unit_raw,
+            declared,
+        )
+    unit = declared or file_unit or "m"
+    to_m = VERTICAL_UNITS[unit]
+    src = np.where(np.ma.getmaskarray(band), np.nan, band.filled(0).astype(np.float64))
+    src = (src * scale + offset) * to_m
+    # Destination: north-up in the site frame (row 0 at the top), flipped to Terrain's rows.
+    y_top = y0 + (ny - 1) * cell_m
+    dst_transform = Affine(cell_m, 0.0, x0 - 0.5 * cell_m, 0.0, -cell_m, y_top + 0.5 * cell_m)
+    dst = np.full((ny, nx), np.nan)
+    try:
+        reproject(
+            src,
+            dst,
+            src_transform=src_transform,
+            src_crs=src_crs,
+            src_nodata=np.nan,
+            dst_transform=dst_transform,
+            dst_crs=RioCRS.from_wkt(site.frame.crs.to_wkt()),
+            dst_nodata=np.nan,
+            resampling=Resampling.bilinear,
+        )
+    except RasterioError as exc:
+        raise TerrainError(str(p), f"cannot reproject the raster to the site: {exc}") from exc
+    z = np.flipud(dst)
     xs = x0 + cell_m * np.arange(nx)
     ys = y0 + cell_m * np.arange(ny)
     gx, gy = np.meshgrid(xs, ys)
-    lon, lat = site.frame.to_lonlat(gx.ravel(), gy.ravel())
-    to_dem = Transformer.from_crs("EPSG:4326", crs, always_xy=True)
-    ex, ey = to_dem.transform(lon, lat)
-    exa, eya = np.asarray(ex), np.asarray(ey)
-    col_f = inv.a * exa + inv.b * eya + inv.c
-    row_f = inv.d * exa + inv.e * eya + inv.f
-    # pixel (row, col) centres are at +0.5; bilinear between the four neighbours
-    cf, rf = np.asarray(col_f) - 0.5, np.asarray(row_f) - 0.5
-    c0, r0 = np.floor(cf).astype(np.intp), np.floor(rf).astype(np.intp)
-    fc, fr = cf - c0, rf - r0
-    h, w = elev.shape
-    inside = (c0 >= 0) & (r0 >= 0) & (c0 + 1 < w) & (r0 + 1 < h)
-    c0c, r0c = np.clip(c0, 0, w - 2), np.clip(r0, 0, h - 2)
-    z = (
-        elev[r0c, c0c] * (1 - fc) * (1 - fr)
-        + elev[r0c, c0c + 1] * fc * (1 - fr)
-        + elev[r0c + 1, c0c] * (1 - fc) * fr
-        + elev[r0c + 1, c0c + 1] * fc * fr
-    )
-    z = np.where(inside, z, np.nan).reshape(ny, nx)
     in_site = contains_xy(site.boundary.buffer(cell_m), gx, gy)
     missing = in_site & ~np.isfinite(z)
     if missing.any():
@@ -177,4 +274,5 @@ def load_terrain(path: str | Path, site: Site, cell_m: float = 1.0) -> Terrain:
     z = np.where(np.isfinite(z), z, np.nanmean(z))
     grads = np.gradient(z, cell_m)
     dzdy, dzdx = np.asarray(grads[0], float), np.asarray(grads[1], float)
-    return Terrain(x0, y0, cell_m, z, dzdx, dzdy, p.name)
+    note = f"{p.name} (heights in {unit}" + ("" if declared or file_unit else ", assumed") + ")"
+    return Terrain(x0, y0, cell_m, z, dzdx, dzdy, note, unit)

@@ -11,6 +11,9 @@ joint's limit is tightened at the two ends of the segment and the iteration resu
 from __future__ import annotations
 
 import logging
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,8 +36,31 @@ __all__ = ["ProfileSamples", "ToppraSolution", "path_grid", "sample_profile", "s
 
 FloatArray = NDArray[np.float64]
 
-# toppra logs a warning for every failed attempt; failures are reported here as exceptions.
-logging.getLogger("toppra").setLevel(logging.ERROR)
+_TOPPRA_LOG = logging.getLogger("toppra")
+_quiet_lock = threading.Lock()
+_quiet_depth = 0
+_quiet_saved = logging.NOTSET
+
+
+@contextmanager
+def _toppra_quiet() -> Iterator[None]:
+    """toppra logs a warning for every failed attempt, and failures are reported here as
+    exceptions: raise its logger to ERROR during our calls only, then restore the user's level
+    (toppra's child loggers inherit it; a logger filter would not see their records)."""
+    global _quiet_depth, _quiet_saved
+    with _quiet_lock:
+        if _quiet_depth == 0:
+            _quiet_saved = _TOPPRA_LOG.level
+            if _TOPPRA_LOG.getEffectiveLevel() < logging.ERROR:
+                _TOPPRA_LOG.setLevel(logging.ERROR)
+        _quiet_depth += 1
+    try:
+        yield
+    finally:
+        with _quiet_lock:
+            _quiet_depth -= 1
+            if _quiet_depth == 0:
+                _TOPPRA_LOG.setLevel(_quiet_saved)
 
 
 @dataclass(frozen=True)
@@ -251,7 +277,8 @@ def solve_toppra(
                 algo = _ReusedTOPPRA(con, path, s)
             else:
                 algo.refresh()
-            _sdd, sd, _v = algo.compute_parameterization(0.0, 0.0)
+            with _toppra_quiet():
+                _sdd, sd, _v = algo.compute_parameterization(0.0, 0.0)
             iterations += 1
             if sd is None or not np.all(np.isfinite(sd)):
                 raise _diagnose(dyn, limits, names, load_A)
