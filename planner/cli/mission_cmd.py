@@ -3,16 +3,17 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
-from planner.cli.common import EXIT_INFEASIBLE, cli_errors
+from planner.cli.common import EXIT_INFEASIBLE, JsonOption, cli_errors, emit_json, is_stdout, say
+from planner.cli.progress import StageProgress
 from planner.machines import repo_root
 from planner.mission import load_mission, plan_mission, prepare_mission, write_outputs
 from planner.mission.plan import MissionPlan
 
-__all__ = ["DEMO_MISSION", "DEMO_OUT", "demo_mission", "register"]
+__all__ = ["DEMO_MISSION", "DEMO_OUT", "demo_mission", "register", "summary_json"]
 
 DEMO_MISSION = "auger_3x3.yaml"
 """The bundled mission ``planner demo`` plans (in ``missions/``)."""
@@ -42,13 +43,43 @@ def _summary(plan: MissionPlan, out: Path) -> str:
     return "\n".join(lines)
 
 
-def demo_mission(out_dir: Path = DEMO_OUT, workers: int | None = None) -> MissionPlan:
+def summary_json(plan: MissionPlan, out: Path) -> dict[str, Any]:
+    """The ``--json`` document of ``plan``/``demo``: the verdict and headline numbers (SI);
+    the whole plan is in ``OUT/plan.json``."""
+    return {
+        "mission": plan.mission.name,
+        "feasible": plan.feasible,
+        "verified": plan.verified,
+        "total_duration_s": plan.total_duration_s,
+        "trips": len(plan.trips),
+        "samples": len(plan.samples),
+        "binding_constraint": plan.binding_constraint,
+        "binding_where": plan.binding_where,
+        "violations": len(plan.violations),
+        "planning_time_s": plan.stage_time_s.get("total"),
+        "out": str(out),
+        "plan_json": str(out / "plan.json"),
+    }
+
+
+def demo_mission(
+    out_dir: Path = DEMO_OUT,
+    workers: int | None = None,
+    figures: Path | None = None,
+    json_out: Path | None = None,
+) -> MissionPlan:
     """Plan the bundled auger mission (``missions/auger_3x3.yaml``), write its outputs to
-    ``out_dir`` and print a short summary (feasible, total time, trips, samples, the report)."""
+    ``out_dir``, the report's figures as PNG to ``figures`` (default ``out_dir/figures``) and
+    print a short summary (feasible, total time, trips, samples, the report)."""
+    from planner.mission.figures import write_figures
+
     mission = load_mission(repo_root() / "missions" / DEMO_MISSION)
     plan = plan_mission(mission, workers=workers)
     write_outputs(plan, Path(out_dir))
-    typer.echo(_summary(plan, Path(out_dir)))
+    pngs = write_figures(plan, figures if figures is not None else Path(out_dir) / "figures")
+    emit_json({**summary_json(plan, Path(out_dir)), "figures": [str(p) for p in pngs]}, json_out)
+    say(_summary(plan, Path(out_dir)), json_out)
+    say(f"figures: {', '.join(str(p) for p in pngs)}", json_out)
     return plan
 
 
@@ -66,6 +97,10 @@ def register(app: typer.Typer) -> None:
         seed: Annotated[int | None, typer.Option("--seed", help="override planning.seed")] = None,
         no_report: Annotated[bool, typer.Option("--no-report", help="skip report.html")] = False,
         workers: Annotated[int | None, typer.Option("--workers", help=_WORKERS_HELP)] = None,
+        json_out: JsonOption = None,
+        no_progress: Annotated[
+            bool, typer.Option("--no-progress", help="no progress display on stderr")
+        ] = False,
     ) -> None:
         """Plan a mission: plan.json, trajectories/ and report.html in OUT.
 
@@ -73,9 +108,13 @@ def register(app: typer.Typer) -> None:
         """
         overrides = {"planning.seed": seed} if seed is not None else None
         mission = load_mission(mission_file, overrides)
-        plan = plan_mission(mission, workers=workers)
-        write_outputs(plan, out, report=not no_report)
-        typer.echo(_summary(plan, out))
+        show = not no_progress and not is_stdout(json_out)
+        with StageProgress(mission.name, enabled=show) as bar:
+            plan = plan_mission(mission, progress=bar, workers=workers)
+            bar("writing outputs")
+            write_outputs(plan, out, report=not no_report)
+        emit_json(summary_json(plan, out), json_out)
+        say(_summary(plan, out), json_out)
         if not plan.feasible:
             raise typer.Exit(EXIT_INFEASIBLE)
 
@@ -83,17 +122,32 @@ def register(app: typer.Typer) -> None:
     @cli_errors
     def check_cmd(
         mission_file: Annotated[Path, typer.Argument(help="mission YAML file")],
+        json_out: JsonOption = None,
     ) -> None:
         """Validate a mission file (schema, site, points, machines) without planning."""
         mission = load_mission(mission_file)
         prep = prepare_mission(mission)
         no_stop = [s.point_id for s in prep.stops if not s.candidates]
-        typer.echo(
+        emit_json(
+            {
+                "file": str(mission_file),
+                "valid": True,
+                "mission": mission.name,
+                "mode": mission.mode,
+                "points": len(mission.points),
+                "arm": prep.arm.name,
+                "vehicle": prep.vehicle.name,
+                "points_without_stop": no_stop,
+            },
+            json_out,
+        )
+        say(
             f"{mission_file}: valid {mission.mode} mission '{mission.name}', "
-            f"{len(mission.points)} points, arm {prep.arm.name}, vehicle {prep.vehicle.name}"
+            f"{len(mission.points)} points, arm {prep.arm.name}, vehicle {prep.vehicle.name}",
+            json_out,
         )
         if no_stop:
-            typer.echo(f"warning: no valid vehicle stop for points {', '.join(no_stop)}", err=True)
+            say(f"warning: no valid vehicle stop for points {', '.join(no_stop)}", err=True)
             raise typer.Exit(EXIT_INFEASIBLE)
 
     @app.command("demo")
@@ -101,8 +155,13 @@ def register(app: typer.Typer) -> None:
     def demo_cmd(
         out: Annotated[Path, typer.Option("--out", help="output folder")] = DEMO_OUT,
         workers: Annotated[int | None, typer.Option("--workers", help=_WORKERS_HELP)] = None,
+        figures: Annotated[
+            Path | None,
+            typer.Option("--figures", help="folder for the PNG figures (default OUT/figures)"),
+        ] = None,
+        json_out: JsonOption = None,
     ) -> None:
         """Plan the bundled 9-sample auger mission into out/demo/ and summarise it."""
-        plan = demo_mission(out, workers)
+        plan = demo_mission(out, workers, figures, json_out)
         if not plan.feasible:
             raise typer.Exit(EXIT_INFEASIBLE)

@@ -12,7 +12,7 @@ from typing import Annotated, Any
 import numpy as np
 import typer
 
-from planner.cli.common import EXIT_INFEASIBLE, cli_errors, write_json
+from planner.cli.common import EXIT_INFEASIBLE, JsonOption, cli_errors, emit_json, say
 from planner.errors import InfeasibleError, InputError
 from planner.trajectory.api import METHODS, plan_move, resolve_arm
 from planner.trajectory.path import joints_for_tool_points
@@ -103,7 +103,7 @@ def register(app: typer.Typer) -> None:
     def trajectory(
         robot: Annotated[str, typer.Option("--robot", help="bundled arm name or model file")],
         q_from: Annotated[str, typer.Option("--from", help="start joints q1,q2,q3 (m, rad)")],
-        json_out: Annotated[Path, typer.Option("--json", help="summary JSON file")],
+        json_out: JsonOption = None,
         q_to: Annotated[
             str | None, typer.Option("--to", help="goal joints q1,q2,q3 (m, rad)")
         ] = None,
@@ -115,6 +115,21 @@ def register(app: typer.Typer) -> None:
         ] = None,
         csv_out: Annotated[
             Path | None, typer.Option("--csv", help="trajectory CSV at 1 kHz")
+        ] = None,
+        ros_out: Annotated[
+            Path | None,
+            typer.Option(
+                "--ros",
+                help="ROS 2 JointTrajectory (joint_names, points with positions, velocities, "
+                "accelerations, effort, time_from_start) as .yaml or .json",
+            ),
+        ] = None,
+        ros_bag: Annotated[
+            Path | None,
+            typer.Option(
+                "--ros-bag",
+                help="rosbag2 folder (MCAP): the JointTrajectory and a JointState per sample",
+            ),
         ] = None,
         via: Annotated[
             list[str] | None,
@@ -211,18 +226,27 @@ def register(app: typer.Typer) -> None:
                     "hint": exc.hint,
                 },
             }
-            write_json(doc, json_out)
+            emit_json(doc, json_out)
             raise
         doc = {"feasible": True, "robot": arm.name, **res.to_json()}
-        write_json(doc, json_out)
+        emit_json(doc, json_out)
         if csv_out is not None:
             res.write_csv(csv_out)
+        if ros_out is not None or ros_bag is not None:
+            from planner.export.ros import ros_trajectory, write_joint_trajectory, write_rosbag
+
+            ros = ros_trajectory(res, arm)
+            if ros_out is not None:
+                write_joint_trajectory(ros, ros_out)
+            if ros_bag is not None:
+                write_rosbag(ros, ros_bag, namespace=arm.name)
         if plot is not None:
             write_plot(res, plot)
         v = np.round(res.max_voltage_V, 2).tolist()
-        typer.echo(
+        say(
             f"{res.method}: {res.duration_s:.4f} s, verified={res.verified}, "
-            f"max |V| {v} V, tracking {1e3 * res.max_tracking_error_m:.3g} mm"
+            f"max |V| {v} V, tracking {1e3 * res.max_tracking_error_m:.3g} mm",
+            json_out,
         )
         if verify and not res.verified:
             for viol in res.violations:
