@@ -13,7 +13,8 @@ row, in file order. Fields (GeoJSON/OGR properties or CSV columns; names case-in
 - CSV only: the position as ``lon_deg``/``lat_deg`` (or ``lon``/``lat``, ``longitude``/
   ``latitude``), WGS84 degrees.
 
-Files in another CRS (a GeoPackage in UTM, a shapefile with a .prj, a GeoJSON 2008 ``crs``
+Shapefile field names cut to 10 characters (``soil_torqu``, ``soil_thrus``, ``stop_headi``)
+are recognised. Files in another CRS (a GeoPackage in UTM, a shapefile with a .prj, a GeoJSON 2008 ``crs``
 member) are transformed to WGS84 with pyproj. Errors name the file and the feature (its id, or
 ``#index`` / ``row N`` when it has none) and say how to fix it.
 """
@@ -373,9 +374,11 @@ def _transform_rows(
 def _find(props: Mapping[str, Any], names: Iterable[str]) -> Any:
     low = {str(k).lower(): v for k, v in props.items()}
     for n in names:
-        v = low.get(n.lower())
-        if v is not None and not (isinstance(v, str) and not v.strip()):
-            return v
+        # A shapefile's DBF keeps 10 characters of a field name: soil_torque_Nm -> soil_torqu.
+        for key in (n.lower(), n.lower()[:10]):
+            v = low.get(key)
+            if v is not None and not (isinstance(v, str) and not v.strip()):
+                return v
     return None
 
 
