@@ -11,6 +11,7 @@ commands work the same, they are just imported at start-up.
 
 from __future__ import annotations
 
+import difflib
 import importlib
 import sys
 from collections.abc import Sequence
@@ -102,6 +103,17 @@ class LazyGroup(typer.core.TyperGroup):
             short = COMMANDS[cmd_name][1]
             return typer.core.TyperCommand(cmd_name, help=short, short_help=short)
         return self._load(cmd_name)
+
+    def resolve_command(
+        self, ctx: Context, args: list[str]
+    ) -> tuple[str | None, Command | None, list[str]]:
+        name = args[0] if args else ""
+        known = self.list_commands(ctx)
+        if name and not name.startswith("-") and name not in known:
+            near = difflib.get_close_matches(name, known)
+            hint = f" Did you mean {', '.join(repr(m) for m in near)}?" if near else ""
+            ctx.fail(f"No such command {name!r}.{hint}")
+        return super().resolve_command(ctx, args)
 
     def format_help(self, ctx: Context, formatter: HelpFormatter) -> None:
         self._listing = True
