@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 setup: $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/planner demo
+	$(BIN)/planner demo --figures docs/images
 
 lint: $(STAMP)
 	$(BIN)/ruff check planner tests benchmarks examples
