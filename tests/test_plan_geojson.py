@@ -106,3 +106,24 @@ def test_figures_of_merit_by_hand() -> None:
     assert figures_of_merit([], 0, 0.0).samples_per_hour == 0.0
     with pytest.raises(ValueError):
         figures_of_merit([("drive", -1.0)], 1, 10.0)
+
+
+def test_figures_written_and_foreign_files_kept(
+    planned: tuple[MissionPlan, Path], tmp_path: Path
+) -> None:
+    from planner.errors import InputError
+    from planner.mission.figures import write_figures
+
+    plan, _ = planned
+    written = write_figures(plan, tmp_path / "fig")
+    names = [p.name for p in written]
+    assert names[:2] == ["map.png", "gantt.png"]
+    for p in written:
+        assert p.read_bytes().startswith(b"\x89PNG") and p.stat().st_size > 5_000
+    assert write_figures(plan, tmp_path / "fig") == written  # ours: rewritten
+    (tmp_path / "mine").mkdir()
+    (tmp_path / "mine" / "gantt.png").write_bytes(b"my own chart")
+    with pytest.raises(InputError, match="not written by planner"):
+        write_figures(plan, tmp_path / "mine")
+    assert (tmp_path / "mine" / "gantt.png").read_bytes() == b"my own chart"
+    assert not (tmp_path / "mine" / "map.png").exists()

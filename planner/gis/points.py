@@ -14,9 +14,9 @@ row, in file order. Fields (GeoJSON/OGR properties or CSV columns; names case-in
   ``latitude``), WGS84 degrees.
 
 Shapefile field names cut to 10 characters (``soil_torqu``, ``soil_thrus``, ``stop_headi``)
-are recognised. Files in another CRS (a GeoPackage in UTM, a shapefile with a .prj, a GeoJSON 2008 ``crs``
-member) are transformed to WGS84 with pyproj. Errors name the file and the feature (its id, or
-``#index`` / ``row N`` when it has none) and say how to fix it.
+are recognised. Files in another CRS (a GeoPackage in UTM, a shapefile with a .prj, a GeoJSON
+2008 ``crs`` member) are transformed to WGS84 with pyproj. Errors name the file and the feature
+(its id, or ``#index`` / ``row N`` when it has none) and say how to fix it.
 """
 
 from __future__ import annotations

@@ -17,11 +17,29 @@ FIGURE_NAMES = ("map.png", "gantt.png", "motor_limits.png")
 """File names :func:`write_figures` writes (the last only when the plan has a simulated cycle)."""
 
 
+def _ours(path: Path) -> bool:
+    """An existing PNG that matplotlib wrote (so a figure of ours, or one like it)."""
+    with path.open("rb") as fh:
+        head = fh.read(512)
+    return head.startswith(b"\x89PNG") and b"Matplotlib" in head
+
+
 def write_figures(plan: MissionPlan, out_dir: Path) -> list[Path]:
     """Write the report's map, Gantt chart and motor-limit plot as PNG files into ``out_dir``
-    (created if needed; only these names are written). Returns the files written."""
+    (created if needed; only these names are written). Returns the files written.
+
+    Raises:
+        InputError: one of the names exists and is not a matplotlib PNG (not ours to replace).
+    """
+    from planner.errors import InputError
     from planner.mission import report
 
+    for name in FIGURE_NAMES:
+        if (out_dir / name).exists() and not _ours(out_dir / name):
+            raise InputError(
+                f"{out_dir / name} exists and was not written by planner",
+                "choose another folder with --figures; nothing was changed",
+            )
     out_dir.mkdir(parents=True, exist_ok=True)
     images = [("map.png", report._map_figure(plan)), ("gantt.png", report._gantt_figure(plan))]
     elec = report._electrical_figure(plan)
