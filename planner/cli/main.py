@@ -134,14 +134,21 @@ def _noop() -> None:
 app = typer.Typer(
     name="planner",
     cls=LazyGroup,
-    help="Mission and trajectory planner for remote soil sampling in hazardous waste sites.",
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
 )
 
 
-@app.callback()
+_ROOT_HELP = (
+    "Mission and trajectory planner for remote soil sampling in hazardous waste sites.\n\n"
+    "Every command writes its result as JSON with --json PATH; --json - (or a bare --json) "
+    "prints it on stdout, and nothing else goes there. -v and -q go before the command: "
+    "planner -v plan mission.yaml --out out/"
+)
+
+
+@app.callback(help=_ROOT_HELP)
 def _root(
     verbose: Annotated[
         int,
@@ -153,12 +160,7 @@ def _root(
         bool, typer.Option("--quiet", "-q", help="errors only on stderr (no warnings)")
     ] = False,
 ) -> None:
-    """Mission and trajectory planner for remote soil sampling in hazardous waste sites.
-
-    Every command writes JSON with ``--json PATH`` (``--json -`` or a bare ``--json``: stdout,
-    and the human summary goes to stderr). ``-v``/``-q`` come before the command:
-    ``planner -v plan mission.yaml --out out/``.
-    """
+    """Root options: logging verbosity (see ``_ROOT_HELP`` for the text users see)."""
     configure_logging(verbose, quiet)
 
 
