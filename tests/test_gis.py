@@ -385,3 +385,30 @@ def test_route_geojson_matches_the_route_json(tmp_path: Path) -> None:
     assert res.exit_code == 0, res.output
     assert json.loads(res.stdout)["type"] == "FeatureCollection"
     assert math.isfinite(data["length_m"])
+
+
+def test_mission_points_spec_gives_the_inline_points(
+    tmp_path: Path, inline_points: list[dict[str, Any]]
+) -> None:
+    """What the mission stage will do with ``points: {file: ...}``: the same validated points."""
+    from planner.gis import points_from_spec
+    from planner.mission.schema import Mission
+
+    _write_geojson(tmp_path / "samples.geojson", inline_points)
+    raw = yaml.safe_load(MISSION.read_text())
+    inline = Mission.model_validate({**raw, "site": {"map": "x.geojson"}})
+    raw["points"] = points_from_spec({"file": "samples.geojson"}, tmp_path)
+    from_file = Mission.model_validate({**raw, "site": {"map": "x.geojson"}})
+    assert from_file.points == inline.points
+    # defaults fill what the file leaves out; the file's own values win
+    feats = []
+    for k, p in enumerate(inline_points):
+        props = {"id": p["id"], **({"depth_m": 0.05} if k == 0 else {})}
+        geom = {"type": "Point", "coordinates": [p["lon_deg"], p["lat_deg"]]}
+        feats.append({"type": "Feature", "properties": props, "geometry": geom})
+    nodepth = tmp_path / "nodepth.geojson"
+    nodepth.write_text(json.dumps({"type": "FeatureCollection", "features": feats}))
+    got = points_from_spec({"file": str(nodepth), "depth_m": 0.12}, "/elsewhere")
+    assert [p["depth_m"] for p in got] == [0.05] + [0.12] * (len(feats) - 1)
+    with pytest.raises(PointsFileError, match="expected"):
+        points_from_spec({"path": "samples.geojson"}, tmp_path)

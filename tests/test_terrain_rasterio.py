@@ -59,23 +59,31 @@ def _write(
     holes: list[tuple[int, int]] | None = None,
     band_unit: str | None = None,
     cell: float = 5.0,
+    crs: str = UTM,
 ) -> tuple[Path, float, float]:
-    """A GeoTIFF of the plane over the site (UTM), heights stored in ``unit_m`` metres per unit
-    as raw = (z/unit − offset)/scale. Returns (path, E0, N0)."""
+    """A GeoTIFF of the plane over the site, in UTM (cell in m) or WGS84 lon/lat (``crs``
+    EPSG:4326, cell in degrees), heights stored in ``unit_m`` metres per unit as
+    raw = (z/unit − offset)/scale. Returns (path, E0, N0) of the plane (UTM)."""
     e_min, n_min, e_max, n_max = _utm_box(site)
-    w, h = int(np.ceil((e_max - e_min) / cell)), int(np.ceil((n_max - n_min) / cell))
-    e = e_min + cell * (np.arange(w) + 0.5)
-    n = n_max - cell * (np.arange(h) + 0.5)
-    E, N = np.meshgrid(e, n)
-    raw = (_plane_m(E, N, e_min, n_min) / unit_m - offset) / scale
+    x_min, y_min, x_max, y_max = e_min, n_min, e_max, n_max
+    if crs != UTM:
+        to_ll = Transformer.from_crs(UTM, crs, always_xy=True)
+        xs, ys = to_ll.transform([e_min, e_max, e_max, e_min], [n_min, n_min, n_max, n_max])
+        x_min, y_min, x_max, y_max = min(xs), min(ys), max(xs), max(ys)
+    w, h = int(np.ceil((x_max - x_min) / cell)), int(np.ceil((y_max - y_min) / cell))
+    X, Y = np.meshgrid(x_min + cell * (np.arange(w) + 0.5), y_max - cell * (np.arange(h) + 0.5))
+    E, N = X, Y
+    if crs != UTM:
+        E, N = Transformer.from_crs(crs, UTM, always_xy=True).transform(X, Y)
+    raw = (_plane_m(np.asarray(E), np.asarray(N), e_min, n_min) / unit_m - offset) / scale
     if np.dtype(dtype).kind == "i":
         raw = np.rint(raw)
     data = raw.astype(dtype)
     for r, c in holes or []:
         data[r, c] = nodata
     profile = {
-        "driver": "GTiff", "height": h, "width": w, "count": 1, "dtype": dtype, "crs": UTM,
-        "transform": from_origin(e_min, n_max, cell, cell), "nodata": nodata,
+        "driver": "GTiff", "height": h, "width": w, "count": 1, "dtype": dtype, "crs": crs,
+        "transform": from_origin(x_min, y_max, cell, cell), "nodata": nodata,
     }  # fmt: skip
     with rasterio.open(path, "w", **profile) as ds:
         ds.write(data, 1)
@@ -125,6 +133,15 @@ def test_plane_in_utm_comes_back_in_the_site_frame(tmp_path: Path, site: Site) -
     slope = t.max_slope_rad()[inner]
     assert np.allclose(slope, np.arctan(np.hypot(GX, GY)), atol=2e-3)
     assert t.vertical_unit == "m" and "assumed" in t.source
+
+
+def test_geographic_dem_is_reprojected(tmp_path: Path, site: Site) -> None:
+    # 4e-5 deg: about 3 m east and 4.4 m north at 46.55° N
+    path, e0, n0 = _write(tmp_path / "ll.tif", site, cell=4e-5, crs="EPSG:4326")
+    t = load_terrain(path, site, cell_m=2.0)
+    x, y = _inside(site)
+    err = np.abs(t.elevation_m(x, y) - _expected(site, x, y, e0, n0))
+    assert err.max() < _nearest_cell_m(2.0)
 
 
 @pytest.mark.parametrize(

@@ -18,7 +18,7 @@ from planner.gis.geojson_out import (
     plan_geojson,
     write_geojson,
 )
-from planner.gis.points import PointRecord, PointsFileError, read_points
+from planner.gis.points import PointRecord, PointsFileError, points_from_spec, read_points
 
 __all__ = [
     "LegLine",
@@ -31,6 +31,7 @@ __all__ = [
     "ZoneOut",
     "circle_lonlat",
     "plan_geojson",
+    "points_from_spec",
     "read_points",
     "write_geojson",
     "write_plan_geojson",

@@ -37,6 +37,7 @@ __all__ = [
     "SOIL_NAMES",
     "PointRecord",
     "PointsFileError",
+    "points_from_spec",
     "read_points",
     "read_points_csv",
     "read_points_geojson",
@@ -131,6 +132,34 @@ def read_points(path: str | Path, layer: str | None = None) -> list[PointRecord]
     if suffix in (".csv", ".txt"):
         return read_points_csv(p)
     return read_points_ogr(p, layer)
+
+
+def points_from_spec(
+    spec: Mapping[str, Any], base_dir: str | Path, where: str = "points"
+) -> list[dict[str, Any]]:
+    """The inline form of a mission's ``points: {file: ..., layer: ..., depth_m: ..., soil: ...}``
+    (the mission stage calls it before validating the mission, so file points are checked
+    exactly like typed-in ones). ``file`` is relative to ``base_dir`` (the mission's folder);
+    ``depth_m``, ``soil`` and ``stop_heading_deg`` given here are defaults for points whose
+    file gives none.
+
+    Raises:
+        PointsFileError: an unknown key, a missing ``file``, or any error of :func:`read_points`.
+    """
+    allowed = {"file", "layer", "depth_m", "soil", "stop_heading_deg"}
+    unknown = sorted(set(spec) - allowed)
+    if unknown or "file" not in spec or not isinstance(spec["file"], str):
+        raise PointsFileError(
+            where, "", f"expected {{file, layer?, depth_m?, soil?, stop_heading_deg?}}, got "
+            f"{sorted(spec)}", "e.g. points: {file: samples.geojson}",
+        )  # fmt: skip
+    path = Path(spec["file"])
+    if not path.is_absolute():
+        path = Path(base_dir) / path
+    layer = spec.get("layer")
+    records = read_points(path, None if layer is None else str(layer))
+    defaults = {k: spec[k] for k in ("depth_m", "soil", "stop_heading_deg") if k in spec}
+    return [{**defaults, **r.as_mission_point()} for r in records]
 
 
 # --------------------------------------------------------------------------- GeoJSON
