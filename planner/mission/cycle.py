@@ -66,7 +66,6 @@ from planner.mission.moves import (
     assemble_cycle,
 )
 from planner.mission.schema import AugerSpec, SafetySpec
-from planner.trajectory.result import MoveResult
 
 # The cycle's building blocks live in planner.mission.moves (requests, cache, planned moves),
 # planner.mission.drilling (soil loads, steady drilling) and planner.mission.ablation; they are
@@ -79,8 +78,8 @@ __all__ = [
     "DrillSteady",
     "LoadSpec",
     "MoveCache",
-    "MoveStore",
     "MoveRequest",
+    "MoveStore",
     "PendingMoves",
     "PlannedMove",
     "SimTrace",
