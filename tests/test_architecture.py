@@ -22,23 +22,21 @@ ALLOWED: dict[str, set[str]] = {
     "errors": set(),
     "data": {"errors"},
     "jsonio": set(),
+    "gis": {"errors"},
     "machines": {"errors", "data"},
     "dynamics": {"errors", "data", "machines"},
     "sim": {"errors", "data", "machines", "dynamics"},
     "trajectory": {"errors", "data", "machines", "dynamics", "sim"},
-    "routing": {"errors", "data", "machines", "dynamics"},
-    "mission": {"errors", "data", "jsonio", "machines", "dynamics", "trajectory", "routing"},
-    "batch": {"errors", "data", "jsonio", "machines", "dynamics", "sim", "trajectory", "routing",
-              "mission"},
+    "routing": {"errors", "data", "gis", "machines", "dynamics"},
+    "export": {"errors", "data", "machines", "dynamics", "trajectory"},
+    "mission": {"errors", "data", "jsonio", "gis", "machines", "dynamics", "trajectory",
+                "routing"},
+    "batch": {"errors", "data", "jsonio", "gis", "machines", "dynamics", "sim", "trajectory",
+              "routing", "mission"},
     "ident": {"errors", "data", "jsonio", "machines", "dynamics", "sim", "trajectory"},
 }  # fmt: skip
-# Edges that break the rule today and are being moved (issue 11, the physics part: loads and
-# the closed-form kernel go to dynamics, so that trajectory and mission reach sim only through
-# trajectory.verify). Listed so the rule holds for everything else meanwhile.
-KNOWN_EXCEPTIONS = {
-    ("planner.mission.cycle", "planner.sim.arm"),
-    ("planner.mission.cycle", "planner.sim"),
-}
+KNOWN_EXCEPTIONS: set[tuple[str, str]] = set()
+"""Edges allowed against the rule (none)."""
 
 
 def _modules() -> dict[str, Path]:
@@ -146,3 +144,17 @@ def test_no_import_circles() -> None:
         if v not in index:
             visit(v)
     assert not circles, circles
+
+
+def test_trajectory_and_mission_reach_sim_only_through_verify() -> None:
+    """The simulator is the verification's business: model pieces the planner needs live in
+    ``planner.dynamics``, and the only door from the planning stages into ``sim`` is
+    ``planner.trajectory.verify``."""
+    bad = [
+        f"{m} imports {d}"
+        for m, deps in _graph().items()
+        if _stage(m) in ("trajectory", "mission") and m != "planner.trajectory.verify"
+        for d in deps
+        if _stage(d) == "sim"
+    ]
+    assert not bad, "\n".join(bad)

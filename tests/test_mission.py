@@ -5,24 +5,22 @@ from __future__ import annotations
 import itertools
 import json
 import math
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 import yaml
+from doubles import straight_router
 from typer.testing import CliRunner
 
 from planner.cli.main import app
-from planner.errors import InfeasibleError, InputError, PlannerError, Violation
+from planner.errors import InfeasibleError, InputError, PlannerError
 from planner.machines import repo_root
 from planner.mission import (
     KINDS,
     MissionError,
     MoveCache,
-    Prepared,
-    Route,
     Timeline,
     load_mission,
     mission_json_schema,
@@ -31,7 +29,6 @@ from planner.mission import (
     prepare_mission,
     write_outputs,
 )
-from planner.mission.prepare import Pose
 from planner.mission.scheduler import (
     TravelEstimator,
     brute_force_schedule,
@@ -58,36 +55,6 @@ def _write(tmp_path: Path, data: dict[str, Any] | str, name: str = "m.yaml") -> 
     p = tmp_path / name
     p.write_text(data if isinstance(data, str) else yaml.safe_dump(data, sort_keys=False))
     return p
-
-
-@dataclass(frozen=True)
-class _StraightRoute:
-    """A route along the straight line at 2 m/s (test double: routing has its own tests)."""
-
-    x_m: np.ndarray
-    y_m: np.ndarray
-    yaw_rad: np.ndarray
-    duration_s: float
-    length_m: float
-    feasible: bool = True
-    verified: bool = True
-    reason: str = ""
-    violations: tuple[Violation, ...] = ()
-    binding: tuple[str, ...] = ()
-    stopped_by: str = "direct"
-
-    def write_csv(self, path: str | Path) -> Path:
-        p = Path(path)
-        rows = zip(self.x_m, self.y_m, self.yaw_rad, strict=True)
-        p.write_text("x_m,y_m,yaw_rad\n" + "".join(f"{x},{y},{w}\n" for x, y, w in rows))
-        return p
-
-
-def _straight_router(prep: Prepared, a: Pose, b: Pose) -> Route:
-    n = 20
-    xs, ys = np.linspace(a[0], b[0], n), np.linspace(a[1], b[1], n)
-    length = float(math.hypot(b[0] - a[0], b[1] - a[1]))
-    return _StraightRoute(xs, ys, np.full(n, a[2]), length / 2.0, length)
 
 
 # ----------------------------------------------------------------------------- schema & errors
@@ -212,7 +179,7 @@ def test_soil_beyond_the_auger_motor(tmp_path: Path) -> None:
     with pytest.raises(InfeasibleError) as exc:
         plan_auger_cycle(m)
     assert exc.value.constraint == "auger_torque" and "A1" in exc.value.where
-    plan = plan_mission(m, router=_straight_router)
+    plan = plan_mission(m, router=straight_router)
     assert not plan.feasible
     assert plan.binding_constraint == "auger_torque"
     assert plan.violations[0].where == "point A1"
@@ -355,7 +322,7 @@ def test_auger_cycle_drills_with_the_pitch_and_is_verified(tmp_path: Path) -> No
 def test_plan_small_mission_json_and_timeline(tmp_path: Path) -> None:
     data = _mission_dict(4)
     m = load_mission(_write(tmp_path, data))
-    plan = plan_mission(m, router=_straight_router)
+    plan = plan_mission(m, router=straight_router)
     assert plan.feasible
     plan.timeline.check()
     j = plan.to_json()
@@ -382,7 +349,7 @@ def test_plan_small_mission_json_and_timeline(tmp_path: Path) -> None:
 
 def test_outputs_never_half_written(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     m = load_mission(_write(tmp_path, _mission_dict(1)))
-    plan = plan_mission(m, router=_straight_router)
+    plan = plan_mission(m, router=straight_router)
     out = tmp_path / "out"
     write_outputs(plan, out, report=False)
     before = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}
@@ -552,14 +519,14 @@ def test_report_shows_simulated_currents_and_a_shared_store_replans_nothing(
     data["planning"]["verify"] = True
     m = load_mission(_write(tmp_path, data))
     store: dict[str, Any] = {}
-    plan = plan_mission(m, router=_straight_router, workers=1, move_store=store)
+    plan = plan_mission(m, router=straight_router, workers=1, move_store=store)
     assert plan.verified
     page = render_report(plan)
     assert "forward simulation (1 kHz controller with the soil loads)" in page
     assert len(page) < 600_000  # self-contained, small: downsampled traces in PNGs
     s = plan.to_json()["samples"][0]
     assert s["drill"]["binding"] == "speed" and s["drill"]["torque_Nm"] == 1.7
-    again = plan_mission(m, router=_straight_router, workers=1, move_store=store)
+    again = plan_mission(m, router=straight_router, workers=1, move_store=store)
     assert again.cache["misses"] == 0 and again.stage_time_s["arm_moves"] == 0.0
     assert again.total_duration_s == plan.total_duration_s
 
@@ -604,7 +571,7 @@ def test_demo_command_plans_the_bundled_mission_into_out_demo(
         fast = mission.model_copy(
             update={"planning": mission.planning.model_copy(update={"verify": False})}
         )
-        return plan_mission(fast, router=_straight_router, workers=workers)
+        return plan_mission(fast, router=straight_router, workers=workers)
 
     monkeypatch.setattr(cmd, "plan_mission", quick)
     monkeypatch.chdir(tmp_path)

@@ -9,10 +9,7 @@ from __future__ import annotations
 
 import csv
 import json
-import math
 from pathlib import Path
-from types import SimpleNamespace
-from typing import Any
 
 import numpy as np
 import pyogrio
@@ -30,22 +27,11 @@ from planner.mission.plan import MissionPlan
 MISSION = repo_root() / "missions" / "auger_3x3.yaml"
 
 
-def _straight(prep: Any, a: tuple[float, ...], b: tuple[float, ...]) -> Any:
-    """A leg along the straight line at 2 m/s (a stand-in router; routing has its own tests)."""
-    n = 25
-    xs, ys = np.linspace(a[0], b[0], n), np.linspace(a[1], b[1], n)
-    length = float(math.hypot(b[0] - a[0], b[1] - a[1]))
-    return SimpleNamespace(
-        feasible=True, verified=True, reason="", violations=(), x_m=xs, y_m=ys,
-        yaw_rad=np.full(n, a[2]), duration_s=length / 2.0, length_m=length,
-    )  # fmt: skip
-
-
 @pytest.fixture(scope="module")
 def planned(tmp_path_factory: pytest.TempPathFactory) -> tuple[MissionPlan, Path]:
     m = load_mission(MISSION)
     m = m.model_copy(update={"planning": m.planning.model_copy(update={"verify": False})})
-    plan = plan_mission(m, router=_straight, workers=1)
+    plan = plan_mission(m, workers=1)  # real routes: the leg CSVs are what users get
     out = tmp_path_factory.mktemp("plan") / "out"
     write_outputs(plan, out, report=False)
     return plan, out
