@@ -254,9 +254,10 @@ def plan_contact_hold(
         res = chk.simulation
         assert res is not None  # verify_trajectory keeps the run
         ps = np.asarray(res.p_tool_in_base_m, dtype=float)
-        vs = np.array(
-            [rigid.tool_jacobian(qk) @ qdk for qk, qdk in zip(res.q, res.qd, strict=True)]
-        )
+        # tool velocities J(q)·q̇; exactly 0 where the arm is at rest (held by stiction)
+        vs = np.zeros_like(ps)
+        for k in np.nonzero(np.any(np.asarray(res.qd) != 0.0, axis=1))[0]:
+            vs[k] = rigid.tool_jacobian(res.q[k]) @ res.qd[k]
         f = contact.normal_force_N(ps, vs)
         ts = np.asarray(res.time_s, dtype=float)
         dwell = (ts >= press_s - 1e-9) & (ts <= press_s + dwell_s + 1e-9)
