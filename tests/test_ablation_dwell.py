@@ -78,3 +78,47 @@ def test_ground_contact_pushes_only_from_below() -> None:
     np.testing.assert_allclose(g(0.0, np.array([0.0, 0.0, -0.001]), np.zeros(3)), [0, 0, 10.0])
     # moving up out of the ground fast: the damper cannot pull
     np.testing.assert_allclose(g(0.0, np.array([0, 0, -0.001]), np.array([0, 0, 1.0])), 0.0)
+
+
+def test_joint_and_tool_contact_models_agree() -> None:
+    """The trailer arm's vertical axis alone moves the tip along the ground's normal, so the
+    contact on that joint (compiled engine) is the tool-tip contact (Python engine)."""
+    arm = load_arm("trailer_arm")
+    a = plan_contact_hold(arm, Q_CONTACT, Q_ABOVE, 0.5, 30.0, 60.0, 2.0e4)
+    b = plan_contact_hold(arm, Q_CONTACT, Q_ABOVE, 0.5, 30.0, 60.0, 2.0e4, joint_space=False)
+    assert a.result.extra["contact_model"] == "joint"
+    assert b.result.extra["contact_model"] == "tool"
+    assert a.peak_force_N == pytest.approx(b.peak_force_N, rel=1e-6)
+    assert a.min_dwell_force_N == pytest.approx(b.min_dwell_force_N, rel=1e-6)
+    np.testing.assert_allclose(a.result.max_current_A, b.result.max_current_A, rtol=1e-6)
+    assert a.result.verified == b.result.verified
+
+
+def test_contact_term_runs_the_same_in_both_engines() -> None:
+    """A ContactTerm in a TabulatedLoad: the compiled kernel and the Python engine agree, and the
+    ground only pushes."""
+    from planner.dynamics.loads import ContactTerm, TabulatedLoad
+    from planner.sim import ArmSimulator
+
+    arm = load_arm("trailer_arm")
+    term = ContactTerm(joint=0, surface_q=0.15, sense=1.0, stiffness=2.0e4, damping=300.0)
+    load = TabulatedLoad(3, (), (term,))
+    np.testing.assert_allclose(load(0.0, np.array([0.149, 0, 0]), np.zeros(3)), [20.0, 0, 0])
+    np.testing.assert_allclose(load(0.0, np.array([0.151, 0, 0]), np.zeros(3)), 0.0)
+    np.testing.assert_allclose(load(0.0, np.array([0.149, 0, 0]), np.array([1.0, 0, 0])), 0.0)
+    q = np.array([[0.149, 0.1, 0.0], [0.1495, 0.1, 0.0]])
+    qd = np.array([[0.0, 0, 0], [0.01, 0, 0]])
+    np.testing.assert_allclose(
+        load.evaluate(np.zeros(2), q, qd), [load(0.0, q[k], qd[k]) for k in range(2)]
+    )
+    t = np.arange(0.0, 0.3, 1e-3)
+    V = np.zeros((t.size, 3))
+    V[:, 0] = -8.0  # drive the vertical axis down onto the ground
+    q0 = np.array([0.152, 0.69, -1.7])
+    runs = [
+        ArmSimulator(arm, external_load=load, engine=e).run_voltage(t, V, q0)
+        for e in ("compiled", "python")
+    ]
+    assert runs[0].q[:, 0].min() < 0.15  # it reached the ground
+    np.testing.assert_allclose(runs[0].q, runs[1].q, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(runs[0].current_A, runs[1].current_A, rtol=1e-6, atol=1e-6)

@@ -19,7 +19,20 @@ from numpy.typing import NDArray
 
 from planner.errors import InputError
 
-__all__ = ["ExternalLoad", "LoadTerm", "TabulatedLoad", "ToolForce"]
+__all__ = [
+    "PACKED_FLOAT_COLUMNS",
+    "PACKED_INT_COLUMNS",
+    "ContactTerm",
+    "ExternalLoad",
+    "LoadTerm",
+    "TabulatedLoad",
+    "ToolForce",
+]
+
+PACKED_INT_COLUMNS = 8
+"""Columns of :meth:`TabulatedLoad.packed`'s integer rows."""
+PACKED_FLOAT_COLUMNS = 6
+"""Columns of :meth:`TabulatedLoad.packed`'s float rows."""
 
 FloatArray = NDArray[np.float64]
 
@@ -84,12 +97,34 @@ class LoadTerm:
 
 
 @dataclass(frozen=True)
+class ContactTerm:
+    """A unilateral spring–damper on one joint (the ground met by a joint that moves the tool
+    along the ground's normal): with the penetration x = ``sense``·(``surface_q`` − q[joint])
+    (joint units) and its rate ẋ, while x > 0 the joint gets
+    ``out[joint] += sense · max(0, stiffness·x + damping·ẋ)`` (the ground pushes, never pulls).
+
+    Attributes:
+        joint: index of the joint (joint order).
+        surface_q: the joint's position where the tool meets the ground, m|rad.
+        sense: +1 when +q moves the tool out of the ground, −1 when into it.
+        stiffness: N/m | N·m/rad at the joint; damping: N·s/m | N·m·s/rad at the joint.
+    """
+
+    joint: int
+    surface_q: float
+    sense: float
+    stiffness: float
+    damping: float
+
+
+@dataclass(frozen=True)
 class TabulatedLoad:
     """An ``ExternalLoad`` in a declared form: a sum of :class:`LoadTerm` s, each a gain times
     piecewise-linear functions of one joint position and of time and a smoothed sign of one
-    joint velocity. It is a callable ``load(t_s, q, qd) -> (n,)`` like any external load (the
-    Python engine calls it), and its form lets the compiled engine evaluate it itself, with
-    no call back into Python per substep (see :class:`planner.sim.ArmSimulator`).
+    joint velocity, and of :class:`ContactTerm` s (unilateral spring–dampers on one joint). It
+    is a callable ``load(t_s, q, qd) -> (n,)`` like any external load (the Python engine calls
+    it), and its form lets the compiled engine evaluate it itself, with no call back into Python
+    per substep (see :class:`planner.sim.ArmSimulator`).
 
     Attributes:
         dof: number of joints n.
@@ -103,9 +138,20 @@ class TabulatedLoad:
 
     dof: int
     terms: tuple[LoadTerm, ...]
+    contacts: tuple[ContactTerm, ...] = ()
 
     def __post_init__(self) -> None:
         n = int(self.dof)
+        for k, c in enumerate(self.contacts):
+            where = f"TabulatedLoad.contacts[{k}]"
+            if not 0 <= int(c.joint) < n:
+                raise InputError(f"{where}.joint = {c.joint} is not a joint index 0…{n - 1}")
+            if c.sense not in (-1.0, 1.0):
+                raise InputError(f"{where}.sense must be -1 or 1, got {c.sense}")
+            for name in ("surface_q", "stiffness", "damping"):
+                v = float(getattr(c, name))
+                if not math.isfinite(v) or (name != "surface_q" and v < 0.0):
+                    raise InputError(f"{where}.{name} must be a finite number ≥ 0, got {v}")
         for k, term in enumerate(self.terms):
             where = f"TabulatedLoad.terms[{k}]"
             for name in ("joint", "position_joint", "velocity_joint"):
@@ -144,6 +190,11 @@ class TabulatedLoad:
             if term.time_knots_s:
                 f *= _pwl(float(t_s), term.time_knots_s, term.time_values)
             out[term.joint] += f
+        for c in self.contacts:
+            x = c.sense * (c.surface_q - float(q[c.joint]))
+            if x > 0.0:
+                xd = -c.sense * float(qd[c.joint])
+                out[c.joint] += c.sense * max(c.stiffness * x + c.damping * xd, 0.0)
         return np.array(out)
 
     def evaluate(self, t_s: FloatArray, q: FloatArray, qd: FloatArray) -> FloatArray:
@@ -163,14 +214,27 @@ class TabulatedLoad:
             if term.time_knots_s:
                 f = f * _pwl_array(t, term.time_knots_s, term.time_values)
             out[:, term.joint] += f
+        for c in self.contacts:
+            x = c.sense * (c.surface_q - q[:, c.joint])
+            xd = -c.sense * qd[:, c.joint]
+            f = np.maximum(c.stiffness * x + c.damping * xd, 0.0)
+            out[:, c.joint] += c.sense * np.where(x > 0.0, f, 0.0)
         return out
 
     def packed(self) -> tuple[NDArray[np.int64], FloatArray, FloatArray, FloatArray]:
-        """The form as the compiled kernel reads it: integer rows (m, 7) [joint, position
-        joint, velocity joint, position knots offset, count, time knots offset, count], float
-        rows (m, 3) [gain, velocity scale (0: none), sense], knots and values concatenated."""
-        li = np.zeros((len(self.terms), 7), dtype=np.int64)
-        lf = np.zeros((len(self.terms), 3))
+        """The form as the compiled kernel reads it: integer rows (m, 8) [joint, position
+        joint, velocity joint, position knots offset, count, time knots offset, count, kind],
+        float rows (m, 6) [gain, velocity scale (0: none), sense, stiffness, damping, surface
+        q], knots and values concatenated. Kind 0 is a :class:`LoadTerm`, kind 1 a
+        :class:`ContactTerm` (its joint in the first three columns, its sense in column 2 of
+        the floats)."""
+        m = len(self.terms)
+        li = np.zeros((m + len(self.contacts), PACKED_INT_COLUMNS), dtype=np.int64)
+        lf = np.zeros((m + len(self.contacts), PACKED_FLOAT_COLUMNS))
+        for k, c in enumerate(self.contacts):
+            li[m + k, :3] = (c.joint, c.joint, c.joint)
+            li[m + k, 7] = 1
+            lf[m + k] = (1.0, 0.0, c.sense, c.stiffness, c.damping, c.surface_q)
         xs: list[float] = []
         ys: list[float] = []
         for k, term in enumerate(self.terms):
@@ -182,5 +246,5 @@ class TabulatedLoad:
             xs += [float(v) for v in term.time_knots_s]
             ys += [float(v) for v in term.time_values]
             sc = term.velocity_scale
-            lf[k] = (term.gain, 0.0 if sc is None else sc, term.velocity_sense)
+            lf[k, :3] = (term.gain, 0.0 if sc is None else sc, term.velocity_sense)
         return li, lf, np.asarray(xs, dtype=float), np.asarray(ys, dtype=float)

@@ -93,7 +93,13 @@ from numpy.typing import NDArray
 from planner.dynamics import ActuatorSet, RigidBody
 from planner.dynamics.closed_form_kernel import bias_batch, closed_form_packed, mass_batch
 from planner.dynamics.effects import ArmEffects
-from planner.dynamics.loads import ExternalLoad, TabulatedLoad, ToolForce
+from planner.dynamics.loads import (
+    PACKED_FLOAT_COLUMNS,
+    PACKED_INT_COLUMNS,
+    ExternalLoad,
+    TabulatedLoad,
+    ToolForce,
+)
 from planner.errors import InputError
 from planner.machines.schema import ArmModel
 from planner.sim import arm_kernel as _kern
@@ -300,7 +306,8 @@ class ArmSimulator:
         if isinstance(ext, TabulatedLoad):
             li, lf, xs, ys = ext.packed()
         else:
-            li, lf = np.zeros((0, 7), dtype=np.int64), np.zeros((0, 3))
+            li = np.zeros((0, PACKED_INT_COLUMNS), dtype=np.int64)
+            lf = np.zeros((0, PACKED_FLOAT_COLUMNS))
             xs, ys = np.zeros(0), np.zeros(0)
         z2 = np.zeros((K, nj))
         args = (

@@ -111,9 +111,18 @@ def _loads(
     ys: np.ndarray,
     out: np.ndarray,
 ) -> None:
-    """The tabulated load (``TabulatedLoad``, packed by planner.sim.arm) into ``out`` (n,)."""
+    """The tabulated load (``TabulatedLoad.packed``) into ``out`` (n,)."""
     out[:] = 0.0
     for k in range(li.shape[0]):
+        if li[k, 7] == 1:  # ContactTerm: unilateral spring-damper on one joint
+            j = li[k, 0]
+            sense = lf[k, 2]
+            x = sense * (lf[k, 5] - q[j])
+            if x > 0.0:
+                f = lf[k, 3] * x - lf[k, 4] * sense * qd[j]
+                if f > 0.0:
+                    out[j] += sense * f
+            continue
         f = lf[k, 0]
         if li[k, 4] > 0:
             f *= _pwl(q[li[k, 1]], xs, ys, li[k, 3], li[k, 4])

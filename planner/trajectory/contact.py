@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planner.dynamics import ActuatorSet, RigidBody
+from planner.dynamics.loads import ContactTerm, TabulatedLoad
 from planner.errors import InputError
 from planner.machines.schema import ArmModel
 from planner.trajectory.api import inverse_model
@@ -143,6 +144,34 @@ def _ramp(s: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
     )
 
 
+def _joint_contact(
+    arm: ArmModel,
+    contact: GroundContact,
+    J: FloatArray,
+    q_contact: FloatArray,
+    enabled: bool,
+) -> tuple[TabulatedLoad, int, float] | None:
+    """The ground as a contact on the one prismatic joint that moves the tip along the normal
+    (the load, the joint, the tip's motion along the normal per joint unit), or None when no
+    joint alone does."""
+    if not enabled:
+        return None
+    g = J.T @ contact.normal_in_base  # tip motion along the normal per joint unit, (n,)
+    j = int(np.argmax(np.abs(g)))
+    others = np.delete(np.abs(g), j)
+    if arm.joints[j].type != "prismatic" or np.any(others > 1e-9 * abs(g[j])):
+        return None
+    gj = abs(float(g[j]))
+    term = ContactTerm(
+        joint=j,
+        surface_q=float(q_contact[j]),
+        sense=1.0 if g[j] > 0.0 else -1.0,
+        stiffness=contact.stiffness_N_per_m * gj**2,
+        damping=contact.damping_N_s_per_m * gj**2,
+    )
+    return TabulatedLoad(arm.dof, (), (term,)), j, float(g[j])
+
+
 def plan_contact_hold(
     arm: ArmModel,
     q_contact: FloatArray,
@@ -158,6 +187,7 @@ def plan_contact_hold(
     press_s: float | None = None,
     controller: ControllerConfig | None = None,
     tracking_tolerance_m: float = TRACKING_TOLERANCE_M,
+    joint_space: bool = True,
 ) -> ContactHold:
     """Press the tool tip into the ground at ``q_contact`` for ``dwell_s`` (module docstring).
 
@@ -172,6 +202,11 @@ def plan_contact_hold(
         headroom: fraction of V_max and I_peak the limits reported with the plan keep free.
         press_s: time of the press and of the release, s (default: :data:`PRESS_S`, or longer
             where the ground's damping needs it, :data:`DAMPER_SHARE`).
+        joint_space: where one prismatic joint alone moves the tip along the normal (the
+            other joints' Jacobian columns are orthogonal to it), model the ground as a
+            :class:`~planner.dynamics.loads.ContactTerm` on that joint — the same force to first
+            order in the other joints' small motion, and the compiled simulator runs it — rather
+            than as a tool-tip force (the Python engine). ``extra["contact_model"]`` says which.
 
     Raises:
         InputError: non-positive forces, stiffness or times, or a contact pose whose
@@ -210,6 +245,9 @@ def plan_contact_hold(
             PRESS_S, 1.875 * contact.damping_N_s_per_m / (DAMPER_SHARE * stiffness_N_per_m)
         )
     q_press = joints_for_tool_points(arm, (p_c - delta * n)[None, :], qc)[0]
+    joint_contact = _joint_contact(arm, contact, J, qc, joint_space)
+    ext_load = None if joint_contact is None else joint_contact[0]
+    tool_force = contact if joint_contact is None else None
 
     # press, dwell, release on the controller's ticks
     total = 2.0 * press_s + dwell_s
@@ -226,7 +264,7 @@ def plan_contact_hold(
     q = qc + s[:, None] * dq
     qd = sd[:, None] * dq
     qdd = sdd[:, None] * dq
-    v, i = inverse_model(rigid, act, t, q, qd, qdd, None, contact)
+    v, i = inverse_model(rigid, act, t, q, qd, qdd, ext_load, tool_force)
     tr = JointTrajectory(time_s=t, q=q, qd=qd, qdd=qdd, voltage_V=v, current_A=i)
     reserve = feedback_reserve_A(arm, controller, np.vstack([qc, q_press]), payload_kg)
     lim = PlanningLimits.from_actuators(act, headroom, headroom, feedback_current_A=reserve)
@@ -239,27 +277,36 @@ def plan_contact_hold(
     max_i = np.max(np.abs(i), axis=0)
     rms_i = np.sqrt(np.mean(i**2, axis=0))
     track, joint_err, verify_s, sim = math.nan, nan, 0.0, None
-    extra: dict[str, object] = {"dwell_s": float(dwell_s), "press_s": float(press_s)}
+    extra: dict[str, object] = {
+        "dwell_s": float(dwell_s),
+        "press_s": float(press_s),
+        "contact_model": "tool" if joint_contact is None else "joint",
+    }
     if verify:
         chk = verify_trajectory(
             arm,
             tr,
             payload_kg,
-            None,
-            contact,
+            ext_load,
+            tool_force,
             controller,
             tracking_tolerance_m,
             settle_s=0.0,
         )
         res = chk.simulation
         assert res is not None  # verify_trajectory keeps the run
-        ps = np.asarray(res.p_tool_in_base_m, dtype=float)
-        # tool velocities J(q)·q̇; exactly 0 where the arm is at rest (held by stiction)
-        vs = np.zeros_like(ps)
-        for k in np.nonzero(np.any(np.asarray(res.qd) != 0.0, axis=1))[0]:
-            vs[k] = rigid.tool_jacobian(res.q[k]) @ res.qd[k]
-        f = contact.normal_force_N(ps, vs)
         ts = np.asarray(res.time_s, dtype=float)
+        if joint_contact is None:
+            ps = np.asarray(res.p_tool_in_base_m, dtype=float)
+            # tool velocities J(q)·q̇; exactly 0 where the arm is at rest (held by stiction)
+            vs = np.zeros_like(ps)
+            for k in np.nonzero(np.any(np.asarray(res.qd) != 0.0, axis=1))[0]:
+                vs[k] = rigid.tool_jacobian(res.q[k]) @ res.qd[k]
+            f = contact.normal_force_N(ps, vs)
+        else:
+            load, j, g = joint_contact
+            # the joint force is g·f, f the ground's force along its normal
+            f = load.evaluate(ts, np.asarray(res.q), np.asarray(res.qd))[:, j] / g
         dwell = (ts >= press_s - 1e-9) & (ts <= press_s + dwell_s + 1e-9)
         figures["peak"] = float(np.max(f))
         figures["min"] = float(np.min(f[dwell])) if dwell.any() else float(f[-1])
