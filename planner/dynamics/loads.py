@@ -128,12 +128,13 @@ class TabulatedLoad:
 
     Attributes:
         dof: number of joints n.
-        terms: the terms.
+        terms: the product terms.
+        contacts: the unilateral contacts.
 
     Raises:
         InputError: a joint index out of range, knots that are not strictly increasing or do
-            not match their values, non-finite numbers, a scale ≤ 0 or a sense not in
-            {−1, 0, 1}.
+            not match their values, non-finite numbers, a scale ≤ 0, a sense not in
+            {−1, 0, 1} (a contact's: ±1) or a negative contact stiffness or damping.
     """
 
     dof: int
