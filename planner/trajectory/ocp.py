@@ -175,7 +175,7 @@ class OcpSolution:
     status: str
     warm_started: bool
     current_ok: bool = True
-    _extra: dict[str, Any] = field(default_factory=dict, repr=False, compare=False)
+    _extra: dict[str, object] = field(default_factory=dict, repr=False, compare=False)
 
     def evaluate(self, time_s: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         """q, q̇, q̈ at ``time_s`` (shape (K,), s, clipped to [0, T]); each (K, n).
