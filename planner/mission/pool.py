@@ -21,7 +21,7 @@ process, is the longer part of a plan of the bundled size)."""
 
 # Imported before the fork, so the workers inherit them loaded instead of importing again (the
 # simulator is what the trajectory stage's verification loads on first use).
-_PRELOAD = ("planner.sim", "planner.trajectory")
+_PRELOAD = ("planner.trajectory",)  # loads planner.sim through trajectory.verify
 
 # Below this many moves to plan, starting workers costs more than it saves.
 _MIN_NEW_MOVES = 4
