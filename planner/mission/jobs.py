@@ -18,6 +18,7 @@ from planner.mission.cycle import (
     MoveRequest,
     PlannedMove,
     ablation_cycle_requests,
+    dwell_request,
     assemble_cycle,
     auger_cycle_requests,
     check_auger_motor,
@@ -78,7 +79,10 @@ def cycle_job(prep: Prepared, cache: MoveCache, i: int, slot: int, stop: StopPos
         reqs = auger_cycle_requests(prep.auger, slot, pt.depth_m, torque, thrust, m.auger)
         return CycleJob(reqs, drill=drill)
     geom = ablation_geometry(prep, i, stop)
-    return CycleJob(ablation_cycle_requests(geom), ablation=geom)
+    reqs = ablation_cycle_requests(geom)
+    # the dwell too, so the pool plans it beside the other moves (assemble_job finds it cached)
+    reqs.insert(2, dwell_request(geom, m.service.ablation_dwell_s, m.safety))
+    return CycleJob(reqs, ablation=geom)
 
 
 def assemble_job(prep: Prepared, cache: MoveCache, job: CycleJob) -> CycleResult:
