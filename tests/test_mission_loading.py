@@ -110,3 +110,10 @@ def test_json_has_no_nan_and_is_written_whole(tmp_path: Path) -> None:
     out = tmp_path / "d" / "x.json"
     write_json(doc, out)
     assert out.read_text(encoding="utf-8").startswith("{") and not list(out.parent.glob("*.tmp"))
+
+
+def test_a_wildcard_override_sets_every_point(tmp_path: Path) -> None:
+    m = load_mission(_auger(tmp_path), {"points.*.depth_m": {"value": 50.0, "unit": "mm"}})
+    assert [p.depth_m for p in m.points] == pytest.approx([0.05] * len(m.points))
+    with pytest.raises(MissionError, match="matches nothing"):
+        load_mission(_auger(tmp_path, points=[]), {"points.*.depth_m": 0.05})

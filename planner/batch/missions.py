@@ -29,20 +29,17 @@ from pydantic import ValidationError
 
 from planner.batch.study import Case, SiteGenerator
 from planner.errors import InputError
-from planner.machines.paths import expand_wildcards
 from planner.machines.units import to_si
 from planner.machines.validation import format_validation_error
 from planner.mission import Mission, MissionError, MissionPlan, load_mission, plan_mission
 from planner.mission.loading import read_mission_tree, validate_mission
-from planner.mission.overrides import RawTree
-from planner.mission.overrides import apply_mission_overrides as set_mission_values
+from planner.mission.overrides import RawTree, apply_mission_overrides
 from planner.mission.schema import SiteSpec
 from planner.routing.site import LocalFrame
 
 __all__ = [
     "TERRAIN_FIELDS",
     "MissionOverrideError",
-    "apply_mission_overrides",
     "case_mission_dict",
     "check_mission_override",
     "generate_site",
@@ -57,40 +54,6 @@ TERRAIN_FIELDS = {"slope_deg": 0.0, "aspect_deg": 0.0}
 
 MissionOverrideError = MissionError
 """A ``mission.*`` override that does not fit the mission file (the mission stage's error)."""
-
-
-# --------------------------------------------------------------------------- overrides
-
-
-def _wildcard_view(data: object) -> object:
-    """The mission with list items keyed by ``id`` for wildcard expansion (``name`` is used by
-    :func:`expand_wildcards`)."""
-    if isinstance(data, dict):
-        return {k: _wildcard_view(v) for k, v in data.items()}
-    if isinstance(data, list):
-        return [
-            {**{k: _wildcard_view(v) for k, v in x.items()}, "name": x.get("id", x.get("name"))}
-            if isinstance(x, dict)
-            else x
-            for x in data
-        ]
-    return data
-
-
-def apply_mission_overrides(data: RawTree, overrides: Mapping[str, object], origin: str) -> RawTree:
-    """A copy of the (defaults-filled) mission dict with dotted-path ``overrides`` applied; a
-    ``*`` in a path stands for every item (:func:`planner.machines.paths.expand_wildcards`),
-    each value is set by the mission stage's setter
-    (:func:`planner.mission.overrides.set_mission_value`).
-
-    Raises:
-        MissionError: unknown path or a unit that does not fit the field.
-    """
-    try:
-        concrete = expand_wildcards(_wildcard_view(data), overrides, origin)
-    except InputError as exc:
-        raise MissionError(origin, "", exc.message) from exc
-    return set_mission_values(data, concrete, origin)
 
 
 def model_slot(mission: Mission, key: str, mission_dir: Path) -> tuple[str, str]:

@@ -15,7 +15,7 @@ import copy
 from collections.abc import Mapping
 
 from planner.errors import InputError
-from planner.machines.paths import PathError, resolve_parent
+from planner.machines.paths import PathError, expand_wildcards, resolve_parent
 from planner.machines.units import UNITS, UnitError, to_si
 from planner.mission.schema import SOIL_PRESETS
 
@@ -108,12 +108,34 @@ def apply_mission_overrides(
     data: RawTree, overrides: Mapping[str, object], origin: str, *, create: bool = False
 ) -> RawTree:
     """A copy of ``data`` with every ``path: value`` of ``overrides`` set (see
-    :func:`set_mission_value`).
+    :func:`set_mission_value`); a ``*`` in a path stands for every key or list item there
+    (``points.*.depth_m``: every point's depth).
 
     Raises:
-        MissionError: as :func:`set_mission_value`.
+        MissionError: as :func:`set_mission_value`, or a ``*`` that matches nothing.
     """
     out = copy.deepcopy(data)
-    for path, value in overrides.items():
+    try:
+        concrete = expand_wildcards(_by_id(out), overrides, origin)
+    except InputError as exc:
+        raise MissionError(origin, "", exc.message) from exc
+    for path, value in concrete.items():
         set_mission_value(out, str(path), value, origin, create=create)
     return out
+
+
+def _by_id(data: object) -> object:
+    # The tree with list items named by their id, as expand_wildcards names items by "name".
+    if isinstance(data, dict):
+        return {k: _by_id(v) for k, v in data.items()}
+    if isinstance(data, list):
+        out: list[object] = []
+        for x in data:
+            if isinstance(x, dict) and ("id" in x or "name" in x):
+                item = {k: _by_id(v) for k, v in x.items()}
+                item["name"] = x.get("id", x.get("name"))
+                out.append(item)
+            else:
+                out.append(_by_id(x))
+        return out
+    return data

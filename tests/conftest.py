@@ -1,0 +1,94 @@
+"""Fixtures the test files share: the bundled data, small quick missions, a YAML writer and a
+straight-line router (a test double for the routing stage, which has its own tests)."""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import yaml
+
+from planner.data import example_mission, missions_dir
+from planner.errors import Violation
+from planner.mission import Prepared, Route, Router
+from planner.mission.prepare import Pose
+
+TESTS = Path(__file__).resolve().parent
+# batch workers import the test case functions (tests/batch_case_fns.py) by module name
+sys.path.insert(0, str(TESTS))
+
+SITE_MAP = missions_dir() / "sites" / "hanford_200w.geojson"
+"""The bundled example site (level ground when used without its DEM)."""
+
+
+def quick_mission(n_points: int = 2, **extra: Any) -> dict[str, Any]:
+    """The bundled auger mission cut to its first ``n_points`` points, on level ground, with a
+    small route search and no verification (fast); ``extra`` replaces top-level fields."""
+    data: dict[str, Any] = yaml.safe_load(example_mission("auger_3x3").read_text())
+    data["site"] = {"map": str(SITE_MAP)}  # level ground: faster, and the DEM is not under test
+    data["points"] = data["points"][:n_points]
+    data["planning"] = {"route_time_budget_s": 0.3, "route_max_iterations": 300, "verify": False}
+    data.update(extra)
+    return data
+
+
+@dataclass(frozen=True)
+class StraightRoute:
+    """A route along the straight line at 2 m/s."""
+
+    x_m: np.ndarray
+    y_m: np.ndarray
+    yaw_rad: np.ndarray
+    duration_s: float
+    length_m: float
+    feasible: bool = True
+    verified: bool = True
+    reason: str = ""
+    violations: tuple[Violation, ...] = ()
+    binding: tuple[str, ...] = ()
+    stopped_by: str = "direct"
+
+    def write_csv(self, path: str | Path) -> Path:
+        p = Path(path)
+        rows = zip(self.x_m, self.y_m, self.yaw_rad, strict=True)
+        p.write_text("x_m,y_m,yaw_rad\n" + "".join(f"{x},{y},{w}\n" for x, y, w in rows))
+        return p
+
+
+def route_straight(prep: Prepared, a: Pose, b: Pose) -> Route:
+    """A :data:`~planner.mission.Router` that drives the straight line at 2 m/s."""
+    n = 20
+    xs, ys = np.linspace(a[0], b[0], n), np.linspace(a[1], b[1], n)
+    length = float(math.hypot(b[0] - a[0], b[1] - a[1]))
+    return StraightRoute(xs, ys, np.full(n, a[2]), length / 2.0, length)
+
+
+@pytest.fixture
+def mission_dict() -> Callable[..., dict[str, Any]]:
+    """``mission_dict(n_points=2, **fields)``: see :func:`quick_mission`."""
+    return quick_mission
+
+
+@pytest.fixture
+def write_yaml(tmp_path: Path) -> Callable[..., Path]:
+    """``write_yaml(data_or_text, name="m.yaml")``: the file in ``tmp_path``."""
+
+    def write(data: object, name: str = "m.yaml") -> Path:
+        p = tmp_path / name
+        text = data if isinstance(data, str) else yaml.safe_dump(data, sort_keys=False)
+        p.write_text(text, encoding="utf-8")
+        return p
+
+    return write
+
+
+@pytest.fixture
+def straight_router() -> Router:
+    """See :func:`route_straight`."""
+    return route_straight
