@@ -123,7 +123,7 @@ def main() -> None:
         wall_n, _, plan_n = _run(_grown(growth, n))
         times[n] = wall_n
         method = plan_n.schedule.method if plan_n.schedule else "-"
-        bad = [v["where"] for v in plan_n.violations][:3]
+        bad = [v.where for v in plan_n.violations][:3]
         print(
             f"  {n:3d} samples: {wall_n:7.2f} s, {len(plan_n.trips)} trips, "
             f"feasible={plan_n.feasible} verified={plan_n.verified}, schedule {method}, "
