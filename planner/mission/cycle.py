@@ -42,7 +42,7 @@ import time
 from collections.abc import Callable
 from concurrent.futures import Executor, Future
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -51,7 +51,9 @@ from planner.dynamics import ActuatorSet, RigidBody
 from planner.errors import InfeasibleError, InputError, PlannerError
 from planner.machines import ArmModel
 from planner.mission.schema import AugerSpec, SafetySpec
-from planner.trajectory.result import MoveResult
+
+if TYPE_CHECKING:  # at run time the trajectory stage is imported when a move is planned
+    from planner.trajectory.result import MoveResult
 
 __all__ = [
     "TRACE_BLOCK_S",

@@ -12,7 +12,6 @@ import numpy as np
 from planner.jsonio import write_json
 from planner.mission.legs import LegPlan
 from planner.mission.plan import MissionPlan
-from planner.mission.report import write_report
 
 __all__ = ["write_outputs", "write_trajectories"]
 
@@ -34,6 +33,9 @@ def write_outputs(plan: MissionPlan, out_dir: Path, report: bool = True) -> Path
         write_trajectories(plan, tmp / "trajectories")
         write_json(plan.to_json(), tmp / "plan.json")
         if report:
+            # imported here: matplotlib loads only when a report is written
+            from planner.mission.report import write_report
+
             write_report(plan, tmp / "report.html")
         if out_dir.exists():
             out_dir.rename(old)
