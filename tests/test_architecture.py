@@ -146,3 +146,16 @@ def test_no_import_circles() -> None:
         if v not in index:
             visit(v)
     assert not circles, circles
+
+
+def test_loading_the_mission_stage_does_not_load_the_report_stack() -> None:
+    # `planner check` and the batch workers import planner.mission; matplotlib is loaded only
+    # when a report is written
+    import subprocess
+    import sys
+
+    code = "import sys, planner.mission; print('matplotlib' in sys.modules)"
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=PKG.parent
+    )
+    assert out.stdout.strip() == "False"
