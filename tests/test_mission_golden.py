@@ -24,7 +24,9 @@ regenerate = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(regenerate)
 # wall clock: differs every run
 IGNORED = {"stage_time_s"}
-REL_TOL = 1e-9
+# Floating-point noise only (another CPU's vector paths, another BLAS): any change of a model,
+# a limit or a schedule moves figures by far more than a millionth.
+REL_TOL = 1e-6
 ABS_TOL = 1e-9
 
 
