@@ -59,7 +59,7 @@ def load_study(path: str | Path) -> tuple[Study, Path]:
     try:
         study = Study.model_validate(data)
     except ValidationError as exc:
-        raise StudyError(str(path), "", format_validation_error(exc)) from exc
+        raise StudyError(str(path), "", format_validation_error(exc, data, Study)) from exc
     check_study(study, p)
     return study, p
 
