@@ -209,7 +209,7 @@ def _move_record(key: str, mv: PlannedMove) -> MoveRecord:
             share=res.binding.share,
         ),
         trajectory=f"trajectories/move_{key}.csv",
-        contact=dict(mv.contact) if mv.contact else None,
+        contact={k: v for k, v in mv.contact.items()} if mv.contact else None,
     )
 
 

@@ -165,8 +165,8 @@ class MoveRecord(_Record):
     max_current_A: list[MaybeFloat] = Field(description="per joint, largest |i|, A")
     binding: BindingRecord | None = Field(description="the binding limit (null: no motion)")
     trajectory: str = Field(description="its CSV, relative to plan.json")
-    contact: dict[str, float] | None = Field(
-        default=None, description="ablation: contact force figures, N"
+    contact: dict[str, JsonValue] | None = Field(
+        default=None, description="ablation: the contact figures (forces N, lengths m)"
     )
 
 
