@@ -18,11 +18,11 @@ from planner.mission.cycle import (
     MoveRequest,
     PlannedMove,
     ablation_cycle_requests,
-    dwell_request,
     assemble_cycle,
     auger_cycle_requests,
     check_auger_motor,
     check_auger_point,
+    dwell_request,
     plan_ablation_cycle_moves,
     solve_ik,
 )
