@@ -31,8 +31,6 @@ from planner.dynamics import ActuatorSet, RigidBody
 from planner.dynamics.loads import LoadTerm, TabulatedLoad
 from planner.errors import InfeasibleError
 from planner.machines import ArmModel
-from planner.trajectory.constraints import PlanningLimits
-from planner.trajectory.verify import feedback_reserve_A
 
 __all__ = [
     "SOIL_PROBE_DEPTH_M",
@@ -156,6 +154,11 @@ def steady_drilling(
     body = RigidBody(arm, payload_kg=payload_kg)
     q = np.asarray(q_in_soil, float)
     d = np.asarray(dq_per_spindle_rad, float)
+    # the trajectory stage (toppra, the simulator) is loaded when a move is planned, not when
+    # the mission stage is imported (`planner check` reads missions without planning)
+    from planner.trajectory.constraints import PlanningLimits
+    from planner.trajectory.verify import feedback_reserve_A
+
     reserve = feedback_reserve_A(arm, None, q[None, :], payload_kg)
     lim = PlanningLimits.from_actuators(act, headroom, headroom, feedback_current_A=reserve)
     ext = load.external_load(arm.dof)

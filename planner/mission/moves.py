@@ -17,6 +17,7 @@ import hashlib
 import time
 from concurrent.futures import Executor, Future
 from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
@@ -25,9 +26,10 @@ from planner.dynamics import ActuatorSet, RigidBody
 from planner.errors import PlannerError
 from planner.machines import ArmModel
 from planner.mission.drilling import DrillSteady, LoadSpec
-from planner.trajectory import MoveResult, plan_move
-from planner.trajectory.contact import plan_contact_hold
-from planner.trajectory.verify import SimResult
+from planner.trajectory.result import MoveResult
+
+if TYPE_CHECKING:  # at run time the planner and simulator load when a move is planned
+    from planner.trajectory.verify import SimResult
 
 __all__ = [
     "TRACE_BLOCK_S",
@@ -252,6 +254,8 @@ def _run_job(job: _MoveJob) -> _Entry:
     try:
         if job.hold is not None:
             h = job.hold
+            from planner.trajectory.contact import plan_contact_hold
+
             held = plan_contact_hold(
                 job.arm,
                 job.q_to,
@@ -551,6 +555,8 @@ def _plan_move(
     load: LoadSpec | None,
     headroom: float,
 ) -> MoveResult:
+    from planner.trajectory.api import plan_move
+
     return plan_move(
         arm,
         q_from,

@@ -5,16 +5,62 @@ Data flows one way: a joint path (:mod:`~planner.trajectory.path`) → motor-lim
 (:mod:`~planner.trajectory.toppra_backend`, or the OCP / online generator) → a sampled trajectory
 (:mod:`~planner.trajectory.result`) → verification by forward simulation
 (:mod:`~planner.trajectory.verify`). :func:`plan_move` does all of it.
+
+The names below are imported on first use: the mission stage reads this stage's result types
+without loading toppra, pinocchio and the simulator (``planner check`` plans nothing).
 """
 
-from planner.trajectory.api import METHODS, inverse_model, plan_move, plan_tool_move
-from planner.trajectory.constraints import MotorLimitConstraint, PathDynamics, PlanningLimits
-from planner.trajectory.ocp import OcpSolution, OcpSolver, solve_ocp
-from planner.trajectory.online import MotionLimits, OnlineMotion, OnlineOutput, plan_online
-from planner.trajectory.path import JointPath, joint_path, joints_for_tool_points
-from planner.trajectory.result import Binding, JointTrajectory, MoveResult, Violation
-from planner.trajectory.toppra_backend import ToppraSolution, sample_profile, solve_toppra
-from planner.trajectory.verify import SimulationCheck, verify_trajectory
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from planner.trajectory.api import METHODS, inverse_model, plan_move, plan_tool_move
+    from planner.trajectory.constraints import MotorLimitConstraint, PathDynamics, PlanningLimits
+    from planner.trajectory.ocp import OcpSolution, OcpSolver, solve_ocp
+    from planner.trajectory.online import MotionLimits, OnlineMotion, OnlineOutput, plan_online
+    from planner.trajectory.path import JointPath, joint_path, joints_for_tool_points
+    from planner.trajectory.result import Binding, JointTrajectory, MoveResult, Violation
+    from planner.trajectory.toppra_backend import ToppraSolution, sample_profile, solve_toppra
+    from planner.trajectory.verify import SimulationCheck, verify_trajectory
+
+_WHERE = {
+    "METHODS": "api",
+    "inverse_model": "api",
+    "plan_move": "api",
+    "plan_tool_move": "api",
+    "MotorLimitConstraint": "constraints",
+    "PathDynamics": "constraints",
+    "PlanningLimits": "constraints",
+    "OcpSolution": "ocp",
+    "OcpSolver": "ocp",
+    "solve_ocp": "ocp",
+    "MotionLimits": "online",
+    "OnlineMotion": "online",
+    "OnlineOutput": "online",
+    "plan_online": "online",
+    "JointPath": "path",
+    "joint_path": "path",
+    "joints_for_tool_points": "path",
+    "Binding": "result",
+    "JointTrajectory": "result",
+    "MoveResult": "result",
+    "Violation": "result",
+    "ToppraSolution": "toppra_backend",
+    "sample_profile": "toppra_backend",
+    "solve_toppra": "toppra_backend",
+    "SimulationCheck": "verify",
+    "verify_trajectory": "verify",
+}
+
+
+def __getattr__(name: str) -> Any:
+    module = _WHERE.get(name)
+    if module is None:
+        raise AttributeError(f"module 'planner.trajectory' has no attribute {name!r}")
+    return getattr(importlib.import_module(f"planner.trajectory.{module}"), name)
+
 
 __all__ = [
     "METHODS",
