@@ -124,6 +124,7 @@ class Case:
     drive_noise: float
     substep_s: float
     position_unit: str  # rad, deg, counts, m, mm
+    input_unit: str  # the logged command's unit: V, or A (a current command logged in amperes)
     columns: dict[str, str]
     extra_columns: list[str]
     effect_params: dict[str, float]
@@ -424,6 +425,7 @@ def draw_case(index: int, rng: np.random.Generator) -> Case:
         drive_noise=drive_noise,
         substep_s=substep,
         position_unit=unit,
+        input_unit=str(rng.choice(["V", "A"])) if kind == "current" else "V",
         columns=cols,
         extra_columns=extra,
         effect_params={k: float(v) for k, v in params.items()},

@@ -80,6 +80,11 @@ def _position_scale(case: Case) -> float:
     return 1.0
 
 
+def _input_scale(case: Case) -> float:
+    """Factor from the command (V) to the logged input unit (A for a current logged in A)."""
+    return case.drive_gain if case.input_unit == "A" else 1.0
+
+
 def case_description(case: Case) -> dict[str, object]:
     """The description YAML document of ``case`` (the project's dataset-description format)."""
     rig = case.rig
@@ -92,6 +97,9 @@ def case_description(case: Case) -> dict[str, object]:
             "Ra_ohm": _sig(rig.Ra),
             "J_rotor_kg_m2": _sig(rig.J_rotor),
         }
+    elif case.input_kind == "current" and case.input_unit == "A":
+        inp.update(drive_gain=1.0, drive_gain_unit="A/A", Kt_N_m_per_A=_sig(rig.Km))
+        inp["saturation"] = _sig(case.saturation * case.drive_gain, 6)
     elif case.input_kind == "current":
         inp.update(
             drive_gain=_sig(case.drive_gain), drive_gain_unit="A/V", Kt_N_m_per_A=_sig(rig.Km)
@@ -136,10 +144,12 @@ def case_description(case: Case) -> dict[str, object]:
             "kind": "pid" if c.ki else "pd",
             "form": "cascade",
             "kp": _sig(c.kp, 6),
-            "kv": _sig(c.kv, 6),
+            "kv": _sig(c.kv * _input_scale(case), 6),
             "ki": c.ki,
             "speed_estimate": c.speed_estimate,
-            "output_limit": c.output_limit,
+            "output_limit": None
+            if c.output_limit is None
+            else _sig(c.output_limit * _input_scale(case), 6),
             "gains_side": "joint" if case.sensor.report == "joint" else "motor",
         }
     runs = []
@@ -150,13 +160,13 @@ def case_description(case: Case) -> dict[str, object]:
             "input": case.columns["input"],
             "position": case.columns["position"],
         }
-        units = {"time": "s", "input": "V", "position": pos_unit}
+        units = {"time": "s", "input": case.input_unit, "position": pos_unit}
         if run.reference is not None:
             cols["reference"] = case.columns["reference"]
             units["reference"] = pos_unit
             if run.command is not None:
-                cols["pulses"] = "pulse_V"
-                units["pulses"] = "V"
+                cols["pulses"] = "pulse"
+                units["pulses"] = case.input_unit
         spec: dict[str, object] = {"file": run.file, "columns": cols, "units": units}
         spec["position_side"] = case.sensor.side
         if pos_unit == "counts":
@@ -170,13 +180,16 @@ def _write_run(path: Path, case: Case, rec: Record, run_index: int) -> None:
     cols = case.columns
     scale = _position_scale(case)
     pos = rec.position * scale
-    table: dict[str, np.ndarray] = {cols["time"]: rec.time_s, cols["input"]: rec.command}
+    table: dict[str, np.ndarray] = {
+        cols["time"]: rec.time_s,
+        cols["input"]: rec.command * _input_scale(case),
+    }
     table[cols["position"]] = np.rint(pos) if case.position_unit == "counts" else pos
     if rec.reference is not None:
         table[cols["reference"]] = rec.reference * scale
         run = case.runs[run_index]
         if run.command is not None:
-            table["pulse_V"] = run.command[run.record_from :]
+            table["pulse"] = run.command[run.record_from :] * _input_scale(case)
     rng = np.random.default_rng([zlib.crc32(case.name.encode()), 1000 + run_index])
     n = rec.time_s.size
     for name in case.extra_columns:

@@ -14,8 +14,8 @@ from numpy.typing import NDArray
 __all__ = [
     "chirp",
     "pulses",
-    "random_steps",
     "ramp",
+    "random_steps",
     "sine",
     "staircase",
     "step",

@@ -201,10 +201,7 @@ class Sensor:
 
     def read(self, theta_m: float, theta_l: float, ratio: float) -> float:
         """Measured position: motor rad (report motor) or joint rad / m (report joint)."""
-        if self.side == "motor":
-            angle = theta_m
-        else:
-            angle = theta_l / ratio
+        angle = theta_m if self.side == "motor" else theta_l / ratio
         if self.counts_per_rev:
             step = TWO_PI / self.counts_per_rev
             angle = math.floor(angle / step) * step
@@ -276,6 +273,8 @@ class _Model:
         self.fl = p.friction_load
         self.Jm = p.J_motor_kg_m2 + (p.J_load_kg_m2 if self.rigid else 0.0)
         self.Jl = p.J_load_kg_m2
+        self.sticky_m = self.fm.static(1.0) > 0 or self.fm.static(-1.0) > 0
+        self.sticky_l = self.fl.static(1.0) > 0 or self.fl.static(-1.0) > 0
         self.has_current_state = (p.input_kind == "voltage" and p.La_H > 0) or (
             p.input_kind == "current" and p.current_loop_time_constant_s > 0
         )
@@ -418,7 +417,7 @@ def simulate(
     half_gap = 0.5 * plant.backlash_rad if plant.coupling == "backlash" else 0.0
     # the load rests against the contact it would fall onto, so a run starts with no jerk
     y = (theta0_rad, 0.0, theta0_rad - (half_gap if plant.gravity != "none" else 0.0), 0.0, 0.0)
-    stuck_m = stuck_l = True
+    stuck_m, stuck_l = model.sticky_m, model.sticky_l
     n = n_samples
     out_u = np.empty(n)
     out_ua = np.empty(n)
@@ -488,31 +487,34 @@ def _substep(
     stuck_m: bool,
     stuck_l: bool,
 ) -> tuple[tuple[float, float, float, float, float], bool, bool]:
-    """One RK4 step of length ``h`` with the stick/slip switching of both masses."""
+    """One RK4 step of length ``h`` with the stick/slip switching of both masses.
+
+    A mass without dry friction (static level 0 both ways) never sticks.
+    """
     tm, wm, tl, wl, cur = y
-    # break-away test of a mass at rest: the other torques against its static level
-    if stuck_m or (not model.rigid and stuck_l):
-        push_m, push_l = model.push(y, ua)
-        if stuck_m and abs(push_m) > model.fm.static(_sense(push_m)) and push_m != 0.0:
-            stuck_m = False
-            sm = _sense(push_m)
+    two = not model.rigid
+    push: tuple[float, float] | None = None
+    if stuck_m or (two and stuck_l) or wm == 0.0 or (two and wl == 0.0):
+        push = model.push(y, ua)
+    # motor (or the rigid joint)
+    if stuck_m:
+        assert push is not None
+        pm = push[0]
+        if pm != 0.0 and abs(pm) > model.fm.static(_sense(pm)):
+            stuck_m, sm = False, _sense(pm)  # break-away in the sense of the push
         else:
-            sm = 0.0 if stuck_m else _sense(wm)
-        if not model.rigid:
-            if stuck_l and abs(push_l) > model.fl.static(_sense(push_l)) and push_l != 0.0:
-                stuck_l = False
-                sl = _sense(push_l)
-            else:
-                sl = 0.0 if stuck_l else _sense(wl)
-        else:
-            sl = 0.0
+            sm = 0.0
     else:
-        sm = _sense(wm)
-        sl = _sense(wl) if not model.rigid else 0.0
-    if sm == 0.0 and not stuck_m:  # moving flag with zero speed: take the sense of the push
-        sm = _sense(model.push(y, ua)[0]) or 1.0
-    if not model.rigid and sl == 0.0 and not stuck_l:
-        sl = _sense(model.push(y, ua)[1]) or 1.0
+        sm = _sense(wm) or (_sense(push[0]) if push is not None else 0.0) or 1.0
+    sl = 0.0
+    if two:
+        if stuck_l:
+            assert push is not None
+            pl = push[1]
+            if pl != 0.0 and abs(pl) > model.fl.static(_sense(pl)):
+                stuck_l, sl = False, _sense(pl)
+        else:
+            sl = _sense(wl) or (_sense(push[1]) if push is not None else 0.0) or 1.0
     f = model.rhs
     k1 = f(y, ua, sm, sl)
     y2 = tuple(a + 0.5 * h * b for a, b in zip(y, k1, strict=True))
@@ -525,14 +527,13 @@ def _substep(
         a + h / 6.0 * (b1 + 2 * b2 + 2 * b3 + b4)
         for a, b1, b2, b3, b4 in zip(y, k1, k2, k3, k4, strict=True)
     )
-    if sm != 0.0 and wm * sm <= 0.0:  # the motor (or the rigid joint) reached rest
+    # a speed that reaches or crosses zero stops a mass with dry friction there
+    if sm != 0.0 and wm * sm <= 0.0 and model.sticky_m:
         wm = 0.0
         stuck_m = True
-        if model.rigid:
-            wl = 0.0
-    if model.rigid:
+    if not two:
         tl, wl = tm, wm
-    elif sl != 0.0 and wl * sl <= 0.0:
+    elif sl != 0.0 and wl * sl <= 0.0 and model.sticky_l:
         wl = 0.0
         stuck_l = True
     return (tm, wm, tl, wl, cur), stuck_m, stuck_l
