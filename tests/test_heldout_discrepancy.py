@@ -1,0 +1,62 @@
+"""``planner discrepancy`` on held-out logs from a simulator that is not the project's.
+
+Three data sets of the sweep (``benchmarks/discrepancy_heldout.py`` runs all of them): a clean
+one (``none``), backlash seen by a motor encoder under a voltage drive, and Stribeck friction
+under a current drive in closed loop. They are generated here from the physics
+(``tests/heldout``) with a seed fixed before the tool was ever run on them (the issue's number);
+the tool reads only the description and the run files, the judgement reads the truth.
+
+These tests need the description-format CLI of issue 12; until it is merged they fail (they are
+not skipped: a skip would hide that the acceptance is not met).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from heldout.cases import CASE_TABLE, draw_cases
+from heldout.evaluate import REQUIRED_KEYS, judge, run_discrepancy
+from heldout.generate import write_case
+
+SEED = 12
+REPO = Path(__file__).resolve().parents[1]
+CI_CASES = {
+    "none": 0,  # forearm, voltage, open loop
+    "backlash": 13,  # forearm, voltage, open loop, motor-side encoder
+    "stribeck_current_closed_loop": 4,  # upper arm, current drive, PD loop
+}
+
+
+@pytest.fixture(scope="module")
+def heldout_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("heldout")
+    for case in draw_cases(SEED, sorted(CI_CASES.values())):
+        write_case(case, out, SEED)
+    return out
+
+
+def test_ci_cases_are_the_ones_named() -> None:
+    assert CASE_TABLE[CI_CASES["none"]][0] == "none"
+    assert CASE_TABLE[CI_CASES["backlash"]][0] == "backlash"
+    assert CASE_TABLE[CI_CASES["stribeck_current_closed_loop"]][:4] == (
+        "stribeck",
+        "upper_arm",
+        "current",
+        True,
+    )
+
+
+@pytest.mark.parametrize("label", sorted(CI_CASES))
+def test_discrepancy_names_the_hidden_effect(label: str, heldout_dir: Path, tmp_path: Path) -> None:
+    (case,) = draw_cases(SEED, [CI_CASES[label]])
+    desc = heldout_dir / "sets" / case.name / "description.yaml"
+    truth = json.loads((heldout_dir / "truth" / f"{case.name}.json").read_text(encoding="utf-8"))
+    outcome = run_discrepancy(desc, tmp_path / "result.json", REPO)
+    assert outcome.returncode == 0, f"{case.name}: planner discrepancy failed: {outcome.stderr}"
+    assert outcome.result is not None
+    missing = [k for k in REQUIRED_KEYS if k not in outcome.result]
+    assert not missing, f"{case.name}: JSON lacks {missing}"
+    verdict = judge(truth, outcome)
+    assert verdict.ok, f"{case.name}: {verdict.reason}"
