@@ -32,7 +32,7 @@ REQUIRED_KEYS = (
     "test_runs",
     "per_run",
 )
-FLOOR_FACTOR = 2.0  # "at the noise floor": within a factor 2 (repeats of one rig spread ~×1.5)
+FLOOR_FACTOR = 2.0  # "at the noise floor": assumed, room for the tool's own floor estimate
 HALVES = 0.5
 
 
