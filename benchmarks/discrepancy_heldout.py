@@ -39,6 +39,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repo", type=Path, default=ROOT, help="checkout whose planner is run")
     ap.add_argument("--cases", default=None, help="indices or effect names, comma separated")
     ap.add_argument("--json", type=Path, default=None, help="write the rows here")
+    ap.add_argument(
+        "--reuse", action="store_true", help="use sets already generated in --out (same seed)"
+    )
     a = ap.parse_args(argv)
     tmp = None
     if a.out is None:
@@ -59,9 +62,13 @@ def main(argv: list[str] | None = None) -> int:
     score = 0
     for case in cases:
         t0 = time.perf_counter()
-        desc = write_case(case, out, a.seed)
+        desc = out / "sets" / case.name / "description.yaml"
+        truth_file = out / "truth" / f"{case.name}.json"
+        old = json.loads(truth_file.read_text(encoding="utf-8")) if truth_file.is_file() else {}
+        if not (a.reuse and desc.is_file() and old.get("seed") == a.seed):
+            desc = write_case(case, out, a.seed)
         gen_s = time.perf_counter() - t0
-        truth = json.loads((out / "truth" / f"{case.name}.json").read_text(encoding="utf-8"))
+        truth = json.loads(truth_file.read_text(encoding="utf-8"))
         (out / "results").mkdir(exist_ok=True)
         outcome = run_discrepancy(desc, out / "results" / f"{case.name}.json", a.repo)
         j = judge(truth, outcome)

@@ -78,14 +78,15 @@ def run_discrepancy(
         "-m",
         "planner.cli.main",
         "discrepancy",
-        str(description),
+        str(description.resolve()),
         "--json",
-        str(json_out),
+        str(json_out.resolve()),
     ]
     t0 = time.perf_counter()
     try:
+        # cwd = repo: ``python -m`` puts the working directory first on the path
         proc = subprocess.run(
-            cmd, env=env, capture_output=True, text=True, timeout=timeout_s, check=False
+            cmd, env=env, cwd=repo, capture_output=True, text=True, timeout=timeout_s, check=False
         )
     except subprocess.TimeoutExpired:
         return Outcome(-1, None, f"timed out after {timeout_s:.0f} s", time.perf_counter() - t0)
