@@ -263,7 +263,7 @@ def draw_case(index: int, rng: np.random.Generator) -> Case:
             "viscous_neg_Nm_s_per_rad": f_asym.viscous_neg_Nm_s_per_rad,
         }
     elif effect == "speed_dependent_viscous":
-        r = rng.uniform(0.4, 0.8)
+        r = rng.uniform(0.8, 1.5)
         fq = r * (rig.viscous_Nm_s_per_rad + kd_emf) / speed_max
         plant = replace(plant, friction_motor=replace(fr, quadratic_Nm_s2_per_rad2=fq))
         params = {"quadratic_Nm_s2_per_rad2": fq, "share_at_speed_max": r}
@@ -405,7 +405,7 @@ def draw_case(index: int, rng: np.random.Generator) -> Case:
         conditions.append("recording starts mid-motion")
     conditions.append("operator-named files")
     noise = float(rng.uniform(0.005, 0.03)) if not closed else 0.0
-    drive_noise = float(rng.uniform(0.001, 0.005) * sat) if closed else 0.0
+    drive_noise = float(rng.uniform(0.0005, 0.002) * sat) if closed else 0.0
     cols = dict(_COLUMN_SCHEMES[int(rng.integers(0, len(_COLUMN_SCHEMES)))])
     extra = [str(x) for x in rng.choice(_EXTRA, size=int(rng.integers(0, 3)), replace=False)]
     accepted = ACCEPTED[effect] + _ACCEPTED_EXTRA.get((effect, rig_name), ())

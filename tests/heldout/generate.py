@@ -27,6 +27,7 @@ import yaml
 
 from .cases import CASE_TABLE, Case, draw_cases
 from .sim import Record, simulate
+from .visibility import unexplained_torque_ratio
 
 __all__ = ["case_description", "main", "simulate_case", "write_case"]
 
@@ -111,18 +112,16 @@ def case_description(case: Case) -> dict[str, object]:
     n = rig.ratio
     rng = np.random.default_rng([zlib.crc32(case.name.encode()), 999])
     f = lambda: float(rng.uniform(0.7, 1.3))  # noqa: E731  (catalogue nominal, not the unit)
+    # joint-side SI, by sense (the names of the load_side JSON), symmetric values
+    fc, fv = rig.coulomb_Nm * n * f(), rig.viscous_Nm_s_per_rad * n * n * f()
     if prismatic:
-        nominal = {
-            "mass_kg": _sig(rig.J_total * n * n * f(), 4),
-            "coulomb_N": _sig(rig.coulomb_Nm * n * f(), 4),
-            "viscous_N_s_per_m": _sig(rig.viscous_Nm_s_per_rad * n * n * f(), 4),
-        }
+        nominal = {"mass_kg": _sig(rig.J_total * n * n * f(), 4)}
+        nominal |= {f"coulomb_{s}_N": _sig(fc, 4) for s in ("pos", "neg")}
+        nominal |= {f"viscous_{s}_N_s_per_m": _sig(fv, 4) for s in ("pos", "neg")}
     else:
-        nominal = {
-            "inertia_kg_m2": _sig(rig.J_total * n * n * f(), 4),
-            "coulomb_Nm": _sig(rig.coulomb_Nm * n * f(), 4),
-            "viscous_Nm_s_per_rad": _sig(rig.viscous_Nm_s_per_rad * n * n * f(), 4),
-        }
+        nominal = {"inertia_kg_m2": _sig(rig.J_total * n * n * f(), 4)}
+        nominal |= {f"coulomb_{s}_Nm": _sig(fc, 4) for s in ("pos", "neg")}
+        nominal |= {f"viscous_{s}_Nm_s_per_rad": _sig(fv, 4) for s in ("pos", "neg")}
     doc: dict[str, object] = {
         "description": f"{rig.spec.joint} test rig, single joint, logs as recorded by the operator",
         "joint": {
@@ -255,6 +254,7 @@ def write_case(case: Case, out: Path, seed: int) -> Path:
         "accepted": list(case.accepted),
         "effect_params": case.effect_params,
         "conditions": case.conditions,
+        "unexplained_torque_ratio": unexplained_torque_ratio(case, records),
         "sample_period_s": case.sample_period_s,
         "input_noise_V": case.input_noise,
         "drive_noise_V": case.drive_noise,
