@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 from heldout.cases import CASE_TABLE, draw_cases
-from heldout.evaluate import REQUIRED_KEYS, judge, run_discrepancy
+from heldout.evaluate import REQUIRED_KEYS, Outcome, judge, run_discrepancy
 from heldout.generate import write_case
 
 SEED = 12
@@ -60,3 +60,35 @@ def test_discrepancy_names_the_hidden_effect(label: str, heldout_dir: Path, tmp_
     assert not missing, f"{case.name}: JSON lacks {missing}"
     verdict = judge(truth, outcome)
     assert verdict.ok, f"{case.name}: {verdict.reason}"
+
+
+def _outcome(**res: object) -> Outcome:
+    base: dict[str, object] = {
+        "missing_effect": "backlash",
+        "verdict": "backlash",
+        "noise_floor": 0.01,
+        "gap_before": 0.4,
+        "gap_after": 0.1,
+        "test_runs": ["a"],
+        "per_run": [],
+    }
+    base.update(res)
+    return Outcome(0, base, "", 1.0)
+
+
+def test_the_judgement_can_fail() -> None:
+    """The judge itself: each acceptance clause rejects what it should."""
+    truth = {"effect": "backlash", "accepted": ["backlash"]}
+    assert judge(truth, _outcome()).ok
+    assert not judge(truth, _outcome(missing_effect="stribeck")).ok
+    assert not judge(truth, _outcome(gap_after=0.25)).ok  # removed only 37 % of the gap
+    assert not judge(truth, _outcome(missing_effect="unexplained")).ok
+    clean = {"effect": "none", "accepted": ["none"]}
+    assert judge(clean, _outcome(missing_effect="none", gap_before=0.015, gap_after=0.015)).ok
+    # the issue's report: none with the gap far above the floor
+    assert not judge(clean, _outcome(missing_effect="none", gap_before=0.36, noise_floor=0.007)).ok
+    assert not judge(truth, Outcome(2, None, "error: a run with no motion", 1.0)).ok
+    partial = _outcome()
+    assert partial.result is not None
+    del partial.result["per_run"]
+    assert not judge(truth, partial).ok

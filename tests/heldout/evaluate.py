@@ -21,7 +21,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["FLOOR_FACTOR", "REQUIRED_KEYS", "Judgement", "judge", "run_discrepancy"]
+__all__ = ["FLOOR_FACTOR", "REQUIRED_KEYS", "Judgement", "Outcome", "judge", "run_discrepancy"]
 
 REQUIRED_KEYS = (
     "missing_effect",
