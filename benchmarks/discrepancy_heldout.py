@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import subprocess
 import sys
 import tempfile
 import time
@@ -28,6 +29,26 @@ sys.path.insert(0, str(ROOT / "tests"))
 from heldout.cases import draw_cases  # noqa: E402
 from heldout.evaluate import judge, run_discrepancy  # noqa: E402
 from heldout.generate import _select, write_case  # noqa: E402
+
+
+def _revision(repo: Path) -> str:
+    """The checkout's commit, ``+dirty`` with uncommitted changes (or ``unknown``)."""
+    try:
+        head = subprocess.run(
+            ["git", "-C", str(repo), "rev-parse", "--short", "HEAD"],
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "-C", str(repo), "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    return head + ("+dirty" if dirty else "")
 
 
 def _fmt(x: object) -> str:
@@ -58,7 +79,7 @@ def main(argv: list[str] | None = None) -> int:
         f"{c:>{w}s}" for c, w in zip(cols, widths, strict=True)
     )
     head += "  ok"
-    print(f"held-out discrepancy sweep, seed {a.seed}, planner from {a.repo}")
+    print(f"held-out discrepancy sweep, seed {a.seed}, planner from {a.repo} ({_revision(a.repo)})")
     print(head)
     rows = []
     score = 0
