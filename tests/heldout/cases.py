@@ -77,6 +77,11 @@ _ACCEPTED_EXTRA: dict[tuple[str, str], tuple[str, ...]] = {
     ("gravity", "shoulder"): ("input_offset", "offset", "none"),  # constant: an offset
     ("asymmetric_friction", "upper_arm"): ("input_offset", "offset"),  # Fv asymmetry invisible
 }
+# On a voltage drive the only lag between the logged voltage and the torque is the armature's
+# L/R: a tool's first-order "drive lag" there is the inductance under another name.
+_ACCEPTED_BY_DRIVE: dict[tuple[str, str], tuple[str, ...]] = {
+    ("armature_inductance", "voltage"): ("drive_lag",),
+}
 
 
 @dataclass
@@ -409,6 +414,7 @@ def draw_case(index: int, rng: np.random.Generator) -> Case:
     cols = dict(_COLUMN_SCHEMES[int(rng.integers(0, len(_COLUMN_SCHEMES)))])
     extra = [str(x) for x in rng.choice(_EXTRA, size=int(rng.integers(0, 3)), replace=False)]
     accepted = ACCEPTED[effect] + _ACCEPTED_EXTRA.get((effect, rig_name), ())
+    accepted += _ACCEPTED_BY_DRIVE.get((effect, kind), ())
     return Case(
         name=f"{index:02d}_{effect}_{rig_name}_{kind}{'_cl' if closed else ''}",
         effect=effect,
