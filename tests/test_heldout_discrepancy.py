@@ -13,6 +13,7 @@ not skipped: a skip would hide that the acceptance is not met).
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import pytest
@@ -21,7 +22,8 @@ from heldout.evaluate import REQUIRED_KEYS, Outcome, judge, run_discrepancy
 from heldout.generate import write_case
 
 SEED = 12
-REPO = Path(__file__).resolve().parents[1]
+# the checkout whose planner is run (default this one; set it to test a branch under review)
+REPO = Path(os.environ.get("HELDOUT_PLANNER_REPO", Path(__file__).resolve().parents[1]))
 CI_CASES = {
     "none": 0,  # forearm, voltage, open loop
     "backlash": 13,  # forearm, voltage, open loop, motor-side encoder
