@@ -383,6 +383,9 @@ def draw_case(index: int, rng: np.random.Generator) -> Case:
         unit = "rad"
     else:
         unit = str(rng.choice(["rad", "rad", "deg", "counts"]))
+    if rig_name == "direct":  # a direct drive carries a fine encoder (assumed: 16–17 bit)
+        cpr = 2**16 if cpr in (1000, 2000) else 2**17
+        conditions = [c for c in conditions if c != "2000-count encoder"]
     report = "joint" if (prismatic or side == "load") else "motor"
     sensor = Sensor(counts_per_rev=cpr, side=side, report=report)
 
@@ -392,12 +395,20 @@ def draw_case(index: int, rng: np.random.Generator) -> Case:
         zeta = rng.uniform(0.6, 0.9)
         scale = n_ratio if report == "joint" else 1.0  # gains on joint units: kv·N
         kv = 2 * zeta * wn * rig.J_total / b0 * scale
+        # commissioning: one encoder count through the speed estimate may move the output by
+        # at most 5 % of its range (assumed), else the loop buzzes: detune (not below 2 Hz)
+        quantum = 2 * math.pi / cpr / (n_ratio if report == "joint" else 1.0)
+        est = str(rng.choice(["two_sample_average", "backward_difference"]))
+        chatter = kv * quantum / (ts * (2.0 if est == "two_sample_average" else 1.0))
+        if chatter > 0.05 * sat:
+            wn = max(wn * 0.05 * sat / chatter, 2 * math.pi * 2.0)
+            kv = 2 * zeta * wn * rig.J_total / b0 * scale
         kp = wn / (2 * zeta)
         controller = Controller(
             kp=float(kp),
             kv=float(kv),
             output_limit=sat,
-            speed_estimate=str(rng.choice(["two_sample_average", "backward_difference"])),
+            speed_estimate=est,
         )
 
     namer = _file_namer(rng, rig.spec.joint)
