@@ -11,43 +11,10 @@ from rich.console import Console
 from rich.table import Table
 
 from planner.cli.common import cli_errors, write_json
-from planner.machines import ArmModel, Quantity, load_model
-from planner.machines.schema import VehicleModel
+from planner.machines import Quantity, load_model
+from planner.machines.summary import arm_summary, model_document
 
 __all__ = ["arm_summary", "register"]
-
-
-def arm_summary(arm: ArmModel) -> dict[str, Any]:
-    """The JSON summary of an arm: name, joints with limits and motor constants (SI)."""
-    return {
-        "name": arm.name,
-        "kind": arm.kind,
-        "joints": [
-            {
-                "name": j.name,
-                "type": j.type,
-                "unit": j.unit,
-                "lower": j.lower.v,
-                "upper": j.upper.v,
-                "continuous": j.continuous,
-                "motor_rad_per_joint_unit": j.motor_rad_per_joint_unit,
-                "motor": {
-                    "model": j.motor.model,
-                    "Km": j.motor.Km_Nm_per_A.v,
-                    "Kb": j.motor.Kb_V_s_per_rad.v,
-                    "Ra": j.motor.Ra_ohm.v,
-                    "La": j.motor.La_H.v,
-                    "V_max": j.motor.V_max_V.v,
-                    "I_peak": j.motor.I_peak_A.v,
-                    "I_cont": j.motor.I_cont_A,
-                },
-                "friction": {k: q.v for k, q in j.friction},
-            }
-            for j in arm.joints
-        ],
-        "payload_capacity_kg": arm.payload.capacity_kg.v,
-        "tool": arm.tool.name,
-    }
 
 
 def _flat(prefix: str, obj: Any, rows: list[tuple[str, str, str, str]]) -> None:
@@ -91,11 +58,7 @@ def register(app: typer.Typer) -> None:
         """Print a machine description: every value in SI with its source."""
         m = load_model(name_or_path)
         if json_out:
-            if full or isinstance(m, VehicleModel):
-                data: dict[str, Any] = m.model_dump()
-            else:
-                data = arm_summary(m)
-            typer.echo(write_json(data, out))
+            typer.echo(write_json(model_document(m, full), out))
             return
         rows: list[tuple[str, str, str, str]] = []
         _flat("", m, rows)

@@ -7,15 +7,15 @@ Exit codes: 0 planned and verified; 1 infeasible or not verified (the reason is 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated
 
 import numpy as np
 import typer
 
 from planner.cli.common import EXIT_INFEASIBLE, cli_errors, write_json
-from planner.errors import InfeasibleError, InputError
-from planner.trajectory.api import METHODS, plan_move, resolve_arm
-from planner.trajectory.path import joints_for_tool_points
+from planner.errors import InputError
+from planner.trajectory.api import METHODS, resolve_arm
+from planner.trajectory.request import answer_move
 from planner.trajectory.result import MoveResult
 
 __all__ = ["parse_joints", "register", "write_plot"]
@@ -172,49 +172,25 @@ def register(app: typer.Typer) -> None:
                 "--via and --via-tool cannot be mixed",
                 "give every via point as joints (--via) or every one as a tool tip (--via-tool)",
             )
-        # Tool-tip points become joints by IK, each on the elbow branch nearest the one before.
-        if via_tool:
-            pts = np.array([parse_point(v, "--via-tool") for v in via_tool])
-            vias = [list(q) for q in joints_for_tool_points(arm, pts, np.array(q0))]
-        else:
-            vias = [parse_joints(v, "--via", n) for v in (via or [])]
-        if tool_to is not None:
-            last = np.array(vias[-1] if vias else q0)
-            pt = np.array([parse_point(tool_to, "--to-tool")])
-            q1 = list(joints_for_tool_points(arm, pt, last)[0])
-        else:
-            q1 = parse_joints(str(q_to), "--to", n)
-        try:
-            res = plan_move(
-                arm,
-                q0,
-                q1,
-                via=vias or None,
-                method=method,
-                payload_kg=payload_kg,
-                verify=verify,
-                grid_points=grid_points,
-                voltage_headroom=voltage_headroom,
-                current_headroom=current_headroom,
-                path_shape=path_shape,
-            )
-        except InfeasibleError as exc:
-            doc: dict[str, Any] = {
-                "feasible": False,
-                "verified": False,
-                "method": method,
-                "robot": arm.name,
-                "error": {
-                    "constraint": exc.constraint,
-                    "where": exc.where,
-                    "message": exc.message,
-                    "hint": exc.hint,
-                },
-            }
-            write_json(doc, json_out)
-            raise
-        doc = {"feasible": True, "robot": arm.name, **res.to_json()}
-        write_json(doc, json_out)
+        ans = answer_move(
+            arm,
+            q0,
+            None if q_to is None else parse_joints(str(q_to), "--to", n),
+            tool_to=None if tool_to is None else parse_point(tool_to, "--to-tool"),
+            via=[parse_joints(v, "--via", n) for v in (via or [])],
+            via_tool=[parse_point(v, "--via-tool") for v in (via_tool or [])],
+            method=method,
+            payload_kg=payload_kg,
+            verify=verify,
+            grid_points=grid_points,
+            voltage_headroom=voltage_headroom,
+            current_headroom=current_headroom,
+            path_shape=path_shape,
+        )
+        write_json(ans.document, json_out)
+        if ans.error is not None or ans.result is None:
+            raise ans.error or InputError("no move planned")
+        res = ans.result
         if csv_out is not None:
             res.write_csv(csv_out)
         if plot is not None:
