@@ -11,6 +11,7 @@ from planner.cli import (
     mission_cmd,
     model_cmd,
     route_cmd,
+    serve_cmd,
     trajectory_cmd,
 )
 
@@ -35,6 +36,7 @@ ident_cmd.register(app)
 mission_cmd.register(app)
 model_cmd.register(app)
 route_cmd.register(app)
+serve_cmd.register(app)
 trajectory_cmd.register(app)
 
 

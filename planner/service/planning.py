@@ -1,0 +1,423 @@
+"""The one adapter between the service and the planning library.
+
+Every call the service makes into the mission, trajectory, routing and machines stages is in
+this module, through their public functions; the rest of :mod:`planner.service` never imports
+them. Everything here runs in a worker process (forked warm from the batch pool's warm-up,
+:mod:`planner.batch.warm`) or on a Dask worker, never in the server's event loop. Answers are
+the CLI's JSON documents, serialised by the CLI's own writer (NaN and inf become null).
+
+Inputs arrive staged (:mod:`planner.service.staging`): ``{relative path: bytes}``, written to a
+content-addressed scratch folder before the library reads them, so the library only ever sees
+files the server has already confined to ``--data-root``.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import math
+import os
+import signal
+import time
+from collections import OrderedDict
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+__all__ = [
+    "check_mission",
+    "die_with_parent",
+    "model_answer",
+    "plan_geojson",
+    "route_answer",
+    "run_mission",
+    "run_packed_mission",
+    "trajectory_answer",
+    "validate_mission",
+    "warm",
+]
+
+MISSION_FILE = "mission.yaml"
+_PR_SET_PDEATHSIG = 1
+_PROGRESS = {"scheduling": 0.15, "arm moves": 0.25, "routing": 0.35}
+"""Fraction of a mission done when plan_mission reports each stage (coarse: routing and the
+arm moves take most of the time)."""
+
+
+def warm() -> None:
+    """Import the planning stack and load the compiled kernels: the batch pool's warm-up."""
+    import planner.batch.warm  # noqa: F401  (importing it warms up)
+
+
+def die_with_parent() -> None:
+    """Ask Linux to kill this process when its parent dies (a worker must not outlive a
+    server killed with SIGKILL; its parent is the fork server, which exits with the server)."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+    except (OSError, AttributeError):  # not Linux
+        pass
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _json_bytes(doc: Any) -> bytes:
+    from planner.cli.common import write_json
+
+    return write_json(doc, None).encode()
+
+
+# --------------------------------------------------------------------------- staged files
+
+_SCRATCH: dict[str, Path] = {}
+
+
+def _materialise(files: Mapping[str, bytes], scratch: Path, digest: str) -> Path:
+    """The staged files written once under ``scratch/<digest>/`` (content-addressed)."""
+    from planner.service.staging import write_staged
+
+    folder = scratch / digest
+    if _SCRATCH.get(digest) == folder and folder.is_dir():
+        return folder
+    tmp = scratch / f".{digest}.{os.getpid()}.{time.time_ns()}"
+    write_staged(files, tmp)
+    try:
+        tmp.rename(folder)
+    except OSError:  # another worker wrote the same content first
+        import shutil
+
+        shutil.rmtree(tmp, ignore_errors=True)
+    _SCRATCH[digest] = folder
+    return folder
+
+
+class _Lru(OrderedDict[str, Any]):
+    def __init__(self, size: int) -> None:
+        super().__init__()
+        self.size = size
+
+    def get_or(self, key: str, make: Callable[[], Any]) -> Any:
+        if key in self:
+            self.move_to_end(key)
+            return self[key]
+        value = make()
+        self[key] = value
+        while len(self) > self.size:
+            self.popitem(last=False)
+        return value
+
+
+_ARMS = _Lru(16)
+_SITES = _Lru(4)
+_VEHICLES = _Lru(8)
+
+
+def _model_ref(ref: str, folder: Path | None) -> str:
+    """A staged reference: a bundled name stays; a staged file is its path in ``folder``."""
+    from planner.service.staging import is_bundled_name
+
+    if is_bundled_name(ref) or folder is None:
+        return ref
+    return str(folder / ref)
+
+
+# --------------------------------------------------------------------------- synchronous
+
+
+def trajectory_answer(
+    robot: str,
+    files: Mapping[str, bytes],
+    digest: str,
+    scratch: Path,
+    params: Mapping[str, Any],
+    samples: bool,
+) -> bytes:
+    """``POST /v1/trajectory``: the document of ``planner trajectory --json`` and, when
+    ``samples``, the trajectory at 1 kHz (``trajectory``: ``time_s`` (T,), s; ``q``, ``qd``,
+    ``qdd``, ``voltage_V``, ``current_A`` (T, n), joint order, SI).
+
+    Raises:
+        InputError: bad robot or request (the CLI's message).
+    """
+    from planner.machines import load_arm
+    from planner.trajectory.request import answer_move
+
+    folder = _materialise(files, scratch, digest) if files else None
+    ref = _model_ref(robot, folder)
+    arm = _ARMS.get_or(f"{digest}:{ref}", lambda: load_arm(ref))
+    ans = answer_move(arm, **params)
+    doc = ans.document
+    if samples and ans.result is not None:
+        tr = ans.result.trajectory
+        doc = {
+            **doc,
+            "trajectory": {
+                "rate_hz": 1000.0,
+                "time_s": tr.time_s,
+                "q": tr.q,
+                "qd": tr.qd,
+                "qdd": tr.qdd,
+                "voltage_V": tr.voltage_V,
+                "current_A": tr.current_A,
+            },
+        }
+    return _json_bytes(doc)
+
+
+def route_answer(
+    files: Mapping[str, bytes],
+    digest: str,
+    scratch: Path,
+    site_map: str,
+    terrain: str | None,
+    vehicle: str,
+    start: tuple[float, float, float],
+    goal: tuple[float, float, float],
+    options: Mapping[str, Any],
+) -> bytes:
+    """``POST /v1/route``: the document of ``planner route --json`` (``RouteResult.to_json``).
+
+    The site's distance field and terrain are kept per staged site (4 most recent).
+
+    Raises:
+        InputError: unreadable site, terrain or vehicle.
+    """
+    from planner.machines import load_vehicle
+    from planner.routing.route import GeoPose, plan_route, prepare_site
+    from planner.routing.site import load_site
+
+    folder = _materialise(files, scratch, digest)
+    site_key = f"{digest}:{site_map}:{terrain}"
+    ctx = _SITES.get_or(
+        site_key,
+        lambda: prepare_site(
+            load_site(folder / site_map),
+            terrain_path=None if terrain is None else folder / terrain,
+        ),
+    )
+    vref = _model_ref(vehicle, folder)
+    model = _VEHICLES.get_or(f"{digest}:{vref}", lambda: load_vehicle(vref))
+    result = plan_route(ctx, GeoPose(*start), GeoPose(*goal), model, **options)
+    return _json_bytes(result.to_json())
+
+
+def validate_mission(files: Mapping[str, bytes], digest: str, scratch: Path) -> dict[str, Any]:
+    """Read and validate a staged mission (schema only: what a submission is checked for).
+
+    Raises:
+        MissionError: the mission file's fields (the CLI's message).
+    """
+    from planner.mission import load_mission
+
+    folder = _materialise(files, scratch, digest)
+    with _cwd(folder):
+        m = load_mission(folder / MISSION_FILE)
+    return {"name": m.name, "mode": m.mode, "points": len(m.points)}
+
+
+def check_mission(files: Mapping[str, bytes], digest: str, scratch: Path) -> dict[str, Any]:
+    """``POST /v1/check``: what ``planner check`` checks (schema, site, points, machines) as
+    JSON: ``valid``, the mission's name, mode, points, machines, and the points with no valid
+    vehicle stop (``valid`` is false when there are any).
+
+    Raises:
+        InputError: the CLI's message.
+    """
+    from planner.mission import load_mission, prepare_mission
+
+    folder = _materialise(files, scratch, digest)
+    with _cwd(folder):
+        mission = load_mission(folder / MISSION_FILE)
+        prep = prepare_mission(mission)
+    no_stop = [s.point_id for s in prep.stops if not s.candidates]
+    return {
+        "valid": not no_stop,
+        "name": mission.name,
+        "mode": mission.mode,
+        "points": len(mission.points),
+        "arm": prep.arm.name,
+        "vehicle": prep.vehicle.name,
+        "points_without_stop": no_stop,
+    }
+
+
+def model_answer(
+    ref: str, files: Mapping[str, bytes], digest: str, scratch: Path, full: bool
+) -> bytes:
+    """``GET /v1/models/{name}``: the document of ``planner model NAME --json [--full]``.
+
+    Raises:
+        ModelFileError: unknown model or a bad file.
+    """
+    from planner.machines import load_model
+    from planner.machines.summary import model_document
+
+    folder = _materialise(files, scratch, digest) if files else None
+    return _json_bytes(model_document(load_model(_model_ref(ref, folder)), full))
+
+
+class _cwd:
+    """Run with the working directory in a staged folder: a machine name the loader also
+    tries as a path relative to it then only finds staged files."""
+
+    def __init__(self, folder: Path) -> None:
+        self.folder = folder
+        self.old = ""
+
+    def __enter__(self) -> None:
+        self.old = os.getcwd()
+        os.chdir(self.folder)
+
+    def __exit__(self, *exc: object) -> None:
+        os.chdir(self.old)
+
+
+# --------------------------------------------------------------------------- missions
+
+
+def plan_geojson(plan: Any) -> dict[str, Any]:
+    """plan.geojson: the base, every sample point, every chosen stop (with its heading) and
+    every drive leg (LineString, lon/lat) of a mission plan, as an RFC 7946 FeatureCollection."""
+    prep = plan.prepared
+    mission = plan.mission
+    feats: list[dict[str, Any]] = []
+
+    def point(lon: float, lat: float, props: dict[str, Any]) -> None:
+        feats.append(
+            {
+                "type": "Feature",
+                "geometry": {"type": "Point", "coordinates": [lon, lat]},
+                "properties": props,
+            }
+        )
+
+    b = mission.base
+    point(b.lon_deg, b.lat_deg, {"kind": "base", "heading_deg": b.heading_deg})
+    samples = {s["id"]: s for s in plan.samples}
+    for p in mission.points:
+        s = samples.get(p.id, {})
+        point(
+            p.lon_deg,
+            p.lat_deg,
+            {"kind": "sample", "id": p.id, "trip": s.get("trip"), "verified": s.get("verified")},
+        )
+    for pid, st in plan.stops.items():
+        point(
+            st["lon_deg"],
+            st["lat_deg"],
+            {"kind": "stop", "point_id": pid, "heading_deg": st["heading_deg"]},
+        )
+    for leg in plan.legs:
+        xy = leg.path_xy_m
+        if prep is None or len(xy) < 2:
+            continue
+        lon, lat = prep.site.frame.to_lonlat(xy[:, 0], xy[:, 1])
+        coords = [[float(a), float(c)] for a, c in zip(lon, lat, strict=True)]
+        feats.append(
+            {
+                "type": "Feature",
+                "geometry": {"type": "LineString", "coordinates": coords},
+                "properties": {
+                    "kind": "leg",
+                    "index": leg.index,
+                    "trip": leg.trip,
+                    "from": leg.from_id,
+                    "to": leg.to_id,
+                    "duration_s": leg.duration_s if math.isfinite(leg.duration_s) else None,
+                    "length_m": leg.length_m if math.isfinite(leg.length_m) else None,
+                    "feasible": leg.feasible,
+                    "verified": leg.verified,
+                },
+            }
+        )
+    return {"type": "FeatureCollection", "name": mission.name, "features": feats}
+
+
+def _summary(plan: Any) -> str:
+    verdict = (
+        "feasible, verified"
+        if plan.verified
+        else ("feasible, NOT fully verified" if plan.feasible else "NOT feasible")
+    )
+    return (
+        f"{plan.mission.name}: {verdict}; {plan.total_duration_s:.0f} s, {len(plan.trips)} "
+        f"trips, {len(plan.samples)} samples; binding: {plan.binding_constraint} "
+        f"({plan.binding_where})"
+    )
+
+
+def _write_atomic(path: Path, data: bytes) -> None:
+    tmp = path.with_name(path.name + ".part")
+    with tmp.open("wb") as fh:
+        fh.write(data)
+        fh.flush()
+        os.fsync(fh.fileno())
+    tmp.replace(path)
+
+
+def run_mission(
+    input_dir: Path,
+    attempt_dir: Path,
+    progress: Callable[[float, str], None] | None = None,
+    workers: int = 1,
+) -> dict[str, Any]:
+    """Plan the staged mission in ``input_dir``; write ``attempt_dir/out/`` (plan.json,
+    plan.geojson, report.html, trajectories/) and then ``attempt_dir/outcome.json``, the
+    attempt's commit mark. Returns the outcome: ``feasible``, ``verified``,
+    ``total_duration_s``, ``binding_constraint``, ``summary``, or ``error`` (a mission that
+    cannot be planned: bad input, or an internal error, named without a traceback).
+    """
+    from planner.errors import PlannerError
+    from planner.mission import load_mission, plan_mission, write_outputs
+
+    say = progress or (lambda _f, _s: None)
+    attempt_dir.mkdir(parents=True, exist_ok=True)
+    outcome: dict[str, Any]
+    try:
+        with _cwd(input_dir):
+            say(0.05, "preparing")
+            mission = load_mission(input_dir / MISSION_FILE)
+            plan = plan_mission(
+                mission,
+                progress=lambda msg: say(_PROGRESS.get(msg, 0.3), msg),
+                workers=workers,
+            )
+            say(0.9, "writing outputs")
+            out = write_outputs(plan, attempt_dir / "out")
+            _write_atomic(out / "plan.geojson", _json_bytes(plan_geojson(plan)))
+        outcome = {
+            "feasible": bool(plan.feasible),
+            "verified": bool(plan.verified),
+            "total_duration_s": float(plan.total_duration_s),
+            "binding_constraint": plan.binding_constraint,
+            "summary": _summary(plan),
+            "error": None,
+        }
+    except PlannerError as exc:
+        outcome = {"error": str(exc)}
+    except Exception as exc:  # a bug: named, without a traceback
+        outcome = {"error": f"internal error: {type(exc).__name__}: {exc}"[:2000]}
+    _write_atomic(attempt_dir / "outcome.json", json.dumps(outcome).encode())
+    return outcome
+
+
+def run_packed_mission(files: Mapping[str, bytes]) -> tuple[dict[str, Any], dict[str, bytes]]:
+    """A mission job on a Dask worker: the staged inputs in, ``(outcome, {path in out/: bytes})``
+    back (the worker shares no folder with the server)."""
+    import shutil
+    import tempfile
+
+    from planner.service.staging import write_staged
+
+    tmp = Path(tempfile.mkdtemp(prefix="planner-job-"))
+    try:
+        write_staged(files, tmp / "input")
+        outcome = run_mission(tmp / "input", tmp / "attempt")
+        out = tmp / "attempt" / "out"
+        packed = (
+            {str(p.relative_to(out)): p.read_bytes() for p in out.rglob("*") if p.is_file()}
+            if out.is_dir()
+            else {}
+        )
+        return outcome, packed
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)

@@ -1,0 +1,252 @@
+"""Submitted documents → self-contained input folders ("staged" inputs).
+
+A mission (or a route or move request) names its site map, terrain and machine files by path
+inside ``--data-root`` or gives them inline. Staging reads every referenced file once, through
+:mod:`planner.service.paths` (so nothing outside the data root is ever read), and returns the
+document rewritten to point at copies in a folder of its own::
+
+    mission.yaml                 the document (YAML), paths rewritten to the files below
+    site/map/<name>.geojson      the site map (inline: site/map/site.geojson)
+    site/terrain/<name>.asc|.tif the DEM, with the .prj beside an ESRI ASCII grid
+    machines/<k>_<name>.yaml     machine files, with their ``extends`` chains (rewritten)
+
+The staged files go with the job (to a Dask worker too), so a job re-run after a restart plans
+exactly what was accepted, and the digest of the files identifies identical submissions.
+Inline forms: ``site.map`` a GeoJSON object; ``site.terrain`` ``{esri_ascii: TEXT, prj: WKT}``
+or ``{geotiff_base64: B64}``.
+"""
+
+from __future__ import annotations
+
+import base64
+import binascii
+import hashlib
+import json
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path, PurePosixPath
+from typing import Any
+
+import yaml
+
+from planner.errors import InputError
+from planner.service.paths import PathRefused, confine, read_confined
+
+__all__ = [
+    "MISSION_FILE",
+    "Staged",
+    "digest_of",
+    "is_bundled_name",
+    "parse_document",
+    "stage_machine",
+    "stage_mission",
+    "stage_site",
+    "write_staged",
+]
+
+MISSION_FILE = "mission.yaml"
+"""The mission document inside a staged folder."""
+
+
+@dataclass(frozen=True)
+class Staged:
+    """Staged inputs.
+
+    Attributes:
+        files: relative POSIX path → content (bytes).
+        digest: SHA-256 over the sorted paths and contents (hex).
+        name: the mission's name ("" when not a mission).
+        refs: the document's path fields rewritten to staged paths (field → staged path).
+    """
+
+    files: dict[str, bytes]
+    digest: str
+    name: str = ""
+    refs: Mapping[str, str] | None = None
+
+
+def digest_of(files: Mapping[str, bytes]) -> str:
+    """SHA-256 (hex) over the sorted (path, content) pairs."""
+    h = hashlib.sha256()
+    for k in sorted(files):
+        h.update(k.encode())
+        h.update(b"\0")
+        h.update(hashlib.sha256(files[k]).digest())
+    return h.hexdigest()
+
+
+def parse_document(body: bytes, content_type: str, what: str = "mission document") -> Any:
+    """JSON (``application/json``) or YAML (anything else), parsed safely.
+
+    Raises:
+        InputError: not UTF-8, a syntax error (with line and column), an empty body.
+    """
+    try:
+        text = body.decode("utf-8")
+    except UnicodeDecodeError:
+        raise InputError(f"{what}: not UTF-8 text", "send the YAML or JSON as UTF-8") from None
+    if not text.strip():
+        raise InputError(f"{what}: empty body", "send a YAML or JSON document")
+    if "json" in content_type.lower():
+        try:
+            return json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise InputError(
+                f"{what}: JSON syntax error at line {exc.lineno}, column {exc.colno}: {exc.msg}"
+            ) from None
+    try:
+        return yaml.safe_load(text)
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark
+        where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else "unknown place"
+        raise InputError(f"{what}: YAML syntax error at {where}: {exc.problem}") from None
+    except yaml.YAMLError as exc:
+        raise InputError(f"{what}: YAML error: {type(exc).__name__}") from None
+
+
+def is_bundled_name(text: str) -> bool:
+    """A machine reference that names a bundled model (no folder, no file suffix)."""
+    return (
+        bool(text)
+        and "/" not in text
+        and "\\" not in text
+        and not text.endswith((".yaml", ".yml", ".json"))
+    )
+
+
+def _name(path: Path) -> str:
+    # keep the file's name (the site's name defaults to the map's stem), never a folder
+    n = path.name
+    return n if n and n not in (".", "..") else "file"
+
+
+def stage_site(
+    site: Any, data_root: Path | None, files: dict[str, bytes], field: str = "site"
+) -> dict[str, Any]:
+    """Stage ``site.map`` and ``site.terrain`` into ``files``; the rewritten ``site`` mapping.
+
+    Raises:
+        InputError: not a mapping, a bad inline form; PathRefused: a path refused.
+    """
+    if not isinstance(site, dict):
+        raise InputError(f"{field}: must be a mapping with 'map' (and 'terrain')")
+    out = dict(site)
+    m = site.get("map")
+    if isinstance(m, str):
+        p, data = read_confined(m, data_root, f"{field}.map")
+        rel = f"site/map/{_name(p)}"
+        files[rel] = data
+        out["map"] = rel
+    elif isinstance(m, dict):
+        files["site/map/site.geojson"] = json.dumps(m).encode()
+        out["map"] = "site/map/site.geojson"
+    elif m is not None:
+        raise InputError(f"{field}.map: give a path in the data root or a GeoJSON object")
+    t = site.get("terrain")
+    if isinstance(t, str):
+        p, data = read_confined(t, data_root, f"{field}.terrain")
+        rel = f"site/terrain/{_name(p)}"
+        files[rel] = data
+        out["terrain"] = rel
+        prj_text = str(PurePosixPath(t).with_suffix(".prj"))
+        if p.suffix.lower() == ".asc":
+            # the grid's CRS lives beside it; optional (rasterio then says there is none)
+            try:
+                pp = confine(prj_text, data_root, f"{field}.terrain (.prj)")
+            except PathRefused:
+                pp = None
+            if pp is not None:
+                _, prj = read_confined(prj_text, data_root, f"{field}.terrain (.prj)")
+                files[f"site/terrain/{p.stem}.prj"] = prj
+    elif isinstance(t, dict):
+        if "esri_ascii" in t:
+            files["site/terrain/terrain.asc"] = str(t["esri_ascii"]).encode()
+            if t.get("prj"):
+                files["site/terrain/terrain.prj"] = str(t["prj"]).encode()
+            out["terrain"] = "site/terrain/terrain.asc"
+        elif "geotiff_base64" in t:
+            try:
+                raw = base64.b64decode(str(t["geotiff_base64"]), validate=True)
+            except (binascii.Error, ValueError):
+                raise InputError(f"{field}.terrain.geotiff_base64: not valid base64") from None
+            files["site/terrain/terrain.tif"] = raw
+            out["terrain"] = "site/terrain/terrain.tif"
+        else:
+            raise InputError(
+                f"{field}.terrain: an inline terrain is {{esri_ascii: TEXT, prj: WKT}} or "
+                "{geotiff_base64: B64}"
+            )
+    elif t is not None:
+        raise InputError(f"{field}.terrain: give a path in the data root or an inline raster")
+    return out
+
+
+def stage_machine(
+    ref: Any, data_root: Path | None, files: dict[str, bytes], field: str, depth: int = 0
+) -> Any:
+    """Stage a machine reference: a bundled name stays; a model file (and the files its
+    ``extends`` chain names) is copied into ``machines/``. Returns the staged reference.
+
+    Raises:
+        PathRefused: a path refused; InputError: a model file that is not YAML, a deep chain.
+    """
+    if not isinstance(ref, str) or is_bundled_name(ref):
+        return ref
+    if depth > 8:
+        raise InputError(f"{field}: too many levels of 'extends'")
+    p, data = read_confined(ref, data_root, field)
+    doc = parse_document(data, "yaml", f"{field} ({ref})")
+    if isinstance(doc, dict) and isinstance(doc.get("extends"), str):
+        base = doc["extends"]
+        if not is_bundled_name(base):
+            root = data_root.resolve() if data_root is not None else None
+            parts = PurePosixPath(base.replace("\\", "/")).parts
+            if ".." in parts:
+                raise PathRefused(f"{field}.extends", base, "'..' is not allowed")
+            if not PurePosixPath(base).is_absolute() and root is not None:
+                base = str(p.parent.relative_to(root) / base)
+            staged = stage_machine(base, data_root, files, f"{field}.extends", depth + 1)
+            doc["extends"] = PurePosixPath(staged).name  # staged files sit side by side
+            data = yaml.safe_dump(doc, sort_keys=False, allow_unicode=True).encode()
+    rel = f"machines/{sum(k.startswith('machines/') for k in files)}_{_name(p)}"
+    files[rel] = data
+    return rel
+
+
+def stage_mission(body: bytes, content_type: str, data_root: Path | None) -> Staged:
+    """Parse a submitted mission and stage it (see the module docstring).
+
+    Raises:
+        InputError: bad YAML/JSON, not a mapping, a bad inline form; PathRefused: a path refused.
+    """
+    doc = parse_document(body, content_type)
+    if not isinstance(doc, dict):
+        raise InputError("mission document: must be a mapping at the top level")
+    files: dict[str, bytes] = {}
+    if "site" in doc:
+        doc["site"] = stage_site(doc["site"], data_root, files)
+    machines = doc.get("machines")
+    if isinstance(machines, dict):
+        machines = dict(machines)
+        for k in ("vehicle", "arm"):
+            if k in machines:
+                machines[k] = stage_machine(machines[k], data_root, files, f"machines.{k}")
+        doc["machines"] = machines
+    files[MISSION_FILE] = yaml.safe_dump(doc, sort_keys=False, allow_unicode=True).encode()
+    name = doc.get("name")
+    return Staged(files, digest_of(files), str(name) if isinstance(name, str) else "")
+
+
+def write_staged(files: Mapping[str, bytes], folder: Path) -> Path:
+    """Write staged files under ``folder`` (created); refuses names that would leave it."""
+    folder.mkdir(parents=True, exist_ok=True)
+    root = folder.resolve()
+    for rel, data in files.items():
+        target = (root / rel).resolve()
+        if not target.is_relative_to(root) or ".." in PurePosixPath(rel).parts:
+            raise InputError(f"staged file name {rel!r} leaves its folder")
+        target.parent.mkdir(parents=True, exist_ok=True)
+        tmp = target.with_name(target.name + ".part")
+        tmp.write_bytes(data)
+        tmp.replace(target)
+    return folder
