@@ -21,7 +21,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-from fastapi import FastAPI, Query, Request
+from fastapi import Depends, FastAPI, Query, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse, HTMLResponse, JSONResponse, Response
 from fastapi.security import HTTPBearer
@@ -171,6 +171,11 @@ _MISSION_BODY = {
     }
 }
 
+_BEARER = HTTPBearer(auto_error=False, description="the content of the server's --token-file")
+Authorized = Annotated[Any, Depends(_BEARER)]
+"""The bearer scheme, declared for OpenAPI (and /docs' Authorize button); the check itself is
+:class:`~planner.service.auth.Guard`'s, before the body is read."""
+
 _TRAJ_NAME = re.compile(r"^[A-Za-z0-9_.-]{1,200}\.csv$")
 _JOB_ID = re.compile(r"^[0-9a-f]{32}$")
 
@@ -221,7 +226,6 @@ def create_app(cfg: ServiceConfig) -> Any:
         summary="Mission and trajectory planner for remote soil sampling: HTTP API",
         lifespan=lifespan,
     )
-    bearer = HTTPBearer(auto_error=False, description="the content of the server's --token-file")
 
     def st() -> _State:
         return state["s"]
@@ -273,9 +277,7 @@ def create_app(cfg: ServiceConfig) -> Any:
     # ------------------------------------------------------------------ synchronous
 
     @app.post("/v1/trajectory", tags=["synchronous"], summary="plan one arm move")
-    async def trajectory(
-        req: TrajectoryRequest, _t: Annotated[Any, bearer_dep(bearer)]
-    ) -> Response:
+    async def trajectory(req: TrajectoryRequest, _t: Authorized) -> Response:
         """The body is what ``planner trajectory`` takes; the answer is its JSON plus the
         trajectory samples (1 kHz) under ``trajectory``. Infeasible: 200, ``feasible: false``."""
         files: dict[str, bytes] = {}
@@ -309,7 +311,7 @@ def create_app(cfg: ServiceConfig) -> Any:
         return Response(body, media_type="application/json")
 
     @app.post("/v1/route", tags=["synchronous"], summary="plan one vehicle route")
-    async def route(req: RouteRequest, _t: Annotated[Any, bearer_dep(bearer)]) -> Response:
+    async def route(req: RouteRequest, _t: Authorized) -> Response:
         """Like ``planner route``: plan with OMPL, time from the vehicle's limits, verify by
         simulation. The answer is ``planner route --json``'s document."""
         files: dict[str, bytes] = {}
@@ -349,7 +351,7 @@ def create_app(cfg: ServiceConfig) -> Any:
     @app.post(
         "/v1/check", tags=["synchronous"], summary="validate a mission", openapi_extra=_MISSION_BODY
     )
-    async def check(request: Request, _t: Annotated[Any, bearer_dep(bearer)]) -> dict[str, Any]:
+    async def check(request: Request, _t: Authorized) -> dict[str, Any]:
         """What ``planner check`` checks (schema, site, points, machines), without planning."""
         try:
             staged = await _staged(request)
@@ -363,7 +365,7 @@ def create_app(cfg: ServiceConfig) -> Any:
     @app.get("/v1/models/{name:path}", tags=["synchronous"], summary="a machine description")
     async def model(
         name: str,
-        _t: Annotated[Any, bearer_dep(bearer)],
+        _t: Authorized,
         full: Annotated[bool, Query(description="every field with its source")] = False,
     ) -> Response:
         """``planner model NAME --json [--full]``: a bundled name or a model file in the data
@@ -395,7 +397,7 @@ def create_app(cfg: ServiceConfig) -> Any:
     )
     async def submit(
         request: Request,
-        _t: Annotated[Any, bearer_dep(bearer)],
+        _t: Authorized,
         reuse: Annotated[
             bool, Query(description="answer an identical document from its stored result")
         ] = True,
@@ -429,7 +431,7 @@ def create_app(cfg: ServiceConfig) -> Any:
 
     @app.get("/v1/jobs", tags=["jobs"], summary="the jobs, newest first")
     async def jobs(
-        _t: Annotated[Any, bearer_dep(bearer)],
+        _t: Authorized,
         state_: Annotated[
             Literal["queued", "running", "done", "failed", "cancelled"] | None,
             Query(alias="state"),
@@ -440,7 +442,7 @@ def create_app(cfg: ServiceConfig) -> Any:
         return {"jobs": [j.to_json() for j in st().store.list_jobs(limit, state_)]}
 
     @app.get("/v1/jobs/{job_id}", tags=["jobs"], summary="one job")
-    async def job(job_id: str, _t: Annotated[Any, bearer_dep(bearer)]) -> dict[str, Any]:
+    async def job(job_id: str, _t: Authorized) -> dict[str, Any]:
         """State (queued, running, done, failed, cancelled), progress (0..1), stage, error; once
         done: feasible, verified, total duration, binding constraint and the result files."""
         j = _job_or_404(job_id)
@@ -456,7 +458,7 @@ def create_app(cfg: ServiceConfig) -> Any:
         return doc
 
     @app.delete("/v1/jobs/{job_id}", tags=["jobs"], summary="cancel a job")
-    async def cancel(job_id: str, _t: Annotated[Any, bearer_dep(bearer)]) -> dict[str, Any]:
+    async def cancel(job_id: str, _t: Authorized) -> dict[str, Any]:
         """Cancel a queued or running job (its worker is stopped); 409 once it has finished."""
         _job_or_404(job_id)
         out = st().store.cancel(job_id)
@@ -478,31 +480,29 @@ def create_app(cfg: ServiceConfig) -> Any:
         return path
 
     @app.get("/v1/jobs/{job_id}/plan.json", tags=["jobs"], summary="the plan (plan.json)")
-    async def plan_json(job_id: str, _t: Annotated[Any, bearer_dep(bearer)]) -> FileResponse:
+    async def plan_json(job_id: str, _t: Authorized) -> FileResponse:
         """The same ``plan.json`` as ``planner plan`` writes."""
         return FileResponse(_result_file(job_id, "plan.json"), media_type="application/json")
 
     @app.get("/v1/jobs/{job_id}/plan.geojson", tags=["jobs"], summary="the plan on the map")
-    async def plan_geojson(job_id: str, _t: Annotated[Any, bearer_dep(bearer)]) -> FileResponse:
+    async def plan_geojson(job_id: str, _t: Authorized) -> FileResponse:
         """Base, samples, stops and drive legs as GeoJSON (lon/lat)."""
         return FileResponse(_result_file(job_id, "plan.geojson"), media_type="application/geo+json")
 
     @app.get("/v1/jobs/{job_id}/report.html", tags=["jobs"], summary="the HTML report")
-    async def report(job_id: str, _t: Annotated[Any, bearer_dep(bearer)]) -> FileResponse:
+    async def report(job_id: str, _t: Authorized) -> FileResponse:
         """The self-contained report of ``planner plan``."""
         return FileResponse(_result_file(job_id, "report.html"), media_type="text/html")
 
     @app.get("/v1/jobs/{job_id}/trajectories/", tags=["jobs"], summary="the trajectory files")
-    async def trajectories(job_id: str, _t: Annotated[Any, bearer_dep(bearer)]) -> dict[str, Any]:
+    async def trajectories(job_id: str, _t: Authorized) -> dict[str, Any]:
         """The names of the job's trajectory CSVs (arm moves and drive legs)."""
         folder = _result_file(job_id, "plan.json").parent / "trajectories"
         names = sorted(p.name for p in folder.glob("*.csv")) if folder.is_dir() else []
         return {"trajectories": names}
 
     @app.get("/v1/jobs/{job_id}/trajectories/{name}", tags=["jobs"], summary="one trajectory CSV")
-    async def trajectory_csv(
-        job_id: str, name: str, _t: Annotated[Any, bearer_dep(bearer)]
-    ) -> FileResponse:
+    async def trajectory_csv(job_id: str, name: str, _t: Authorized) -> FileResponse:
         """One CSV of ``trajectories/`` (1 kHz arm moves, drive legs)."""
         if not _TRAJ_NAME.match(name):
             raise StarletteHTTPException(400, f"{name!r} is not a trajectory file name")
@@ -520,11 +520,3 @@ def create_app(cfg: ServiceConfig) -> Any:
             allow_headers=["Authorization", "Content-Type"],
         )
     return guarded
-
-
-def bearer_dep(bearer: HTTPBearer) -> Any:
-    """The bearer scheme as a dependency: it documents the token in OpenAPI (and lets /docs
-    send it); :class:`~planner.service.auth.Guard` has already checked it."""
-    from fastapi import Depends
-
-    return Depends(bearer)

@@ -17,7 +17,9 @@ import ctypes
 import json
 import math
 import os
+import select
 import signal
+import threading
 import time
 from collections import OrderedDict
 from collections.abc import Callable, Mapping
@@ -49,15 +51,39 @@ def warm() -> None:
     import planner.batch.warm  # noqa: F401  (importing it warms up)
 
 
-def die_with_parent() -> None:
-    """Ask Linux to kill this process when its parent dies (a worker must not outlive a
-    server killed with SIGKILL; its parent is the fork server, which exits with the server)."""
+def die_with_parent(server_pid: int) -> None:
+    """End this worker when the server process ``server_pid`` ends, however it ends (SIGKILL
+    included): a watcher thread waits on the server's pidfd. The fork server that forked this
+    process outlives the server while any of its children lives, so its death is no signal.
+    Also ignores Ctrl-C (the server handles it)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         libc = ctypes.CDLL(None, use_errno=True)
         libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
     except (OSError, AttributeError):  # not Linux
         pass
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        fd = os.pidfd_open(server_pid)
+    except (AttributeError, OSError):  # not Linux ≥ 5.3, or the server is gone already
+        if not _alive(server_pid):
+            os._exit(1)
+        return
+
+    def watch() -> None:
+        select.select([fd], [], [])
+        os.kill(os.getpid(), signal.SIGKILL)
+
+    threading.Thread(target=watch, name="planner-server-watch", daemon=True).start()
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 def _json_bytes(doc: Any) -> bytes:
@@ -145,22 +171,35 @@ def trajectory_answer(
     ref = _model_ref(robot, folder)
     arm = _ARMS.get_or(f"{digest}:{ref}", lambda: load_arm(ref))
     ans = answer_move(arm, **params)
-    doc = ans.document
-    if samples and ans.result is not None:
-        tr = ans.result.trajectory
-        doc = {
-            **doc,
-            "trajectory": {
-                "rate_hz": 1000.0,
-                "time_s": tr.time_s,
-                "q": tr.q,
-                "qd": tr.qd,
-                "qdd": tr.qdd,
-                "voltage_V": tr.voltage_V,
-                "current_A": tr.current_A,
-            },
-        }
-    return _json_bytes(doc)
+    text = _json_bytes(ans.document)
+    if not (samples and ans.result is not None):
+        return text
+    # The samples (16 columns at 1 kHz) go in by json.dumps of plain lists: the CLI's writer
+    # walks every number in Python, 100x slower; non-finite values become null all the same.
+    tr = ans.result.trajectory
+    traj = {
+        "rate_hz": 1000.0,
+        "time_s": _finite_list(tr.time_s),
+        "q": _finite_list(tr.q),
+        "qd": _finite_list(tr.qd),
+        "qdd": _finite_list(tr.qdd),
+        "voltage_V": _finite_list(tr.voltage_V),
+        "current_A": _finite_list(tr.current_A),
+    }
+    head = text.rstrip()
+    assert head.endswith(b"}") and len(ans.document) > 0  # a non-empty JSON object
+    return head[:-1].rstrip() + b',\n  "trajectory": ' + json.dumps(traj).encode() + b"\n}"
+
+
+def _finite_list(a: Any) -> Any:
+    import numpy as np
+
+    arr = np.asarray(a, dtype=float)
+    if np.isfinite(arr).all():
+        return arr.tolist()
+    obj = arr.astype(object)
+    obj[~np.isfinite(arr)] = None
+    return obj.tolist()
 
 
 def route_answer(

@@ -76,8 +76,8 @@ class WorkerDied(PlannerError):
     exit_code = 3
 
 
-def _pool_init() -> None:
-    planning.die_with_parent()
+def _pool_init(server_pid: int) -> None:
+    planning.die_with_parent(server_pid)
     planning.warm()
 
 
@@ -94,7 +94,10 @@ class SyncPool:
 
     def _new(self) -> ProcessPoolExecutor:
         return ProcessPoolExecutor(
-            max_workers=self.workers, mp_context=self.ctx, initializer=_pool_init
+            max_workers=self.workers,
+            mp_context=self.ctx,
+            initializer=_pool_init,
+            initargs=(os.getpid(),),
         )
 
     def start(self) -> None:
@@ -140,15 +143,17 @@ class SyncPool:
 
     def close(self) -> None:
         """Stop the workers."""
-        self._pool.shutdown(wait=False, cancel_futures=True)
+        self._pool.shutdown(wait=True, cancel_futures=True)
 
 
 # --------------------------------------------------------------------------- mission jobs
 
 
-def job_main(input_dir: str, attempt_dir: str, db_path: str, job_id: str, attempt: int) -> None:
+def job_main(
+    input_dir: str, attempt_dir: str, db_path: str, job_id: str, attempt: int, server_pid: int
+) -> None:
     """A mission job's process: plan, write the attempt folder, record progress."""
-    planning.die_with_parent()
+    planning.die_with_parent(server_pid)
 
     def progress(fraction: float, stage: str) -> None:
         try:
@@ -266,6 +271,7 @@ class JobRunner:
                             str(self.store.db_path),
                             job.id,
                             job.attempts,
+                            os.getpid(),
                         ),
                         name=f"planner-job-{job.id[:8]}",
                     )
