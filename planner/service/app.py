@@ -189,7 +189,7 @@ class _State:
         self.store = JobStore(cfg.state_dir)
         self.scratch = cfg.state_dir / "scratch"
         ctx = warm_context()
-        self.pool = SyncPool(ctx, cfg.sync_workers, cfg.max_pending)
+        self.pool = SyncPool(ctx, cfg.sync_workers, cfg.max_pending, self.scratch / "cwd")
         self.runner = JobRunner(self.store, ctx, cfg.workers, cfg.scheduler)
 
 

@@ -113,7 +113,24 @@ def _materialise(files: Mapping[str, bytes], scratch: Path, digest: str) -> Path
 
         shutil.rmtree(tmp, ignore_errors=True)
     _SCRATCH[digest] = folder
+    _evict(scratch)
     return folder
+
+
+_SCRATCH_KEEP = 64
+"""Staged folders kept in the scratch area (the oldest go first)."""
+
+
+def _evict(scratch: Path) -> None:
+    import shutil
+
+    dirs = [d for d in scratch.iterdir() if d.is_dir() and len(d.name) == 64]
+    if len(dirs) <= _SCRATCH_KEEP:
+        return
+    dirs.sort(key=lambda d: d.stat().st_mtime)
+    for d in dirs[: len(dirs) - _SCRATCH_KEEP]:
+        _SCRATCH.pop(d.name, None)
+        shutil.rmtree(d, ignore_errors=True)
 
 
 class _Lru(OrderedDict[str, Any]):
@@ -138,11 +155,28 @@ _VEHICLES = _Lru(8)
 
 
 def _model_ref(ref: str, folder: Path | None) -> str:
-    """A staged reference: a bundled name stays; a staged file is its path in ``folder``."""
+    """The file of a staged machine reference: a bundled model's own file (never a file of that
+    name in the working directory, which the loader would also try), or the staged copy.
+
+    Raises:
+        ModelFileError: not a bundled name (the loader's message and the bundled names).
+    """
+    from planner.errors import ModelFileError
+    from planner.machines import bundled_models, models_dir
     from planner.service.staging import is_bundled_name
 
-    if is_bundled_name(ref) or folder is None:
-        return ref
+    if is_bundled_name(ref):
+        if ref not in bundled_models():
+            raise ModelFileError(
+                ref,
+                "",
+                "no such model file or bundled model",
+                f"bundled models are: {', '.join(bundled_models())}; or give a path to a "
+                ".yaml file in the server's data root",
+            )
+        return str(models_dir() / f"{ref}.yaml")
+    if folder is None:
+        raise ModelFileError(ref, "", "the model file was not staged")
     return str(folder / ref)
 
 

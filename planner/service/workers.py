@@ -76,16 +76,21 @@ class WorkerDied(PlannerError):
     exit_code = 3
 
 
-def _pool_init(server_pid: int) -> None:
+def _pool_init(server_pid: int, cwd: str) -> None:
     planning.die_with_parent(server_pid)
+    # the model loader also tries a name as a path relative to the working directory: make
+    # that an empty folder of ours
+    os.makedirs(cwd, exist_ok=True)
+    os.chdir(cwd)
     planning.warm()
 
 
 class SyncPool:
     """Warm processes for the synchronous endpoints, with a bounded number waiting."""
 
-    def __init__(self, ctx: BaseContext, workers: int, max_pending: int) -> None:
+    def __init__(self, ctx: BaseContext, workers: int, max_pending: int, cwd: Path) -> None:
         self.ctx = ctx
+        self.cwd = cwd
         self.workers = max(1, workers)
         self.max_pending = max_pending
         self.pending = 0
@@ -97,7 +102,7 @@ class SyncPool:
             max_workers=self.workers,
             mp_context=self.ctx,
             initializer=_pool_init,
-            initargs=(os.getpid(),),
+            initargs=(os.getpid(), str(self.cwd)),
         )
 
     def start(self) -> None:
