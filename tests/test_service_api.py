@@ -159,7 +159,7 @@ def test_mission_plan_equals_cli(env: dict[str, Any]) -> None:
     assert sorted(names) == sorted(p.name for p in (env["cli_out"] / "trajectories").iterdir())
     csv = client.get(f"/v1/jobs/{job['id']}/trajectories/{names[-1]}")
     assert csv.status_code == 200
-    assert csv.text == (env["cli_out"] / "trajectories" / names[-1]).read_text()
+    assert csv.content == (env["cli_out"] / "trajectories" / names[-1]).read_bytes()
     report = client.get(f"/v1/jobs/{job['id']}/report.html")
     assert report.status_code == 200 and "<html" in report.text.lower()
     geo = client.get(f"/v1/jobs/{job['id']}/plan.geojson").json()
