@@ -22,6 +22,7 @@ import base64
 import binascii
 import hashlib
 import json
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
@@ -104,14 +105,13 @@ def parse_document(body: bytes, content_type: str, what: str = "mission document
         raise InputError(f"{what}: YAML error: {type(exc).__name__}") from None
 
 
+_BUNDLED_NAME = re.compile(r"^[A-Za-z0-9_-]{1,100}$")
+
+
 def is_bundled_name(text: str) -> bool:
-    """A machine reference that names a bundled model (no folder, no file suffix)."""
-    return (
-        bool(text)
-        and "/" not in text
-        and "\\" not in text
-        and not text.endswith((".yaml", ".yml", ".json"))
-    )
+    """A machine reference that can only name a bundled model (letters, digits, ``_``, ``-``);
+    anything else (a dot, a slash) is a path in the data root."""
+    return bool(_BUNDLED_NAME.match(text))
 
 
 def _name(path: Path) -> str:
@@ -233,8 +233,11 @@ def stage_mission(body: bytes, content_type: str, data_root: Path | None) -> Sta
                 machines[k] = stage_machine(machines[k], data_root, files, f"machines.{k}")
         doc["machines"] = machines
     files[MISSION_FILE] = yaml.safe_dump(doc, sort_keys=False, allow_unicode=True).encode()
+    # identical documents: the same data, whatever the key order, comments or layout
+    canonical = json.dumps(doc, sort_keys=True, default=str, ensure_ascii=False).encode()
+    digest = digest_of({**files, MISSION_FILE: canonical})
     name = doc.get("name")
-    return Staged(files, digest_of(files), str(name) if isinstance(name, str) else "")
+    return Staged(files, digest, str(name) if isinstance(name, str) else "")
 
 
 def write_staged(files: Mapping[str, bytes], folder: Path) -> Path:
