@@ -106,6 +106,11 @@ def _no_reader(fifo: Path) -> bool:
 def test_healthz_needs_no_token(env: dict[str, Any]) -> None:
     r = httpx.get(f"{env['server'].url}/healthz", timeout=10)
     assert r.status_code == 200 and r.json()["status"] == "ok"
+    # the page and the API description carry no data: public
+    for path in ("/", "/static/app.js", "/docs", "/openapi.json"):
+        assert httpx.get(f"{env['server'].url}{path}", timeout=10).status_code == 200, path
+    spec = httpx.get(f"{env['server'].url}/openapi.json", timeout=10).json()
+    assert {"/v1/trajectory", "/v1/missions", "/v1/jobs/{job_id}"} <= set(spec["paths"])
 
 
 @pytest.mark.parametrize(

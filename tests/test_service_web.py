@@ -4,6 +4,7 @@ it, see the job finish, open its report."""
 
 from __future__ import annotations
 
+import base64
 import contextlib
 import json
 import os
@@ -178,6 +179,7 @@ def test_web_page_submit_watch_open_report(server: Server, tmp_path: Path) -> No
         frames = b.send("Page.getFrameTree")["frameTree"].get("childFrames", [])
         assert any(f["frame"]["url"].startswith("blob:") for f in frames)
         shot = b.send("Page.captureScreenshot", {"format": "png"})["data"]
-        assert len(shot) > 1000
+        (tmp_path / "page.png").write_bytes(base64.b64decode(shot))  # to look at, when needed
+        assert (tmp_path / "page.png").stat().st_size > 1000
     finally:
         b.close()

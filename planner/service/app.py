@@ -256,6 +256,8 @@ def create_app(cfg: ServiceConfig) -> Any:
 
     @app.exception_handler(Exception)
     async def _bug(_r: Request, exc: Exception) -> JSONResponse:
+        if isinstance(exc, RecursionError):  # a hostile body: JSON nested thousands deep
+            return _error(400, "request body nested too deeply")
         _log.exception("internal error")
         return _error(500, f"internal error: {type(exc).__name__} (a bug in planner; see the log)")
 

@@ -88,21 +88,52 @@ def parse_document(body: bytes, content_type: str, what: str = "mission document
         raise InputError(f"{what}: not UTF-8 text", "send the YAML or JSON as UTF-8") from None
     if not text.strip():
         raise InputError(f"{what}: empty body", "send a YAML or JSON document")
-    if "json" in content_type.lower():
-        try:
-            return json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise InputError(
-                f"{what}: JSON syntax error at line {exc.lineno}, column {exc.colno}: {exc.msg}"
-            ) from None
     try:
-        return yaml.safe_load(text)
-    except yaml.MarkedYAMLError as exc:
-        mark = exc.problem_mark
-        where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else "unknown place"
-        raise InputError(f"{what}: YAML syntax error at {where}: {exc.problem}") from None
-    except yaml.YAMLError as exc:
-        raise InputError(f"{what}: YAML error: {type(exc).__name__}") from None
+        if "json" in content_type.lower():
+            try:
+                doc = json.loads(text)
+            except json.JSONDecodeError as exc:
+                raise InputError(
+                    f"{what}: JSON syntax error at line {exc.lineno}, column {exc.colno}: {exc.msg}"
+                ) from None
+        else:
+            try:
+                doc = yaml.safe_load(text)
+            except yaml.MarkedYAMLError as exc:
+                mark = exc.problem_mark
+                where = (
+                    f"line {mark.line + 1}, column {mark.column + 1}" if mark else "unknown place"
+                )
+                raise InputError(f"{what}: YAML syntax error at {where}: {exc.problem}") from None
+            except yaml.YAMLError as exc:
+                raise InputError(f"{what}: YAML error: {type(exc).__name__}") from None
+        _check_size(doc, what)
+    except RecursionError:
+        raise InputError(f"{what}: nested too deeply") from None
+    return doc
+
+
+MAX_NODES = 2_000_000
+"""Most values a document may hold once YAML aliases are expanded (a "billion laughs" document
+is small as text and huge as data)."""
+
+
+def _check_size(doc: Any, what: str) -> None:
+    budget = MAX_NODES
+    stack = [doc]
+    while stack:
+        node = stack.pop()
+        budget -= 1
+        if budget < 0:
+            raise InputError(
+                f"{what}: more than {MAX_NODES} values once YAML aliases are expanded",
+                "send it without aliases, or smaller",
+            )
+        if isinstance(node, dict):
+            stack.extend(node.values())
+            budget -= len(node)
+        elif isinstance(node, list):
+            stack.extend(node)
 
 
 _BUNDLED_NAME = re.compile(r"^[A-Za-z0-9_-]{1,100}$")

@@ -227,10 +227,8 @@ class JobRunner:
             self._client.close()
 
     def cancel(self, job_id: str) -> None:
-        """The job was cancelled in the table: end its process now (if it runs)."""
-        r = self.running.get(job_id)
-        if r is not None:
-            self._kill(r)
+        """The job was cancelled in the table: the dispatcher ends its process (within
+        ``poll_s``; only the dispatcher thread touches the processes)."""
         self.wake()
 
     # ------------------------------------------------------------------ loop
