@@ -176,8 +176,9 @@ def test_web_page_submit_watch_open_report(server: Server, tmp_path: Path) -> No
         )
         text = b.eval("fetch(document.getElementById('report').src).then(r => r.text())")
         assert "<html" in text.lower() and "hanford_200w_auger_3x3" in text
-        frames = b.send("Page.getFrameTree")["frameTree"].get("childFrames", [])
-        assert any(f["frame"]["url"].startswith("blob:") for f in frames)
+        # the report was loaded into the page's frame (its load event fired)
+        job_id = b.eval("document.querySelector('#jobs tbody tr').dataset.id")
+        b.wait(f"document.getElementById('report').dataset.loaded === {json.dumps(job_id)}", 60)
         shot = b.send("Page.captureScreenshot", {"format": "png"})["data"]
         (tmp_path / "page.png").write_bytes(base64.b64decode(shot))  # to look at, when needed
         assert (tmp_path / "page.png").stat().st_size > 1000

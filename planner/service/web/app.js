@@ -102,6 +102,8 @@ async function openReport(job) {
   const url = URL.createObjectURL(blob);
   frame.dataset.url = url;
   frame.dataset.job = job.id;
+  frame.dataset.loaded = "";
+  frame.onload = () => { frame.dataset.loaded = job.id; };
   frame.src = url;
   $("report-title").textContent = job.name + " (job " + job.id.slice(0, 8) + ", " + Math.round(blob.size / 1024) + " kB)";
   $("report-box").hidden = false;
