@@ -375,9 +375,10 @@ def create_app(cfg: ServiceConfig) -> Any:
         files: dict[str, bytes] = {}
         try:
             ref = stage_machine(name, cfg.data_root, files, "name")
-        except InputError as exc:
-            status = 404 if not isinstance(exc, PathRefused) or "no such" in str(exc) else 400
-            return _error(status, str(exc))
+        except PathRefused as exc:
+            return _error(404 if "no such file" in exc.message else 400, str(exc))
+        except InputError as exc:  # a model file that is not YAML
+            return _error(422, str(exc))
         try:
             body = await st().pool.run(
                 planning.model_answer, ref, files, digest_of(files), st().scratch, full

@@ -24,7 +24,10 @@ import time
 from collections import OrderedDict
 from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from planner.mission import MissionPlan
 
 __all__ = [
     "check_mission",
@@ -347,7 +350,7 @@ class _cwd:
 # --------------------------------------------------------------------------- missions
 
 
-def plan_geojson(plan: Any) -> dict[str, Any]:
+def plan_geojson(plan: MissionPlan) -> dict[str, Any]:
     """plan.geojson: the base, every sample point, every chosen stop (with its heading) and
     every drive leg (LineString, lon/lat) of a mission plan, as an RFC 7946 FeatureCollection."""
     prep = plan.prepared
@@ -405,7 +408,7 @@ def plan_geojson(plan: Any) -> dict[str, Any]:
     return {"type": "FeatureCollection", "name": mission.name, "features": feats}
 
 
-def _summary(plan: Any) -> str:
+def _summary(plan: MissionPlan) -> str:
     verdict = (
         "feasible, verified"
         if plan.verified
