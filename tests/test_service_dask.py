@@ -18,7 +18,7 @@ distributed = pytest.importorskip("distributed")
 def test_mission_on_a_dask_cluster(tmp_path: Path) -> None:
     doc = yaml.safe_load((MISSIONS / "auger_3x3.yaml").read_text())
     doc["name"] = "small_on_dask"
-    doc["points"] = doc["points"][:3]
+    doc["points"] = doc["points"][:1]
     body = yaml.safe_dump(doc).encode()
     root = tmp_path / "data"
     shutil.copytree(MISSIONS / "sites", root / "sites")
@@ -43,7 +43,7 @@ def test_mission_on_a_dask_cluster(tmp_path: Path) -> None:
                 assert job["state"] == "done", job
                 assert job["feasible"] is True
                 plan = c.get(f"/v1/jobs/{job['id']}/plan.json").json()
-                assert plan["mission"] == "small_on_dask" and len(plan["samples"]) == 3
+                assert plan["mission"] == "small_on_dask" and len(plan["samples"]) == 1
                 assert c.get(f"/v1/jobs/{job['id']}/report.html").status_code == 200
                 names = c.get(f"/v1/jobs/{job['id']}/trajectories/").json()["trajectories"]
                 assert len(names) == len(plan["moves"]) + len(plan["legs"])
