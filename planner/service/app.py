@@ -27,6 +27,7 @@ from fastapi.responses import FileResponse, HTMLResponse, JSONResponse, Response
 from fastapi.security import HTTPBearer
 from fastapi.staticfiles import StaticFiles
 from pydantic import BaseModel, ConfigDict, Field, field_validator
+from starlette.concurrency import run_in_threadpool
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from planner.errors import InputError, PlannerError
@@ -284,7 +285,7 @@ def create_app(cfg: ServiceConfig) -> Any:
         trajectory samples (1 kHz) under ``trajectory``. Infeasible: 200, ``feasible: false``."""
         files: dict[str, bytes] = {}
         try:
-            robot = stage_machine(req.robot, cfg.data_root, files, "robot")
+            robot = await run_in_threadpool(stage_machine, req.robot, cfg.data_root, files, "robot")
         except InputError as exc:
             return _error(400, str(exc))
         params = {
@@ -318,8 +319,11 @@ def create_app(cfg: ServiceConfig) -> Any:
         simulation. The answer is ``planner route --json``'s document."""
         files: dict[str, bytes] = {}
         try:
-            site = stage_site({"map": req.site, "terrain": req.terrain}, cfg.data_root, files)
-            vehicle = stage_machine(req.vehicle, cfg.data_root, files, "vehicle")
+            spec = {"map": req.site, "terrain": req.terrain}
+            site = await run_in_threadpool(stage_site, spec, cfg.data_root, files)
+            vehicle = await run_in_threadpool(
+                stage_machine, req.vehicle, cfg.data_root, files, "vehicle"
+            )
         except InputError as exc:
             return _error(400, str(exc))
         options = {
@@ -348,17 +352,19 @@ def create_app(cfg: ServiceConfig) -> Any:
 
     async def _staged(request: Request) -> Any:
         body = await request.body()
-        return stage_mission(body, request.headers.get("content-type", ""), cfg.data_root)
+        ctype = request.headers.get("content-type", "")
+        # reads the referenced files (a DEM can be large): off the event loop
+        return await run_in_threadpool(stage_mission, body, ctype, cfg.data_root)
 
     @app.post(
         "/v1/check", tags=["synchronous"], summary="validate a mission", openapi_extra=_MISSION_BODY
     )
-    async def check(request: Request, _t: Authorized) -> dict[str, Any]:
+    async def check(request: Request, _t: Authorized) -> Any:
         """What ``planner check`` checks (schema, site, points, machines), without planning."""
         try:
             staged = await _staged(request)
         except InputError as exc:
-            return _error(400, str(exc))  # type: ignore[return-value]
+            return _error(400, str(exc))
         result: dict[str, Any] = await st().pool.run(
             planning.check_mission, staged.files, staged.digest, st().scratch
         )
