@@ -169,7 +169,7 @@ def stage_site(
         files[rel] = data
         out["map"] = rel
     elif isinstance(m, dict):
-        files["site/map/site.geojson"] = json.dumps(m).encode()
+        files["site/map/site.geojson"] = json.dumps(m, sort_keys=True).encode()
         out["map"] = "site/map/site.geojson"
     elif m is not None:
         raise InputError(f"{field}.map: give a path in the data root or a GeoJSON object")
