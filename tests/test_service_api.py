@@ -257,6 +257,20 @@ def test_check_and_models(env: dict[str, Any]) -> None:
     assert c.get("/v1/models/guide_vehicle").json()["kind"] == "vehicle"
     assert c.get("/v1/models/auger_arm?full=true").json()["joints"][0]["motor"]
     assert c.get("/v1/models/no_such_model").status_code == 404
+    # the site map and the DEM inline, instead of paths: the same answer
+    sites = MISSIONS / "sites"
+    inline = _mission(
+        **{
+            "site.map": json.loads((sites / "hanford_200w.geojson").read_text()),
+            "site.terrain": {
+                "esri_ascii": (sites / "hanford_200w_dem.asc").read_text(),
+                "prj": (sites / "hanford_200w_dem.prj").read_text(),
+            },
+        }
+    )
+    r2 = c.post("/v1/check", content=inline, headers=YAML)
+    assert r2.status_code == 200, r2.text
+    assert r2.json() == r.json()
 
 
 # --------------------------------------------------------------------------- bad input
