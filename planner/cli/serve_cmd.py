@@ -93,6 +93,12 @@ def register(app: typer.Typer) -> None:
         if not root.is_dir():
             raise InputError(f"--data-root {root}: no such folder")
         token = read_token_file(token_file) if token_file is not None else None
+        if token_file is not None and token_file.stat().st_mode & 0o077:
+            typer.echo(
+                f"warning: {token_file} can be read by other users of this machine; "
+                f"chmod 600 {token_file}",
+                err=True,
+            )
         if token is None and not _is_loopback(host):
             typer.echo(
                 f"warning: serving on {host} without a token: anyone who can reach this port "
