@@ -240,7 +240,7 @@ def create_app(cfg: ServiceConfig) -> Any:
         if isinstance(exc, WorkerDied):
             return _error(500, str(exc))
         if isinstance(exc, WorkerError):
-            return _error(422 if exc.kind == "input" else 500, str(exc))
+            return _error(422 if exc.kind in ("input", "infeasible") else 500, str(exc))
         return _error(400, str(exc))
 
     @app.exception_handler(RequestValidationError)
