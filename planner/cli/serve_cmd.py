@@ -128,5 +128,6 @@ def register(app: typer.Typer) -> None:
             port=port,
             log_level=log_level,
             timeout_graceful_shutdown=5,
+            limit_concurrency=max(1024, 4 * max_pending),  # connections; beyond: 503
             server_header=False,
         )
