@@ -89,6 +89,26 @@ def _alive(pid: int) -> bool:
     return True
 
 
+class _readable_errors:
+    """Re-raise an input error with the staged files named as the user gave them."""
+
+    def __init__(self, folder: Path | None) -> None:
+        self.folder = folder
+
+    def __enter__(self) -> None:
+        return None
+
+    def __exit__(self, tp: object, exc: BaseException | None, tb: object) -> None:
+        from planner.errors import InfeasibleError, InputError, PlannerError
+        from planner.service.staging import readable
+
+        if self.folder is None or not isinstance(exc, PlannerError):
+            return
+        if isinstance(exc, InfeasibleError):
+            return
+        raise InputError(readable(str(exc), self.folder)) from None
+
+
 def _json_bytes(doc: Any) -> bytes:
     from planner.cli.common import write_json
 
@@ -205,9 +225,10 @@ def trajectory_answer(
     from planner.trajectory.request import answer_move
 
     folder = _materialise(files, scratch, digest) if files else None
-    ref = _model_ref(robot, folder)
-    arm = _ARMS.get_or(f"{digest}:{ref}", lambda: load_arm(ref))
-    ans = answer_move(arm, **params)
+    with _readable_errors(folder):
+        ref = _model_ref(robot, folder)
+        arm = _ARMS.get_or(f"{digest}:{ref}", lambda: load_arm(ref))
+        ans = answer_move(arm, **params)
     text = _json_bytes(ans.document)
     if not (samples and ans.result is not None):
         return text
@@ -263,16 +284,17 @@ def route_answer(
 
     folder = _materialise(files, scratch, digest)
     site_key = f"{digest}:{site_map}:{terrain}"
-    ctx = _SITES.get_or(
-        site_key,
-        lambda: prepare_site(
-            load_site(folder / site_map),
-            terrain_path=None if terrain is None else folder / terrain,
-        ),
-    )
-    vref = _model_ref(vehicle, folder)
-    model = _VEHICLES.get_or(f"{digest}:{vref}", lambda: load_vehicle(vref))
-    result = plan_route(ctx, GeoPose(*start), GeoPose(*goal), model, **options)
+    with _readable_errors(folder):
+        ctx = _SITES.get_or(
+            site_key,
+            lambda: prepare_site(
+                load_site(folder / site_map),
+                terrain_path=None if terrain is None else folder / terrain,
+            ),
+        )
+        vref = _model_ref(vehicle, folder)
+        model = _VEHICLES.get_or(f"{digest}:{vref}", lambda: load_vehicle(vref))
+        result = plan_route(ctx, GeoPose(*start), GeoPose(*goal), model, **options)
     return _json_bytes(result.to_json())
 
 
@@ -285,7 +307,7 @@ def validate_mission(files: Mapping[str, bytes], digest: str, scratch: Path) -> 
     from planner.mission import load_mission
 
     folder = _materialise(files, scratch, digest)
-    with _cwd(folder):
+    with _readable_errors(folder), _cwd(folder):
         m = load_mission(folder / MISSION_FILE)
     return {"name": m.name, "mode": m.mode, "points": len(m.points)}
 
@@ -301,7 +323,7 @@ def check_mission(files: Mapping[str, bytes], digest: str, scratch: Path) -> dic
     from planner.mission import load_mission, prepare_mission
 
     folder = _materialise(files, scratch, digest)
-    with _cwd(folder):
+    with _readable_errors(folder), _cwd(folder):
         mission = load_mission(folder / MISSION_FILE)
         prep = prepare_mission(mission)
     no_stop = [s.point_id for s in prep.stops if not s.candidates]
@@ -328,7 +350,8 @@ def model_answer(
     from planner.machines.summary import model_document
 
     folder = _materialise(files, scratch, digest) if files else None
-    return _json_bytes(model_document(load_model(_model_ref(ref, folder)), full))
+    with _readable_errors(folder):
+        return _json_bytes(model_document(load_model(_model_ref(ref, folder)), full))
 
 
 class _cwd:
@@ -444,6 +467,7 @@ def run_mission(
     """
     from planner.errors import PlannerError
     from planner.mission import load_mission, plan_mission, write_outputs
+    from planner.service.staging import readable
 
     say = progress or (lambda _f, _s: None)
     attempt_dir.mkdir(parents=True, exist_ok=True)
@@ -469,9 +493,9 @@ def run_mission(
             "error": None,
         }
     except PlannerError as exc:
-        outcome = {"error": str(exc)}
+        outcome = {"error": readable(str(exc), input_dir)}
     except Exception as exc:  # a bug: named, without a traceback
-        outcome = {"error": f"internal error: {type(exc).__name__}: {exc}"[:2000]}
+        outcome = {"error": readable(f"internal error: {type(exc).__name__}: {exc}", input_dir)}
     _write_atomic(attempt_dir / "outcome.json", json.dumps(outcome).encode())
     return outcome
 

@@ -38,7 +38,9 @@ __all__ = [
     "Staged",
     "digest_of",
     "is_bundled_name",
+    "note_ref",
     "parse_document",
+    "readable",
     "stage_machine",
     "stage_mission",
     "stage_site",
@@ -47,6 +49,32 @@ __all__ = [
 
 MISSION_FILE = "mission.yaml"
 """The mission document inside a staged folder."""
+REFS_FILE = ".refs.json"
+"""Staged path → the path as submitted: error messages name the user's files, not ours."""
+
+
+def note_ref(files: dict[str, bytes], rel: str, original: str) -> None:
+    """Record that staged ``rel`` is the submitted ``original`` (in :data:`REFS_FILE`)."""
+    refs = json.loads(files.get(REFS_FILE, b"{}"))
+    refs[rel] = original
+    files[REFS_FILE] = json.dumps(refs, sort_keys=True).encode()
+
+
+def readable(message: str, folder: Path) -> str:
+    """``message`` with the staged files of ``folder`` named as they were submitted (and no
+    server-side path left in it)."""
+    try:
+        refs: dict[str, str] = json.loads((folder / REFS_FILE).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        refs = {}
+    refs.setdefault(MISSION_FILE, "mission document")
+    prefixes = {str(folder), str(folder.resolve())}
+    for rel in sorted(refs, key=len, reverse=True):
+        for pre in prefixes:
+            message = message.replace(f"{pre}/{rel}", refs[rel])
+    for pre in sorted(prefixes, key=len, reverse=True):
+        message = message.replace(f"{pre}/", "").replace(pre, "")
+    return message
 
 
 @dataclass(frozen=True)
@@ -57,13 +85,11 @@ class Staged:
         files: relative POSIX path → content (bytes).
         digest: SHA-256 over the sorted paths and contents (hex).
         name: the mission's name ("" when not a mission).
-        refs: the document's path fields rewritten to staged paths (field → staged path).
     """
 
     files: dict[str, bytes]
     digest: str
     name: str = ""
-    refs: Mapping[str, str] | None = None
 
 
 def digest_of(files: Mapping[str, bytes]) -> str:
@@ -168,6 +194,7 @@ def stage_site(
         rel = f"site/map/{_name(p)}"
         files[rel] = data
         out["map"] = rel
+        note_ref(files, rel, m)
     elif isinstance(m, dict):
         files["site/map/site.geojson"] = json.dumps(m, sort_keys=True).encode()
         out["map"] = "site/map/site.geojson"
@@ -179,6 +206,7 @@ def stage_site(
         rel = f"site/terrain/{_name(p)}"
         files[rel] = data
         out["terrain"] = rel
+        note_ref(files, rel, t)
         prj_text = str(PurePosixPath(t).with_suffix(".prj"))
         if p.suffix.lower() == ".asc":
             # the grid's CRS lives beside it; optional (rasterio then says there is none)
@@ -241,6 +269,7 @@ def stage_machine(
             data = yaml.safe_dump(doc, sort_keys=False, allow_unicode=True).encode()
     rel = f"machines/{sum(k.startswith('machines/') for k in files)}_{_name(p)}"
     files[rel] = data
+    note_ref(files, rel, ref)
     return rel
 
 
@@ -266,7 +295,9 @@ def stage_mission(body: bytes, content_type: str, data_root: Path | None) -> Sta
     files[MISSION_FILE] = yaml.safe_dump(doc, sort_keys=False, allow_unicode=True).encode()
     # identical documents: the same data, whatever the key order, comments or layout
     canonical = json.dumps(doc, sort_keys=True, default=str, ensure_ascii=False).encode()
-    digest = digest_of({**files, MISSION_FILE: canonical})
+    # (the names the files were submitted under do not change the plan)
+    data = {k: v for k, v in files.items() if k != REFS_FILE}
+    digest = digest_of({**data, MISSION_FILE: canonical})
     name = doc.get("name")
     return Staged(files, digest, str(name) if isinstance(name, str) else "")
 
