@@ -144,3 +144,12 @@ def test_sync_pool_busy(tmp_path: Path) -> None:
             asyncio.run(pool.run(os.getpid))
     finally:
         pool.close()
+
+
+def test_loopback_hosts() -> None:
+    from planner.cli.serve_cmd import _is_loopback
+
+    for host in ("127.0.0.1", "127.8.9.1", "::1", "localhost"):
+        assert _is_loopback(host)
+    for host in ("0.0.0.0", "::", "192.168.1.10", "example.org"):
+        assert not _is_loopback(host)
