@@ -55,22 +55,24 @@ def _mission(seed: int, full: bool) -> bytes:
     return yaml.safe_dump(doc).encode()
 
 
-def baseline(n: int) -> list[float]:
-    """Warm in-process times of what the endpoint computes, s."""
+def baseline_call() -> Any:
+    """The call the endpoint makes, in this process: ``k -> seconds`` (warmed up once)."""
     import planner.batch.warm  # noqa: F401  (the same warm-up as the server's workers)
     from planner.cli.common import write_json
     from planner.machines import load_arm
     from planner.trajectory.request import answer_move
 
     arm = load_arm("auger_arm")
-    out = []
-    for k in range(n):
+
+    def call(k: int) -> float:
         q0, q1 = MOVES[k % len(MOVES)]
         t = time.perf_counter()
         ans = answer_move(arm, q0, q1)
         write_json(ans.document, None)
-        out.append(time.perf_counter() - t)
-    return out
+        return time.perf_counter() - t
+
+    call(0)
+    return call
 
 
 def main() -> int:
@@ -111,6 +113,7 @@ def main() -> int:
         print(f"server up (workers warm) in {time.perf_counter() - t_start:.1f} s")
         headers = {"Authorization": f"Bearer {TOKEN}"}
         with httpx.Client(base_url=url, headers=headers, timeout=300) as c:
+            timing: dict[bool, list[tuple[float, float]]] = {}
 
             def move(k: int, samples: bool = True) -> float:
                 q0, q1 = MOVES[k % len(MOVES)]
@@ -120,13 +123,24 @@ def main() -> int:
                 dt = time.perf_counter() - t
                 if r.status_code != 200 or not r.json().get("feasible"):
                     errors.append(f"trajectory {k}: {r.status_code} {r.text[:200]}")
+                # Server-Timing: plan;dur=<worker ms>, server;dur=<server ms>
+                parts = dict(
+                    p.strip().split(";dur=") for p in r.headers["server-timing"].split(",")
+                )
+                timing.setdefault(samples, []).append(
+                    (float(parts["plan"]) / 1e3, float(parts["server"]) / 1e3)
+                )
                 return dt
 
             for k in range(3):  # the first request of each worker
                 move(k)
-            seq = [move(k) for k in range(args.sequential)]
-            seq_ns = [move(k, samples=False) for k in range(args.sequential)]
-            base = baseline(args.sequential)
+            base_call = baseline_call()
+            # interleaved, so that both see the same load on the machine
+            seq, seq_ns, base = [], [], []
+            for k in range(args.sequential):
+                seq.append(move(k))
+                seq_ns.append(move(k, samples=False))
+                base.append(base_call(k))
             b50, s50, n50 = (
                 statistics.median(base),
                 statistics.median(seq),
@@ -137,6 +151,13 @@ def main() -> int:
                 f"{1e3 * s50:.1f} ms with the 1 kHz samples, {1e3 * n50:.1f} ms without; "
                 f"p95 {1e3 * _pct(seq, 95):.1f} ms"
             )
+            for smp in (True, False):
+                tw = statistics.median(t[0] for t in timing[smp][3:])
+                ts = statistics.median(t[1] for t in timing[smp][3:])
+                print(
+                    f"  {'with' if smp else 'without'} samples: in the worker {1e3 * tw:.1f} ms, "
+                    f"in the server {1e3 * ts:.1f} ms (Server-Timing medians)"
+                )
             print(
                 f"baseline, the same call in this process: median {1e3 * b50:.1f} ms; "
                 f"service/baseline {s50 / b50:.2f}x (overhead {1e3 * (s50 - b50):+.1f} ms)"

@@ -14,6 +14,7 @@ from __future__ import annotations
 import asyncio
 import logging
 import re
+import time
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from dataclasses import dataclass, field
@@ -194,6 +195,12 @@ class _State:
         self.runner = JobRunner(self.store, ctx, cfg.workers, cfg.scheduler)
 
 
+def _timing(plan_s: float, t0: float) -> dict[str, str]:
+    # Server-Timing: the worker's time, and the server's from the body read to the answer
+    total = time.perf_counter() - t0
+    return {"Server-Timing": f"plan;dur={1e3 * plan_s:.1f}, server;dur={1e3 * total:.1f}"}
+
+
 def _error(status: int, message: str, headers: dict[str, str] | None = None) -> JSONResponse:
     return JSONResponse({"error": message, "status": status}, status, headers=headers)
 
@@ -302,7 +309,8 @@ def create_app(cfg: ServiceConfig) -> Any:
             "current_headroom": req.current_headroom,
             "path_shape": req.path_shape,
         }
-        body = await st().pool.run(
+        t0 = time.perf_counter()
+        body, plan_s = await st().pool.run_timed(
             planning.trajectory_answer,
             robot,
             files,
@@ -311,7 +319,7 @@ def create_app(cfg: ServiceConfig) -> Any:
             params,
             req.samples,
         )
-        return Response(body, media_type="application/json")
+        return Response(body, media_type="application/json", headers=_timing(plan_s, t0))
 
     @app.post("/v1/route", tags=["synchronous"], summary="plan one vehicle route")
     async def route(req: RouteRequest, _t: Authorized) -> Response:
@@ -336,7 +344,8 @@ def create_app(cfg: ServiceConfig) -> Any:
             "seed": req.seed,
         }
         p0, p1 = req.from_, req.to
-        body = await st().pool.run(
+        t0 = time.perf_counter()
+        body, plan_s = await st().pool.run_timed(
             planning.route_answer,
             files,
             digest_of(files),
@@ -348,7 +357,7 @@ def create_app(cfg: ServiceConfig) -> Any:
             (p1.lon_deg, p1.lat_deg, p1.heading_deg),
             options,
         )
-        return Response(body, media_type="application/json")
+        return Response(body, media_type="application/json", headers=_timing(plan_s, t0))
 
     async def _staged(request: Request) -> Any:
         body = await request.body()

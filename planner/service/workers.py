@@ -112,7 +112,12 @@ class SyncPool:
             f.result()
 
     async def run(self, fn: Callable[..., T], *args: Any) -> T:
-        """``fn(*args)`` in a worker.
+        """``fn(*args)`` in a worker."""
+        value, _ = await self.run_timed(fn, *args)
+        return value
+
+    async def run_timed(self, fn: Callable[..., T], *args: Any) -> tuple[T, float]:
+        """``(fn(*args), seconds it took in the worker)``.
 
         Raises:
             Busy: ``max_pending`` requests are already waiting or running.
@@ -128,7 +133,7 @@ class SyncPool:
             pool = self._pool
         try:
             loop = asyncio.get_running_loop()
-            kind, value, _code = await loop.run_in_executor(pool, call_safely, fn, *args)
+            kind, value, spent_s = await loop.run_in_executor(pool, call_safely, fn, *args)
         except BrokenProcessPool:
             with self._lock:
                 if self._pool is pool:
@@ -144,7 +149,7 @@ class SyncPool:
                 self.pending -= 1
         if kind != "ok":
             raise WorkerError(kind, str(value))
-        return value
+        return value, spent_s
 
     def close(self) -> None:
         """Stop the workers."""
@@ -372,18 +377,21 @@ def wait_until(pred: Callable[[], bool], timeout_s: float, step_s: float = 0.05)
     return pred()
 
 
-def call_safely(fn: Callable[..., Any], *args: Any) -> tuple[str, Any, int]:
-    """Run ``fn(*args)`` in a worker and never raise: ``("ok", value, 0)``, or ``("input" |
-    "infeasible" | "internal", message, exit code)``. Our exceptions carry data in their
-    constructors and do not survive pickling back; a message does."""
+def call_safely(fn: Callable[..., Any], *args: Any) -> tuple[str, Any, float]:
+    """Run ``fn(*args)`` in a worker and never raise: ``("ok", value, seconds)``, or
+    ``("input" | "infeasible" | "internal", message, seconds)``. Our exceptions carry data in
+    their constructors and do not survive pickling back; a message does."""
     from planner.errors import InfeasibleError
 
+    t0 = time.perf_counter()
     try:
-        return "ok", fn(*args), 0
+        value = fn(*args)
     except InfeasibleError as exc:
-        return "infeasible", str(exc), exc.exit_code
+        return "infeasible", str(exc), time.perf_counter() - t0
     except PlannerError as exc:
-        return "input", str(exc), exc.exit_code
+        return "input", str(exc), time.perf_counter() - t0
     except Exception as exc:  # a bug: logged here with its traceback, named in the answer
         _log.exception("internal error in %s", getattr(fn, "__name__", fn))
-        return "internal", f"internal error: {type(exc).__name__}: {exc}"[:500], 3
+        msg = f"internal error: {type(exc).__name__}: {exc}"[:500]
+        return "internal", msg, time.perf_counter() - t0
+    return "ok", value, time.perf_counter() - t0
