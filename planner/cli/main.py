@@ -62,6 +62,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "route_cmd",
         "Plan a drive with OMPL, time it from the vehicle's limits, verify it by simulation.",
     ),
+    "serve": (
+        "serve_cmd",
+        "Run the planner as an HTTP service (FastAPI): moves, routes, mission jobs, a web page.",
+    ),
     "trajectory": (
         "trajectory_cmd",
         "Plan a time-optimal rest-to-rest arm move under the motor limits and verify it.",

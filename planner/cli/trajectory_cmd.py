@@ -13,9 +13,9 @@ import numpy as np
 import typer
 
 from planner.cli.common import EXIT_INFEASIBLE, JsonOption, cli_errors, emit_json, say
-from planner.errors import InfeasibleError, InputError
-from planner.trajectory.api import METHODS, plan_move, plan_tool_move, resolve_arm
-from planner.trajectory.path import joints_for_tool_points
+from planner.errors import InputError
+from planner.trajectory.api import METHODS, resolve_arm
+from planner.trajectory.request import answer_move
 from planner.trajectory.result import MoveResult
 
 __all__ = ["parse_joints", "register", "write_plot"]
@@ -187,62 +187,25 @@ def register(app: typer.Typer) -> None:
                 "--via and --via-tool cannot be mixed",
                 "give every via point as joints (--via) or every one as a tool tip (--via-tool)",
             )
-        tool_vias = [parse_point(v, "--via-tool") for v in via_tool or []]
-        joint_vias = [parse_joints(v, "--via", n) for v in via or []]
-        try:
-            if tool_to is not None:
-                # the library solves the tool-tip points by IK, each on the elbow branch
-                # nearest the point before
-                res = plan_tool_move(
-                    arm,
-                    q0,
-                    parse_point(tool_to, "--to-tool"),
-                    tool_vias or None,
-                    method=method,
-                    payload_kg=payload_kg,
-                    verify=verify,
-                    q_via=joint_vias or None,
-                    grid_points=grid_points,
-                    voltage_headroom=voltage_headroom,
-                    current_headroom=current_headroom,
-                    path_shape=path_shape,
-                )
-            else:
-                vias = (
-                    joints_for_tool_points(arm, np.array(tool_vias), np.array(q0))
-                    if tool_vias
-                    else np.array(joint_vias).reshape(-1, n)
-                )
-                res = plan_move(
-                    arm,
-                    q0,
-                    parse_joints(str(q_to), "--to", n),
-                    via=vias if len(vias) else None,
-                    method=method,
-                    payload_kg=payload_kg,
-                    verify=verify,
-                    grid_points=grid_points,
-                    voltage_headroom=voltage_headroom,
-                    current_headroom=current_headroom,
-                    path_shape=path_shape,
-                )
-        except InfeasibleError as exc:
-            doc: dict[str, object] = {
-                "feasible": False,
-                "verified": False,
-                "method": method,
-                "robot": arm.name,
-                "error": {
-                    "constraint": exc.constraint,
-                    "where": exc.where,
-                    "message": exc.message,
-                    "hint": exc.hint,
-                },
-            }
-            emit_json(doc, json_out)
-            raise
-        doc = {"feasible": True, "robot": arm.name, **res.to_json()}
-        emit_json(doc, json_out)
+        ans = answer_move(
+            arm,
+            q0,
+            None if q_to is None else parse_joints(str(q_to), "--to", n),
+            tool_to=None if tool_to is None else parse_point(tool_to, "--to-tool"),
+            via=[parse_joints(v, "--via", n) for v in (via or [])],
+            via_tool=[parse_point(v, "--via-tool") for v in (via_tool or [])],
+            method=method,
+            payload_kg=payload_kg,
+            verify=verify,
+            grid_points=grid_points,
+            voltage_headroom=voltage_headroom,
+            current_headroom=current_headroom,
+            path_shape=path_shape,
+        )
+        emit_json(ans.document, json_out)
+        if ans.error is not None or ans.result is None:
+            raise ans.error or InputError("no move planned")
+        res = ans.result
         if csv_out is not None:
             res.write_csv(csv_out)
         if ros_out is not None or ros_bag is not None:
