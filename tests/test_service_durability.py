@@ -18,11 +18,11 @@ from planner.service.staging import digest_of
 YAML = {"content-type": "application/x-yaml"}
 
 
-def _small_mission(seed: int) -> bytes:
-    """The bundled mission cut to its first site (3 points, one trip)."""
+def _small_mission(seed: int, points: int = 3) -> bytes:
+    """The bundled mission cut to its first site (3 points, one trip) or fewer points."""
     doc = yaml.safe_load((MISSIONS / "auger_3x3.yaml").read_text())
     doc["name"] = f"small_seed{seed}"
-    doc["points"] = doc["points"][:3]
+    doc["points"] = doc["points"][:points]
     doc["planning"] = {"seed": seed}
     return yaml.safe_dump(doc).encode()
 
@@ -48,7 +48,7 @@ def test_sigkill_during_a_job_then_restart(tmp_path: Path) -> None:
     try:
         with s1.client() as c:
             a = c.post("/v1/missions", content=_small_mission(0), headers=YAML)
-            b = c.post("/v1/missions", content=_small_mission(1), headers=YAML)
+            b = c.post("/v1/missions", content=_small_mission(1, 1), headers=YAML)
             assert a.status_code == 202 and b.status_code == 202, (a.text, b.text)
             full = c.post("/v1/missions", content=_small_mission(2), headers=YAML)
             assert full.status_code == 429 and "Retry-After" in full.headers
@@ -82,7 +82,7 @@ def test_sigkill_during_a_job_then_restart(tmp_path: Path) -> None:
             jobs = c.get("/v1/jobs").json()["jobs"]
             assert sorted(j["id"] for j in jobs) == sorted([a_id, b_id])  # none lost, none new
             # an identical document is answered from the stored result, not run again
-            again = c.post("/v1/missions", content=_small_mission(1), headers=YAML)
+            again = c.post("/v1/missions", content=_small_mission(1, 1), headers=YAML)
             assert again.status_code == 200 and again.json()["id"] == b_id
             assert len(c.get("/v1/jobs").json()["jobs"]) == 2
         assert not list((state / "jobs" / a_id).glob("attempt-*"))
