@@ -33,6 +33,8 @@ ALLOWED: dict[str, set[str]] = {
                 "routing"},
     "batch": {"errors", "data", "jsonio", "gis", "machines", "dynamics", "sim", "trajectory",
               "routing", "mission"},
+    "service": {"errors", "data", "jsonio", "gis", "machines", "dynamics", "trajectory",
+                "routing", "mission", "batch"},
     "ident": {"errors", "data", "jsonio", "machines", "dynamics", "sim", "trajectory"},
 }  # fmt: skip
 KNOWN_EXCEPTIONS: set[tuple[str, str]] = set()

@@ -109,7 +109,7 @@ class _readable_errors:
 
 
 def _json_bytes(doc: Any) -> bytes:
-    from planner.cli.common import write_json
+    from planner.jsonio import write_json
 
     return write_json(doc, None).encode()
 
