@@ -168,7 +168,7 @@ def test_mission_plan_equals_cli(env: dict[str, Any]) -> None:
     report = client.get(f"/v1/jobs/{job['id']}/report.html")
     assert report.status_code == 200 and "<html" in report.text.lower()
     geo = client.get(f"/v1/jobs/{job['id']}/plan.geojson").json()
-    kinds = [f["properties"]["kind"] for f in geo["features"]]
+    kinds = [f["properties"]["layer"] for f in geo["features"]]  # planner.gis layers
     assert kinds.count("sample") == 9 and kinds.count("leg") == len(cli_plan["legs"])
     # an identical document is answered from the stored result
     again = client.post("/v1/missions", content=_mission(), headers=YAML)

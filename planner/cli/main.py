@@ -64,7 +64,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     ),
     "serve": (
         "serve_cmd",
-        "Run the planner as an HTTP service (FastAPI): moves, routes, mission jobs, a web page.",
+        "Serve the planner over HTTP: trajectories and routes at once, missions as durable jobs.",
     ),
     "trajectory": (
         "trajectory_cmd",
