@@ -21,12 +21,12 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-import yaml
 from pydantic import ValidationError
 
 from planner.errors import ModelFileError
 from planner.machines.paths import PathError, resolve_parent
 from planner.machines.schema import ArmModel, VehicleModel
+from planner.yamlio import load_yaml
 
 __all__ = [
     "apply_overrides",
@@ -60,22 +60,13 @@ def bundled_models() -> list[str]:
 
 
 def read_yaml(path: Path) -> Any:
-    """Read a YAML file; syntax errors name the line and column.
+    """Read a YAML file strictly (:func:`planner.yamlio.load_yaml`: UTF-8 with or without a
+    BOM, no duplicate keys, YAML 1.2 numbers); errors name the file, line and column.
 
     Raises:
-        ModelFileError: the file is missing or is not valid YAML.
+        ModelFileError: the file is missing, not UTF-8 text or not valid YAML.
     """
-    if not path.is_file():
-        raise ModelFileError(str(path), "", "no such file")
-    try:
-        with path.open(encoding="utf-8") as fh:
-            return yaml.safe_load(fh)
-    except yaml.MarkedYAMLError as exc:
-        mark = exc.problem_mark
-        where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else "unknown place"
-        raise ModelFileError(str(path), "", f"YAML syntax error at {where}: {exc.problem}") from exc
-    except yaml.YAMLError as exc:
-        raise ModelFileError(str(path), "", f"YAML error: {exc}") from exc
+    return load_yaml(Path(path))
 
 
 def _resolve(name_or_path: str | Path, relative_to: Path | None = None) -> Path:

@@ -199,7 +199,10 @@ def load_mission(path: str | Path, overrides: Mapping[str, Any] | None = None) -
     try:
         return Mission.model_validate(data)
     except ValidationError as exc:
-        field_path, text = format_mission_errors(exc)
+        from planner.mission.messages import describe_validation_error, validation_text
+
+        field_path, items = describe_validation_error(exc, Mission, data)
+        text = validation_text(items).removeprefix(f"{field_path}: ")  # the path once
         raise MissionError(str(p), field_path, text) from exc
 
 
@@ -235,15 +238,10 @@ def prepare_mission(mission: Mission) -> Prepared:
     terrain = (
         load_terrain(mission.site.terrain, site) if mission.site.terrain else flat_terrain(site)
     )
-    v_over = dict(mission.machines.vehicle_overrides)
-    if mission.comms.range_m is not None:
-        key = "comms.radio_range_m" if mission.comms.kind == "radio" else "comms.tether_length_m"
-        v_over[key] = {"value": mission.comms.range_m, "source": "mission file: comms.range_m"}
-    vehicle = load_vehicle(mission.machines.vehicle, v_over or None)
-    arm_name = mission.machines.arm or (
-        "auger_arm" if mission.mode == "onboard_auger" else "trailer_arm"
-    )
-    arm = load_arm(arm_name, mission.machines.arm_overrides or None)
+    from planner.mission.inputs import load_mission_machines
+
+    # overrides blamed at their mission field; arm vs mode and payload capacities checked
+    vehicle, arm = load_mission_machines(mission)
     mount = load_mount(arm, mission.mount, mission.auger.drill_position_m)
     lon = np.array([p.lon_deg for p in mission.points])
     lat = np.array([p.lat_deg for p in mission.points])
@@ -712,21 +710,20 @@ def plan_mission(
     stage["prepare"] = time.perf_counter() - t0
     stage["prepare_cpu"] = time.process_time() - c0
     violations: list[dict[str, Any]] = []
-    ids = [p.id for p in mission.points]
+    from planner.mission.reach import keep_points, no_stop_cause
+
     for s in prep.stops:
         if not s.candidates:
-            why = ", ".join(f"{k}: {v}" for k, v in s.refused.items() if v)
-            violations.append(
-                _violation(
-                    "stop_pose",
-                    f"point {s.point_id}",
-                    f"no vehicle stop puts the point in the arm's reach without hitting the site "
-                    f"limits or another point (headings refused by {why}); move the point or "
-                    f"other points, or lower safety margins",
-                )
-            )
-    if violations:
+            constraint, message = no_stop_cause(prep, s)  # e.g. beyond the radio range
+            violations.append(_violation(constraint, f"point {s.point_id}", message))
+    keep = [i for i, s in enumerate(prep.stops) if s.candidates]
+    if not keep:
+        stage["total"] = time.perf_counter() - t0
         return _infeasible(mission, prep, violations, stage)
+    if violations:  # plan the points that have a stop; the others stay listed as violations
+        prep = keep_points(prep, keep)
+        mission = prep.mission
+    ids = [p.id for p in mission.points]
 
     # schedule on estimated times between the best candidate stop of each point
     say("scheduling")

@@ -92,11 +92,29 @@ def load_mount(arm: ArmModel, spec: MountSpec | None, drill_position_m: float) -
     Raises:
         ModelFileError: the config file lacks an entry for this arm and the mission gives none.
     """
-    if spec is not None:
+    if spec is not None and spec.model_fields_set >= {"origin_m", "axis_yaw_deg", "work_reach_m"}:
         yaw = math.radians(spec.axis_yaw_deg)
         reach = drill_position_m if _is_auger(arm) else spec.work_reach_m
         return ArmMount(
             np.asarray(spec.origin_m, float), _rotation(arm, yaw), reach, "mission file: mount"
+        )
+    if spec is not None:
+        # a partial mount: the fields it gives over this arm's own entry in the config file
+        # (MountSpec's defaults are the auger arm's, wrong for the trailer arm)
+        base = load_mount(arm, None, drill_position_m)
+        given = spec.model_fields_set
+        origin = np.asarray(spec.origin_m, float) if "origin_m" in given else base.origin_m
+        rot = (
+            _rotation(arm, math.radians(spec.axis_yaw_deg))
+            if "axis_yaw_deg" in given
+            else base.R_carrier_from_arm
+        )
+        reach = spec.work_reach_m if "work_reach_m" in given and not _is_auger(arm) else None
+        return ArmMount(
+            origin,
+            rot,
+            base.work_reach_m if reach is None else reach,
+            f"mission file: mount ({', '.join(sorted(given))}), the rest from {base.source}",
         )
     path = repo_root() / "config" / "arm_mounts.yaml"
     data: Any = read_yaml(path)

@@ -45,7 +45,9 @@ SOIL_PRESETS: dict[str, tuple[float, float]] = {
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # allow_inf_nan=False: every number of a mission is finite; .inf / .nan in any field is
+    # refused naming that field (NaN would otherwise pass every bound check, inf many)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class ExplicitSoil(_Strict):
