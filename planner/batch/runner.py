@@ -168,9 +168,13 @@ def run_chunk(func_spec: str, cases: Sequence[Case]) -> list[tuple[str, dict[str
     return [(c.case_id, evaluate_case(func_spec, c)) for c in cases]
 
 
-def _worker_init(func_spec: str) -> None:
+def _worker_init(func_spec: str, parent_pid: int | None = None) -> None:
     # Only the parent handles Ctrl-C (it writes what is finished, then stops the workers).
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if parent_pid is not None:  # killed or not, the parent takes its workers with it
+        from planner.procs import die_with_parent
+
+        die_with_parent(parent_pid)
     _func(func_spec)  # import the case function (and its stack) once per worker
 
 
@@ -316,8 +320,15 @@ def _run_pool(func_spec: str, todo: list[Case], workers: int, collect: _Collecto
     ctx = _mp_context(func_spec)
 
     def new_pool() -> ProcessPoolExecutor:
-        return ProcessPoolExecutor(
-            max_workers=workers, mp_context=ctx, initializer=_worker_init, initargs=(func_spec,)
+        from planner.procs import track_pool
+
+        return track_pool(
+            ProcessPoolExecutor(
+                max_workers=workers,
+                mp_context=ctx,
+                initializer=_worker_init,
+                initargs=(func_spec, os.getpid()),
+            )
         )
 
     ex = new_pool()

@@ -63,16 +63,19 @@ def register(app: typer.Typer) -> None:
             return
         if out is None:
             raise InputError("--out is required", "give the results folder: --out DIR")
-        run = run_study(
-            study,
-            path,
-            out,
-            workers=workers,
-            scheduler=scheduler,
-            force=force,
-            progress=not no_progress and not json_out,
-            cases=cases,
-        )
+        from planner.procs import stop_workers_on_signals
+
+        with stop_workers_on_signals():  # SIGTERM / Ctrl-C: the workers end first
+            run = run_study(
+                study,
+                path,
+                out,
+                workers=workers,
+                scheduler=scheduler,
+                force=force,
+                progress=not no_progress and not json_out,
+                cases=cases,
+            )
         summary = {
             "study": study.name,
             "out": str(run.out_dir),

@@ -10,7 +10,11 @@ import typer
 from planner.cli.common import EXIT_INFEASIBLE, cli_errors
 from planner.machines import repo_root
 from planner.mission import load_mission, plan_mission, prepare_mission, write_outputs
+from planner.mission.messages import naming_mission_file
 from planner.mission.plan import MissionPlan
+from planner.mission.reach import comms_unreachable
+from planner.outputs import check_output_dir
+from planner.procs import stop_workers_on_signals
 
 __all__ = ["DEMO_MISSION", "DEMO_OUT", "demo_mission", "register"]
 
@@ -20,20 +24,37 @@ DEMO_OUT = Path("out") / "demo"
 """Where ``planner demo`` writes (relative to the working directory)."""
 
 
+def _time_capped(leg: dict[str, object]) -> bool:
+    # plan.json's leg record says what stopped its route search ("time_budget": wall clock)
+    return leg.get("search_stopped_by") == "time_budget"
+
+
 def _summary(plan: MissionPlan, out: Path) -> str:
     verdict = (
         "feasible, verified"
         if plan.verified
         else ("feasible, NOT fully verified" if plan.feasible else "NOT feasible")
     )
-    wall = plan.stage_time_s.get("total", float("nan"))
+    if not plan.feasible and plan.violations:  # the headline names the cause
+        verdict = f"NOT feasible: {plan.violations[0]['message']}"
+    wall = plan.stage_time_s.get("total")
     lines = [
         f"{plan.mission.name}: {verdict}; {plan.total_duration_s:.0f} s "
         f"({plan.total_duration_s / 60.0:.1f} min), {len(plan.trips)} trips, "
         f"{len(plan.samples)} samples; binding: {plan.binding_constraint} ({plan.binding_where})",
-        f"planned in {wall:.1f} s ({plan.cache.get('misses', 0)} distinct arm moves, "
-        f"{plan.cache.get('hits', 0)} reused)",
     ]
+    if wall is not None:
+        lines.append(
+            f"planned in {wall:.1f} s ({plan.cache.get('misses', 0)} distinct arm moves, "
+            f"{plan.cache.get('hits', 0)} reused)"
+        )
+    capped = [i for i, leg in enumerate(plan.to_json()["legs"]) if _time_capped(leg)]
+    if capped:  # the plan may then depend on the machine's load
+        lines.append(
+            f"note: the route search of leg(s) {', '.join(map(str, capped))} stopped on the "
+            "wall-clock cap planning.route_time_budget_s, not on its iteration cap: "
+            "these legs can differ from run to run (remove the cap to make them repeatable)"
+        )
     for v in plan.violations[:10]:
         lines.append(f"  {v['constraint']} at {v['where']}: {v['message']}")
     if len(plan.violations) > 10:
@@ -46,6 +67,7 @@ def demo_mission(out_dir: Path = DEMO_OUT, workers: int | None = None) -> Missio
     """Plan the bundled auger mission (``missions/auger_3x3.yaml``), write its outputs to
     ``out_dir`` and print a short summary (feasible, total time, trips, samples, the report)."""
     mission = load_mission(repo_root() / "missions" / DEMO_MISSION)
+    check_output_dir(Path(out_dir), "plan")  # refused before planning, not after
     plan = plan_mission(mission, workers=workers)
     write_outputs(plan, Path(out_dir))
     typer.echo(_summary(plan, Path(out_dir)))
@@ -53,6 +75,11 @@ def demo_mission(out_dir: Path = DEMO_OUT, workers: int | None = None) -> Missio
 
 
 _WORKERS_HELP = "processes planning arm moves, this one included (default: one per CPU, ≤ 4)"
+_OUT_HELP = (
+    "output folder: new, empty, or an earlier plan output (only the files planner wrote there "
+    "are replaced)"
+)
+_FORCE_HELP = "write into a non-empty folder that is not a plan output (no file in it is removed)"
 
 
 def register(app: typer.Typer) -> None:
@@ -62,19 +89,22 @@ def register(app: typer.Typer) -> None:
     @cli_errors
     def plan_cmd(
         mission_file: Annotated[Path, typer.Argument(help="mission YAML file")],
-        out: Annotated[Path, typer.Option("--out", help="output folder (replaced whole)")],
+        out: Annotated[Path, typer.Option("--out", help=_OUT_HELP)],
         seed: Annotated[int | None, typer.Option("--seed", help="override planning.seed")] = None,
         no_report: Annotated[bool, typer.Option("--no-report", help="skip report.html")] = False,
         workers: Annotated[int | None, typer.Option("--workers", help=_WORKERS_HELP)] = None,
+        force: Annotated[bool, typer.Option("--force", help=_FORCE_HELP)] = False,
     ) -> None:
         """Plan a mission: plan.json, trajectories/ and report.html in OUT.
 
         Exit 0 feasible, 1 not feasible (plan.json says where and why), 2 bad input.
         """
         overrides = {"planning.seed": seed} if seed is not None else None
-        mission = load_mission(mission_file, overrides)
-        plan = plan_mission(mission, workers=workers)
-        write_outputs(plan, out, report=not no_report)
+        check_output_dir(out, "plan", force)  # refused before planning, not after
+        with naming_mission_file(mission_file), stop_workers_on_signals():
+            mission = load_mission(mission_file, overrides)
+            plan = plan_mission(mission, workers=workers)
+            write_outputs(plan, out, report=not no_report, force=force)
         typer.echo(_summary(plan, out))
         if not plan.feasible:
             raise typer.Exit(EXIT_INFEASIBLE)
@@ -85,15 +115,20 @@ def register(app: typer.Typer) -> None:
         mission_file: Annotated[Path, typer.Argument(help="mission YAML file")],
     ) -> None:
         """Validate a mission file (schema, site, points, machines) without planning."""
-        mission = load_mission(mission_file)
-        prep = prepare_mission(mission)
+        with naming_mission_file(mission_file):
+            mission = load_mission(mission_file)
+            prep = prepare_mission(mission)
         no_stop = [s.point_id for s in prep.stops if not s.candidates]
         typer.echo(
             f"{mission_file}: valid {mission.mode} mission '{mission.name}', "
             f"{len(mission.points)} points, arm {prep.arm.name}, vehicle {prep.vehicle.name}"
         )
+        far = comms_unreachable(prep)
+        for u in far:
+            typer.echo(f"warning: {u.message}", err=True)
         if no_stop:
             typer.echo(f"warning: no valid vehicle stop for points {', '.join(no_stop)}", err=True)
+        if no_stop or far:
             raise typer.Exit(EXIT_INFEASIBLE)
 
     @app.command("demo")

@@ -86,14 +86,36 @@ def convert(q: Quantity, dimension: str, length: int | None = None) -> Quantity:
 
 
 def _q(
-    dimension: str, length: int | None = None, positive: bool = False
+    dimension: str,
+    length: int | None = None,
+    positive: bool = False,
+    at_most: float | None = None,
+    why: str = "",
+    at_least: float | None = None,
 ) -> Callable[[Quantity], Quantity]:
+    """A validator of a quantity of ``dimension``: SI conversion, finite, and the bounds.
+
+    ``at_most`` / ``at_least`` (SI) are plausibility bounds: a value beyond them is no
+    machine this planner models (a vehicle override of 100 m/s top speed), and ``why`` says
+    where the bound comes from.
+    """
+
     def check(q: Quantity) -> Quantity:
         out = convert(q, dimension, length)
-        if positive and any(x <= 0.0 for x in out.vec):
-            raise ValueError(f"must be > 0, got {out.value}")
         if any(not math.isfinite(x) for x in out.vec):
             raise ValueError(f"must be finite, got {out.value}")
+        if positive and any(x <= 0.0 for x in out.vec):
+            raise ValueError(f"must be > 0, got {out.value}")
+        unit = si_unit(dimension)
+        shown = out.value if isinstance(out.value, list) else f"{out.value:g}"
+        if at_most is not None and any(x > at_most for x in out.vec):
+            raise ValueError(
+                f"{shown} {unit} is not plausible: at most {at_most:g} {unit} ({why})"
+            )
+        if at_least is not None and any(x < at_least for x in out.vec):
+            raise ValueError(
+                f"{shown} {unit} is not plausible: at least {at_least:g} {unit} ({why})"
+            )
         return out
 
     return check
@@ -132,6 +154,87 @@ Time = Annotated[Quantity, AfterValidator(_q("time", positive=True))]
 TimeNonNeg = Annotated[Quantity, AfterValidator(_q("time"))]
 Frequency = Annotated[Quantity, AfterValidator(_q("frequency", positive=True))]
 RotStiffness = Annotated[Quantity, AfterValidator(_q("rot_stiffness", positive=True))]
+
+# Plausibility bounds (SI): beyond them a value is a typo or a unit slip, not a machine.
+_SITE_VEHICLE = "assumed: a site vehicle off road, the seed's tops at 6.7 m/s (15 mph, 4.3)"
+_FRICTION = "assumed: tyre-soil friction coefficient at most 1"
+DriveSpeed = Annotated[
+    Quantity, AfterValidator(_q("speed", positive=True, at_most=30.0, why=_SITE_VEHICLE))
+]
+GroundAccel = Annotated[
+    Quantity, AfterValidator(_q("acceleration", positive=True, at_most=9.81, why=_FRICTION))
+]
+SlopeAngle = Annotated[
+    Quantity, AfterValidator(_q("angle", positive=True, at_most=math.pi / 4, why=_FRICTION))
+]
+SteerAngle = Annotated[
+    Quantity,
+    AfterValidator(
+        _q("angle", positive=True, at_most=math.pi / 3, why="assumed: Ackermann wheels ≤ 60°")
+    ),
+]
+RadioRange = Annotated[
+    Quantity,
+    AfterValidator(
+        _q("length", positive=True, at_most=1e5, why="assumed: a ground radio link ≤ 100 km")
+    ),
+]
+TetherLength = Annotated[
+    Quantity,
+    AfterValidator(
+        _q("length", positive=True, at_most=1e4, why="assumed: an umbilical cable ≤ 10 km")
+    ),
+]
+VehicleLength = Annotated[
+    Quantity,
+    AfterValidator(_q("length", positive=True, at_most=20.0, why="assumed: a road-legal size")),
+]
+VehicleMassKg = Annotated[
+    Quantity,
+    AfterValidator(_q("mass", positive=True, at_most=5e4, why="assumed: ≤ 50 t off road")),
+]
+EnginePower = Annotated[
+    Quantity,
+    AfterValidator(_q("power", positive=True, at_most=1e6, why="assumed: ≤ 1 MW for 50 t")),
+]
+Efficiency = Annotated[
+    Quantity,
+    AfterValidator(
+        _q("dimensionless", positive=True, at_most=1.0, why="an efficiency cannot exceed 1")
+    ),
+]
+RollingResistance = Annotated[
+    Quantity,
+    AfterValidator(
+        _q(
+            "dimensionless",
+            at_most=0.5,
+            at_least=0.0,
+            why="assumed: 0.01 on pavement to 0.3 in soft sand",
+        )
+    ),
+]
+MotorVoltage = Annotated[
+    Quantity,
+    AfterValidator(_q("voltage", positive=True, at_most=1000.0, why="assumed: low-voltage drive")),
+]
+MotorCurrent = Annotated[
+    Quantity,
+    AfterValidator(
+        _q("current", positive=True, at_most=2000.0, why="assumed: servo drives ≤ 2 kA")
+    ),
+]
+MotorSpeed = Annotated[
+    Quantity,
+    AfterValidator(
+        _q(
+            "angular_speed",
+            positive=True,
+            at_most=1e4,
+            why="assumed: ≤ 95 000 rpm, beyond any servo motor",
+        )
+    ),
+]
 
 
 # --------------------------------------------------------------------------- arms
@@ -179,11 +282,11 @@ class Motor(_Strict):
     Ra_ohm: Resistance
     La_H: Inductance
     J_rotor_kg_m2: PosInertia
-    V_max_V: Voltage
-    I_peak_A: Current
+    V_max_V: MotorVoltage
+    I_peak_A: MotorCurrent
     tau_cont_stall_Nm: PosTorque
     tau_peak_Nm: PosTorque
-    no_load_speed_rad_per_s: AngSpeed
+    no_load_speed_rad_per_s: MotorSpeed
     damping_Nm_s_per_rad: RotDamping = Field(
         description="the motor's own damping; informative only: the joint's identified viscous "
         "friction (table 7.1) already includes it, so models do not add it again"
@@ -398,14 +501,14 @@ class Trailer(_Strict):
 class Comms(_Strict):
     """Links from the operator's station in the protected area."""
 
-    radio_range_m: PosLength
-    tether_length_m: PosLength
+    radio_range_m: RadioRange
+    tether_length_m: TetherLength
 
 
 class VehicleGeometry(_Strict):
-    length_m: PosLength
-    width_m: PosLength
-    wheelbase_m: PosLength
+    length_m: VehicleLength
+    width_m: VehicleLength
+    wheelbase_m: VehicleLength
     rear_overhang_m: Length = Field(description="rear axle to the rear bumper, m")
     front_wheel_diameter_m: PosLength
     rear_wheel_diameter_m: PosLength
@@ -414,19 +517,19 @@ class VehicleGeometry(_Strict):
 
 
 class VehicleMass(_Strict):
-    curb_kg: PosMass
-    payload_capacity_kg: PosMass
+    curb_kg: VehicleMassKg
+    payload_capacity_kg: VehicleMassKg
 
 
 class Engine(_Strict):
     displacement_m3: Volume
-    power_W: Power
-    drivetrain_efficiency: Ratio
-    rolling_resistance: Dimensionless
+    power_W: EnginePower
+    drivetrain_efficiency: Efficiency
+    rolling_resistance: RollingResistance
 
 
 class Steering(_Strict):
-    max_steer_rad: PosAngle
+    max_steer_rad: SteerAngle
     min_turn_radius_m: PosLength
 
 
@@ -440,14 +543,14 @@ class FieldTestPoint(_Strict):
 
 
 class VehicleLimits(_Strict):
-    max_speed_m_per_s: Speed
-    max_reverse_speed_m_per_s: Speed = Field(
+    max_speed_m_per_s: DriveSpeed
+    max_reverse_speed_m_per_s: DriveSpeed = Field(
         description="top speed in reverse, m/s (routing caps reverse legs with it)"
     )
-    max_grade_rad: PosAngle
-    max_side_slope_rad: PosAngle
-    max_lateral_accel_m_per_s2: Accel
-    max_decel_m_per_s2: Accel
+    max_grade_rad: SlopeAngle
+    max_side_slope_rad: SlopeAngle
+    max_lateral_accel_m_per_s2: GroundAccel
+    max_decel_m_per_s2: GroundAccel
 
 
 class VehicleModel(_Strict):

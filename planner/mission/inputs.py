@@ -47,7 +47,7 @@ class MissionFieldError(InputError):
 
 
 def arm_kind(arm: ArmModel) -> str:
-    """"auger" (PPR, gravity along y0: the onboard auger arm, seed 8), "trailer" (PRR with
+    """ "auger" (PPR, gravity along y0: the onboard auger arm, seed 8), "trailer" (PRR with
     gravity along -z0: the trailer's manipulator, seed 6) or "other"."""
     types = tuple(j.type for j in arm.joints)
     g = arm.gravity_m_per_s2.vec
@@ -101,8 +101,7 @@ def check_machines(mission: Mission, vehicle: VehicleModel, arm: ArmModel) -> No
             "machines.arm",
             f"{arm.name} is {what}; {mission.mode} mode needs the {want} arm type "
             f"({'PPR, gravity along y0' if want == 'auger' else 'PRR, gravity along -z0'})",
-            f"use machines.arm: {_BUNDLED_FOR[want]} (or a model that extends it), "
-            "or change mode",
+            f"use machines.arm: {_BUNDLED_FOR[want]} (or a model that extends it), or change mode",
         )
     cap = vehicle.mass.payload_capacity_kg.v
     if mission.machines.vehicle_payload_kg > cap + 1e-9:

@@ -21,7 +21,6 @@ import itertools
 import math
 import multiprocessing as mp
 import os
-import shutil
 import time
 from collections.abc import Callable, Mapping
 from concurrent.futures import ProcessPoolExecutor
@@ -34,7 +33,7 @@ from numpy.typing import NDArray
 from pydantic import BaseModel, ValidationError
 
 from planner.errors import InfeasibleError, InputError
-from planner.machines import ArmModel, VehicleModel, load_arm, load_vehicle, read_yaml
+from planner.machines import ArmModel, VehicleModel, load_arm, read_yaml
 from planner.machines.paths import PathError, resolve_parent
 from planner.mission.cycle import (
     AblationGeometry,
@@ -403,7 +402,7 @@ class MissionPlan:
                     "verified": leg.verified,
                     "reason": leg.reason,
                     # "time_budget": the search stopped on wall time, so this leg may differ
-                    # from run to run; raise planning.route_time_budget_s to make it repeatable
+                    # from run to run; unset planning.route_time_budget_s to make it repeatable
                     "search_stopped_by": getattr(leg.route, "stopped_by", None),
                     "trajectory": f"trajectories/leg_{leg.index:03d}.csv",
                 }
@@ -591,7 +590,8 @@ def _default_router(prep: Prepared, ctx: Any = None) -> Callable[[Prepared, Pose
                 comms=m.comms.kind,
                 payload_kg=m.machines.vehicle_payload_kg,
                 margin_m=m.safety.obstacle_margin_m,
-                time_budget_s=m.planning.route_time_budget_s * 2**attempt,
+                # no wall-clock cap unless the user set one: the iteration cap decides
+                time_budget_s=(m.planning.route_time_budget_s or math.inf) * 2**attempt,
                 max_iterations=m.planning.route_max_iterations * 2**attempt,
                 seed=m.planning.seed + 1 + 1000 * attempt,
                 simulate=m.planning.verify,
@@ -1046,7 +1046,17 @@ def _worker_pool(workers: int | None, cache: MoveCache, requests: list[MoveReque
     for name in ("planner.sim", "planner.trajectory"):
         importlib.import_module(name)
 
-    return ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context("fork"))
+    from planner.procs import die_with_parent, track_pool
+
+    # the workers end with this process, however it ends (killed, SIGTERM, Ctrl-C)
+    return track_pool(
+        ProcessPoolExecutor(
+            max_workers=n,
+            mp_context=mp.get_context("fork"),
+            initializer=die_with_parent,
+            initargs=(os.getpid(),),
+        )
+    )
 
 
 def _default_workers() -> int:
@@ -1164,23 +1174,23 @@ def write_outputs(
     out_dir: Path,
     report: bool = True,
     _fail_after: Callable[[str], None] | None = None,
+    force: bool = False,
 ) -> Path:
     """Write ``plan.json``, ``trajectories/`` and ``report.html`` to ``out_dir``.
 
-    Everything goes to a temporary folder beside ``out_dir`` first, which then replaces
-    ``out_dir`` in two renames; an earlier output is never left half overwritten (if writing
-    fails, the old folder is untouched and the temporary one removed).
+    Through :func:`planner.outputs.publish_dir`: everything is written to a temporary folder
+    beside ``out_dir`` first, then published; only files an earlier plan output wrote (its
+    marker lists them) are replaced or removed, a non-empty folder that is not a plan output
+    is refused unless ``force`` (and even then no file in it is removed or overwritten).
+
+    Raises:
+        planner.outputs.OutputFolderError: ``out_dir`` is a file, or a foreign folder.
     """
     from planner.cli.common import write_json
     from planner.mission.report import write_report
+    from planner.outputs import publish_dir
 
-    out_dir = Path(out_dir)
-    parent = out_dir.resolve().parent
-    parent.mkdir(parents=True, exist_ok=True)
-    tmp = parent / f".{out_dir.name}.tmp-{time.time_ns()}"
-    old = parent / f".{out_dir.name}.old-{time.time_ns()}"
-    try:
-        tmp.mkdir()
+    def write(tmp: Path) -> None:
         tdir = tmp / "trajectories"
         tdir.mkdir()
         for key, mv in plan.moves.items():
@@ -1194,16 +1204,8 @@ def write_outputs(
             write_report(plan, tmp / "report.html")
         if _fail_after is not None:
             _fail_after("report")
-        if out_dir.exists():
-            out_dir.rename(old)
-        tmp.rename(out_dir)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        if old.exists() and not out_dir.exists():
-            old.rename(out_dir)
-        raise
-    shutil.rmtree(old, ignore_errors=True)
-    return out_dir
+
+    return publish_dir(Path(out_dir), "plan", write, force=force).path
 
 
 def _write_leg_csv(plan: MissionPlan, leg: LegPlan, path: Path) -> None:

@@ -109,11 +109,11 @@ def load_mount(arm: ArmModel, spec: MountSpec | None, drill_position_m: float) -
             if "axis_yaw_deg" in given
             else base.R_carrier_from_arm
         )
-        reach = spec.work_reach_m if "work_reach_m" in given and not _is_auger(arm) else None
+        own = "work_reach_m" in given and not _is_auger(arm)
         return ArmMount(
             origin,
             rot,
-            base.work_reach_m if reach is None else reach,
+            spec.work_reach_m if own else base.work_reach_m,
             f"mission file: mount ({', '.join(sorted(given))}), the rest from {base.source}",
         )
     path = repo_root() / "config" / "arm_mounts.yaml"

@@ -51,7 +51,7 @@ class Unreachable:
 
     @property
     def message(self) -> str:
-        """"B1 is 262 m from the base, beyond the 150 m radio range" (and the fix)."""
+        """ "B1 is 262 m from the base, beyond the 150 m radio range" (and the fix)."""
         what = "radio range" if self.kind == "radio" else "tether length"
         return (
             f"{self.point_id} is {self.distance_m:.0f} m from the base, beyond the "

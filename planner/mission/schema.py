@@ -306,12 +306,14 @@ class MountSpec(_Strict):
 class PlanningSpec(_Strict):
     """How hard the planner works."""
 
-    route_time_budget_s: float = Field(
-        default=20.0,
+    route_time_budget_s: float | None = Field(
+        default=None,
         gt=0.0,
-        le=120.0,
-        description="OMPL wall-time safety limit per drive leg, s; the iteration cap normally "
-        "stops the search first, which keeps the plan independent of machine load",
+        le=3600.0,
+        description="wall-clock cap of the route search per drive leg, s; null (the default): "
+        "none, the iteration cap alone stops the search, so the plan never depends on the "
+        "machine's load. A leg stopped by a cap you set says so (plan.json: "
+        "legs[].search_stopped_by = time_budget)",
     )
     route_max_iterations: int = Field(
         default=600,

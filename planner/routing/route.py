@@ -422,8 +422,9 @@ def plan_route(
                 Violation(
                     "unreachable",
                     "goal",
-                    f"no path found within {max_iterations} RRT* iterations / "
-                    f"{time_budget_s:.1f} s: the goal may be cut off by obstacles, "
+                    f"no path found within {max_iterations} RRT* iterations"
+                    + (f" / {time_budget_s:.1f} s" if math.isfinite(time_budget_s) else "")
+                    + ": the goal may be cut off by obstacles, "
                     "steep ground or the comms limit",
                 )
             ]

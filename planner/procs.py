@@ -1,0 +1,160 @@
+"""Worker processes that end with their parent: killed (SIGKILL), stopped (SIGTERM) or
+interrupted (Ctrl-C).
+
+Why: a ``planner plan`` killed in the middle of planning left a forked worker alive, blocked
+on the pipe to a parent that no longer existed, holding ~380 MB. Two mechanisms, because
+neither covers every case alone:
+
+- **In each worker** (:func:`die_with_parent`, from the pool's initializer): on Linux,
+  ``prctl(PR_SET_PDEATHSIG, SIGKILL)``, so the kernel kills the worker when the process that
+  forked it exits, however it exits; and a watchdog thread on the planning process itself
+  (``pidfd_open``, else polling its pid), which also covers a worker forked by a fork server
+  (whose direct parent is the server, not the planner) and systems without ``prctl``.
+- **In the parent** (:func:`stop_workers_on_signals`): SIGTERM and SIGINT first terminate the
+  worker processes of every pool registered with :func:`track_pool`, then unwind as
+  ``SystemExit(143)`` / ``KeyboardInterrupt``, so ``finally`` blocks (temporary folders) run
+  and no pool waits for a move still being planned.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import ctypes.util
+import os
+import select
+import signal
+import sys
+import threading
+import time
+import weakref
+from collections.abc import Iterator
+from concurrent.futures import ProcessPoolExecutor
+from types import FrameType
+from typing import Any
+
+__all__ = [
+    "die_with_parent",
+    "set_parent_death_signal",
+    "stop_workers_on_signals",
+    "terminate_pool",
+    "track_pool",
+]
+
+_PR_SET_PDEATHSIG = 1  # linux/prctl.h
+_POLL_S = 0.5
+"""Watchdog poll period where pidfd is missing, s (assumed: a dead parent's workers are gone
+within a second, well inside the few seconds a user waits)."""
+
+_pools: weakref.WeakSet[ProcessPoolExecutor] = weakref.WeakSet()
+_lock = threading.Lock()
+
+
+def set_parent_death_signal(sig: int = signal.SIGKILL) -> bool:
+    """Ask the kernel to send ``sig`` to this process when its parent exits (Linux only).
+    Returns whether it applied."""
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+        return int(libc.prctl(_PR_SET_PDEATHSIG, int(sig), 0, 0, 0)) == 0
+    except (OSError, AttributeError):
+        return False
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _watch(pid: int) -> None:
+    fd = -1
+    with contextlib.suppress(OSError, AttributeError):
+        fd = os.pidfd_open(pid)  # readable once the process has exited; immune to pid reuse
+    if fd >= 0:
+        while True:
+            ready, _, _ = select.select([fd], [], [])
+            if ready:
+                os._exit(1)  # the parent is gone: no cleanup of its state is ours to do
+    while _alive(pid):
+        time.sleep(_POLL_S)
+    os._exit(1)
+
+
+def die_with_parent(parent_pid: int) -> None:
+    """Make this (worker) process end when the planning process ``parent_pid`` ends.
+
+    Call it first in a pool's initializer, with the pid of the process that made the pool
+    (``os.getpid()`` there, passed in ``initargs``).
+    """
+    forked_by_it = os.getppid() == parent_pid
+    if forked_by_it:
+        set_parent_death_signal(signal.SIGKILL)
+        if os.getppid() != parent_pid:  # it died before prctl took effect
+            os._exit(1)
+    elif not _alive(parent_pid):
+        os._exit(1)
+    threading.Thread(target=_watch, args=(parent_pid,), name="parent-watchdog", daemon=True).start()
+
+
+def track_pool(pool: ProcessPoolExecutor) -> ProcessPoolExecutor:
+    """Register ``pool`` so that :func:`stop_workers_on_signals` terminates its workers."""
+    with _lock:
+        _pools.add(pool)
+    return pool
+
+
+def terminate_pool(pool: ProcessPoolExecutor, timeout_s: float = 2.0) -> None:
+    """Cancel what ``pool`` has not started and end its worker processes now (SIGTERM, then
+    SIGKILL after ``timeout_s``)."""
+    # the executor's processes: no public accessor (CPython keeps them in ``_processes``)
+    procs: dict[int, Any] = dict(pool.__dict__.get("_processes") or {})
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in procs.values():
+        with contextlib.suppress(Exception):
+            if p.is_alive():
+                p.terminate()
+    deadline = time.monotonic() + timeout_s
+    for p in procs.values():
+        with contextlib.suppress(Exception):
+            p.join(max(0.0, deadline - time.monotonic()))
+            if p.is_alive():
+                p.kill()
+                p.join(1.0)
+
+
+def _terminate_all() -> None:
+    with _lock:
+        pools = list(_pools)
+    for pool in pools:
+        terminate_pool(pool)
+
+
+@contextlib.contextmanager
+def stop_workers_on_signals() -> Iterator[None]:
+    """While inside: SIGTERM and SIGINT end every tracked pool's workers, then raise
+    ``SystemExit(143)`` (SIGTERM) or ``KeyboardInterrupt`` (SIGINT) here.
+
+    Only in the main thread (elsewhere Python cannot install handlers: a no-op).
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def on_signal(signum: int, frame: FrameType | None) -> None:
+        _terminate_all()
+        if signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        raise SystemExit(128 + signum)
+
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
