@@ -73,6 +73,11 @@ class _DuplicateKey(yaml.constructor.ConstructorError):
         )
 
 
+MAX_NODES = 2_000_000
+"""Most values in one file, with every alias (``*name``) expanded (assumed: a mission with
+10⁵ points has ~10⁶; a "billion laughs" file of nested aliases would expand to 10⁹)."""
+
+
 class StrictLoader(yaml.SafeLoader):
     """PyYAML's safe loader with duplicate keys refused and YAML 1.2 floats and booleans."""
 
@@ -160,8 +165,19 @@ def loads_yaml(text: str, name: str) -> Any:
     Raises:
         YamlFileError: syntax errors (line and column), duplicate keys (with the key's path).
     """
+    loader = StrictLoader(text)
     try:
-        return yaml.load(text, Loader=StrictLoader)  # StrictLoader is a SafeLoader
+        node = loader.get_single_node()
+        if node is None:
+            return None
+        if _expanded_size(node, {}) > MAX_NODES:
+            raise YamlFileError(
+                name,
+                "",
+                f"more than {MAX_NODES} values once its aliases (*name) are expanded",
+                "not a file a user wrote; expand fewer aliases",
+            )
+        return loader.construct_document(node)
     except _DuplicateKey as exc:
         mark = exc.problem_mark
         line = mark.line + 1 if mark else 0
@@ -180,6 +196,23 @@ def loads_yaml(text: str, name: str) -> Any:
         raise YamlFileError(name, "", f"YAML error: {exc}") from None
     except RecursionError:
         raise YamlFileError(name, "", "nested too deeply to be a YAML file a user wrote") from None
+    finally:
+        loader.dispose()
+
+
+def _expanded_size(node: Node, memo: dict[int, int]) -> int:
+    """Number of nodes under ``node`` with aliases expanded (shared nodes counted each time)."""
+    key = id(node)
+    if key in memo:
+        return memo[key]
+    memo[key] = 1  # a cycle (a recursive alias) counts once
+    size = 1
+    if isinstance(node, MappingNode):
+        size += sum(_expanded_size(k, memo) + _expanded_size(v, memo) for k, v in node.value)
+    elif isinstance(node, yaml.SequenceNode):
+        size += sum(_expanded_size(v, memo) for v in node.value)
+    memo[key] = size = min(size, MAX_NODES + 1)
+    return size
 
 
 def load_yaml(path: Path) -> Any:

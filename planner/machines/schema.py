@@ -106,16 +106,12 @@ def _q(
             raise ValueError(f"must be finite, got {out.value}")
         if positive and any(x <= 0.0 for x in out.vec):
             raise ValueError(f"must be > 0, got {out.value}")
-        unit = si_unit(dimension)
+        unit = "" if dimension == "dimensionless" else f" {si_unit(dimension)}"
         shown = out.value if isinstance(out.value, list) else f"{out.value:g}"
         if at_most is not None and any(x > at_most for x in out.vec):
-            raise ValueError(
-                f"{shown} {unit} is not plausible: at most {at_most:g} {unit} ({why})"
-            )
+            raise ValueError(f"{shown}{unit} is not plausible: at most {at_most:g}{unit} ({why})")
         if at_least is not None and any(x < at_least for x in out.vec):
-            raise ValueError(
-                f"{shown} {unit} is not plausible: at least {at_least:g} {unit} ({why})"
-            )
+            raise ValueError(f"{shown}{unit} is not plausible: at least {at_least:g}{unit} ({why})")
         return out
 
     return check

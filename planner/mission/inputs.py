@@ -16,6 +16,7 @@ file (a :class:`~planner.mission.schema.Mission` does not know it); the CLI adds
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
+from pathlib import Path
 from typing import Any, TypeVar
 
 from planner.errors import InputError, ModelFileError
@@ -78,10 +79,10 @@ def load_mission_machines(mission: Mission) -> tuple[VehicleModel, ArmModel]:
         key = "comms.radio_range_m" if mission.comms.kind == "radio" else "comms.tether_length_m"
         v_over[key] = {"value": mission.comms.range_m, "source": "mission file: comms.range_m"}
         fields[key] = "comms.range_m"
-    vehicle = _with_overrides(load_vehicle, m.vehicle, v_over, fields)
+    vehicle = _with_overrides(load_vehicle, m.vehicle, v_over, fields, "machines.vehicle")
     arm_name = m.arm or ("auger_arm" if mission.mode == "onboard_auger" else "trailer_arm")
     a_fields = {k: f"machines.arm_overrides.{k}" for k in m.arm_overrides}
-    arm = _with_overrides(load_arm, arm_name, dict(m.arm_overrides), a_fields)
+    arm = _with_overrides(load_arm, arm_name, dict(m.arm_overrides), a_fields, "machines.arm")
     check_machines(mission, vehicle, arm)
     return vehicle, arm
 
@@ -126,8 +127,16 @@ def _with_overrides(
     name: str,
     overrides: Mapping[str, Any],
     fields: Mapping[str, str],
+    name_field: str,
 ) -> M:
-    base = loader(name)  # invalid by itself: the model file's fault, reported at that file
+    try:
+        base = loader(name)  # invalid by itself: the model file's fault, reported at that file
+    except ModelFileError as exc:
+        unresolved = exc.path == name and not Path(name).is_file()  # found no such model
+        if not (unresolved or (exc.path == name and exc.field == "kind")):
+            raise  # a model file at fault: named with its own field
+        # the mission names no such model, or one of the wrong kind: the mission's field
+        raise MissionFieldError(name_field, _problem(exc, ""), exc.hint) from exc
     if not overrides:
         return base
     try:

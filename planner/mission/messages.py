@@ -1,7 +1,7 @@
 """Error messages about a mission file: one line, naming the file and each field once.
 
-- :func:`describe_validation_error` turns pydantic's errors into ``path: problem`` items with
-  list items named by their ``id`` (``points[2] (B1).depth_m``), the noise of union branches
+- :func:`describe_validation_error` turns pydantic's errors into ``path: problem`` items
+  (``points.2.depth_m``: the dotted form overrides accept), the noise of union branches
   dropped (a ``soil: {torque_Nm: .inf}`` is not also "should be 'dry_normal' or 'rocky'"),
   and the allowed keys of an unknown field or the description of a missing one.
 - :func:`naming_mission_file` makes every input error raised while a mission is used name the
@@ -52,26 +52,16 @@ def _is_branch_name(part: Any) -> bool:
     return isinstance(part, str) and ("[" in part or part[:1].isupper())
 
 
-def _label(loc: Sequence[Any], data: Any) -> str:
-    out = ""
-    node = data
-    for part in loc:
-        if isinstance(part, int):
-            item = node[part] if isinstance(node, list) and 0 <= part < len(node) else None
-            ident = item.get("id") if isinstance(item, dict) else None
-            out += f"[{part}]" + (f" ({ident})" if isinstance(ident, str | int) else "")
-            node = item
-        else:
-            out += ("." if out else "") + str(part)
-            node = node.get(part) if isinstance(node, dict) else None
-    return out or "(top level)"
+def _label(loc: Sequence[Any]) -> str:
+    # dotted, list items by index (points.0.soil): the form overrides and --set accept
+    return ".".join(str(p) for p in loc) or "(top level)"
 
 
 def describe_validation_error(
     exc: ValidationError, root: type[BaseModel], data: Any = None
 ) -> tuple[str, list[tuple[str, str]]]:
     """(first failing field path, ``[(path, problem), ...]``) of a validation error of
-    ``root`` on the raw ``data`` (used to name list items by ``id``)."""
+    ``root`` (``data``, the raw input, is accepted for callers that have it; unused)."""
     errs = []
     for err in exc.errors():
         loc = tuple(p for p in err["loc"] if not _is_branch_name(p))
@@ -87,7 +77,7 @@ def describe_validation_error(
     items: dict[tuple[str, str], None] = {}
     first = ""
     for loc, err in kept:
-        path = _label(loc, data)
+        path = _label(loc)
         msg = str(err["msg"]).removeprefix("Value error, ")
         if err["type"] == "extra_forbidden":
             parent = _model_at(root, loc[:-1])
@@ -128,7 +118,12 @@ def naming_mission_file(file: str | Path) -> Iterator[None]:
         raise
     except MissionFieldError as exc:
         raise MissionError(name, exc.field, exc.problem, exc.hint) from exc
-    except (ModelFileError, DatasetError, SiteError, TerrainError):
+    except (SiteError, TerrainError) as exc:
+        if Path(exc.file).exists():
+            raise  # the map or raster itself is at fault: named with its problem
+        field = "site.map" if isinstance(exc, SiteError) else "site.terrain"
+        raise MissionError(name, field, exc.message, exc.hint) from exc
+    except (ModelFileError, DatasetError):
         raise  # these name the file at fault
     except InputError as exc:
         if name in exc.message:

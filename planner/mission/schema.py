@@ -15,7 +15,7 @@ import json
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 __all__ = [
     "SOIL_PRESETS",
@@ -370,13 +370,14 @@ class Mission(_Strict):
     )
     planning: PlanningSpec = Field(default_factory=PlanningSpec)
 
-    @model_validator(mode="after")
-    def _check(self) -> Mission:
-        ids = [p.id for p in self.points]
+    @field_validator("points")
+    @classmethod
+    def _unique_ids(cls, points: list[SamplePoint]) -> list[SamplePoint]:
+        ids = [p.id for p in points]
         dup = sorted({i for i in ids if ids.count(i) > 1})
         if dup:
             raise ValueError(f"point ids must be unique; repeated: {dup}")
-        return self
+        return points
 
     @property
     def samples_per_trip(self) -> int | None:

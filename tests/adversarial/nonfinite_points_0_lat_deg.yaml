@@ -1,0 +1,16 @@
+name: adversarial
+mode: onboard_auger
+site:
+  map: ../../missions/sites/hanford_200w.geojson
+base:
+  lon_deg: -119.6271752
+  lat_deg: 46.5538615
+  heading_deg: 90.0
+points:
+- id: A1
+  lon_deg: -119.626621
+  lat_deg: .nan
+  depth_m: 0.1
+planning:
+  route_max_iterations: 200
+  verify: false

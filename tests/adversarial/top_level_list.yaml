@@ -1,0 +1,2 @@
+- name: x
+- mode: onboard_auger
