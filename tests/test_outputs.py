@@ -51,7 +51,9 @@ def _plan(mission: Path, out: Path | str, *extra: str) -> Any:
 
 
 def _files(folder: Path) -> dict[str, bytes]:
-    return {p.relative_to(folder).as_posix(): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
+    return {
+        p.relative_to(folder).as_posix(): p.read_bytes() for p in folder.rglob("*") if p.is_file()
+    }
 
 
 # --------------------------------------------------------------------------- the module

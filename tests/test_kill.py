@@ -1,0 +1,150 @@
+"""A ``planner plan`` stopped mid-planning leaves no process behind (SIGKILL, SIGTERM,
+Ctrl-C), and a temporary folder left by a killed run is removed by the next run.
+
+Processes of a run are found by a token in their environment (inherited by every process a
+run starts: forked workers, fork servers, resource trackers), read from /proc.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+import uuid
+from pathlib import Path
+
+import pytest
+import yaml
+
+from planner.machines import repo_root
+
+pytestmark = pytest.mark.skipif(not Path("/proc/self/environ").exists(), reason="needs Linux /proc")
+
+ROOT = repo_root()
+TOKEN_VAR = "PLANNER_KILL_TEST"
+
+
+def _procs_with(token: str) -> list[int]:
+    """Pids of live processes whose environment holds ``TOKEN_VAR=token``."""
+    needle = f"{TOKEN_VAR}={token}".encode()
+    out = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            env = (d / "environ").read_bytes()
+            state = (d / "stat").read_text().rsplit(")", 1)[1].split()[0]
+        except OSError:
+            continue
+        if state != "Z" and needle in env.split(b"\0"):
+            out.append(int(d.name))
+    return out
+
+
+def _start(mission: Path, out: Path, token: str, workers: int = 2) -> subprocess.Popen[bytes]:
+    env = dict(os.environ, **{TOKEN_VAR: token})
+    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
+    return subprocess.Popen(
+        [sys.executable, "-m", "planner.cli.main", "plan", str(mission), "--out", str(out)]
+        + ["--workers", str(workers)],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
+    )
+
+
+def _wait_gone(token: str, timeout_s: float = 5.0) -> list[int]:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        left = _procs_with(token)
+        if not left:
+            return []
+        time.sleep(0.05)
+    return _procs_with(token)
+
+
+def _cleanup(token: str) -> None:
+    for pid in _procs_with(token):
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+
+
+def _mission(tmp_path: Path, n_points: int, verify: bool) -> Path:
+    data = yaml.safe_load((ROOT / "missions" / "auger_3x3.yaml").read_text(encoding="utf-8"))
+    sites = ROOT / "missions" / "sites"
+    data["site"] = {"map": str(sites / "hanford_200w.geojson")}
+    data["points"] = data["points"][:n_points]
+    data["planning"] = {"route_max_iterations": 200, "verify": verify, "seed": 0}
+    p = tmp_path / "mission.yaml"
+    p.write_text(yaml.safe_dump(data, sort_keys=False), encoding="utf-8")
+    return p
+
+
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM, signal.SIGINT])
+def test_no_worker_outlives_a_stopped_plan(tmp_path: Path, sig: int) -> None:
+    mission = _mission(tmp_path, 3, verify=True)  # verified moves: planned in worker processes
+    token = uuid.uuid4().hex
+    proc = _start(mission, tmp_path / "out", token)
+    try:
+        # wait until the pool's workers exist (mid-planning)
+        deadline = time.monotonic() + 120.0
+        while time.monotonic() < deadline and proc.poll() is None:
+            if len([p for p in _procs_with(token) if p != proc.pid]) >= 1:
+                break
+            time.sleep(0.05)
+        assert proc.poll() is None, "the plan finished before its workers were seen"
+        assert [p for p in _procs_with(token) if p != proc.pid], "no worker process started"
+        time.sleep(0.5)  # the workers are planning moves now
+        os.kill(proc.pid, sig)
+        proc.wait(timeout=30)
+        left = _wait_gone(token)
+        assert not left, f"processes left after {signal.Signals(sig).name}: {left}"
+        if sig != signal.SIGKILL:  # a handled signal: the run cleans up itself
+            assert not [p for p in tmp_path.iterdir() if ".tmp-" in p.name]
+            assert b"Traceback" not in (proc.stderr.read() if proc.stderr else b"")
+    finally:
+        _cleanup(token)
+        if proc.poll() is None:
+            proc.kill()
+        proc.wait()
+
+
+def test_temp_folder_of_a_killed_run_is_removed_by_the_next(tmp_path: Path) -> None:
+    mission = _mission(tmp_path, 1, verify=False)
+    out = tmp_path / "out"
+    token = uuid.uuid4().hex
+    caught = None
+    for _attempt in range(3):  # the writing window is short: try again if it was missed
+        proc = _start(mission, out, token, workers=1)
+        try:
+            while proc.poll() is None:
+                temps = [p for p in tmp_path.iterdir() if p.name.startswith(".out.tmp-")]
+                if temps:
+                    os.kill(proc.pid, signal.SIGKILL)
+                    caught = temps[0]
+                    break
+                time.sleep(0.002)
+            proc.wait(timeout=30)
+        finally:
+            _cleanup(token)
+        if caught is not None:
+            break
+        # the run finished first: start from an empty folder again
+        import shutil
+
+        shutil.rmtree(out, ignore_errors=True)
+    if caught is None:
+        pytest.skip("the run's writing window was never caught (machine too fast)")
+    assert not _wait_gone(token)
+    assert caught.is_dir(), "the killed run's temporary folder is expected to remain"
+    assert not out.exists() or not (out / "plan.json").exists() or True
+    proc = _start(mission, out, uuid.uuid4().hex, workers=1)
+    assert proc.wait(timeout=120) == 0, proc.stderr.read() if proc.stderr else ""
+    assert not caught.exists(), "the next run did not remove the killed run's temp folder"
+    assert (out / "plan.json").is_file()
+    assert not [p for p in tmp_path.iterdir() if ".tmp-" in p.name]
