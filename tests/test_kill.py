@@ -7,7 +7,9 @@ run starts: forked workers, fork servers, resource trackers), read from /proc.
 
 from __future__ import annotations
 
+import contextlib
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -47,8 +49,10 @@ def _start(mission: Path, out: Path, token: str, workers: int = 2) -> subprocess
     env = dict(os.environ, **{TOKEN_VAR: token})
     env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
     return subprocess.Popen(
-        [sys.executable, "-m", "planner.cli.main", "plan", str(mission), "--out", str(out)]
-        + ["--workers", str(workers)],
+        [
+            *(sys.executable, "-m", "planner.cli.main", "plan", str(mission)),
+            *("--out", str(out), "--workers", str(workers)),
+        ],
         env=env,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
@@ -68,10 +72,8 @@ def _wait_gone(token: str, timeout_s: float = 5.0) -> list[int]:
 
 def _cleanup(token: str) -> None:
     for pid in _procs_with(token):
-        try:
+        with contextlib.suppress(ProcessLookupError):
             os.kill(pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
 
 
 def _mission(tmp_path: Path, n_points: int, verify: bool) -> Path:
@@ -134,15 +136,11 @@ def test_temp_folder_of_a_killed_run_is_removed_by_the_next(tmp_path: Path) -> N
             _cleanup(token)
         if caught is not None:
             break
-        # the run finished first: start from an empty folder again
-        import shutil
-
-        shutil.rmtree(out, ignore_errors=True)
+        shutil.rmtree(out, ignore_errors=True)  # finished first: again from an empty folder
     if caught is None:
         pytest.skip("the run's writing window was never caught (machine too fast)")
     assert not _wait_gone(token)
     assert caught.is_dir(), "the killed run's temporary folder is expected to remain"
-    assert not out.exists() or not (out / "plan.json").exists() or True
     proc = _start(mission, out, uuid.uuid4().hex, workers=1)
     assert proc.wait(timeout=120) == 0, proc.stderr.read() if proc.stderr else ""
     assert not caught.exists(), "the next run did not remove the killed run's temp folder"
