@@ -146,3 +146,46 @@ def test_temp_folder_of_a_killed_run_is_removed_by_the_next(tmp_path: Path) -> N
     assert not caught.exists(), "the next run did not remove the killed run's temp folder"
     assert (out / "plan.json").is_file()
     assert not [p for p in tmp_path.iterdir() if ".tmp-" in p.name]
+
+
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM])
+def test_no_batch_worker_outlives_a_stopped_study(tmp_path: Path, sig: int) -> None:
+    """The batch pool's workers fork from a fork server, not from the study's process:
+    they still end with it."""
+    tests = Path(__file__).resolve().parent
+    study = {
+        "name": "kill_test",
+        "case_function": "batch_case_fns:drill_or_fail",
+        "axes": [
+            {"path": "case.soil_torque_Nm", "values": [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]},
+            {"path": "case.delay_s", "values": [2.0]},
+        ],
+    }
+    p = tmp_path / "study.yaml"
+    p.write_text(yaml.safe_dump(study, sort_keys=False), encoding="utf-8")
+    token = uuid.uuid4().hex
+    env = dict(os.environ, **{TOKEN_VAR: token})
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), str(tests), env.get("PYTHONPATH", "")])
+    cmd = [sys.executable, "-m", "planner.cli.main", "batch", str(p)]
+    cmd += ["--out", str(tmp_path / "out"), "--workers", "2", "--no-progress"]
+    proc = subprocess.Popen(
+        cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True
+    )
+    try:
+        deadline = time.monotonic() + 120.0
+        # the study process, its fork server and two workers (and a resource tracker)
+        while time.monotonic() < deadline and proc.poll() is None:
+            if len(_procs_with(token)) >= 4:
+                break
+            time.sleep(0.05)
+        assert proc.poll() is None and len(_procs_with(token)) >= 4, "workers not seen"
+        time.sleep(0.5)
+        os.kill(proc.pid, sig)
+        proc.wait(timeout=30)
+        left = _wait_gone(token)
+        assert not left, f"processes left after {signal.Signals(sig).name}: {left}"
+    finally:
+        _cleanup(token)
+        if proc.poll() is None:
+            proc.kill()
+        proc.wait()
