@@ -165,8 +165,9 @@ def loads_yaml(text: str, name: str) -> Any:
     Raises:
         YamlFileError: syntax errors (line and column), duplicate keys (with the key's path).
     """
-    loader = StrictLoader(text)
+    loader: StrictLoader | None = None
     try:
+        loader = StrictLoader(text)  # the reader refuses control characters here already
         node = loader.get_single_node()
         if node is None:
             return None
@@ -192,12 +193,21 @@ def loads_yaml(text: str, name: str) -> Any:
         where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else "unknown place"
         problem = str(exc.problem or exc)
         raise YamlFileError(name, "", f"YAML syntax error at {where}: {problem}") from None
+    except yaml.reader.ReaderError as exc:
+        line = text.count("\n", 0, max(exc.position, 0)) + 1
+        char = (
+            exc.character if isinstance(exc.character, int) else ord(str(exc.character)[:1] or " ")
+        )
+        raise YamlFileError(
+            name, "", f"control character U+{char:04X} at line {line}: not YAML text"
+        ) from None
     except yaml.YAMLError as exc:
-        raise YamlFileError(name, "", f"YAML error: {exc}") from None
+        raise YamlFileError(name, "", f"YAML error: {' '.join(str(exc).split())}") from None
     except RecursionError:
         raise YamlFileError(name, "", "nested too deeply to be a YAML file a user wrote") from None
     finally:
-        loader.dispose()
+        if loader is not None:
+            loader.dispose()
 
 
 def _expanded_size(node: Node, memo: dict[int, int]) -> int:
