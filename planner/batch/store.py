@@ -138,7 +138,15 @@ class ResultStore:
                 "give a new or empty folder, or the folder of an earlier run of this study",
             )
         if meta_path.is_file():
-            old = json.loads(meta_path.read_text(encoding="utf-8"))
+            try:
+                old = json.loads(meta_path.read_text(encoding="utf-8"))
+            except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+                raise InputError(
+                    f"--out {self.out_dir}: study.json is not the file batch wrote ({exc})",
+                    "give a new folder",
+                ) from exc
+            if not isinstance(old, dict):
+                raise InputError(f"--out {self.out_dir}: study.json is not a study record")
             if old.get("study_hash") != study_hash and not force:
                 raise StudyChangedError(
                     f"{self.out_dir} was started by a different version of this study "
@@ -148,6 +156,12 @@ class ResultStore:
                     "parameters are unchanged and compute the rest",
                 )
         self._parts.mkdir(parents=True, exist_ok=True)
+        # temporary files of a killed run (the store's own names, in its own folder)
+        for tmp_left in [
+            *self._parts.glob(".part-*.parquet.tmp"),
+            self.out_dir / ".results.parquet.tmp",
+        ]:
+            tmp_left.unlink(missing_ok=True)
         meta = {"study_hash": study_hash, "n_cases": n_cases, "study": dict(study_dump)}
         tmp = meta_path.with_name(".study.json.tmp")
         tmp.write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n", encoding="utf-8")
