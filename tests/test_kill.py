@@ -106,6 +106,8 @@ def test_no_worker_outlives_a_stopped_plan(tmp_path: Path, sig: int) -> None:
         proc.wait(timeout=30)
         left = _wait_gone(token)
         assert not left, f"processes left after {signal.Signals(sig).name}: {left}"
+        expected = {signal.SIGKILL: -signal.SIGKILL, signal.SIGTERM: 143, signal.SIGINT: 130}
+        assert proc.returncode == expected[sig]
         if sig != signal.SIGKILL:  # a handled signal: the run cleans up itself
             assert not [p for p in tmp_path.iterdir() if ".tmp-" in p.name]
             assert b"Traceback" not in (proc.stderr.read() if proc.stderr else b"")

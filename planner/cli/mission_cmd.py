@@ -101,10 +101,14 @@ def register(app: typer.Typer) -> None:
         """
         overrides = {"planning.seed": seed} if seed is not None else None
         check_output_dir(out, "plan", force)  # refused before planning, not after
-        with naming_mission_file(mission_file), stop_workers_on_signals():
-            mission = load_mission(mission_file, overrides)
-            plan = plan_mission(mission, workers=workers)
-            write_outputs(plan, out, report=not no_report, force=force)
+        try:
+            with naming_mission_file(mission_file), stop_workers_on_signals():
+                mission = load_mission(mission_file, overrides)
+                plan = plan_mission(mission, workers=workers)
+                write_outputs(plan, out, report=not no_report, force=force)
+        except KeyboardInterrupt:  # Ctrl-C: the workers are stopped, nothing half written
+            typer.echo(f"interrupted: {out} is as it was before", err=True)
+            raise typer.Exit(130) from None
         typer.echo(_summary(plan, out))
         if not plan.feasible:
             raise typer.Exit(EXIT_INFEASIBLE)
