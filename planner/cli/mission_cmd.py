@@ -63,13 +63,16 @@ def _summary(plan: MissionPlan, out: Path) -> str:
     return "\n".join(lines)
 
 
-def demo_mission(out_dir: Path = DEMO_OUT, workers: int | None = None) -> MissionPlan:
+def demo_mission(
+    out_dir: Path = DEMO_OUT, workers: int | None = None, force: bool = False
+) -> MissionPlan:
     """Plan the bundled auger mission (``missions/auger_3x3.yaml``), write its outputs to
     ``out_dir`` and print a short summary (feasible, total time, trips, samples, the report)."""
     mission = load_mission(repo_root() / "missions" / DEMO_MISSION)
-    check_output_dir(Path(out_dir), "plan")  # refused before planning, not after
-    plan = plan_mission(mission, workers=workers)
-    write_outputs(plan, Path(out_dir))
+    check_output_dir(Path(out_dir), "plan", force)  # refused before planning, not after
+    with stop_workers_on_signals():
+        plan = plan_mission(mission, workers=workers)
+        write_outputs(plan, Path(out_dir), force=force)
     typer.echo(_summary(plan, Path(out_dir)))
     return plan
 
@@ -138,10 +141,11 @@ def register(app: typer.Typer) -> None:
     @app.command("demo")
     @cli_errors
     def demo_cmd(
-        out: Annotated[Path, typer.Option("--out", help="output folder")] = DEMO_OUT,
+        out: Annotated[Path, typer.Option("--out", help=_OUT_HELP)] = DEMO_OUT,
         workers: Annotated[int | None, typer.Option("--workers", help=_WORKERS_HELP)] = None,
+        force: Annotated[bool, typer.Option("--force", help=_FORCE_HELP)] = False,
     ) -> None:
         """Plan the bundled 9-sample auger mission into out/demo/ and summarise it."""
-        plan = demo_mission(out, workers)
+        plan = demo_mission(out, workers, force)
         if not plan.feasible:
             raise typer.Exit(EXIT_INFEASIBLE)
