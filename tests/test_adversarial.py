@@ -13,11 +13,13 @@ import pytest
 from typer.testing import CliRunner
 
 from planner.cli.main import app
+from planner.machines import repo_root
 
 HERE = Path(__file__).resolve().parent
 ADV = HERE / "adversarial"
 CASES: dict[str, dict[str, str]] = json.loads((ADV / "cases.json").read_text(encoding="utf-8"))
 RUNNER = CliRunner()
+SITES = repo_root() / "missions" / "sites"
 
 
 def _run(args: list[str]) -> Any:
@@ -47,14 +49,16 @@ def _check_refusal(res: Any, name: str, case: dict[str, str]) -> None:
 @pytest.mark.parametrize("name", sorted(CASES))
 def test_check_and_plan_refuse(name: str, tmp_path: Path) -> None:
     case = CASES[name]
-    # the files refer to the bundled site by a path relative to tests/adversarial: keep it
-    mission = ADV / name
+    # each file refers to the bundled site as sites/...: run it beside a link to them
+    mission = tmp_path / name
+    shutil.copyfile(ADV / name, mission)
+    (tmp_path / "sites").symlink_to(SITES, target_is_directory=True)
     _check_refusal(_run(["check", str(mission)]), name, case)
     out = tmp_path / "out"
     res = _run(["plan", str(mission), "--out", str(out), "--workers", "1"])
     _check_refusal(res, name, case)
     assert not out.exists(), f"{name}: an output folder was written on exit 2"
-    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".out.tmp")]
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([name, "sites"])
 
 
 def test_a_bom_file_still_works(tmp_path: Path) -> None:
@@ -63,7 +67,7 @@ def test_a_bom_file_still_works(tmp_path: Path) -> None:
 
     for mode in ("onboard_auger", "trailer_ablation"):
         data = base(mode)
-        data["site"]["map"] = str((ADV / data["site"]["map"]).resolve())
+        data["site"]["map"] = str(SITES / Path(data["site"]["map"]).name)
         p = tmp_path / f"bom_{mode}.yaml"
         p.write_bytes(b"\xef\xbb\xbf" + dump(data).encode("utf-8"))
         res = _run(["check", str(p)])
@@ -76,11 +80,3 @@ def test_no_case_is_a_copy_of_another() -> None:
     for name in CASES:
         texts.setdefault((ADV / name).read_bytes(), []).append(name)
     assert not [names for names in texts.values() if len(names) > 1]
-
-
-def test_check_output_has_no_leftovers(tmp_path: Path) -> None:
-    # running the whole set leaves nothing beside the files (no temp folders, no outputs)
-    before = sorted(p.name for p in ADV.iterdir())
-    shutil.copy(ADV / "empty.yaml", tmp_path / "e.yaml")
-    _run(["check", str(tmp_path / "e.yaml")])
-    assert sorted(p.name for p in ADV.iterdir()) == before

@@ -19,7 +19,9 @@ from typing import Any
 import yaml
 
 HERE = Path(__file__).resolve().parent
-SITE = "../../missions/sites/hanford_200w.geojson"
+SITE = "sites/hanford_200w.geojson"
+"""The bundled site, relative to the mission: the test runs each file from a folder where
+``sites/`` links to the bundled sites (wherever the package keeps them)."""
 
 
 def base(mode: str = "onboard_auger") -> dict[str, Any]:

@@ -1,6 +1,6 @@
 name: adversarial
 site:
-  map: ../../missions/sites/hanford_200w.geojson
+  map: sites/hanford_200w.geojson
 base:
   lon_deg: -119.6271752
   lat_deg: 46.5538615

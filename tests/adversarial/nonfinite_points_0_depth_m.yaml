@@ -1,7 +1,7 @@
 name: adversarial
 mode: onboard_auger
 site:
-  map: ../../missions/sites/hanford_200w.geojson
+  map: sites/hanford_200w.geojson
 base:
   lon_deg: -119.6271752
   lat_deg: 46.5538615
