@@ -129,7 +129,7 @@ def check_output_dir(target: Path, kind: str, force: bool = False) -> None:
     marker = _read_marker(target)
     if marker is not None and marker.get("kind") == kind:
         return
-    entries = sorted(p.name for p in target.iterdir())
+    entries = sorted(p.name for p in target.iterdir() if not p.name.startswith(_INSIDE))
     if entries:
         shown = ", ".join(entries[:3]) + (", ..." if len(entries) > 3 else "")
         what = (
@@ -152,14 +152,17 @@ def clean_stale_temps(target: Path) -> list[Path]:
     A folder is removed only when it is the tool's: it holds a lock file no live run holds, or
     (written before the lock existed) only the files of an output and is older than 10 min.
     """
-    target = Path(target)
-    parent = target.absolute().parent
+    target = _normal(Path(target))
+    parent = target.parent
     if not parent.is_dir():
         return []
     removed = []
-    for tmp in sorted(parent.glob(f".{target.name}.tmp-*")) + sorted(
-        parent.glob(f".{target.name}.old-*")
-    ):
+    candidates = [
+        *sorted(parent.glob(f".{target.name}.tmp-*")),
+        *sorted(parent.glob(f".{target.name}.old-*")),
+        *(sorted(target.glob(f"{_INSIDE}*")) if target.is_dir() else []),
+    ]
+    for tmp in candidates:
         if tmp.is_symlink() or not tmp.is_dir():
             continue
         if _stale(tmp):
@@ -190,11 +193,38 @@ def _stale(tmp: Path) -> bool:
     return age > _STALE_UNLOCKED_S and all(p.name in known for p in tmp.iterdir())
 
 
+def _normal(target: Path) -> Path:
+    """``target`` absolute with ``.`` and ``..`` resolved (links kept): ``--out .`` is the
+    current folder, whose temporary sibling lives in its parent."""
+    out = Path(os.path.abspath(target))
+    if not out.name:
+        raise OutputFolderError(target, "is the root folder", "give a folder below it")
+    return out
+
+
+_INSIDE = ".planner-tmp-"
+"""Prefix of the temporary folder made inside an existing output folder whose parent cannot
+be written (``--out .`` in a folder whose parent is read-only)."""
+
+
 @contextlib.contextmanager
 def _temp_dir(target: Path) -> Iterator[Path]:
-    parent = target.absolute().parent
-    tmp = parent / f".{target.name}.tmp-{os.getpid()}-{time.time_ns()}"
-    tmp.mkdir()
+    stamp = f"{os.getpid()}-{time.time_ns()}"
+    tmp = target.parent / f".{target.name}.tmp-{stamp}"
+    try:
+        tmp.mkdir()
+    except OSError as exc:
+        if not target.is_dir():
+            raise OutputFolderError(
+                target, f"cannot be written: {exc.strerror or exc}", "check the permissions"
+            ) from exc
+        tmp = target / f"{_INSIDE}{stamp}"  # the same file system: the moves stay renames
+        try:
+            tmp.mkdir()
+        except OSError as exc2:
+            raise OutputFolderError(
+                target, f"cannot be written: {exc2.strerror or exc2}", "check the permissions"
+            ) from exc2
     fd = os.open(tmp / _LOCK, os.O_RDWR | os.O_CREAT, 0o644)
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -209,6 +239,7 @@ def _temp_dir(target: Path) -> Iterator[Path]:
 def _tree(root: Path) -> tuple[list[str], list[str]]:
     files, dirs = [], []
     for dirpath, dirnames, filenames in os.walk(root):
+        dirnames[:] = [d for d in dirnames if not d.startswith(_INSIDE)]
         rel = Path(dirpath).relative_to(root)
         for d in dirnames:
             dirs.append((rel / d).as_posix())
@@ -238,9 +269,14 @@ def publish_dir(
         OutputFolderError: see :func:`check_output_dir`; or a file the output would write
             exists in ``target`` and is not the tool's.
     """
-    target = Path(target)
-    check_output_dir(target, kind, force)
-    target.absolute().parent.mkdir(parents=True, exist_ok=True)
+    check_output_dir(Path(target), kind, force)
+    target = _normal(Path(target))
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputFolderError(
+            target, f"cannot be made: {exc.strerror or exc}", "check the path and permissions"
+        ) from exc
     clean_stale_temps(target)
     with _temp_dir(target) as tmp:
         write(tmp)

@@ -262,3 +262,24 @@ def test_no_report_removes_the_stale_report_of_the_earlier_plan(tmp_path: Path) 
     assert (out / "report.html").is_file()
     assert _plan(mission, out, "--no-report").exit_code == 0
     assert not (out / "report.html").exists()  # it would describe another plan
+
+
+def test_parent_not_writable_uses_a_temp_folder_inside(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``--out .`` where the parent is read-only (simulated: tests may run as root)."""
+    out = tmp_path / "o"
+    publish_dir(out, "plan", _writer({"plan.json": "1"}))
+    real_mkdir = Path.mkdir
+
+    def mkdir(self: Path, *args: Any, **kwargs: Any) -> None:
+        if self.name.startswith((".o.tmp-", ".new.tmp-")):
+            raise PermissionError(13, "Permission denied")
+        real_mkdir(self, *args, **kwargs)
+
+    monkeypatch.setattr(Path, "mkdir", mkdir)
+    publish_dir(out, "plan", _writer({"plan.json": "2", "trajectories/a.csv": "x"}))
+    assert (out / "plan.json").read_text() == "2"
+    assert sorted(p.name for p in out.iterdir()) == [MARKER, "plan.json", "trajectories"]
+    with pytest.raises(OutputFolderError, match="cannot be written"):
+        publish_dir(tmp_path / "new", "plan", _writer({"plan.json": "1"}))
