@@ -4,6 +4,7 @@ finite and plausible numbers, messages that name the file and the field once, an
 
 from __future__ import annotations
 
+import json
 import math
 import shutil
 from pathlib import Path
@@ -238,3 +239,15 @@ def test_errors_without_a_file_name_get_the_mission_file(tmp_path: Path) -> None
     assert res.exit_code == 2 and res.stderr.startswith(f"error: {p}: ")
     with pytest.raises(InputError):
         prepare_mission(load_mission(p))
+
+
+def test_radio_on_a_site_without_an_operator_station_is_refused_by_check(tmp_path: Path) -> None:
+    site = json.loads(SITE.read_text(encoding="utf-8"))
+    site["features"] = [f for f in site["features"] if f["properties"].get("kind") != "base"]
+    (tmp_path / "nobase.geojson").write_text(json.dumps(site), encoding="utf-8")
+    m = _mission(site={"map": "nobase.geojson"})
+    p = _write(tmp_path, yaml.safe_dump(m, sort_keys=False))
+    for cmd in (["check", str(p)], ["plan", str(p), "--out", str(tmp_path / "o")]):
+        res = RUNNER.invoke(app, cmd)
+        assert res.exit_code == 2 and "comms.kind" in res.stderr and "base" in res.stderr
+    assert not (tmp_path / "o").exists()

@@ -22,10 +22,12 @@ from typing import Any, TypeVar
 from planner.errors import InputError, ModelFileError
 from planner.machines import ArmModel, VehicleModel, load_arm, load_vehicle
 from planner.mission.schema import Mission
+from planner.routing.site import Site
 
 __all__ = [
     "MissionFieldError",
     "arm_kind",
+    "check_comms_station",
     "check_machines",
     "load_mission_machines",
 ]
@@ -119,6 +121,22 @@ def check_machines(mission: Mission, vehicle: VehicleModel, arm: ArmModel) -> No
             f"{mission.auger.sample_mass_kg:g} kg exceeds {arm.name}'s payload capacity of "
             f"{arm_cap:g} kg",
             "a soil sample of a few hundred grams is usual",
+        )
+
+
+def check_comms_station(mission: Mission, site: Site) -> None:
+    """Refuse radio or tether comms on a site map without the operator station (its ``base``
+    feature), which the routing stage measures the range from.
+
+    Raises:
+        MissionFieldError: naming ``comms.kind``.
+    """
+    if site.station_xy_m is None:
+        raise MissionFieldError(
+            "comms.kind",
+            f"{mission.comms.kind} needs the operator station, the site map's `base` feature, "
+            f"to measure its range from; {mission.site.map} has none",
+            "add a polygon with properties.kind = base (the staging area) to the site map",
         )
 
 

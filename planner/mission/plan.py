@@ -237,7 +237,9 @@ def prepare_mission(mission: Mission) -> Prepared:
     terrain = (
         load_terrain(mission.site.terrain, site) if mission.site.terrain else flat_terrain(site)
     )
-    from planner.mission.inputs import load_mission_machines
+    from planner.mission.inputs import check_comms_station, load_mission_machines
+
+    check_comms_station(mission, site)  # the routing stage would refuse it mid-plan
 
     # overrides blamed at their mission field; arm vs mode and payload capacities checked
     vehicle, arm = load_mission_machines(mission)
