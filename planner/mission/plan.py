@@ -1207,7 +1207,8 @@ def write_outputs(
         if _fail_after is not None:
             _fail_after("report")
 
-    return publish_dir(Path(out_dir), "plan", write, force=force).path
+    publish_dir(Path(out_dir), "plan", write, force=force)
+    return Path(out_dir)
 
 
 def _write_leg_csv(plan: MissionPlan, leg: LegPlan, path: Path) -> None:
