@@ -251,3 +251,19 @@ def test_radio_on_a_site_without_an_operator_station_is_refused_by_check(tmp_pat
         res = RUNNER.invoke(app, cmd)
         assert res.exit_code == 2 and "comms.kind" in res.stderr and "base" in res.stderr
     assert not (tmp_path / "o").exists()
+
+
+def test_site_map_bom_accepted_duplicates_and_latin1_refused(tmp_path: Path) -> None:
+    from planner.routing.site import SiteError, load_site
+
+    raw = SITE.read_bytes()
+    bom = _write(tmp_path, b"\xef\xbb\xbf" + raw, "bom.geojson")
+    assert load_site(bom).boundary.area == pytest.approx(load_site(SITE).boundary.area)
+    text = raw.decode("utf-8")
+    dup = text.replace('"type": "FeatureCollection"', '"type": "FeatureCollection", "type": "x"', 1)
+    assert dup != text
+    with pytest.raises(SiteError, match="given twice"):
+        load_site(_write(tmp_path, dup, "dup.geojson"))
+    latin = text.replace("{", '{"name": "caf\u00e9", ', 1).encode("latin-1")
+    with pytest.raises(SiteError, match="not UTF-8"):
+        load_site(_write(tmp_path, latin, "latin.geojson"))

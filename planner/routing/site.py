@@ -299,6 +299,16 @@ def site_from_geojson(data: Any, file: str = "<geojson>", name: str = "site") ->
     return Site(name, frame, boundary_local, tuple(obstacles), tuple(hazards), base)
 
 
+def _no_duplicate_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    # json keeps the last of two equal keys silently; a map read half is not an answer
+    out: dict[str, Any] = {}
+    for k, v in pairs:
+        if k in out:
+            raise ValueError(f"key {k!r} given twice in one object; keep one")
+        out[k] = v
+    return out
+
+
 def load_site(path: str | Path) -> Site:
     """Read a site map GeoJSON file (see the module docstring for its format).
 
@@ -308,12 +318,18 @@ def load_site(path: str | Path) -> Site:
     p = Path(path)
     if not p.is_file():
         raise SiteError(str(p), "", "no such file")
+    from planner.yamlio import YamlFileError, read_text
+
     try:
-        data = json.loads(p.read_text(encoding="utf-8"))
+        # strict text: UTF-8 with or without a BOM, no binary, no other encoding
+        text = read_text(p)
+        data = json.loads(text, object_pairs_hook=_no_duplicate_keys)
+    except YamlFileError as exc:
+        raise SiteError(str(p), "", exc.problem, exc.hint) from exc
     except json.JSONDecodeError as exc:
         raise SiteError(
             str(p), "", f"JSON syntax error at line {exc.lineno}, column {exc.colno}: {exc.msg}"
         ) from exc
-    except (OSError, UnicodeDecodeError) as exc:
-        raise SiteError(str(p), "", f"cannot read: {exc}") from exc
+    except (ValueError, RecursionError) as exc:  # a repeated key; absurd nesting
+        raise SiteError(str(p), "", str(exc)) from exc
     return site_from_geojson(data, str(p), p.stem)
