@@ -224,7 +224,9 @@ def load_arm(name_or_path: str | Path, overrides: Mapping[str, Any] | None = Non
     """Load an arm description (see :func:`load_model`)."""
     model = load_model(name_or_path, overrides)
     if not isinstance(model, ArmModel):
-        raise ModelFileError(str(name_or_path), "kind", f"is a {model.kind}, an arm was expected")
+        raise ModelFileError(
+            str(name_or_path), "kind", f"is a {model.kind} model, an arm was expected"
+        )
     return model
 
 
@@ -235,6 +237,6 @@ def load_vehicle(
     model = load_model(name_or_path, overrides)
     if not isinstance(model, VehicleModel):
         raise ModelFileError(
-            str(name_or_path), "kind", f"is a {model.kind}, a vehicle was expected"
+            str(name_or_path), "kind", f"is an {model.kind} model, a vehicle was expected"
         )
     return model
