@@ -191,5 +191,17 @@ def _problem(exc: ModelFileError, key: str) -> str:
     lines = text.split("; ")
     if key:
         mine = [ln for ln in lines if ln.startswith((f"{key}: ", f"{key}."))] or lines
-        lines = [ln.removeprefix(f"{key}: ").removeprefix(f"{key}.value: ") for ln in mine]
+        lines = [_strip_path(ln, key) for ln in mine]
     return "; ".join(lines)
+
+
+def _strip_path(line: str, key: str) -> str:
+    # "joints.spindle.motor.V_max_V: problem" for the override "joints.2.motor.V_max_V": the
+    # model names list items, the override may index them; either way the same field
+    head, sep, rest = line.partition(": ")
+    if not sep or " " in head:
+        return line
+    head = head.removesuffix(".value")
+    h, k = head.split("."), key.split(".")
+    same = len(h) == len(k) and all(a == b or b.isdigit() for a, b in zip(h, k, strict=True))
+    return rest if same else line

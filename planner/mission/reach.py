@@ -54,10 +54,14 @@ class Unreachable:
         """ "B1 is 262 m from the base, beyond the 150 m radio range" (and the fix)."""
         what = "radio range" if self.kind == "radio" else "tether length"
         return (
-            f"{self.point_id} is {self.distance_m:.0f} m from the base, beyond the "
-            f"{self.range_m:.0f} m {what}; move the point closer, or set comms.range_m if the "
+            f"{self.point_id} is {_m(self.distance_m)} m from the base, beyond the "
+            f"{_m(self.range_m)} m {what}; move the point closer, or set comms.range_m if the "
             f"{'radio reaches' if self.kind == 'radio' else 'tether is'} further"
         )
+
+
+def _m(x: float) -> str:
+    return f"{x:.0f}" if abs(x) >= 10 else f"{x:.3g}"
 
 
 def comms_unreachable(prep: Prepared) -> list[Unreachable]:
