@@ -235,7 +235,7 @@ finite_or_not = st.one_of(
 
 
 @settings(
-    max_examples=8,
+    max_examples=12,
     deadline=None,
     suppress_health_check=[HealthCheck.too_slow],
     derandomize=True,
@@ -249,7 +249,11 @@ def test_plan_answers_and_writes_nothing_on_bad_input(changes: list[tuple[str, A
         p = Path(d) / "m.yaml"
         p.write_text(_yaml(data), encoding="utf-8")
         out = Path(d) / "out"
+        checked = RUNNER.invoke(app, ["check", str(p)])
+        _assert_answer(checked)
         res = RUNNER.invoke(app, ["plan", str(p), "--out", str(out), "--workers", "1"])
         _assert_answer(res, out)
         if res.exit_code in (0, 1):
             assert (out / "plan.json").is_file()
+        # check refuses exactly what plan refuses for input reasons
+        assert (checked.exit_code == 2) == (res.exit_code == 2), (checked.output, res.output)
