@@ -199,9 +199,12 @@ def _strip_path(line: str, key: str) -> str:
     # "joints.spindle.motor.V_max_V: problem" for the override "joints.2.motor.V_max_V": the
     # model names list items, the override may index them; either way the same field
     head, sep, rest = line.partition(": ")
+    if head == "(top level)":  # a check across fields of the model: the override is named
+        return rest
     if not sep or " " in head:
         return line
     head = head.removesuffix(".value")
     h, k = head.split("."), key.split(".")
-    same = len(h) == len(k) and all(a == b or b.isdigit() for a, b in zip(h, k, strict=True))
-    return rest if same else line
+    # the field itself, or the item holding it (a check across its fields: lower < upper)
+    within = len(h) <= len(k) and all(a == b or b.isdigit() for a, b in zip(h, k, strict=False))
+    return rest if within else line

@@ -272,6 +272,22 @@ def cases() -> list[tuple[str, bytes | str, str, str]]:
             "",
         )
     )
+    add(
+        (
+            "override_arm_payload_over_capacity.yaml",
+            good + "machines:\n  arm_overrides: {payload.default_kg: 50}\n",
+            "machines.arm_overrides.payload.default_kg",
+            "",
+        )
+    )
+    add(
+        (
+            "override_joint_limits_inverted.yaml",
+            good + "machines:\n  arm_overrides: {joints.1.lower: 0.5}\n",
+            "machines.arm_overrides.joints.1.lower",
+            "",
+        )
+    )
     # --- wrong types, bad values
     add(("wrong_type_depth.yaml", with_("points.0.depth_m", "deep"), "points.0.depth_m", ""))
     add(("wrong_type_points.yaml", with_("points", "A1"), "points", ""))
