@@ -283,3 +283,31 @@ def test_parent_not_writable_uses_a_temp_folder_inside(
     assert sorted(p.name for p in out.iterdir()) == [MARKER, "plan.json", "trajectories"]
     with pytest.raises(OutputFolderError, match="cannot be written"):
         publish_dir(tmp_path / "new", "plan", _writer({"plan.json": "1"}))
+
+
+def test_batch_out_never_takes_a_foreign_folder_or_file(tmp_path: Path) -> None:
+    study = {
+        "name": "outputs_batch",
+        "case_function": "batch_case_fns:drill_or_fail",
+        "axes": [{"path": "case.soil_torque_Nm", "values": [1.0, 2.0]}],
+    }
+    p = tmp_path / "study.yaml"
+    p.write_text(yaml.safe_dump(study, sort_keys=False), encoding="utf-8")
+    args = ["batch", str(p), "--workers", "0", "--no-progress", "--out"]
+    # the study's own folder (holds the study file): refused, the file kept
+    res = RUNNER.invoke(app, [*args, str(tmp_path)])
+    assert res.exit_code == 2 and "not empty" in res.output
+    assert p.is_file()
+    f = tmp_path / "results.txt"
+    f.write_text("keep")
+    res = RUNNER.invoke(app, [*args, str(f)])
+    assert res.exit_code == 2 and f.read_text() == "keep"
+    out = tmp_path / "out"
+    assert RUNNER.invoke(app, [*args, str(out)]).exit_code == 0
+    (out / "my_notes.txt").write_text("mine")
+    assert RUNNER.invoke(app, [*args, str(out)]).exit_code == 0  # resumed: nothing to do
+    assert (out / "my_notes.txt").read_text() == "mine"
+    # a killed run's temporary part file is removed by the next run
+    (out / "parts" / ".part-000099.parquet.tmp").write_bytes(b"half")
+    assert RUNNER.invoke(app, [*args, str(out)]).exit_code == 0
+    assert not (out / "parts" / ".part-000099.parquet.tmp").exists()
