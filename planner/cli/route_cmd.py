@@ -111,8 +111,13 @@ def register(app: typer.Typer) -> None:
         ] = False,
         comms: Annotated[str, typer.Option("--comms", help="radio, tether or none")] = "radio",
         time_budget: Annotated[
-            float, typer.Option("--time-budget", help="RRT* wall-clock cap, s")
-        ] = 2.0,
+            float | None,
+            typer.Option(
+                "--time-budget",
+                help="RRT* wall-clock cap, s (default: none; the iteration cap stops the search, "
+                "so the route does not depend on the machine's load)",
+            ),
+        ] = None,
         iterations: Annotated[
             int, typer.Option("--iterations", help="RRT* iteration cap (deterministic stop)")
         ] = 1500,
@@ -165,6 +170,14 @@ def register(app: typer.Typer) -> None:
                 f"{result.cusps} cusps, verified (min clearance "
                 f"{result.min_clearance_m:.2f} m) -> {json_out}"
             )
+            if result.stopped_by == "time_budget":  # the route may differ on another run
+                typer.echo(
+                    "note: the search stopped on --time-budget, not on --iterations: another "
+                    "run may give another route",
+                    err=True,
+                )
             return
+        if result.stopped_by == "time_budget":
+            typer.echo("note: the search stopped on --time-budget, not on --iterations", err=True)
         typer.echo(f"route not usable: {result.reason} -> {json_out}", err=True)
         raise typer.Exit(EXIT_INFEASIBLE)

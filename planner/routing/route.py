@@ -293,7 +293,7 @@ def plan_route(
     payload_kg: float = 0.0,
     margin_m: float = 0.5,
     tracking_allowance_m: float = 0.25,
-    time_budget_s: float = 2.0,
+    time_budget_s: float | None = None,
     max_iterations: int = 1500,
     seed: int = 1,
     sample_step_m: float = 0.25,
@@ -314,7 +314,8 @@ def plan_route(
         margin_m: clearance the footprint keeps from obstacles and the boundary, m.
         tracking_allowance_m: extra clearance the planner keeps for path-tracking error, m; also
             the offset allowed where the steering ramps across a curvature step.
-        time_budget_s: wall-clock cap of the RRT* search, s (a safety net: see ``max_iterations``).
+        time_budget_s: wall-clock cap of the RRT* search, s; None (the default): none, the
+            iteration cap alone stops it, so the route never depends on the machine's load.
         max_iterations: RRT* iteration cap; a search that stops on it is deterministic.
         seed: OMPL's random seed (≥ 1).
         sample_step_m: spacing of the output path samples, m (≤ 0.5).
@@ -330,7 +331,9 @@ def plan_route(
         raise InputError(f"sample_step_m = {sample_step_m}", "use a value in (0, 0.5] m")
     if margin_m < 0 or tracking_allowance_m < 0 or payload_kg < 0:
         raise InputError("margin_m, tracking_allowance_m and payload_kg must be ≥ 0")
-    if time_budget_s <= 0 or max_iterations < 1:
+    if time_budget_s is None:
+        time_budget_s = math.inf
+    if not time_budget_s > 0 or max_iterations < 1:
         raise InputError("time_budget_s must be > 0 and max_iterations ≥ 1")
     if payload_kg > vehicle.mass.payload_capacity_kg.v + 1e-9:
         raise InputError(
