@@ -115,7 +115,8 @@ def check_output_dir(target: Path, kind: str, force: bool = False) -> None:
 
     Raises:
         OutputFolderError: ``target`` is a file (or a link to one), or a non-empty folder that
-            is not an earlier output of ``kind`` and ``force`` is not set.
+            is not an earlier output of ``kind`` and ``force`` is not set, or holds an output
+            of another kind (``force`` or not).
     """
     target = Path(target)
     if target.is_symlink() and not target.is_dir():
@@ -124,22 +125,23 @@ def check_output_dir(target: Path, kind: str, force: bool = False) -> None:
         raise OutputFolderError(
             target, "is an existing file, not a folder", "give a folder (new or an earlier output)"
         )
-    if not target.is_dir() or force:
+    if not target.is_dir():
         return
     marker = _read_marker(target)
-    if marker is not None and marker.get("kind") == kind:
+    if marker is not None and marker.get("kind") != kind:
+        raise OutputFolderError(  # its marker lists another output's files: not merged
+            target,
+            f"holds a {marker.get('kind')} output, not a {kind} output",
+            "give another folder",
+        )
+    if marker is not None or force:
         return
     entries = sorted(p.name for p in target.iterdir() if not p.name.startswith(_INSIDE))
     if entries:
         shown = ", ".join(entries[:3]) + (", ..." if len(entries) > 3 else "")
-        what = (
-            f"holds a {marker.get('kind')} output, not a {kind} output"
-            if marker is not None
-            else f"is not empty ({shown}) and is not an earlier {kind} output (no {MARKER})"
-        )
         raise OutputFolderError(
             target,
-            what,
+            f"is not empty ({shown}) and is not an earlier {kind} output (no {MARKER})",
             "give a new or empty folder, or --force to add the output beside what is there "
             "(no existing file is removed)",
         )
@@ -296,9 +298,7 @@ def publish_dir(
 def _move_in(
     tmp: Path, target: Path, kind: str, files: list[str], dirs: list[str]
 ) -> PublishedOutput:
-    marker = _read_marker(target)
-    if marker is not None and marker.get("kind") != kind:
-        marker = None  # another kind's output: its files are not ours to replace
+    marker = _read_marker(target)  # of this kind (check_output_dir refused another)
     ours = {f for f in _listed(marker, "files") if _safe_rel(f)}
     our_dirs = {d for d in _listed(marker, "folders") if _safe_rel(d)}
     for rel in [*dirs, *files]:

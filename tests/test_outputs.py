@@ -115,6 +115,9 @@ def test_existing_file_and_other_kind_refused(tmp_path: Path) -> None:
     publish_dir(other, "dataset", _writer({"a.csv": "1"}))
     with pytest.raises(OutputFolderError, match="dataset output"):
         check_output_dir(other, "plan")
+    with pytest.raises(OutputFolderError, match="dataset output"):  # not merged, even forced
+        publish_dir(other, "plan", _writer({"plan.json": "1"}), force=True)
+    assert sorted(p.name for p in other.iterdir()) == [MARKER, "a.csv"]
 
 
 def test_a_failing_writer_changes_nothing(tmp_path: Path) -> None:
