@@ -314,3 +314,35 @@ def test_batch_out_never_takes_a_foreign_folder_or_file(tmp_path: Path) -> None:
     (out / "parts" / ".part-000099.parquet.tmp").write_bytes(b"half")
     assert RUNNER.invoke(app, [*args, str(out)]).exit_code == 0
     assert not (out / "parts" / ".part-000099.parquet.tmp").exists()
+
+
+def test_a_run_stopped_while_moving_files_in_leaves_every_file_listed(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    out = tmp_path / "o"
+    publish_dir(out, "plan", _writer({"plan.json": "1", "trajectories/old.csv": "x"}))
+    (out / "notes.txt").write_text("mine")
+    real_replace = os.replace
+    calls = {"n": 0}
+
+    def replace_then_die(src: Any, dst: Any) -> None:
+        if str(dst).endswith("new.csv") and not calls["n"]:
+            calls["n"] += 1
+            raise KeyboardInterrupt  # as a signal arriving between two moves
+        real_replace(src, dst)
+
+    monkeypatch.setattr(os, "replace", replace_then_die)
+    with pytest.raises(KeyboardInterrupt):
+        publish_dir(out, "plan", _writer({"plan.json": "2", "trajectories/new.csv": "y"}))
+    monkeypatch.setattr(os, "replace", real_replace)
+    listed = set(json.loads((out / MARKER).read_text())["files"])
+    on_disk = {k for k in _files(out) if k not in (MARKER, "notes.txt")}
+    assert on_disk <= listed  # every file of the tool is still known as the tool's
+    publish_dir(out, "plan", _writer({"plan.json": "3", "trajectories/new.csv": "z"}))
+    assert _files(out) == {
+        MARKER: (out / MARKER).read_bytes(),
+        "notes.txt": b"mine",
+        "plan.json": b"3",
+        "trajectories/new.csv": b"z",
+    }
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["o"]
