@@ -90,9 +90,17 @@ def describe_validation_error(
             msg = f"required field missing{desc}"
         elif err["type"] == "finite_number":
             msg = f"must be a finite number, got {err.get('input')!r}"
+        elif err["type"] in ("model_type", "dict_type"):
+            model = _model_at(root, loc)
+            if model is not None:  # "a valid dictionary or instance of ExplicitSoil"
+                msg = f"should be a mapping of {', '.join(model.model_fields)}"
         first = first or path
         items[(path, msg)] = None
-    return first, list(items)
+    # the branches of one union at one field: one item, "should be A, or B"
+    merged: dict[str, list[str]] = {}
+    for path, msg in items:
+        merged.setdefault(path, []).append(msg)
+    return first, [(path, ", or ".join(msgs)) for path, msgs in merged.items()]
 
 
 def validation_text(items: list[tuple[str, str]]) -> str:
