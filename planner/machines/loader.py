@@ -20,7 +20,6 @@ import os
 from collections.abc import Mapping
 from pathlib import Path
 
-import yaml
 from pydantic import ValidationError
 
 from planner.data import data_dir
@@ -29,6 +28,7 @@ from planner.errors import ModelFileError
 from planner.machines.paths import PathError, resolve_parent
 from planner.machines.schema import ArmModel, VehicleModel
 from planner.machines.validation import format_validation_error
+from planner.yamlio import load_yaml
 
 __all__ = [
     "apply_overrides",
@@ -65,22 +65,13 @@ def bundled_models() -> list[str]:
 
 
 def read_yaml(path: Path) -> object:
-    """Read a YAML file; syntax errors name the line and column.
+    """Read a YAML file strictly (:func:`planner.yamlio.load_yaml`: UTF-8 with or without a
+    BOM, no duplicate keys, YAML 1.2 numbers); errors name the file, line and column.
 
     Raises:
-        ModelFileError: the file is missing or is not valid YAML.
+        ModelFileError: the file is missing, not UTF-8 text or not valid YAML.
     """
-    if not path.is_file():
-        raise ModelFileError(str(path), "", "no such file")
-    try:
-        with path.open(encoding="utf-8") as fh:
-            return yaml.safe_load(fh)
-    except yaml.MarkedYAMLError as exc:
-        mark = exc.problem_mark
-        where = f"line {mark.line + 1}, column {mark.column + 1}" if mark else "unknown place"
-        raise ModelFileError(str(path), "", f"YAML syntax error at {where}: {exc.problem}") from exc
-    except yaml.YAMLError as exc:
-        raise ModelFileError(str(path), "", f"YAML error: {exc}") from exc
+    return load_yaml(Path(path))
 
 
 def _resolve(name_or_path: str | Path, relative_to: Path | None = None) -> Path:
@@ -210,7 +201,9 @@ def load_arm(name_or_path: str | Path, overrides: Mapping[str, object] | None = 
     """Load an arm description (see :func:`load_model`)."""
     model = load_model(name_or_path, overrides)
     if not isinstance(model, ArmModel):
-        raise ModelFileError(str(name_or_path), "kind", f"is a {model.kind}, an arm was expected")
+        raise ModelFileError(
+            str(name_or_path), "kind", f"is a {model.kind} model, an arm was expected"
+        )
     return model
 
 
@@ -221,6 +214,6 @@ def load_vehicle(
     model = load_model(name_or_path, overrides)
     if not isinstance(model, VehicleModel):
         raise ModelFileError(
-            str(name_or_path), "kind", f"is a {model.kind}, a vehicle was expected"
+            str(name_or_path), "kind", f"is an {model.kind} model, a vehicle was expected"
         )
     return model

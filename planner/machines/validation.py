@@ -3,6 +3,10 @@
 Machine descriptions, mission files and batch studies all report a failed validation the same
 way: the path of the failing field (list items by name where the raw data gives them one), what
 is wrong, and for an unknown or missing field the keys allowed there or the field's description.
+A union that failed in every branch reports the branch that went deepest (the mapping the user
+meant: ``soil.torque_Nm: must be a finite number``), not also "should be 'dry_normal' or
+'rocky'" beside it; what is left of the branches at one field is one problem ("should be A, or
+B").
 """
 
 from __future__ import annotations
@@ -11,6 +15,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from pydantic import BaseModel, ValidationError
+from pydantic_core import ErrorDetails
 
 __all__ = ["Problem", "format_validation_error", "validation_problems"]
 
@@ -86,35 +91,61 @@ def _labels(loc: Sequence[int | str], data: object) -> list[str]:
     return out
 
 
+def _shadowed(raw: tuple[int | str, ...], others: list[tuple[int | str, ...]]) -> bool:
+    # a branch error of a union that another branch's error goes deeper than
+    key = tuple(p for p in raw if not _union_tag(p))
+    for o in others:
+        okey = tuple(p for p in o if not _union_tag(p))
+        deeper = len(okey) > len(key) and okey[: len(key)] == key
+        if deeper and any(_union_tag(p) for p in (*raw, *o)):
+            return True
+    return False
+
+
+def _message(err: ErrorDetails, loc: tuple[int | str, ...], model: type[BaseModel] | None) -> str:
+    kind = err["type"]
+    if kind == "finite_number":
+        return f"must be a finite number, got {err.get('input')!r}"
+    if model is not None and kind == "extra_forbidden":
+        parent = _model_at(model, loc[:-1])
+        allowed = sorted(parent.model_fields) if parent is not None else []
+        return f"unknown field; allowed here: {', '.join(allowed)}"
+    if model is not None and kind == "missing":
+        parent = _model_at(model, loc[:-1])
+        info = parent.model_fields.get(str(loc[-1])) if parent is not None and loc else None
+        desc = f" ({info.description})" if info is not None and info.description else ""
+        return f"required field missing{desc}"
+    if model is not None and kind in ("model_type", "dict_type"):
+        here = _model_at(model, loc)
+        if here is not None:  # not "a valid dictionary or instance of ExplicitSoil"
+            return f"should be a mapping of {', '.join(here.model_fields)}"
+    return str(err["msg"]).removeprefix("Value error, ")
+
+
 def validation_problems(
     exc: ValidationError, model: type[BaseModel] | None = None, data: object = None
 ) -> list[Problem]:
-    """The problems of ``exc``, in order, duplicates dropped.
+    """The problems of ``exc``, in order, duplicates dropped, one per field path.
 
     Args:
         exc: the error of ``model.model_validate(data)``.
-        model: the validated model: unknown fields then list the allowed keys, and missing
-            ones their description.
+        model: the validated model: unknown fields then list the allowed keys, missing ones
+            their description, a non-mapping the fields expected.
         data: the raw data: list items in paths then show their ``name``.
     """
-    out: list[Problem] = []
-    for err in exc.errors():
-        loc = _clean_loc(err["loc"], model)
+    errors = exc.errors()
+    raws = [tuple(err["loc"]) for err in errors]
+    merged: dict[str, list[str]] = {}
+    for raw, err in zip(raws, errors, strict=True):
+        if _shadowed(raw, raws):
+            continue
+        loc = _clean_loc(raw, model)
         path = ".".join(_labels(loc, data)) or "(top level)"
-        msg = str(err["msg"]).removeprefix("Value error, ")
-        if model is not None and err["type"] == "extra_forbidden":
-            parent = _model_at(model, loc[:-1])
-            allowed = sorted(parent.model_fields) if parent is not None else []
-            msg = f"unknown field; allowed here: {', '.join(allowed)}"
-        elif model is not None and err["type"] == "missing":
-            parent = _model_at(model, loc[:-1])
-            info = parent.model_fields.get(str(loc[-1])) if parent is not None and loc else None
-            desc = f" ({info.description})" if info is not None and info.description else ""
-            msg = f"required field missing{desc}"
-        problem = Problem(path, msg)
-        if problem not in out:
-            out.append(problem)
-    return out
+        msgs = merged.setdefault(path, [])
+        msg = _message(err, loc, model)
+        if msg not in msgs:
+            msgs.append(msg)
+    return [Problem(path, ", or ".join(msgs)) for path, msgs in merged.items()]
 
 
 def format_validation_error(

@@ -62,9 +62,11 @@ def validate_mission(data: RawTree, origin: str) -> Mission:
     try:
         return Mission.model_validate(data)
     except ValidationError as exc:
-        problems = validation_problems(exc, Mission)
+        problems = validation_problems(exc, Mission, data)
+        field = problems[0].path if problems else ""
         text = "; ".join(f"{p.path}: {p.message}" for p in problems)
-        raise MissionError(origin, problems[0].path if problems else "", text) from exc
+        # the path once: "FILE: base.lon_deg: problem", not "FILE: base.lon_deg: base.lon_deg: ..."
+        raise MissionError(origin, field, text.removeprefix(f"{field}: ")) from exc
 
 
 def load_mission(path: str | Path, overrides: Mapping[str, object] | None = None) -> Mission:

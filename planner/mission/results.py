@@ -137,7 +137,7 @@ class LegRecord(_Record):
     reason: str = Field(description="why it failed (empty when fine)")
     search_stopped_by: str | None = Field(
         description="what ended the route search; `time_budget` means the leg may differ from "
-        "run to run (raise planning.route_time_budget_s to make it repeatable)"
+        "run to run (unset planning.route_time_budget_s to make it repeatable)"
     )
     trajectory: str = Field(description="its CSV, relative to plan.json")
 
