@@ -1,7 +1,7 @@
 """The import graph of the package: data flows one way through the stages, the library never
 imports the CLI, and no module imports itself back through others.
 
-Stages, lowest first: errors/data/jsonio → machines → dynamics → sim → trajectory, routing →
+Stages, lowest first: errors/data/jsonio/yamlio/outputs/procs → machines → dynamics → sim → trajectory, routing →
 mission → batch; ident beside the model stages, cli on top. Every import counts, including
 those inside functions (they hide circles); imports guarded by ``TYPE_CHECKING`` do not (they
 exist for the type checker only).
@@ -22,18 +22,21 @@ ALLOWED: dict[str, set[str]] = {
     "errors": set(),
     "data": {"errors"},
     "jsonio": set(),
+    "yamlio": {"errors"},
+    "outputs": {"errors"},
+    "procs": set(),
     "gis": {"errors"},
-    "machines": {"errors", "data"},
+    "machines": {"errors", "data", "yamlio"},
     "dynamics": {"errors", "data", "machines"},
     "sim": {"errors", "data", "machines", "dynamics"},
     "trajectory": {"errors", "data", "machines", "dynamics", "sim"},
-    "routing": {"errors", "data", "gis", "machines", "dynamics"},
+    "routing": {"errors", "data", "yamlio", "gis", "machines", "dynamics"},
     "export": {"errors", "data", "machines", "dynamics", "trajectory"},
-    "mission": {"errors", "data", "jsonio", "gis", "machines", "dynamics", "trajectory",
-                "routing"},
-    "batch": {"errors", "data", "jsonio", "gis", "machines", "dynamics", "sim", "trajectory",
-              "routing", "mission"},
-    "ident": {"errors", "data", "jsonio", "machines", "dynamics", "sim", "trajectory"},
+    "mission": {"errors", "data", "jsonio", "yamlio", "outputs", "procs", "gis", "machines",
+                "dynamics", "trajectory", "routing"},
+    "batch": {"errors", "data", "jsonio", "yamlio", "outputs", "procs", "gis", "machines",
+              "dynamics", "sim", "trajectory", "routing", "mission"},
+    "ident": {"errors", "data", "jsonio", "yamlio", "machines", "dynamics", "sim", "trajectory"},
 }  # fmt: skip
 KNOWN_EXCEPTIONS: set[tuple[str, str]] = set()
 """Edges allowed against the rule (none)."""

@@ -83,8 +83,8 @@ def test_no_point_reachable_is_infeasible_with_every_point_listed(tmp_path: Path
     p = _mission(tmp_path, ["B1", "C1"], 120.0)
     plan = plan_mission(load_mission(p), workers=1)
     assert not plan.feasible
-    assert sorted(v["where"] for v in plan.violations) == ["point B1", "point C1"]
-    assert all(v["constraint"] == "comms_range" for v in plan.violations)
+    assert sorted(v.where for v in plan.violations) == ["point B1", "point C1"]
+    assert all(v.constraint == "comms_range" for v in plan.violations)
     assert math.isfinite(plan.stage_time_s["total"])
 
 
