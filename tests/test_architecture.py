@@ -1,10 +1,10 @@
 """The import graph of the package: data flows one way through the stages, the library never
 imports the CLI, and no module imports itself back through others.
 
-Stages, lowest first: errors/data/jsonio/yamlio/outputs/procs → machines → dynamics → sim → trajectory, routing →
-mission → batch; ident beside the model stages, cli on top. Every import counts, including
-those inside functions (they hide circles); imports guarded by ``TYPE_CHECKING`` do not (they
-exist for the type checker only).
+Stages, lowest first: errors/data/jsonio/yamlio/outputs/procs → machines → dynamics → sim →
+trajectory, routing → mission → batch; ident beside the model stages, cli on top. Every import
+counts, including those inside functions (they hide circles); imports guarded by
+``TYPE_CHECKING`` do not (they exist for the type checker only).
 """
 
 from __future__ import annotations
