@@ -50,6 +50,7 @@ from planner.mission.legs import (
 from planner.mission.pool import move_pool
 from planner.mission.poses import StopPose, load_mount
 from planner.mission.prepare import Pose, Prepared, prepare_mission
+from planner.mission.reach import keep_points, no_stop_cause
 from planner.mission.results import (
     ActivityRecord,
     BindingRecord,
@@ -302,16 +303,8 @@ def _no_stop_violations(prep: Prepared) -> list[Violation]:
     out = []
     for s in prep.stops:
         if not s.candidates:
-            why = ", ".join(f"{k}: {v}" for k, v in s.refused.items() if v)
-            out.append(
-                Violation(
-                    "stop_pose",
-                    f"point {s.point_id}",
-                    f"no vehicle stop puts the point in the arm's reach without hitting the site "
-                    f"limits or another point (headings refused by {why}); move the point or "
-                    f"other points, or lower safety margins",
-                )
-            )
+            constraint, message = no_stop_cause(prep, s)  # e.g. beyond the radio range
+            out.append(Violation(constraint, f"point {s.point_id}", message))
     return out
 
 
@@ -379,8 +372,13 @@ def plan_mission(
         router = default_router(prep, site_ctx)
     st.stop("prepare", t)
     violations = _no_stop_violations(prep)
-    if violations:
+    keep = [i for i, s in enumerate(prep.stops) if s.candidates]
+    if not keep:
+        st.times["total"] = time.perf_counter() - st.t0
         return _infeasible(prep, violations, st.times)
+    if violations:  # plan the points that have a stop; the others stay listed as violations
+        prep = keep_points(prep, keep)
+        mission = prep.mission
 
     say("scheduling")
     t = st.start()

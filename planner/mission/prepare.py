@@ -10,8 +10,9 @@ from numpy.typing import NDArray
 
 from planner.dynamics import RigidBody
 from planner.errors import InputError
-from planner.machines import ArmModel, VehicleModel, load_arm, load_vehicle
+from planner.machines import ArmModel, VehicleModel
 from planner.mission.cycle import AugerGeometry, auger_geometry
+from planner.mission.inputs import check_comms_station, load_mission_machines
 from planner.mission.poses import (
     ArmMount,
     StopSearch,
@@ -67,21 +68,18 @@ def prepare_mission(mission: Mission) -> Prepared:
 
     Raises:
         InputError: unreadable site/terrain/model, a point outside the site or on an obstacle,
-            a depth beyond the arm, a base outside the site.
+            a depth beyond the arm, a base outside the site; a
+            :class:`~planner.mission.inputs.MissionFieldError` for an override that makes a
+            machine invalid, an arm that does not suit the mode, a payload over a capacity,
+            radio or tether comms on a site without the operator station.
     """
     site = load_site(mission.site.map)
     terrain = (
         load_terrain(mission.site.terrain, site) if mission.site.terrain else flat_terrain(site)
     )
-    v_over: dict[str, object] = dict(mission.machines.vehicle_overrides)
-    if mission.comms.range_m is not None:
-        key = "comms.radio_range_m" if mission.comms.kind == "radio" else "comms.tether_length_m"
-        v_over[key] = {"value": mission.comms.range_m, "source": "mission file: comms.range_m"}
-    vehicle = load_vehicle(mission.machines.vehicle, v_over or None)
-    arm_name = mission.machines.arm or (
-        "auger_arm" if mission.mode == "onboard_auger" else "trailer_arm"
-    )
-    arm = load_arm(arm_name, mission.machines.arm_overrides or None)
+    check_comms_station(mission, site)  # the routing stage would refuse it mid-plan
+    # overrides blamed at their mission field; arm vs mode and payload capacities checked
+    vehicle, arm = load_mission_machines(mission)
     mount = load_mount(arm, mission.mount, mission.auger.drill_position_m)
     lon = np.array([p.lon_deg for p in mission.points])
     lat = np.array([p.lat_deg for p in mission.points])

@@ -15,7 +15,7 @@ import json
 from pathlib import Path
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, JsonValue, model_validator
+from pydantic import BaseModel, ConfigDict, Field, JsonValue, field_validator, model_validator
 
 __all__ = [
     "SOIL_PRESETS",
@@ -45,7 +45,9 @@ SOIL_PRESETS: dict[str, tuple[float, float]] = {
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # allow_inf_nan=False: every number of a mission is finite; .inf / .nan in any field is
+    # refused naming that field (NaN would otherwise pass every bound check, inf many)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class ExplicitSoil(_Strict):
@@ -304,12 +306,14 @@ class MountSpec(_Strict):
 class PlanningSpec(_Strict):
     """How hard the planner works."""
 
-    route_time_budget_s: float = Field(
-        default=20.0,
+    route_time_budget_s: float | None = Field(
+        default=None,
         gt=0.0,
-        le=120.0,
-        description="OMPL wall-time safety limit per drive leg, s; the iteration cap normally "
-        "stops the search first, which keeps the plan independent of machine load",
+        le=3600.0,
+        description="wall-clock cap of the route search per drive leg, s; null (the default): "
+        "none, the iteration cap alone stops the search, so the plan never depends on the "
+        "machine's load. A leg stopped by a cap you set says so (plan.json: "
+        "legs[].search_stopped_by = time_budget)",
     )
     route_max_iterations: int = Field(
         default=600,
@@ -366,13 +370,14 @@ class Mission(_Strict):
     )
     planning: PlanningSpec = Field(default_factory=PlanningSpec)
 
-    @model_validator(mode="after")
-    def _check(self) -> Mission:
-        ids = [p.id for p in self.points]
+    @field_validator("points")
+    @classmethod
+    def _unique_ids(cls, points: list[SamplePoint]) -> list[SamplePoint]:
+        ids = [p.id for p in points]
         dup = sorted({i for i in ids if ids.count(i) > 1})
         if dup:
             raise ValueError(f"point ids must be unique; repeated: {dup}")
-        return self
+        return points
 
     @property
     def samples_per_trip(self) -> int | None:
