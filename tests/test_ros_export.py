@@ -133,6 +133,13 @@ def test_sqlite_bag_and_rewrite_rules(tmp_path: Path) -> None:
     with pytest.raises(InputError, match="not a bag planner wrote"):
         write_rosbag(ros, mine)
     assert (mine / "notes.txt").read_text() == "keep me"
+    # a file added to a bag we wrote is kept, and the bag is not replaced
+    (out / "notes.txt").write_text("mine")
+    with pytest.raises(InputError, match="did not write: notes.txt"):
+        write_rosbag(ros, out)
+    assert (out / "notes.txt").read_text() == "mine" and any(
+        p.suffix == ".mcap" for p in out.iterdir()
+    )
     with pytest.raises(ValueError, match="increase"):
         RosTrajectory(("a",), np.array([0.0, 0.0]), np.zeros((2, 1)), np.zeros((2, 1)),
                       np.zeros((2, 1)))  # fmt: skip

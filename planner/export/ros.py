@@ -21,7 +21,6 @@ The bag holds, on ``/<arm>/joint_trajectory``, one JointTrajectory message (stam
 from __future__ import annotations
 
 import json
-import shutil
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -172,6 +171,18 @@ def _is_our_bag(path: Path) -> bool:
     return isinstance(custom, dict) and BAG_MARKER in custom
 
 
+def _bag_files(path: Path) -> list[str]:
+    """The storage files a bag's metadata.yaml lists (relative names)."""
+    import yaml
+
+    try:
+        doc = yaml.safe_load((path / "metadata.yaml").read_text(encoding="utf-8"))
+        rel = doc["rosbag2_bagfile_information"].get("relative_file_paths") or []
+    except (yaml.YAMLError, KeyError, TypeError, AttributeError, OSError):
+        return []
+    return [str(r) for r in rel if isinstance(r, str) and "/" not in r and r not in ("", "..")]
+
+
 def write_rosbag(
     traj: RosTrajectory,
     path: str | Path,
@@ -206,7 +217,18 @@ def write_rosbag(
                 f"{p} exists and is not a bag planner wrote",
                 "give a new folder name (a rosbag2 is a folder); nothing was changed",
             )
-        shutil.rmtree(p)
+        # remove only what the bag writer wrote (metadata.yaml and the bag's own storage
+        # files it lists); a file someone added to the folder is kept, and the bag refused
+        ours = {p / "metadata.yaml", *(p / f for f in _bag_files(p))}
+        extra = [q.name for q in p.iterdir() if q not in ours]
+        if extra:
+            raise InputError(
+                f"{p} holds files planner did not write: {', '.join(sorted(extra))}",
+                "move them out or give a new folder name; nothing was changed",
+            )
+        for q in ours:
+            q.unlink(missing_ok=True)
+        p.rmdir()
     ts = get_typestore(Stores.ROS2_HUMBLE)
     jt_t = ts.types["trajectory_msgs/msg/JointTrajectory"]
     jtp_t = ts.types["trajectory_msgs/msg/JointTrajectoryPoint"]
