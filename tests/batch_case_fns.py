@@ -1,4 +1,4 @@
-"""Case functions for tests/test_batch.py: the closed-form drilling case with a failure mode or a
+"""Case functions for tests/test_batch_*.py: the closed-form drilling case with a failure mode or a
 delay, so the batch mechanics (errors, dead workers, interruption) are tested on real numbers."""
 
 from __future__ import annotations

@@ -3,18 +3,32 @@ shared with machine files, and the shipped example data."""
 
 from __future__ import annotations
 
+import json
 import math
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
+import numpy as np
 import pytest
 import yaml
+from typer.testing import CliRunner
 
+from planner.cli.main import app
 from planner.data import example_mission, example_missions, missions_dir
 from planner.errors import InputError
 from planner.jsonio import json_clean, write_json
 from planner.machines.paths import expand_wildcards
-from planner.mission import MissionError, apply_mission_overrides, load_mission
+from planner.mission import (
+    MissionError,
+    apply_mission_overrides,
+    load_mission,
+    mission_json_schema,
+)
 from planner.mission.overrides import set_mission_value
+
+SITE_MAP = missions_dir() / "sites" / "hanford_200w.geojson"
+RUNNER = CliRunner()
 
 
 def _auger(tmp_path: Path, **changes: object) -> Path:
@@ -101,7 +115,6 @@ def test_examples_ship_with_the_package() -> None:
 
 
 def test_json_has_no_nan_and_is_written_whole(tmp_path: Path) -> None:
-    import numpy as np
 
     doc = {"a": math.nan, "b": [np.float64(1.5), np.int64(2)], "c": np.array([math.inf, 1.0])}
     assert json_clean(doc) == {"a": None, "b": [1.5, 2], "c": [None, 1.0]}
@@ -117,3 +130,130 @@ def test_a_wildcard_override_sets_every_point(tmp_path: Path) -> None:
     assert [p.depth_m for p in m.points] == pytest.approx([0.05] * len(m.points))
     with pytest.raises(MissionError, match="matches nothing"):
         load_mission(_auger(tmp_path, points=[]), {"points.*.depth_m": 0.05})
+
+
+def test_published_schema_is_up_to_date() -> None:
+    published = json.loads((missions_dir() / "mission.schema.json").read_text())
+    assert published == mission_json_schema(), (
+        "run write_mission_schema(Path('missions/mission.schema.json'))"
+    )
+
+
+def test_every_schema_field_is_documented() -> None:
+    schema = mission_json_schema()
+    missing = []
+    for name, d in schema["$defs"].items():
+        for field, spec in d.get("properties", {}).items():
+            if "description" not in spec and "$ref" not in spec and "allOf" not in spec:
+                missing.append(f"{name}.{field}")
+    for field, spec in schema["properties"].items():
+        if "description" not in spec and "$ref" not in spec:
+            missing.append(field)
+    assert not missing, missing
+
+
+def test_bundled_missions_load() -> None:
+    m = load_mission(missions_dir() / "auger_3x3.yaml")
+    assert m.mode == "onboard_auger" and len(m.points) == 9
+    assert m.points[2].soil_loads() == (5.1, 44.5)  # rocky, seed 8.1
+    a = load_mission(missions_dir() / "trailer_ablation.yaml")
+    assert a.mode == "trailer_ablation" and a.samples_per_trip is None
+
+
+def test_yaml_syntax_error_names_line_and_column(
+    tmp_path: Path, write_yaml: Callable[..., Path]
+) -> None:
+    p = write_yaml("name: x\nmode: onboard_auger\npoints: [\n  {id: a,\n")
+    res = RUNNER.invoke(app, ["check", str(p)])
+    assert res.exit_code == 2
+    assert "line" in res.output and "column" in res.output
+    assert "Traceback" not in res.output
+
+
+def test_unknown_field_lists_allowed_keys(
+    tmp_path: Path, mission_dict: Callable[..., dict[str, Any]], write_yaml: Callable[..., Path]
+) -> None:
+    data = mission_dict()
+    data["safety"] = {"obstacle_margn_m": 0.5}
+    with pytest.raises(MissionError) as exc:
+        load_mission(write_yaml(data))
+    assert exc.value.field == "safety.obstacle_margn_m"
+    assert "obstacle_margin_m" in str(exc.value)  # the allowed keys are listed
+
+
+def test_missing_field_and_bad_mode(
+    tmp_path: Path, mission_dict: Callable[..., dict[str, Any]], write_yaml: Callable[..., Path]
+) -> None:
+    data = mission_dict()
+    del data["base"]
+    data["mode"] = "drone"
+    with pytest.raises(MissionError) as exc:
+        load_mission(write_yaml(data))
+    text = str(exc.value)
+    assert "base: required field missing" in text
+    assert "onboard_auger" in text and "trailer_ablation" in text  # allowed values
+
+
+def test_bad_soil_and_duplicate_ids(
+    tmp_path: Path, mission_dict: Callable[..., dict[str, Any]], write_yaml: Callable[..., Path]
+) -> None:
+    data = mission_dict()
+    data["points"][0]["soil"] = "muddy"
+    with pytest.raises(MissionError, match=r"points\.0\.soil"):
+        load_mission(write_yaml(data))
+    data = mission_dict()
+    data["points"][1]["id"] = data["points"][0]["id"]
+    with pytest.raises(MissionError, match="unique"):
+        load_mission(write_yaml(data))
+
+
+def test_overrides_by_point_id(
+    tmp_path: Path, mission_dict: Callable[..., dict[str, Any]], write_yaml: Callable[..., Path]
+) -> None:
+    m = load_mission(write_yaml(mission_dict()), {"points.A2.depth_m": 0.05})
+    assert m.points[1].depth_m == 0.05
+    with pytest.raises(MissionError, match="no item"):
+        load_mission(write_yaml(mission_dict()), {"points.ZZ.depth_m": 0.05})
+
+
+@pytest.mark.parametrize(
+    ("lonlat", "words"),
+    [
+        ((-119.60, 46.5546), "outside the site boundary"),
+        # inside obstacle "tank vault 241-A", centre (-80, -20) m local
+        (None, "inside obstacle"),
+    ],
+)
+def test_point_off_site_or_on_obstacle_is_bad_input(
+    tmp_path: Path,
+    lonlat: tuple[float, float] | None,
+    words: str,
+    mission_dict: Callable[..., dict[str, Any]],
+    write_yaml: Callable[..., Path],
+) -> None:
+    from planner.routing.site import load_site
+
+    data = mission_dict()
+    if lonlat is None:
+        lon, lat = load_site(SITE_MAP).frame.to_lonlat(-80.0, -20.0)
+        lonlat = (float(lon), float(lat))
+    data["points"][0]["lon_deg"], data["points"][0]["lat_deg"] = lonlat
+    res = RUNNER.invoke(app, ["check", str(write_yaml(data))])
+    assert res.exit_code == 2, res.output
+    assert words in res.output and "points[0]" in res.output
+
+
+def test_depth_beyond_the_arm_is_bad_input(
+    tmp_path: Path, mission_dict: Callable[..., dict[str, Any]], write_yaml: Callable[..., Path]
+) -> None:
+    data = mission_dict()
+    data["points"][0]["depth_m"] = 0.20
+    res = RUNNER.invoke(app, ["check", str(write_yaml(data))])
+    assert res.exit_code == 2
+    assert "0.140 m" in res.output and "depth_m" in res.output
+
+
+def test_check_accepts_the_bundled_mission() -> None:
+    res = RUNNER.invoke(app, ["check", str(missions_dir() / "auger_3x3.yaml")])
+    assert res.exit_code == 0, res.output
+    assert "9 points" in res.output
