@@ -135,7 +135,7 @@ def test_sqlite_bag_and_rewrite_rules(tmp_path: Path) -> None:
     assert (mine / "notes.txt").read_text() == "keep me"
     # a file added to a bag we wrote is kept, and the bag is not replaced
     (out / "notes.txt").write_text("mine")
-    with pytest.raises(InputError, match="did not write: notes.txt"):
+    with pytest.raises(InputError, match=r"did not write: notes\.txt"):
         write_rosbag(ros, out)
     assert (out / "notes.txt").read_text() == "mine" and any(
         p.suffix == ".mcap" for p in out.iterdir()
