@@ -26,20 +26,36 @@ of motion (gravity makes them differ) we require that corner to be within V_b an
   takes to respond, and over several control periods (a documented choice: with La = 0 the
   model itself does not limit jerk).
 
-M(q), g(q) and the Coriolis coefficients come from the seed's closed forms (one casadi call)
-and are recomputed only when the arm has moved more than ``refresh_rad`` / ``refresh_m`` on some
-joint since the last time (the margin covers the change of M and g within that distance).
+M(q), g(q) and the Coriolis coefficients come from the seed's closed forms and are recomputed
+only when the arm has moved more than ``refresh_rad`` / ``refresh_m`` on some joint since the
+last time (the margin covers the change of M and g within that distance). The whole derivation
+(closed forms and the limit formulas above) is one casadi SX graph, translated once per
+:class:`OnlineMotion` into straight-line Python on floats: a refresh costs a few µs instead of a
+casadi call and some forty numpy operations (≈ 200 µs), so it does not make the control loop's
+tail. The numpy form (:meth:`OnlineMotion.limits_reference`) stays as the reference the tests
+compare with, and gives the error message when a motor cannot move its load.
+
+Feedback. A controller passes back either the returned set point (exact feedback) or the measured
+state. A measured state within ``resync_counts`` encoder counts (position) and ``resync_fraction``
+of the limits (velocity, acceleration) of the last set point is tracking error, which the joint
+controllers remove: the motion continues along its current plan (ruckig then only samples it).
+Beyond that the motion is re-planned from the measured state (``OnlineOutput.resynced``). A valid
+state never makes :meth:`OnlineMotion.step` raise: if ruckig cannot plan from it (a state a hair
+outside the limits just re-derived, rounding on a limit), the step recovers — the state clamped
+into the limits, then the previous limits, then the previous plan, then braking to rest — and
+says so in ``OnlineOutput.recovery`` (and counts it in ``OnlineMotion.recoveries``).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
-from ruckig import InputParameter, OutputParameter, Result, Ruckig
+from ruckig import ControlInterface, InputParameter, OutputParameter, Result, Ruckig, RuckigError
 
 from planner.dynamics.actuator import ActuatorSet
 from planner.dynamics.closed_form import casadi_dynamics, resolve_payload_kg
@@ -57,6 +73,7 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
+_AT_REST = 0.0  # the default target velocity/acceleration, recognised by identity (fast)
 
 
 @dataclass(frozen=True)
@@ -80,14 +97,22 @@ class MotionLimits:
     q_ref: FloatArray
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class OnlineOutput:
     """The next set point, each (n,) in joint units, and what is left of the motion.
+
+    A plain (not frozen) record: a frozen dataclass costs about 1 µs more to build, a third of
+    the 1 kHz step's budget.
 
     Attributes:
         q: position, m|rad. qd: velocity. qdd: acceleration.
         duration_s: time left until the target is reached (0 when there), s.
         finished: the target state is reached.
+        resynced: this step re-planned from the state passed in (it was farther from the last
+            set point than the tracking tolerance, or there was no last set point).
+        recovery: empty when ruckig planned from the state as given; otherwise what the step
+            did instead (``"clamped"``: the state clamped into the limits; ``"previous_limits"``;
+            ``"previous_plan"``: continued the last plan; ``"brake"``: braking to rest).
     """
 
     q: FloatArray
@@ -95,6 +120,104 @@ class OnlineOutput:
     qdd: FloatArray
     duration_s: float
     finished: bool
+    resynced: bool = False
+    recovery: str = ""
+
+
+_SX_BINARY = {
+    ca.OP_ADD: "{0} + {1}",
+    ca.OP_SUB: "{0} - {1}",
+    ca.OP_MUL: "{0} * {1}",
+    ca.OP_DIV: "{0} / {1}",
+    ca.OP_POW: "{0} ** {1}",
+    ca.OP_CONSTPOW: "{0} ** {1}",
+    ca.OP_FMIN: "min({0}, {1})",
+    ca.OP_FMAX: "max({0}, {1})",
+    ca.OP_ATAN2: "_m.atan2({0}, {1})",
+    ca.OP_HYPOT: "_m.hypot({0}, {1})",
+    ca.OP_COPYSIGN: "_m.copysign({0}, {1})",
+    ca.OP_LT: "float({0} < {1})",
+    ca.OP_LE: "float({0} <= {1})",
+    ca.OP_EQ: "float({0} == {1})",
+    ca.OP_NE: "float({0} != {1})",
+    ca.OP_IF_ELSE_ZERO: "({1} if {0} else 0.0)",
+}
+_SX_UNARY = {
+    ca.OP_ASSIGN: "{0}",
+    ca.OP_NEG: "-{0}",
+    ca.OP_SQ: "{0} * {0}",
+    ca.OP_TWICE: "2.0 * {0}",
+    ca.OP_INV: "1.0 / {0}",
+    ca.OP_SQRT: "_m.sqrt({0})",
+    ca.OP_SIN: "_m.sin({0})",
+    ca.OP_COS: "_m.cos({0})",
+    ca.OP_TAN: "_m.tan({0})",
+    ca.OP_EXP: "_m.exp({0})",
+    ca.OP_LOG: "_m.log({0})",
+    ca.OP_TANH: "_m.tanh({0})",
+    ca.OP_FABS: "abs({0})",
+    ca.OP_SIGN: "(0.0 if {0} == 0.0 else _m.copysign(1.0, {0}))",
+}
+
+
+def sx_to_python(f: ca.Function) -> Callable[..., tuple[list[float], ...]]:
+    """Straight-line Python (floats, ``math``) for a casadi SX Function of vector inputs.
+
+    The returned function takes one sequence of floats per input and returns one list per output
+    (its nonzeros, column-major). It computes what ``f`` computes, in the same order of
+    operations, without casadi's call overhead (≈ 10 µs): for the few hundred operations of a
+    3-joint arm's limits it runs in a few µs. Division by zero raises ``ZeroDivisionError``
+    where casadi would give ±inf.
+
+    Raises:
+        NotImplementedError: an operation outside the arithmetic set translated here.
+    """
+    n_in = [f.nnz_in(i) for i in range(f.n_in())]
+    outs = [["0.0"] * f.nnz_out(i) for i in range(f.n_out())]
+    lines = [f"def _fn({', '.join(f'x{i}' for i in range(len(n_in)))}):"]
+    for i, nn in enumerate(n_in):
+        if nn:
+            names = ", ".join(f"i{i}_{k}" for k in range(nn))
+            lines.append(f"    ({names},) = x{i}")
+    for k in range(f.n_instructions()):
+        op = f.instruction_id(k)
+        ins = f.instruction_input(k)
+        o = f.instruction_output(k)
+        if op == ca.OP_INPUT:
+            lines.append(f"    w{o[0]} = i{ins[0]}_{ins[1]}")
+        elif op == ca.OP_OUTPUT:
+            name = f"o{o[0]}_{o[1]}"
+            lines.append(f"    {name} = w{ins[0]}")
+            outs[o[0]][o[1]] = name
+        elif op == ca.OP_CONST:
+            c = float(f.instruction_constant(k))
+            lines.append(f"    w{o[0]} = {c!r}" if math.isfinite(c) else f"    w{o[0]} = float('{c}')")
+        elif op in _SX_BINARY:
+            lines.append(f"    w{o[0]} = " + _SX_BINARY[op].format(f"w{ins[0]}", f"w{ins[1]}"))
+        elif op in _SX_UNARY:
+            lines.append(f"    w{o[0]} = " + _SX_UNARY[op].format(f"w{ins[0]}"))
+        else:
+            raise NotImplementedError(f"casadi operation {op} in {f.name()}")
+    lines.append("    return (" + "".join("[" + ", ".join(o) + "], " for o in outs) + ")")
+    namespace: dict[str, object] = {"_m": math}
+    exec(compile("\n".join(lines), f"<{f.name()}>", "exec"), namespace)  # noqa: S102
+    fn = namespace["_fn"]
+    assert callable(fn)  # our own generated code, not user input
+    return fn
+
+
+def _as_floats(x: FloatArray | Sequence[float], n: int, name: str) -> list[float]:
+    """``x`` as a list of ``n`` floats (fast for 1-D float arrays), or InputError."""
+    if type(x) is np.ndarray and x.ndim == 1 and x.dtype == np.float64:
+        out: list[float] = x.tolist()
+    else:
+        try:
+            out = np.asarray(x, dtype=float).reshape(-1).tolist()
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"{name} must be {n} numbers, got {x!r}") from exc
+    if len(out) != n:
+        raise InputError(f"{name} must have {n} values, got {len(out)}")
+    return out
 
 
 class OnlineMotion:
@@ -110,6 +233,15 @@ class OnlineMotion:
             for acceleration), in (0, 1).
         refresh_rad, refresh_m: re-derive the limits when a revolute / prismatic joint has moved
             this far since they were derived.
+        resync_counts: a measured position within this many encoder counts (at the joint) of
+            the last set point is tracking error (see the module doc); 0 re-plans from every
+            state that differs from the last set point.
+        resync_fraction: the same for velocity and acceleration, as a fraction of the joint's
+            larger velocity / acceleration limit.
+
+    Attributes:
+        recoveries: steps that had to recover (``OnlineOutput.recovery`` non-empty).
+        resyncs: steps that re-planned from the state passed in.
 
     Raises:
         InputError: bad arguments or payload; an arm the closed forms do not cover.
@@ -124,6 +256,8 @@ class OnlineMotion:
         speed_fraction: float = 0.8,
         refresh_rad: float = 0.02,
         refresh_m: float = 0.005,
+        resync_counts: float = 4.0,
+        resync_fraction: float = 0.02,
     ) -> None:
         if not (math.isfinite(rate_hz) and rate_hz > 0.0):
             raise InputError(f"rate_hz must be > 0, got {rate_hz}")
@@ -133,6 +267,8 @@ class OnlineMotion:
             raise InputError(f"speed_fraction must be in (0, 1), got {speed_fraction}")
         if not (refresh_rad > 0.0 and refresh_m > 0.0):
             raise InputError("refresh_rad and refresh_m must be > 0")
+        if not (0.0 <= resync_counts < 1e6 and 0.0 <= resync_fraction < 1.0):
+            raise InputError("resync_counts must be in [0, 1e6) and resync_fraction in [0, 1)")
         self.arm = arm
         self.payload_kg = resolve_payload_kg(arm, payload_kg)
         self.rate_hz = float(rate_hz)
@@ -160,21 +296,150 @@ class OnlineMotion:
         allv = ca.vertcat(*[ca.vec(t) for t in terms])
         depends = np.array([bool(ca.depends_on(allv, q[j])) for j in range(n)])
         self._refresh = np.where(depends, self._refresh, np.inf)
+        # (joint, distance) of the joints whose motion can make the limits stale.
+        self._refresh_joints = [(j, float(d)) for j, d in enumerate(self._refresh) if depends[j]]
+        self._limits_fast = sx_to_python(self._limits_function(q, *terms))
+        # Tracking tolerances: position in encoder counts at the joint, the rest relative.
+        count = 2.0 * math.pi / (self.act.counts_per_rev * self.act.n)
+        self._tol_q: list[float] = (resync_counts * count).tolist()
+        self._resync_fraction = float(resync_fraction)
+        self._tol: list[float] = []  # (3n,): position, velocity, acceleration tolerances
+        self._range3n = range(3 * n)
         self._ruckig = Ruckig(n, self.dt_s)
         self._inp = InputParameter(n)
         self._out = OutputParameter(n)
         self._inp.min_position = self.lower.tolist()
         self._inp.max_position = self.upper.tolist()
+        self._lower_list: list[float] = self.lower.tolist()
+        self._upper_list: list[float] = self.upper.tolist()
+        self._zeros: list[float] = [0.0] * n
         self._limits: MotionLimits | None = None
+        self._previous: tuple[tuple[list[float], ...], list[float]] | None = None
+        self._lim_lists: tuple[list[float], ...] = ()
+        self._q_ref: list[float] = []
         self._target: tuple[list[float], list[float], list[float]] | None = None
+        # The last set point (position, velocity, acceleration lists) and its plan's duration.
+        self._set_point: list[float] | None = None  # (3n,): position, velocity, acceleration
+        self._set_q: list[float] = []  # (n,): the position part
+        self._duration_s = 0.0
+        self.recoveries = 0
+        self.resyncs = 0
 
     # -- limits ----------------------------------------------------------------------------
+    def _limits_function(self, q: ca.SX, M: ca.SX, g: ca.SX, C: ca.SX) -> ca.Function:
+        """The limits of :meth:`limits_reference` as one SX Function q → (v+, v−, a+, a−, j, ok).
+
+        ``ok`` is the smallest of the quantities the reference checks for > 0 (voltage and
+        torque left after the load, in both passes, and the accelerations): when it is not
+        > 0 the reference is called to raise its error.
+        """
+        a = self.act
+        n = self.dof
+        ne = a.n * a.efficiency
+        k = a.Ra / a.Km
+        Vb = a.V_max_V * (1.0 - self.margin)
+        Tb = a.Km * a.I_peak_A * (1.0 - self.margin)
+        emf = a.Kb * a.n
+        v_noload = a.no_load_speed_rad_per_s / a.n
+        kv_pos = emf + k * a.viscous_pos * a.n
+        kv_neg = emf + k * a.viscous_neg * a.n
+        J = [a.J_motor_kg_m2[i] + M[i, i] / (a.n[i] * ne[i]) for i in range(n)]
+        gm = [g[i] / ne[i] for i in range(n)]
+        E: list[ca.SX | float] = [0.0] * n
+        checks: list[ca.SX] = []
+        vp: list[ca.SX] = []
+        vn: list[ca.SX] = []
+        ap: list[ca.SX] = []
+        an: list[ca.SX] = []
+        for _pass in range(2):
+            vp, vn, ap, an = [], [], [], []
+            for i in range(n):
+                W_pos = Vb[i] - k[i] * (gm[i] + a.coulomb_pos_Nm[i] + E[i])
+                W_neg = Vb[i] + k[i] * (gm[i] + a.coulomb_neg_Nm[i] - E[i])
+                T_pos = Tb[i] - (gm[i] + a.coulomb_pos_Nm[i] + E[i])
+                T_neg = Tb[i] + (gm[i] + a.coulomb_neg_Nm[i] - E[i])
+                checks += [W_pos, W_neg, T_pos, T_neg]
+                v_pos = ca.fmin(self.speed_fraction * W_pos / kv_pos[i], v_noload[i])
+                v_neg = ca.fmin(self.speed_fraction * W_neg / kv_neg[i], v_noload[i])
+                vp.append(v_pos)
+                vn.append(v_neg)
+                ap.append(
+                    ca.fmin(
+                        (W_pos - kv_pos[i] * v_pos) / (k[i] * J[i] * a.n[i]),
+                        (T_pos - a.viscous_pos[i] * a.n[i] * v_pos) / (J[i] * a.n[i]),
+                    )
+                )
+                an.append(
+                    ca.fmin(
+                        (W_neg - kv_neg[i] * v_neg) / (k[i] * J[i] * a.n[i]),
+                        (T_neg - a.viscous_neg[i] * a.n[i] * v_neg) / (J[i] * a.n[i]),
+                    )
+                )
+            if _pass == 0:
+                A = [ca.fmax(ap[j], an[j]) for j in range(n)]
+                Vel = [ca.fmax(vp[j], vn[j]) for j in range(n)]
+                E = []
+                for i in range(n):
+                    e: ca.SX | float = 0.0
+                    for j in range(n):
+                        if j != i:
+                            e = e + ca.fabs(M[i, j]) * A[j]
+                        for kk in range(n):
+                            e = e + ca.fabs(C[i, j + n * kk]) * Vel[j] * Vel[kk]
+                    E.append(e / ne[i])
+        checks += ap + an
+        ok = checks[0]
+        for c in checks[1:]:
+            ok = ca.fmin(ok, c)
+        tau_elec = np.where(a.Ra > 0.0, a.La / np.where(a.Ra > 0.0, a.Ra, 1.0), 0.0)
+        jerk = []
+        for i in range(n):
+            tau_mech = J[i] * a.Ra[i] / (a.Km[i] * a.Kb[i])
+            t_ramp = ca.fmax(ca.fmax(tau_mech, tau_elec[i]), 4.0 * self.dt_s)
+            jerk.append(ca.fmax(ap[i], an[i]) / t_ramp)
+        return ca.Function(
+            "online_limits",
+            [q],
+            [ca.vertcat(*vp), ca.vertcat(*vn), ca.vertcat(*ap), ca.vertcat(*an)]
+            + [ca.vertcat(*jerk), ok],
+        )
+
     def limits_at(self, q: FloatArray) -> MotionLimits:
         """The motor-derived limits at configuration ``q`` ((n,), m|rad); see the module doc.
 
         Raises:
             InfeasibleError: a joint whose motor cannot move its load in some sense at all
                 (gravity and friction take the whole V_max or I_peak).
+        """
+        ql = _as_floats(q, self.dof, "q")
+        lists = self._limit_lists(ql)
+        return MotionLimits(
+            v_max=np.array(lists[0]),
+            v_min=np.array(lists[1]),
+            a_max=np.array(lists[2]),
+            a_min=np.array(lists[3]),
+            j_max=np.array(lists[4]),
+            q_ref=np.array(ql),
+        )
+
+    def _limit_lists(self, ql: list[float]) -> tuple[list[float], ...]:
+        """(v_max, v_min, a_max, a_min, j_max) lists at ``ql``, fast; the reference raises."""
+        try:
+            vp, vn, ap, an, jerk, ok = self._limits_fast(ql)
+        except ArithmeticError:
+            ok = [-1.0]
+        if not ok[0] > 0.0:  # also NaN
+            ref = self.limits_reference(np.array(ql))
+            return tuple(
+                x.tolist() for x in (ref.v_max, ref.v_min, ref.a_max, ref.a_min, ref.j_max)
+            )
+        return vp, [-v for v in vn], ap, [-x for x in an], jerk
+
+    def limits_reference(self, q: FloatArray) -> MotionLimits:
+        """:meth:`limits_at` in numpy, step by step (the reference; slower, ≈ 200 µs).
+
+        Raises:
+            InfeasibleError: as :meth:`limits_at`, naming the joint and the sense.
         """
         a = self.act
         qv = np.asarray(q, dtype=float).reshape(-1)
@@ -247,16 +512,42 @@ class OnlineMotion:
     @property
     def limits(self) -> MotionLimits | None:
         """The limits in use (None before the first :meth:`step`)."""
+        if self._limits is None and self._lim_lists:
+            v_max, v_min, a_max, a_min, j_max = self._lim_lists
+            self._limits = MotionLimits(
+                v_max=np.array(v_max),
+                v_min=np.array(v_min),
+                a_max=np.array(a_max),
+                a_min=np.array(a_min),
+                j_max=np.array(j_max),
+                q_ref=np.array(self._q_ref),
+            )
         return self._limits
 
-    def _apply(self, lim: MotionLimits) -> None:
+    def _refresh_limits(self, ql: list[float]) -> None:
+        self._apply_lists(self._limit_lists(ql), ql)
+
+    def _apply_lists(self, lists: tuple[list[float], ...], q_ref: list[float]) -> None:
         inp = self._inp
-        inp.max_velocity = lim.v_max.tolist()
-        inp.min_velocity = lim.v_min.tolist()
-        inp.max_acceleration = lim.a_max.tolist()
-        inp.min_acceleration = lim.a_min.tolist()
-        inp.max_jerk = lim.j_max.tolist()
-        self._limits = lim
+        v_max, v_min, a_max, a_min, j_max = lists
+        inp.max_velocity = v_max
+        inp.min_velocity = v_min
+        inp.max_acceleration = a_max
+        inp.min_acceleration = a_min
+        inp.max_jerk = j_max
+        if self._lim_lists:
+            self._previous = (self._lim_lists, self._q_ref)
+        self._lim_lists = lists
+        self._q_ref = q_ref
+        self._limits = None  # built on demand by the property
+        f = self._resync_fraction
+        tol_v = [f * max(hi, -lo) for hi, lo in zip(v_max, v_min, strict=True)]
+        tol_a = [f * max(hi, -lo) for hi, lo in zip(a_max, a_min, strict=True)]
+        self._tol = self._tol_q + tol_v + tol_a
+
+    def _apply(self, lim: MotionLimits) -> None:
+        lists = (lim.v_max, lim.v_min, lim.a_max, lim.a_min, lim.j_max)
+        self._apply_lists(tuple(x.tolist() for x in lists), lim.q_ref.tolist())
 
     # -- the loop --------------------------------------------------------------------------
     def step(
@@ -265,55 +556,193 @@ class OnlineMotion:
         qd: FloatArray,
         qdd: FloatArray,
         q_target: FloatArray,
-        qd_target: FloatArray | float = 0.0,
-        qdd_target: FloatArray | float = 0.0,
+        qd_target: FloatArray | float = _AT_REST,
+        qdd_target: FloatArray | float = _AT_REST,
     ) -> OnlineOutput:
         """Advance one control period from the state (q, q̇, q̈) towards the target.
 
         All arguments (n,) in joint units (m|rad, /s, /s²); targets default to rest. Pass back
-        the returned state (or the measured one) at the next call.
+        the returned state or the measured one at the next call: a measured state within the
+        tracking tolerance of the last set point continues the current plan, one beyond it is
+        re-planned from (see the module doc). A finite state of the right size never raises;
+        when ruckig cannot plan from it the step recovers and says how (``recovery``).
 
         Raises:
-            InputError: a target outside the joint limits or a target velocity/acceleration
-                beyond the derived limits (ruckig reports the input invalid).
-            InfeasibleError: the motors cannot move the load (see :meth:`limits_at`).
+            InputError: a state that is not n finite numbers; a target outside the joint limits
+                or a target velocity/acceleration beyond the derived limits.
+            InfeasibleError: the motors cannot move the load at all (see :meth:`limits_at`).
         """
-        inp = self._inp
-        q_arr = np.asarray(q, dtype=float)
-        lim = self._limits
-        if lim is None or np.any(np.abs(q_arr - lim.q_ref) > self._refresh):
-            self._apply(self.limits_at(q_arr))
-        inp.current_position = q_arr.tolist()
-        inp.current_velocity = np.asarray(qd, dtype=float).tolist()
-        inp.current_acceleration = np.asarray(qdd, dtype=float).tolist()
-        target = (
-            np.asarray(q_target, dtype=float).tolist(),
-            np.broadcast_to(np.asarray(qd_target, dtype=float), (self.dof,)).tolist(),
-            np.broadcast_to(np.asarray(qdd_target, dtype=float), (self.dof,)).tolist(),
+        n = self.dof
+        nd = np.ndarray
+        # The common case inline (1-D float arrays); _as_floats converts and checks the rest.
+        ql = q.tolist() if type(q) is nd and q.ndim == 1 else _as_floats(q, n, "q")
+        vl = qd.tolist() if type(qd) is nd and qd.ndim == 1 else _as_floats(qd, n, "qd")
+        al = qdd.tolist() if type(qdd) is nd and qdd.ndim == 1 else _as_floats(qdd, n, "qdd")
+        qt = (
+            q_target.tolist()
+            if type(q_target) is nd and q_target.ndim == 1
+            else _as_floats(q_target, n, "q_target")
         )
-        if target != self._target:
-            self._set_target(target)
+        vt = self._zeros if qd_target is _AT_REST else self._as_target(qd_target, "qd_target")
+        at = self._zeros if qdd_target is _AT_REST else self._as_target(qdd_target, "qdd_target")
+        tgt = self._target
+        if tgt is None or qt != tgt[0] or vt != tgt[1] or at != tgt[2]:
+            self._set_target((qt, vt, at))
+        inp = self._inp
         out = self._out
-        res = self._ruckig.update(inp, out)
-        if res != Result.Working and res != Result.Finished:
-            raise InputError(
-                f"ruckig could not plan from q = {q_arr.tolist()} to {target[0]} ({res.name})",
-                "keep the target within the joint limits and its velocity/acceleration within "
-                "the derived limits (OnlineMotion.limits)",
+        sp = self._set_point
+        follow = False
+        if sp is not None:
+            cur = ql + vl + al
+            follow = cur == sp  # exact feedback
+            if not follow:
+                # Within the tracking tolerance of the last set point (a NaN fails the test).
+                follow = True
+                tol = self._tol
+                for i in self._range3n:
+                    if not abs(cur[i] - sp[i]) <= tol[i]:
+                        follow = False
+                        break
+        if follow:
+            out.pass_to_input(inp)
+            ql = self._set_q
+        else:
+            if len(ql) != n or len(vl) != n or len(al) != n:
+                raise InputError(f"q, qd and qdd must have {n} values each")
+            if not math.isfinite(sum(ql) + sum(vl) + sum(al)):
+                raise InputError(f"the state must be finite, got q={ql}, qd={vl}, qdd={al}")
+            self.resyncs += 1
+            inp.current_position = ql
+            inp.current_velocity = vl
+            inp.current_acceleration = al
+        if not self._lim_lists:
+            self._refresh_limits(ql)
+        else:
+            ref = self._q_ref
+            for i, dist in self._refresh_joints:
+                d = ql[i] - ref[i]
+                if d > dist or -d > dist:
+                    self._refresh_limits(ql)
+                    break
+        try:
+            res = self._ruckig.update(inp, out)
+        except RuckigError:
+            res = Result.Error
+        recovery = ""
+        if res.value < 0:
+            res, recovery = self._recover(ql, vl, al)
+        pos, vel, acc = out.new_position, out.new_velocity, out.new_acceleration
+        self._set_point = pos + vel + acc
+        self._set_q = pos
+        if out.new_calculation:
+            self._duration_s = out.trajectory.duration
+        if res.value == 1:  # Finished
+            return OnlineOutput(
+                np.array(pos), np.array(vel), np.array(acc), 0.0, True, not follow, recovery
             )
-        remaining = max(out.trajectory.duration - out.time, 0.0)
+        left = self._duration_s - out.time
         return OnlineOutput(
-            q=np.array(out.new_position),
-            qd=np.array(out.new_velocity),
-            qdd=np.array(out.new_acceleration),
-            duration_s=0.0 if res == Result.Finished else remaining,
-            finished=res == Result.Finished,
+            np.array(pos),
+            np.array(vel),
+            np.array(acc),
+            left if left > 0.0 else 0.0,
+            False,
+            not follow,
+            recovery,
+        )
+
+    def _as_target(self, x: FloatArray | float, name: str) -> list[float]:
+        if type(x) is float or type(x) is int:
+            return self._zeros if x == 0 else [float(x)] * self.dof
+        arr = np.asarray(x, dtype=float)
+        if arr.ndim == 0:
+            return [float(arr)] * self.dof
+        return _as_floats(arr, self.dof, name)
+
+    def _recover(self, ql: list[float], vl: list[float], al: list[float]) -> tuple[Result, str]:
+        """Plan the step when ruckig could not from the state as given; see the module doc.
+
+        Raises:
+            InputError: the target itself is out of reach of the limits (not the state's fault).
+        """
+        self.recoveries += 1
+        inp, out, rk = self._inp, self._out, self._ruckig
+
+        def attempt() -> Result | None:
+            try:
+                r = rk.update(inp, out)
+            except RuckigError:
+                return None
+            return r if r in (Result.Working, Result.Finished) else None
+
+        lists = self._lim_lists
+        v_max, v_min, a_max, a_min, _ = lists
+        shrink = 1.0 - 1e-9
+        lo, hi = self._lower_list, self._upper_list
+        inp.current_position = [min(max(x, lo[i]), hi[i]) for i, x in enumerate(ql)]
+        inp.current_velocity = [
+            min(max(x, shrink * v_min[i]), shrink * v_max[i]) for i, x in enumerate(vl)
+        ]
+        inp.current_acceleration = [
+            min(max(x, shrink * a_min[i]), shrink * a_max[i]) for i, x in enumerate(al)
+        ]
+        r = attempt()
+        if r is not None:
+            return r, "clamped"
+        prev = self._previous
+        if prev is not None:
+            current = (lists, self._q_ref)
+            self._apply_lists(*prev)
+            r = attempt()
+            if r is not None:
+                return r, "previous_limits"
+            sp = self._set_point
+            if sp is not None:
+                n = self.dof
+                inp.current_position = sp[:n]
+                inp.current_velocity = sp[n : 2 * n]
+                inp.current_acceleration = sp[2 * n :]
+                r = attempt()
+                if r is not None:
+                    return r, "previous_plan"
+            self._apply_lists(*current)
+        tgt = self._target
+        assert tgt is not None
+        vt, at_ = tgt[1], tgt[2]
+        if any(
+            not (v_min[i] <= vt[i] <= v_max[i] and a_min[i] <= at_[i] <= a_max[i])
+            for i in range(self.dof)
+        ):
+            raise InputError(
+                f"the target velocity {vt} / acceleration {at_} is beyond the derived limits "
+                f"at q = {ql}",
+                "keep the target within OnlineMotion.limits",
+            )
+        # Braking to rest (velocity interface) from the clamped state; ruckig can always do it.
+        inp.control_interface = ControlInterface.Velocity
+        inp.target_velocity = self._zeros
+        inp.target_acceleration = self._zeros
+        try:
+            r = attempt()
+        finally:
+            inp.control_interface = ControlInterface.Position
+            inp.target_velocity = vt
+            inp.target_acceleration = at_
+        if r is not None:
+            return Result.Working, "brake"
+        raise InfeasibleError(
+            "ruckig",
+            self.arm.name,
+            f"no motion could be planned from q = {ql}, qd = {vl}, qdd = {al}",
+            "report this state: every recovery failed",
         )
 
     def _set_target(self, target: tuple[list[float], list[float], list[float]]) -> None:
         qt = np.asarray(target[0])
         if qt.shape != (self.dof,) or not np.all(np.isfinite(qt)):
             raise InputError(f"q_target must be {self.dof} finite values, got {target[0]}")
+        if not all(math.isfinite(x) for x in target[1] + target[2]):
+            raise InputError("qd_target and qdd_target must be finite")
         bad = np.flatnonzero((qt < self.lower - 1e-12) | (qt > self.upper + 1e-12))
         if bad.size:
             j = int(bad[0])
