@@ -21,6 +21,7 @@ Usage: ``python benchmarks/online.py [--rounds 5] [--moves 6]``.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import statistics
 import time
@@ -116,10 +117,8 @@ def raw_ruckig_us(arm: ArmModel, states: Run) -> tuple[list[float], list[float]]
             goal_prev = goal
         t0 = clock()
         inp.current_position, inp.current_velocity, inp.current_acceleration = q, qd, qdd
-        try:
+        with contextlib.suppress(RuntimeError):
             rk.update(inp, out)
-        except RuntimeError:
-            pass
         replan.append(1e6 * (clock() - t0))
         t0 = clock()
         out.pass_to_input(inp)

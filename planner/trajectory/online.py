@@ -191,7 +191,9 @@ def sx_to_python(f: ca.Function) -> Callable[..., tuple[list[float], ...]]:
             outs[o[0]][o[1]] = name
         elif op == ca.OP_CONST:
             c = float(f.instruction_constant(k))
-            lines.append(f"    w{o[0]} = {c!r}" if math.isfinite(c) else f"    w{o[0]} = float('{c}')")
+            lines.append(
+                f"    w{o[0]} = {c!r}" if math.isfinite(c) else f"    w{o[0]} = float('{c}')"
+            )
         elif op in _SX_BINARY:
             lines.append(f"    w{o[0]} = " + _SX_BINARY[op].format(f"w{ins[0]}", f"w{ins[1]}"))
         elif op in _SX_UNARY:
@@ -200,7 +202,7 @@ def sx_to_python(f: ca.Function) -> Callable[..., tuple[list[float], ...]]:
             raise NotImplementedError(f"casadi operation {op} in {f.name()}")
     lines.append("    return (" + "".join("[" + ", ".join(o) + "], " for o in outs) + ")")
     namespace: dict[str, object] = {"_m": math}
-    exec(compile("\n".join(lines), f"<{f.name()}>", "exec"), namespace)  # noqa: S102
+    exec(compile("\n".join(lines), f"<{f.name()}>", "exec"), namespace)
     fn = namespace["_fn"]
     assert callable(fn)  # our own generated code, not user input
     return fn
@@ -400,8 +402,7 @@ class OnlineMotion:
         return ca.Function(
             "online_limits",
             [q],
-            [ca.vertcat(*vp), ca.vertcat(*vn), ca.vertcat(*ap), ca.vertcat(*an)]
-            + [ca.vertcat(*jerk), ok],
+            [ca.vertcat(*x) for x in (vp, vn, ap, an, jerk)] + [ok],
         )
 
     def limits_at(self, q: FloatArray) -> MotionLimits:
