@@ -12,6 +12,7 @@ from planner.cli import (
     model_cmd,
     route_cmd,
     trajectory_cmd,
+    warmup_cmd,
 )
 
 app = typer.Typer(
@@ -36,6 +37,7 @@ mission_cmd.register(app)
 model_cmd.register(app)
 route_cmd.register(app)
 trajectory_cmd.register(app)
+warmup_cmd.register(app)
 
 
 def main() -> None:
