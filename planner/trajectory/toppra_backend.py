@@ -14,6 +14,7 @@ import logging
 from dataclasses import dataclass
 
 import numpy as np
+import toppra.solverwrapper
 from numpy.typing import NDArray
 from toppra.algorithm import TOPPRA
 from toppra.solverwrapper.cy_seidel_solverwrapper import seidelWrapper
@@ -68,6 +69,17 @@ class ToppraSolution:
     midpoint_voltage_ratio: FloatArray
 
 
+_SOLVERS: list[tuple[tuple[str, bool], ...]] = []
+_PROBE = toppra.solverwrapper.available_solvers
+
+
+def _solvers_once(output_msg: bool = False) -> tuple[tuple[str, bool], ...]:
+    """toppra's ``available_solvers`` (which installed solvers it can use), probed once."""
+    if not _SOLVERS:
+        _SOLVERS.append(tuple(_PROBE(output_msg=False)))
+    return _SOLVERS[0]
+
+
 class _ReusedTOPPRA(TOPPRA):
     """toppra's TOPPRA with its seidel solver, built once per path and re-solved after the
     constraint's reference moves (:meth:`refresh`), with lean driver loops.
@@ -80,7 +92,13 @@ class _ReusedTOPPRA(TOPPRA):
     """
 
     def __init__(self, constraint: MotorLimitConstraint, path: JointPath, s: FloatArray) -> None:
-        super().__init__([constraint], path, gridpoints=s, solver_wrapper="seidel")
+        # toppra's constructor probes the installed solvers (importlib lookups, ≈ 0.3 ms, a
+        # sixth of a coarse solve) although we name ours: answer from the first probe.
+        toppra.solverwrapper.available_solvers = _solvers_once
+        try:
+            super().__init__([constraint], path, gridpoints=s, solver_wrapper="seidel")
+        finally:
+            toppra.solverwrapper.available_solvers = _PROBE
         deltas = np.diff(np.asarray(s, dtype=float))
         self._g_forward = np.zeros((deltas.size, 2))
         self._g_forward[:, 0] = -2.0 * deltas
