@@ -1,25 +1,30 @@
-"""Mission planning speed.
+"""Mission planning speed (issue 16).
 
 1. The bundled 9-sample auger mission (missions/auger_3x3.yaml) planned and fully verified
    (every route and arm move simulated), as ``planner plan`` does (worker processes plan the
-   distinct arm moves while the legs are routed): wall time (target ≤ 10 s), the share of the
-   work per stage, and the same plan in one process (``workers=1``) as the baseline, with the
-   check that both plans are identical.
-2. Growth with the number of samples: 3, 9, 27 and 81 samples (the mission's points, then
-   seeded copies on open ground near them), planned with the same settings; printed with the
-   ratio of each time to the 3-sample one, against the ratio of sample counts (about linear
-   expected).
+   distinct arm moves and route the legs): wall time, the share of the work per stage, and
+   the same plan in one process (``workers=1``) as the baseline, with the check that both
+   plans are identical.
+2. Parallel planning on a 27-sample mission of distinct random points spread over the site:
+   2 workers against 1 (target ≥ 1.6×), median of interleaved rounds, plans compared.
+3. Growth: 3, 9, 27 and 81 samples of distinct random points across the site's open ground
+   (each ≥ 8 m from the others, within the radio range of the base, depths and soils drawn
+   from the bundled mission's), planned with the same settings; printed with the ratio of each
+   time to the 3-sample one and the fitted growth exponent (time ∝ samples^k).
+4. Scale: a 250-sample mission of such points, planned and verified (target ≤ 60 s).
 
 Wall times on a shared machine are inflated by the other processes; the CPU times (this
 process and the workers' share for the arm moves) say what the planner itself spent.
 
-Run: ``python benchmarks/missions.py [--quick] [--no-growth] [--no-baseline]``
-(``--quick``: growth part without verification).
+Run: ``python benchmarks/missions.py [--quick] [--no-growth] [--no-baseline] [--no-scale]
+[--rounds 3]`` (``--quick``: growth and scale parts without verification).
 """
 
 from __future__ import annotations
 
+import math
 import os
+import statistics
 import sys
 import time
 from typing import Any
@@ -34,31 +39,40 @@ from planner.routing.site import load_site
 STAGES = ("prepare", "schedule", "routing", "arm_moves", "timeline")
 
 
-def _grown(mission: Mission, n: int) -> Mission:
-    """``n`` samples: the mission's points, then seeded copies on open ground near them."""
+def spread_points(mission: Mission, n: int, seed: int = 0, min_gap_m: float = 8.0) -> Mission:
+    """``n`` distinct random points across the site's open ground (≥ ``min_gap_m`` apart,
+    within 90 % of the radio range of the base), depths and soils drawn from the mission's."""
     site = load_site(mission.site.map)
-    rng = np.random.default_rng(0)
-    pts = list(mission.points[:n])
-    base_pts = mission.points
-    k = 0
-    while len(pts) < n:
-        src = base_pts[k % len(base_pts)]
-        x, y = site.frame.to_local(src.lon_deg, src.lat_deg)
-        for _ in range(100):
-            dx, dy = rng.uniform(-25.0, 25.0, 2)
-            if site.where(float(x) + dx, float(y) + dy) == "open ground":
-                break
-        lon, lat = site.frame.to_lonlat(float(x) + dx, float(y) + dy)
+    rng = np.random.default_rng(seed)
+    minx, miny, maxx, maxy = site.boundary.bounds
+    bx, by = site.frame.to_local(mission.base.lon_deg, mission.base.lat_deg)
+    reach = 0.9 * mission.comms.range_m if mission.comms.range_m else math.inf
+    xy: list[tuple[float, float]] = []
+    pts: list[SamplePoint] = []
+    for _ in range(200 * n):
+        if len(pts) == n:
+            break
+        x, y = float(rng.uniform(minx, maxx)), float(rng.uniform(miny, maxy))
+        if math.hypot(x - float(bx), y - float(by)) > reach:
+            continue
+        if site.where(x, y) != "open ground":
+            continue
+        if any(math.hypot(x - u, y - v) < min_gap_m for u, v in xy):
+            continue
+        src = mission.points[int(rng.integers(len(mission.points)))]
+        lon, lat = site.frame.to_lonlat(x, y)
+        xy.append((x, y))
         pts.append(
             SamplePoint(
-                id=f"G{len(pts):03d}",
+                id=f"R{len(pts):03d}",
                 lon_deg=float(lon),
                 lat_deg=float(lat),
                 depth_m=src.depth_m,
                 soil=src.soil,
             )
         )
-        k += 1
+    if len(pts) < n:
+        raise RuntimeError(f"only {len(pts)} of {n} points fit on the site's open ground")
     return mission.model_copy(update={"points": pts})
 
 
@@ -90,16 +104,32 @@ def _same(a: Any, b: Any) -> bool:
     )
 
 
+def _arg(name: str, default: int) -> int:
+    return int(sys.argv[sys.argv.index(name) + 1]) if name in sys.argv else default
+
+
+def _print_plan(label: str, wall: float, plan: Any) -> None:
+    method = plan.schedule.method if plan.schedule else "-"
+    bad = [v["where"] for v in plan.violations][:3]
+    print(
+        f"  {label}: {wall:7.2f} s, {len(plan.trips)} trips, feasible={plan.feasible} "
+        f"verified={plan.verified}, schedule {method}, "
+        f"{plan.cache.get('misses', 0)} distinct arm moves" + (f", failed: {bad}" if bad else "")
+    )
+
+
 def main() -> None:
     quick = "--quick" in sys.argv
+    rounds = _arg("--rounds", 3)
     path = repo_root() / "missions" / "auger_3x3.yaml"
     mission = load_mission(path)
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
     wall, cpu, plan = _run(mission)
     print(
         f"bundled 9-sample auger mission, fully verified: {wall:.2f} s wall "
-        f"(target <= 10 s), {cpu:.2f} s CPU here + "
-        f"{plan.stage_time_s.get('arm_moves_cpu', 0.0):.2f} s CPU on arm moves in all processes"
+        f"(in-process plan_mission; the command adds its imports and outputs), {cpu:.2f} s CPU "
+        f"here + {plan.stage_time_s.get('arm_moves_cpu', 0.0):.2f} s CPU on arm moves in all "
+        "processes"
     )
     print(
         f"  feasible={plan.feasible} verified={plan.verified} "
@@ -113,25 +143,38 @@ def main() -> None:
             f"{plan1.stage_time_s.get('arm_moves_cpu', 0.0):.2f} s) -> speed-up "
             f"{wall1 / wall:.2f}x; identical plan: {_same(plan, plan1)}"
         )
-    if "--no-growth" in sys.argv:
-        return
+        m27 = spread_points(mission, 27, seed=27)
+        w1, w2 = [], []
+        same = True
+        for _ in range(rounds):  # interleaved rounds
+            t1, _, p1 = _run(m27, workers=1)
+            t2, _, p2 = _run(m27, workers=2)
+            w1.append(t1)
+            w2.append(t2)
+            same = same and _same(p1, p2) and p1.total_duration_s == p2.total_duration_s
+        s1, s2 = statistics.median(w1), statistics.median(w2)
+        print(
+            f"27 distinct random points: 1 worker {s1:.2f} s, 2 workers {s2:.2f} s (medians of "
+            f"{rounds} interleaved rounds) -> speed-up {s1 / s2:.2f}x (target >= 1.6x); "
+            f"identical plans: {same}"
+        )
     growth = mission
     if quick:
         growth = load_mission(path, {"planning.verify": False})
-    times = {}
-    for n in (3, 9, 27, 81):
-        wall_n, _, plan_n = _run(_grown(growth, n))
-        times[n] = wall_n
-        method = plan_n.schedule.method if plan_n.schedule else "-"
-        bad = [v["where"] for v in plan_n.violations][:3]
-        print(
-            f"  {n:3d} samples: {wall_n:7.2f} s, {len(plan_n.trips)} trips, "
-            f"feasible={plan_n.feasible} verified={plan_n.verified}, schedule {method}, "
-            f"{plan_n.cache.get('misses', 0)} distinct arm moves"
-            + (f", failed: {bad}" if bad else "")
-        )
-    for n, t in times.items():
-        print(f"  growth {n:3d}/3 samples = {n / 3:5.1f}x -> time ratio {t / times[3]:5.2f}x")
+    if "--no-growth" not in sys.argv:
+        times = {}
+        for n in (3, 9, 27, 81):
+            wall_n, _, plan_n = _run(spread_points(growth, n, seed=n))
+            times[n] = wall_n
+            _print_plan(f"{n:3d} distinct random samples", wall_n, plan_n)
+        for n, t in times.items():
+            print(f"  growth {n:3d}/3 samples = {n / 3:5.1f}x -> time ratio {t / times[3]:5.2f}x")
+        ns = np.log(np.array(list(times)))
+        k = float(np.polyfit(ns, np.log(np.array(list(times.values()))), 1)[0])
+        print(f"  growth exponent: time ∝ samples^{k:.2f} (fit over 3–81 samples)")
+    if "--no-scale" not in sys.argv:
+        wall_250, _, plan_250 = _run(spread_points(growth, 250, seed=250))
+        _print_plan("250 distinct random samples (target <= 60 s)", wall_250, plan_250)
 
 
 if __name__ == "__main__":

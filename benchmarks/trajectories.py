@@ -8,7 +8,14 @@ On seeded random moves per arm across the joint ranges it prints:
 - the share of toppra plans (and OCP plans) verified by forward simulation;
 - toppra duration / OCP duration (median, max), both for ``plan_move``'s toppra (with its
   path-shape search) and for the plain straight line, under the same limits; OCP compute time;
-- a ruckig online step (median, µs);
+- a ruckig online step (median, µs; ``benchmarks/online.py`` has the full comparison);
+- Drake's TOPP-RA (``pydrake.multibody.optimization.Toppra``, optional: ``pip install
+  drake``) on the same straight-line paths and grid, with the joint speed limits and the
+  motors' peak torques only, on the exported URDF (``planner.dynamics.urdf``): its compute
+  time against our motor-model toppra (target: ours ≥ 3× faster), and the voltage its plans
+  would need under the full motor model;
+- ``plan_move`` as the user calls it (path-shape search + verification), median ms, against
+  the straight-line solve in the same run (target ≤ 20 ms);
 - the same moves planned with constant peak-torque limits and no back-EMF: the voltage they
   would need, against V_max.
 
@@ -21,6 +28,7 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
+from typing import Any, cast
 
 import numpy as np
 import toppra
@@ -66,6 +74,38 @@ def stock_toppra_s(path: object, vlim: np.ndarray, alim: np.ndarray) -> float:
     return time.perf_counter() - t0
 
 
+def drake_toppra_s(
+    arm: ArmModel, q0: np.ndarray, q1: np.ndarray, act: ActuatorSet
+) -> tuple[float, float, np.ndarray] | None:
+    """Drake's TOPP-RA on the straight line q0 → q1 (N = GRID) with joint speed and peak
+    torque limits: (wall time s, duration s, time grid (K,)) or None without pydrake."""
+    try:
+        from pydrake.multibody.optimization import Toppra
+        from pydrake.multibody.parsing import Parser
+        from pydrake.multibody.plant import MultibodyPlant
+        from pydrake.trajectories import PiecewisePolynomial
+    except ImportError:
+        return None
+    from planner.dynamics.urdf import arm_urdf
+
+    plant = MultibodyPlant(0.0)
+    Parser(plant).AddModelsFromString(arm_urdf(arm), "urdf")
+    plant.Finalize()
+    line = PiecewisePolynomial.FirstOrderHold([0.0, 1.0], np.column_stack([q0, q1]))
+    tau = act.Km * act.I_peak_A * act.n * act.efficiency  # joint side, N|N·m
+    v = act.joint_speed_limit()
+    t0 = time.perf_counter()
+    # Any: pydrake's bundled stubs type numpy arguments in a form mypy rejects
+    tp: Any = Toppra(line, plant, cast(Any, np.linspace(0.0, 1.0, GRID + 1)))
+    tp.AddJointVelocityLimit(-v, v)
+    tp.AddJointTorqueLimit(-tau, tau)
+    s_of_t = tp.SolvePathParameterization()
+    wall = time.perf_counter() - t0
+    if s_of_t is None:
+        return wall, float("nan"), np.zeros(0)
+    return wall, float(s_of_t.end_time()), np.linspace(0.0, s_of_t.end_time(), 400)
+
+
 def median(xs: list[float]) -> float:
     return statistics.median(xs) if xs else float("nan")
 
@@ -76,6 +116,8 @@ def bench_arm(name: str, moves: int, seed: int, with_ocp: bool, verify: bool) ->
     # Baseline acceleration limit: peak torque over the motor-side inertia, no load.
     alim = act.Km * act.I_peak_A / (act.J_motor_kg_m2 * act.n)
     t_ours, t_base, t_shape, t_ocp, naive_v = [], [], [], [], []
+    t_drake: list[float] = []
+    t_move: list[float] = []
     r_best, r_line = [], []
     n_ver, n_ocp_ver, n_shaped = 0, 0, 0
     for q0, q1 in random_moves(arm, moves, seed):
@@ -93,6 +135,12 @@ def bench_arm(name: str, moves: int, seed: int, with_ocp: bool, verify: bool) ->
         smp = sample_profile(path, naive, 2000.0)
         v, _ = inverse_model(rb, act, smp.time_s, smp.q, smp.qd, smp.qdd)
         naive_v.append(float(np.max(np.abs(v) / act.V_max_V)))
+        dk = drake_toppra_s(arm, q0, q1, act)
+        if dk is not None:
+            t_drake.append(dk[0])
+        t0 = time.perf_counter()
+        plan_move(arm, q0, q1, verify=verify)
+        t_move.append(time.perf_counter() - t0)
         method = "compare" if with_ocp else "toppra"
         res = plan_move(arm, q0, q1, method=method, verify=verify)
         info = res.extra["path"]
@@ -117,6 +165,21 @@ def bench_arm(name: str, moves: int, seed: int, with_ocp: bool, verify: bool) ->
         f"search median {1e3 * median(t_shape):.0f} ms, max {1e3 * max(t_shape):.0f} ms "
         f"({median(t_shape) / mo:.1f}× the straight-line solve)"
     )
+    mm = median(t_move)
+    print(
+        f"plan_move (path-shape search{' + verification' if verify else ''}), as called: "
+        f"median {1e3 * mm:.1f} ms (target ≤ 20 ms), max {1e3 * max(t_move):.0f} ms; "
+        f"{mm / mo:.1f}× the straight-line solve of this run"
+    )
+    if t_drake:
+        md = median(t_drake)
+        print(
+            f"Drake TOPP-RA (speed + peak torque limits, URDF export, N = {GRID}): median "
+            f"{1e3 * md:.1f} ms; ours (full motor model) {1e3 * mo:.1f} ms -> ours "
+            f"{md / mo:.1f}× faster (target ≥ 3×)"
+        )
+    else:
+        print("Drake TOPP-RA comparison skipped: pydrake not installed (pip install drake)")
     if verify:
         print(f"toppra plans verified by simulation: {n_ver}/{moves} ({100 * n_ver / moves:.0f} %)")
     if with_ocp and r_best:

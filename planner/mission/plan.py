@@ -771,44 +771,55 @@ def plan_mission(
             except InputError as exc:
                 violations.append(_violation("arm_reach", f"point {pt.id}", str(exc)))
     requests = [r for job in jobs.values() for r in job.requests]
-    pool = _worker_pool(workers, cache, requests)
+    route_fn = router or _default_router(prep, site_ctx)
+    leg_specs: list[tuple[int, str, Pose, str, Pose, float]] = []
+    for ti, trip in enumerate(sched.trips):
+        seq = [("base", prep.base_pose)] + [(ids[i], chosen[i].pose) for i in trip]
+        seq.append(("base", prep.base_pose))
+        for (fa, pa), (fb, pb) in itertools.pairwise(seq):
+            leg_specs.append((ti, fa, pa, fb, pb, est(pa, pb)))
+    # The workers are forked with what they route the legs with (a router need not pickle).
+    global _FORKED_ROUTER
+    _FORKED_ROUTER = (prep, route_fn)
+    pool = _worker_pool(workers, cache, requests, len(leg_specs))
     try:
         pending = cache.submit(requests, pool)
+        # Legs are independent once the schedule is fixed: the pool routes them beside the
+        # arm moves (each leg from its own inputs, so the plan is the same for any number).
+        leg_jobs = (
+            [pool.submit(_route_leg_job, spec[2], spec[4], spec[5]) for spec in leg_specs]
+            if pool is not None
+            else []
+        )
         stage["arm_moves_submit"] = time.perf_counter() - t3
 
         # route every leg
         say("routing")
         t2, c2 = time.perf_counter(), time.process_time()
-        route_fn = router or _default_router(prep, site_ctx)
         m_verify = mission.planning.verify
         legs: list[LegPlan] = []
-        for ti, trip in enumerate(sched.trips):
-            seq = [("base", prep.base_pose)] + [(ids[i], chosen[i].pose) for i in trip]
-            seq.append(("base", prep.base_pose))
-            for (fa, pa), (fb, pb) in itertools.pairwise(seq):
-                e = est(pa, pb)
-                dur, ok, ver, length, res, xy, reason, constraint = _route_leg(
-                    prep, pa, pb, e, route_fn
+        for k, (ti, fa, pa, fb, pb, e) in enumerate(leg_specs):
+            dur, ok, ver, length, res, xy, reason, constraint = (
+                leg_jobs[k].result() if leg_jobs else _route_leg(prep, pa, pb, e, route_fn)
+            )
+            leg = LegPlan(len(legs), ti, fa, fb, dur, ok, ver, length, res, xy, reason, e)
+            legs.append(leg)
+            where = f"leg {leg.index} ({fa} → {fb}, trip {ti})"
+            if not ok:
+                violations.append(
+                    _violation(constraint or "route", where, reason or "no route found")
                 )
-                leg = LegPlan(len(legs), ti, fa, fb, dur, ok, ver, length, res, xy, reason, e)
-                legs.append(leg)
-                where = f"leg {leg.index} ({fa} → {fb}, trip {ti})"
-                if not ok:
-                    violations.append(
-                        _violation(constraint or "route", where, reason or "no route found")
-                    )
-                elif m_verify and not ver:
-                    violations.append(
-                        _violation(
-                            "route_verification", where, reason or "tracking simulation failed"
-                        )
-                    )
+            elif m_verify and not ver:
+                violations.append(
+                    _violation("route_verification", where, reason or "tracking simulation failed")
+                )
         stage["routing"] = time.perf_counter() - t2
         stage["routing_cpu"] = time.process_time() - c2
         t4w = time.perf_counter()
         cache.collect(pending)
         wait_s = time.perf_counter() - t4w
     finally:
+        _FORKED_ROUTER = None
         if pool is not None:  # (on an error: drop the moves not started yet)
             pool.shutdown(cancel_futures=True)
     t5 = time.perf_counter()
@@ -1032,16 +1043,35 @@ def _drill_json(mission: Mission, i: int, cycle: CycleResult) -> dict[str, Any]:
     }
 
 
-def _worker_pool(workers: int | None, cache: MoveCache, requests: list[MoveRequest]) -> Any:
-    """A pool of forked worker processes for the arm moves, or None to plan them here.
+_FORKED_ROUTER: tuple[Prepared, Callable[[Prepared, Pose, Pose], Any]] | None = None
+"""What forked workers route legs with (set just before the pool forks them)."""
 
-    Worth it only for verified moves (each simulation takes 0.05–3 s; unverified moves take
-    milliseconds) and where ``fork`` exists (the workers inherit the loaded libraries instead
-    of importing them again); never inside a daemon process (a Dask or multiprocessing
-    worker), which may not have children.
+
+def _route_leg_job(
+    a: Pose, b: Pose, estimate_s: float
+) -> tuple[float, bool, bool, float, Any, FloatArray, str, str]:
+    """:func:`_route_leg` in a forked worker, with the router it inherited."""
+    if _FORKED_ROUTER is None:
+        raise RuntimeError("a leg job ran outside a worker forked by plan_mission")
+    prep, route_fn = _FORKED_ROUTER
+    return _route_leg(prep, a, b, estimate_s, route_fn)
+
+
+def _worker_pool(
+    workers: int | None, cache: MoveCache, requests: list[MoveRequest], legs: int = 0
+) -> Any:
+    """A pool of forked worker processes for the arm moves and the legs, or None to plan
+    everything here.
+
+    Worth it when there are at least four jobs of some weight (verified moves: each simulation
+    takes 0.05–3 s, unverified ones milliseconds; legs: 0.1–1 s each) and where ``fork``
+    exists (the workers inherit the loaded libraries instead of importing them again); never
+    inside a daemon process (a Dask or multiprocessing worker), which may not have children.
+    This process only waits, so the pool has ``workers`` processes.
     """
-    n = (_default_workers() if workers is None else int(workers)) - 1  # this one routes
-    if n < 1 or not cache.verify or len(cache.new_keys(requests)) < 4:
+    n = _default_workers() if workers is None else int(workers)
+    heavy = (len(cache.new_keys(requests)) if cache.verify else 0) + legs
+    if n < 2 or heavy < 4:
         return None
     if "fork" not in mp.get_all_start_methods() or mp.current_process().daemon:
         return None
