@@ -377,6 +377,41 @@ class MissionPlan:
         """The timeline's activities."""
         return self.timeline.activities
 
+    def schedule_check(self) -> dict[str, Any] | None:
+        """How far the schedule's estimated travel was from the routed, verified legs.
+
+        ``estimated_cost_s`` is what the scheduler minimised (travel + per-trip service, on
+        estimated times); ``estimated_legs_cost_s`` the same for the chosen stops;
+        ``verified_cost_s`` the schedule's legs as routed and simulated + the same service;
+        ``gap_s`` = verified − estimated; ``leg_error`` the median and largest relative error
+        |routed / estimated − 1| over the legs. None without a schedule or legs.
+        """
+        if self.schedule is None or not self.legs:
+            return None
+        m = self.mission
+        service = m.service.unload_s + (
+            m.service.tool_liner_change_s if m.mode == "onboard_auger" else 0.0
+        )
+        trips = len(self.schedule.trips)
+        est = sum(leg.estimate_s for leg in self.legs) + trips * service
+        ver = sum(leg.duration_s for leg in self.legs) + trips * service
+        errs = [
+            abs(leg.duration_s / leg.estimate_s - 1.0) for leg in self.legs if leg.estimate_s > 0.0
+        ]
+        return {
+            "estimated_cost_s": self.schedule.cost_s,
+            "estimated_legs_cost_s": est,
+            "verified_cost_s": ver,
+            "gap_s": ver - self.schedule.cost_s,
+            "gap_fraction": (ver - self.schedule.cost_s) / self.schedule.cost_s
+            if self.schedule.cost_s > 0.0
+            else 0.0,
+            "leg_error": {
+                "median": float(np.median(errs)) if errs else 0.0,
+                "max": float(np.max(errs)) if errs else 0.0,
+            },
+        }
+
     def to_json(self) -> dict[str, Any]:
         """plan.json: feasible, total_duration_s, trips, samples, activities, violations ..."""
         m = self.mission
@@ -390,6 +425,7 @@ class MissionPlan:
             "binding_where": self.binding_where,
             "schedule_method": None if self.schedule is None else self.schedule.method,
             "estimated_cost_s": None if self.schedule is None else self.schedule.cost_s,
+            "schedule_check": self.schedule_check(),
             "trips": self.trips,
             "samples": self.samples,
             "legs": [
