@@ -67,3 +67,15 @@ def test_plan_json_reports_the_schedule_estimate_gap(plans: tuple[Any, Any]) -> 
     errs = [abs(leg.duration_s / leg.estimate_s - 1.0) for leg in plan.legs]
     assert chk["leg_error"]["max"] == pytest.approx(max(errs))
     assert 0.0 <= chk["leg_error"]["median"] <= chk["leg_error"]["max"]
+
+
+def test_schedule_is_reoptimised_on_routed_times(plans: tuple[Any, Any]) -> None:
+    """The line router's legs are slower than the free-space estimates: the plan keeps the
+    schedule of least routed cost, and its cost is that of its routed legs (no gap)."""
+    from planner.mission.plan import ROUTE_ROUNDS
+
+    chk = plans[0].to_json()["schedule_check"]
+    assert 1 <= chk["rounds"] <= ROUTE_ROUNDS
+    assert chk["estimated_cost_s"] == pytest.approx(chk["verified_cost_s"], rel=1e-9)
+    assert chk["gap_s"] == pytest.approx(0.0, abs=1e-6)
+    assert chk["first_estimated_cost_s"] < chk["verified_cost_s"]  # the estimate was low

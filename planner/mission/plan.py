@@ -380,8 +380,10 @@ class MissionPlan:
     def schedule_check(self) -> dict[str, Any] | None:
         """How far the schedule's estimated travel was from the routed, verified legs.
 
-        ``estimated_cost_s`` is what the scheduler minimised (travel + per-trip service, on
-        estimated times); ``estimated_legs_cost_s`` the same for the chosen stops;
+        ``first_estimated_cost_s`` is what the first schedule minimised (travel + per-trip
+        service, on estimated times); ``estimated_cost_s`` what the final one minimised, after
+        ``rounds`` rounds of re-scheduling on the routed times of the legs routed so far;
+        ``estimated_legs_cost_s`` the estimates of the final schedule's legs (chosen stops);
         ``verified_cost_s`` the schedule's legs as routed and simulated + the same service;
         ``gap_s`` = verified − estimated; ``leg_error`` the median and largest relative error
         |routed / estimated − 1| over the legs. None without a schedule or legs.
@@ -399,6 +401,10 @@ class MissionPlan:
             abs(leg.duration_s / leg.estimate_s - 1.0) for leg in self.legs if leg.estimate_s > 0.0
         ]
         return {
+            "first_estimated_cost_s": self.stage_time_s.get(
+                "first_schedule_cost_s", self.schedule.cost_s
+            ),
+            "rounds": int(self.stage_time_s.get("schedule_rounds", 1)),
             "estimated_cost_s": self.schedule.cost_s,
             "estimated_legs_cost_s": est,
             "verified_cost_s": ver,
@@ -785,10 +791,13 @@ def plan_mission(
     stage["schedule"] = time.perf_counter() - t1
     stage["schedule_cpu"] = time.process_time() - c1
 
-    # arm cycles: list the moves of every cycle, then plan the distinct ones (in worker
-    # processes when there are enough of them) while the legs are routed here
-    say("arm moves")
-    t3 = time.perf_counter()
+    # Routing, with the schedule re-optimised on routed times: route the schedule's legs, put
+    # their routed times into the matrix (the stops stay), schedule again, and repeat until
+    # the schedule keeps to routed legs (at most ROUTE_ROUNDS rounds). Then the arm cycles of
+    # the final schedule. The pool's worker processes route each round's legs and plan the
+    # distinct arm moves, each job from its own inputs, so the plan is the same for any number.
+    say("routing")
+    t2, c2 = time.perf_counter(), time.process_time()
     cache = MoveCache(
         prep.arm,
         mission.planning.trajectory_method,
@@ -796,48 +805,95 @@ def plan_mission(
         mission.planning.headroom,
         store={} if move_store is None else move_store,
     )
-    jobs: dict[int, _CycleJob] = {}
-    for trip in sched.trips:
-        for slot, i in enumerate(trip):
-            pt = mission.points[i]
-            try:
-                jobs[i] = _cycle_job(prep, cache, i, slot, chosen[i])
-            except InfeasibleError as exc:
-                violations.append(_violation(exc.constraint, f"point {pt.id}", exc.message))
-            except InputError as exc:
-                violations.append(_violation("arm_reach", f"point {pt.id}", str(exc)))
-    requests = [r for job in jobs.values() for r in job.requests]
     route_fn = router or _default_router(prep, site_ctx)
-    leg_specs: list[tuple[int, str, Pose, str, Pose, float]] = []
-    for ti, trip in enumerate(sched.trips):
-        seq = [("base", prep.base_pose)] + [(ids[i], chosen[i].pose) for i in trip]
-        seq.append(("base", prep.base_pose))
-        for (fa, pa), (fb, pb) in itertools.pairwise(seq):
-            leg_specs.append((ti, fa, pa, fb, pb, est(pa, pb)))
+    first_cost_s = sched.cost_s
+    n_pts = len(mission.points)
+    poses = [prep.base_pose] + [chosen[i].pose for i in range(n_pts)]
+    routed: dict[tuple[Pose, Pose], tuple[float, bool, bool, float, Any, FloatArray, str, str]]
+    routed = {}
+    rounds = 0
+    tried: list[tuple[float, int, Schedule]] = []  # (routed cost, round, schedule)
     # The workers are forked with what they route the legs with (a router need not pickle).
     global _FORKED_ROUTER
     _FORKED_ROUTER = (prep, route_fn)
-    pool = _worker_pool(workers, cache, requests, len(leg_specs))
+    pool = _worker_pool(workers, cache, [], n_pts + len(sched.trips))
     try:
+        while True:
+            rounds += 1
+            need = [
+                (pa, pb)
+                for _ti, _fa, pa, _fb, pb in _schedule_legs(prep, sched, chosen, ids)
+                if (pa, pb) not in routed
+            ]
+            need = list(dict.fromkeys(need))
+            if pool is not None and len(need) > 1:
+                futures = [pool.submit(_route_leg_job, a, b, est(a, b)) for a, b in need]
+                for key, fut in zip(need, futures, strict=True):
+                    routed[key] = fut.result()
+            else:
+                for a, b in need:
+                    routed[(a, b)] = _route_leg(prep, a, b, est(a, b), route_fn)
+            legs_now = _schedule_legs(prep, sched, chosen, ids)
+            cost = sum(
+                routed[(pa, pb)][0] if routed[(pa, pb)][1] else UNROUTABLE_S
+                for _ti, _fa, pa, _fb, pb in legs_now
+            )
+            tried.append((cost + overhead * len(sched.trips), rounds, sched))
+            if rounds >= ROUTE_ROUNDS or not need:
+                break
+            # Legs not routed yet: their estimate scaled by the median routed/estimated ratio
+            # of the legs routed so far (the estimator knows no obstacles nor slopes).
+            ratios = [r[0] / est(a, b) for (a, b), r in routed.items() if r[1] and est(a, b) > 0]
+            scale = float(np.median(ratios)) if ratios else 1.0
+            Tv = np.zeros((n_pts + 1, n_pts + 1))
+            for i in range(n_pts + 1):
+                for j in range(n_pts + 1):
+                    if i != j:
+                        hit = routed.get((poses[i], poses[j]))
+                        Tv[i, j] = (
+                            scale * est(poses[i], poses[j])
+                            if hit is None
+                            else (hit[0] if hit[1] else UNROUTABLE_S)
+                        )
+            again = schedule_trips(
+                Tv, mission.samples_per_trip, overhead, mission.planning.exact_max_points
+            )
+            same = again.trips == sched.trips
+            sched = again
+            if same:
+                break
+        # the schedule of least routed cost among those routed (the first one on a tie)
+        best_cost, _r, best = min(tried, key=lambda x: (x[0], x[1]))
+        if best.trips != sched.trips or not math.isclose(best_cost, sched.cost_s):
+            sched = Schedule(best.trips, best_cost, best.method)
+        stage["routing"] = time.perf_counter() - t2
+        stage["routing_cpu"] = time.process_time() - c2
+        stage["schedule_rounds"] = float(rounds)
+        stage["first_schedule_cost_s"] = first_cost_s
+
+        # arm cycles of the final schedule: list the moves of every cycle, then plan the
+        # distinct ones (in the worker processes when there are enough of them)
+        say("arm moves")
+        t3 = time.perf_counter()
+        jobs: dict[int, _CycleJob] = {}
+        for trip in sched.trips:
+            for slot, i in enumerate(trip):
+                pt = mission.points[i]
+                try:
+                    jobs[i] = _cycle_job(prep, cache, i, slot, chosen[i])
+                except InfeasibleError as exc:
+                    violations.append(_violation(exc.constraint, f"point {pt.id}", exc.message))
+                except InputError as exc:
+                    violations.append(_violation("arm_reach", f"point {pt.id}", str(exc)))
+        requests = [r for job in jobs.values() for r in job.requests]
         pending = cache.submit(requests, pool)
-        # Legs are independent once the schedule is fixed: the pool routes them beside the
-        # arm moves (each leg from its own inputs, so the plan is the same for any number).
-        leg_jobs = (
-            [pool.submit(_route_leg_job, spec[2], spec[4], spec[5]) for spec in leg_specs]
-            if pool is not None
-            else []
-        )
         stage["arm_moves_submit"] = time.perf_counter() - t3
 
-        # route every leg
-        say("routing")
-        t2, c2 = time.perf_counter(), time.process_time()
         m_verify = mission.planning.verify
         legs: list[LegPlan] = []
-        for k, (ti, fa, pa, fb, pb, e) in enumerate(leg_specs):
-            dur, ok, ver, length, res, xy, reason, constraint = (
-                leg_jobs[k].result() if leg_jobs else _route_leg(prep, pa, pb, e, route_fn)
-            )
+        for ti, fa, pa, fb, pb in _schedule_legs(prep, sched, chosen, ids):
+            e = est(pa, pb)
+            dur, ok, ver, length, res, xy, reason, constraint = routed[(pa, pb)]
             leg = LegPlan(len(legs), ti, fa, fb, dur, ok, ver, length, res, xy, reason, e)
             legs.append(leg)
             where = f"leg {leg.index} ({fa} → {fb}, trip {ti})"
@@ -849,8 +905,6 @@ def plan_mission(
                 violations.append(
                     _violation("route_verification", where, reason or "tracking simulation failed")
                 )
-        stage["routing"] = time.perf_counter() - t2
-        stage["routing_cpu"] = time.process_time() - c2
         t4w = time.perf_counter()
         cache.collect(pending)
         wait_s = time.perf_counter() - t4w
@@ -1077,6 +1131,25 @@ def _drill_json(mission: Mission, i: int, cycle: CycleResult) -> dict[str, Any]:
         "max_torque_Nm": d.max_torque_Nm,
         "duration_s": None if drill is None else drill.duration_s,
     }
+
+
+ROUTE_ROUNDS = 4
+"""Most rounds of routing the schedule's legs and re-scheduling on the routed times."""
+UNROUTABLE_S = 1e6
+"""Travel time the re-scheduling gives a leg that found no route (so it avoids it), s."""
+
+
+def _schedule_legs(
+    prep: Prepared, sched: Schedule, chosen: Mapping[int, StopPose], ids: list[str]
+) -> list[tuple[int, str, Pose, str, Pose]]:
+    """(trip, from id, from pose, to id, to pose) of every leg of ``sched``, in order."""
+    out = []
+    for ti, trip in enumerate(sched.trips):
+        seq = [("base", prep.base_pose)] + [(ids[i], chosen[i].pose) for i in trip]
+        seq.append(("base", prep.base_pose))
+        for (fa, pa), (fb, pb) in itertools.pairwise(seq):
+            out.append((ti, fa, pa, fb, pb))
+    return out
 
 
 _FORKED_ROUTER: tuple[Prepared, Callable[[Prepared, Pose, Pose], Any]] | None = None
