@@ -223,11 +223,12 @@ class MoveResult:
         data = np.column_stack([tr.time_s, tr.q, tr.qd, tr.qdd, tr.voltage_V])
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(path.name + ".tmp")
+        # One %-format per row over Python floats: the same text as csv.writer with an
+        # f-string per value (CRLF rows, no quoting of numbers), about 3× faster.
+        row_fmt = "%.6f" + ",%.9g" * (data.shape[1] - 1) + "\r\n"
         with tmp.open("w", newline="", encoding="utf-8") as fh:
-            w = csv.writer(fh)
-            w.writerow(header)
-            for row in data:
-                w.writerow([f"{row[0]:.6f}", *(f"{v:.9g}" for v in row[1:])])
+            csv.writer(fh).writerow(header)
+            fh.write("".join([row_fmt % tuple(row) for row in data.tolist()]))
         tmp.replace(path)
         return path
 
