@@ -16,6 +16,7 @@ information, not a verdict: a move lasts seconds, a winding's thermal time const
 
 from __future__ import annotations
 
+import threading
 import time
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -196,6 +197,37 @@ def sampled_reference(
     return ArmReference(time_s=t2, q=q2, qd=qd2, qdd=qdd2, voltage_ff_V=v2)
 
 
+_LOCAL = threading.local()
+"""Per thread (a simulator keeps pinocchio data): ``sims``, the simulators without
+environment loads by (id of the frozen arm model, payload)."""
+
+
+def _simulator(
+    arm: ArmModel,
+    payload_kg: float | None,
+    external_load: ExternalLoad | None,
+    tool_force: ToolForce | None,
+) -> ArmSimulator:
+    """The arm's simulator; one without loads is built once per model and payload (building
+    one — the pinocchio model, the closed forms checked against it, the time constants —
+    costs about as much as simulating a short move, and ``track`` does not change it)."""
+    from planner.sim import ArmSimulator as _Sim
+
+    if external_load is not None or tool_force is not None:
+        return _Sim(arm, payload_kg=payload_kg, external_load=external_load, tool_force=tool_force)
+    sims: dict[tuple[int, float | None], tuple[ArmModel, ArmSimulator]]
+    sims = _LOCAL.__dict__.setdefault("sims", {})
+    key = (id(arm), payload_kg)
+    hit = sims.get(key)
+    if hit is not None and hit[0] is arm:  # the same (frozen) model object
+        return hit[1]
+    sim = _Sim(arm, payload_kg=payload_kg)
+    if len(sims) >= 16:
+        sims.pop(next(iter(sims)))
+    sims[key] = (arm, sim)
+    return sim
+
+
 def verify_trajectory(
     arm: ArmModel,
     trajectory: JointTrajectory,
@@ -214,15 +246,12 @@ def verify_trajectory(
     Raises:
         PlannerError: the simulator failed (its message is kept).
     """
-    from planner.sim import ArmSimulator
 
     t0 = time.perf_counter()
     ctl = _controller(controller)
     act = ActuatorSet(arm)
     names = [j.name for j in arm.joints]
-    sim = ArmSimulator(
-        arm, payload_kg=payload_kg, external_load=external_load, tool_force=tool_force
-    )
+    sim = _simulator(arm, payload_kg, external_load, tool_force)
     try:
         ref = sampled_reference(sim, trajectory, float(ctl.rate_hz), ctl.load_feedforward)
         res = sim.track(ref, ctl, settle_s=settle_s)
