@@ -52,7 +52,7 @@ def demo_mission(out_dir: Path = DEMO_OUT, workers: int | None = None) -> Missio
     return plan
 
 
-_WORKERS_HELP = "processes planning arm moves, this one included (default: one per CPU, ≤ 4)"
+_WORKERS_HELP = "processes routing legs and planning arm moves (default: one per CPU, ≤ 4)"
 
 
 def register(app: typer.Typer) -> None:

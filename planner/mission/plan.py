@@ -3,9 +3,11 @@
 Stages, data flowing one way: load and validate the file → prepare (site, terrain, machines,
 arm mounting, every point in the local frame, stop candidates) → schedule (trips and order on
 estimated travel times, then the stop of each point by a Viterbi pass over its candidates) →
-list the arm moves of every cycle, and plan the distinct ones (``planner.trajectory.plan_move``,
-cached; in worker processes) while every leg is routed here (``planner.routing.plan_route``) →
-assemble the cycles and the timeline → verdict.
+route the schedule's legs (``planner.routing.plan_route``) and schedule again on the routed
+times until the schedule keeps to routed legs (at most ``ROUTE_ROUNDS`` rounds; the schedule of
+least routed cost is kept) → list the arm moves of every cycle and plan the distinct ones
+(``planner.trajectory.plan_move``, cached) → assemble the cycles and the timeline → verdict.
+Legs and arm moves are planned in worker processes when there are enough of them.
 
 A plan is ``feasible`` when every leg has a route and every cycle could be planned;
 ``verified`` when in addition every route and every arm move passed its forward simulation.
@@ -730,10 +732,10 @@ def plan_mission(
             yaw_rad) in the site frame); default: ``planner.routing.plan_route`` with the
             mission's margins, comms, budget and seed.
         progress: called with a short message at each stage.
-        workers: processes that plan the distinct arm moves, this one included (None: one
-            per CPU, at most 4; 1: everything in this process). The others start while this
-            one routes the legs, then this one joins them. Each move is planned alone from its
-            own inputs, so the plan is the same for any number.
+        workers: worker processes that route the legs and plan the distinct arm moves
+            (None: one per CPU, at most 4; 1: everything in this process, which otherwise
+            only waits). Each leg and each move is planned alone from its own inputs, so the
+            plan is the same for any number.
         move_store: a dict to keep the planned arm moves in; pass the same one to several
             plans (a batch, a re-plan) to reuse identical moves (keys name the arm model,
             the settings, start, goal, payload and load).
