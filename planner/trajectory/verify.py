@@ -123,10 +123,8 @@ def feedback_reserve_A(
         q_samples: configurations (K, n), m|rad, whose mean inertia sets the derived gains
             (as the simulator does with the reference; default mid-travel).
     """
-    from planner.sim import ArmSimulator
-
     ctl = _controller(controller)
-    sim = ArmSimulator(arm, payload_kg=payload_kg)
+    sim = _simulator(arm, payload_kg, None, None)
     g = sim.derive_gains(ctl, q_samples)
     act = sim.actuators
     T = 1.0 / float(ctl.rate_hz)
