@@ -44,6 +44,7 @@ class Run:
     states: list[tuple[list[float], list[float], list[float], list[float]]]
     resyncs: int = 0
     recoveries: int = 0
+    refreshes: int = 0
     steps: int = 0
 
 
@@ -93,7 +94,7 @@ def run_loop(
             q, qd, qdd = o.q, o.qd, o.qdd
             if o.finished:
                 break
-    run.resyncs, run.recoveries = om.resyncs, om.recoveries
+    run.resyncs, run.recoveries, run.refreshes = om.resyncs, om.recoveries, om.refreshes
     return run
 
 
@@ -163,7 +164,8 @@ def bench_arm(name: str, rounds: int, n_moves: int) -> None:
         if k in info:
             run = info[k]
             extra = (
-                f"; re-planned {100 * run.resyncs / run.steps:.1f} %, "
+                f"; re-planned {100 * run.resyncs / run.steps:.1f} %, limits re-derived "
+                f"{100 * run.refreshes / run.steps:.1f} %, "
                 f"recovered {run.recoveries} of {run.steps} steps"
             )
         target = " (target ≤ 3 µs, p99 ≤ 20 µs)" if k == "measured feedback" else ""

@@ -244,6 +244,7 @@ class OnlineMotion:
     Attributes:
         recoveries: steps that had to recover (``OnlineOutput.recovery`` non-empty).
         resyncs: steps that re-planned from the state passed in.
+        refreshes: steps that re-derived the limits (the arm had moved ``refresh_*``).
 
     Raises:
         InputError: bad arguments or payload; an arm the closed forms do not cover.
@@ -326,6 +327,7 @@ class OnlineMotion:
         self._duration_s = 0.0
         self.recoveries = 0
         self.resyncs = 0
+        self.refreshes = 0
 
     # -- limits ----------------------------------------------------------------------------
     def _limits_function(self, q: ca.SX, M: ca.SX, g: ca.SX, C: ca.SX) -> ca.Function:
@@ -526,6 +528,7 @@ class OnlineMotion:
         return self._limits
 
     def _refresh_limits(self, ql: list[float]) -> None:
+        self.refreshes += 1
         self._apply_lists(self._limit_lists(ql), ql)
 
     def _apply_lists(self, lists: tuple[list[float], ...], q_ref: list[float]) -> None:
