@@ -40,22 +40,58 @@ STAGES = ("prepare", "schedule", "routing", "arm_moves", "timeline")
 
 
 def spread_points(mission: Mission, n: int, seed: int = 0, min_gap_m: float = 8.0) -> Mission:
-    """``n`` distinct random points across the site's open ground (≥ ``min_gap_m`` apart,
-    within 90 % of the radio range of the base), depths and soils drawn from the mission's."""
+    """``n`` random points as :func:`_random_points`, each with a vehicle stop the router
+    accepts (points without one are drawn again), so every grown mission is feasible."""
+    from planner.mission import prepare_mission
+    from planner.mission.plan import _routable_stops
+    from planner.routing import prepare_site
+
+    out = _random_points(mission, n, seed, min_gap_m)
+    for k in range(1, 20):
+        prep = prepare_mission(out)
+        stops = _routable_stops(prep, prepare_site(prep.site, prep.terrain))
+        bad = {st.point_id for st in stops if not st.candidates}
+        if not bad:
+            return out
+        keep = [p for p in out.points if p.id not in bad]
+        extra = _random_points(mission, len(bad), seed + 1000 * k, min_gap_m, avoid=keep)
+        pts = [p.model_copy(update={"id": f"R{i:03d}"}) for i, p in enumerate(keep + extra.points)]
+        out = mission.model_copy(update={"points": pts})
+    raise RuntimeError(f"could not place {n} points with routable stops")
+
+
+def _random_points(
+    mission: Mission,
+    n: int,
+    seed: int,
+    min_gap_m: float,
+    avoid: list[SamplePoint] | None = None,
+) -> Mission:
+    """``n`` distinct random points across the site's open ground (open ground 8 m around
+    each, ≥ ``min_gap_m`` apart, within 90 % of the radio range of the base), depths and soils
+    drawn from the mission's."""
     site = load_site(mission.site.map)
     rng = np.random.default_rng(seed)
     minx, miny, maxx, maxy = site.boundary.bounds
     bx, by = site.frame.to_local(mission.base.lon_deg, mission.base.lat_deg)
     reach = 0.9 * mission.comms.range_m if mission.comms.range_m else math.inf
     xy: list[tuple[float, float]] = []
+    for p in avoid or []:
+        u, v = site.frame.to_local(p.lon_deg, p.lat_deg)
+        xy.append((float(u), float(v)))
     pts: list[SamplePoint] = []
+    angles = [k * math.pi / 4.0 for k in range(8)]
     for _ in range(200 * n):
         if len(pts) == n:
             break
         x, y = float(rng.uniform(minx, maxx)), float(rng.uniform(miny, maxy))
         if math.hypot(x - float(bx), y - float(by)) > reach:
             continue
-        if site.where(x, y) != "open ground":
+        # open ground around it too (room for the vehicle's stop beside the point)
+        ring = [(x + r * math.cos(a), y + r * math.sin(a)) for r in (4.0, 8.0) for a in angles]
+        if site.where(x, y) != "open ground" or any(
+            site.where(u, v) != "open ground" for u, v in ring
+        ):
             continue
         if any(math.hypot(x - u, y - v) < min_gap_m for u, v in xy):
             continue
