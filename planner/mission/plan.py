@@ -24,6 +24,7 @@ import math
 import multiprocessing as mp
 import os
 import shutil
+import threading
 import time
 from collections.abc import Callable, Mapping
 from concurrent.futures import ProcessPoolExecutor
@@ -815,10 +816,17 @@ def plan_mission(
     routed = {}
     rounds = 0
     tried: list[tuple[float, int, Schedule]] = []  # (routed cost, round, schedule)
-    # The workers are forked with what they route the legs with (a router need not pickle).
+    # The workers are forked with what they route the legs with (a router need not pickle):
+    # set it, fork them all (the first job does), clear it; one plan at a time per process.
     global _FORKED_ROUTER
-    _FORKED_ROUTER = (prep, route_fn)
-    pool = _worker_pool(workers, cache, [], n_pts + len(sched.trips))
+    with _FORK_LOCK:
+        _FORKED_ROUTER = (prep, route_fn)
+        try:
+            pool = _worker_pool(workers, cache, [], n_pts + len(sched.trips))
+            if pool is not None:
+                pool.submit(int).result()
+        finally:
+            _FORKED_ROUTER = None
     try:
         while True:
             rounds += 1
@@ -911,7 +919,6 @@ def plan_mission(
         cache.collect(pending)
         wait_s = time.perf_counter() - t4w
     finally:
-        _FORKED_ROUTER = None
         if pool is not None:  # (on an error: drop the moves not started yet)
             pool.shutdown(cancel_futures=True)
     t5 = time.perf_counter()
@@ -1155,7 +1162,8 @@ def _schedule_legs(
 
 
 _FORKED_ROUTER: tuple[Prepared, Callable[[Prepared, Pose, Pose], Any]] | None = None
-"""What forked workers route legs with (set just before the pool forks them)."""
+"""What forked workers route legs with (set while the pool forks them, under _FORK_LOCK)."""
+_FORK_LOCK = threading.Lock()
 
 
 def _route_leg_job(
