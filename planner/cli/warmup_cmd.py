@@ -55,7 +55,7 @@ def register(app: typer.Typer) -> None:
 
     @app.command("warmup")
     def warmup_cmd() -> None:
-        """Compile the numba kernels into their cache (``make setup`` runs this once)."""
+        """Compile the numba kernels into their on-disk cache (make setup runs this once)."""
         from planner.cli.common import cli_errors
 
         cli_errors(warm_up)()
