@@ -66,6 +66,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "trajectory_cmd",
         "Plan a time-optimal rest-to-rest arm move under the motor limits and verify it.",
     ),
+    "warmup": (
+        "warmup_cmd",
+        "Compile the numba kernels into their on-disk cache (make setup runs this once).",
+    ),
 }
 
 

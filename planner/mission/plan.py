@@ -3,11 +3,13 @@
 Stages, data flowing one way: prepare (:mod:`~planner.mission.prepare`: site, terrain,
 machines, arm mounting, every point in the local frame, stop candidates) → schedule
 (:mod:`~planner.mission.scheduler`: trips and order on estimated travel times, then the stop of
-each point by a Viterbi pass over its candidates) → list the arm moves of every cycle
-(:mod:`~planner.mission.jobs`) and plan the distinct ones (``planner.trajectory.plan_move``,
-cached; in worker processes, :mod:`~planner.mission.pool`) while every leg is routed here
-(:mod:`~planner.mission.legs`) → assemble the cycles and the timeline, attribute the binding
-constraint (:mod:`~planner.mission.assembly`) → verdict.
+each point by a Viterbi pass over its candidates) → route the schedule's legs
+(:mod:`~planner.mission.legs`) and schedule again on the routed times until the schedule keeps
+to routed legs (:mod:`~planner.mission.rounds`) → list the arm moves of every cycle of the final
+schedule (:mod:`~planner.mission.jobs`) and plan the distinct ones
+(``planner.trajectory.plan_move``, cached) → assemble the cycles and the timeline, attribute the
+binding constraint (:mod:`~planner.mission.assembly`) → verdict. Legs and arm moves are planned
+in worker processes (:mod:`~planner.mission.pool`) when there are enough of them.
 
 A plan is ``feasible`` when every leg has a route and every cycle could be planned;
 ``verified`` when in addition every route and every arm move passed its forward simulation.
@@ -17,7 +19,6 @@ leg or move failed and why.
 
 from __future__ import annotations
 
-import itertools
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -44,12 +45,11 @@ from planner.mission.legs import (
     calibrate_estimator,
     default_router,
     routable_stops,
-    route_leg,
     travel_matrix,
 )
-from planner.mission.pool import move_pool
+from planner.mission.pool import mission_pool
 from planner.mission.poses import StopPose, load_mount
-from planner.mission.prepare import Pose, Prepared, prepare_mission
+from planner.mission.prepare import Prepared, prepare_mission
 from planner.mission.results import (
     ActivityRecord,
     BindingRecord,
@@ -57,9 +57,11 @@ from planner.mission.results import (
     MoveRecord,
     PlanDocument,
     SampleRecord,
+    ScheduleCheckRecord,
     StopRecord,
     TripRecord,
 )
+from planner.mission.rounds import route_rounds, schedule_check
 from planner.mission.scheduler import Schedule, TravelEstimator, choose_stops, schedule_trips
 from planner.mission.schema import Mission
 from planner.mission.timeline import Activity, Timeline
@@ -95,16 +97,19 @@ class MissionPlan:
             from the trajectory stage, ``"drive:<speed limit>"`` from the routing stage's speed
             profile, e.g. ``"drive:steering"``); fixed service times are not limits and are left
             out. ``binding_where`` says where and the share of the mission time.
-        schedule: the trips as scheduled (None when planning stopped before scheduling).
-        stage_time_s: wall time per stage (``prepare``, ``schedule``, ``routing``,
-            ``timeline``; ``total``), s, and ``<stage>_cpu`` the CPU time of this process in
-            it; ``arm_moves`` / ``arm_moves_cpu`` sum the wall / CPU time of planning each
-            distinct arm move in whichever process planned it (they overlap the routing when
-            worker processes plan them), ``arm_moves_wait`` the wall time after the routing
-            until every move was planned and assembled.
+        schedule: the trips as scheduled, after the re-scheduling on routed times (None when
+            planning stopped before scheduling).
+        stage_time_s: wall time per stage (``prepare``, ``schedule``, ``routing`` (its rounds
+            of re-scheduling included), ``timeline``; ``total``), s, and ``<stage>_cpu`` the
+            CPU time of this process in it; ``arm_moves`` / ``arm_moves_cpu`` sum the wall /
+            CPU time of planning each distinct arm move in whichever process planned it,
+            ``arm_moves_wait`` the wall time after they were submitted until every move was
+            planned and assembled.
         cache: ``hits`` and ``misses`` of the arm-move cache, ``estimator_calls`` of the
             travel-time estimator.
         stops: the vehicle stop of each point, by point id.
+        schedule_check: the schedule's estimated cost against its routed legs (None when
+            planning stopped before routing).
         prepared: the prepared mission (site, machines) the plan was made from.
     """
 
@@ -124,6 +129,7 @@ class MissionPlan:
     stage_time_s: dict[str, float]
     cache: dict[str, int]
     stops: dict[str, StopRecord]
+    schedule_check: ScheduleCheckRecord | None = None
     prepared: Prepared | None = field(default=None, repr=False)
 
     @property
@@ -144,6 +150,7 @@ class MissionPlan:
             binding_where=self.binding_where,
             schedule_method=None if self.schedule is None else self.schedule.method,
             estimated_cost_s=None if self.schedule is None else self.schedule.cost_s,
+            schedule_check=self.schedule_check,
             trips=self.trips,
             samples=self.samples,
             legs=[_leg_record(leg) for leg in self.legs],
@@ -315,16 +322,19 @@ def _no_stop_violations(prep: Prepared) -> list[Violation]:
     return out
 
 
+def _trip_service_s(mission: Mission) -> float:
+    """Fixed service time of every trip (unload; auger: and the tool and liner change), s."""
+    if mission.mode == "onboard_auger":
+        return mission.service.unload_s + mission.service.tool_liner_change_s
+    return mission.service.unload_s
+
+
 def _schedule(prep: Prepared) -> tuple[Schedule, dict[int, StopPose], TravelEstimator]:
     """The trips, the chosen stop of each point index, and the travel-time estimator."""
     mission = prep.mission
     est = calibrate_estimator(prep)
     T = travel_matrix(prep, est, 4 if len(mission.points) <= 30 else 2)
-    overhead = (
-        mission.service.unload_s + mission.service.tool_liner_change_s
-        if mission.mode == "onboard_auger"
-        else mission.service.unload_s
-    )
+    overhead = _trip_service_s(mission)
     sched = schedule_trips(T, mission.samples_per_trip, overhead, mission.planning.exact_max_points)
     chosen: dict[int, StopPose] = {}
     for trip in sched.trips:
@@ -358,10 +368,10 @@ def plan_mission(
             mission's margins, comms, budget and seed, retried with other seeds
             (:func:`~planner.mission.legs.default_router`).
         progress: called with a short message at each stage.
-        workers: processes that plan the distinct arm moves, this one included (None: one
-            per CPU, at most 4; 1: everything in this process). The others start while this
-            one routes the legs, then this one joins them. Each move is planned alone from its
-            own inputs, so the plan is the same for any number.
+        workers: worker processes that route the legs and plan the distinct arm moves
+            (None: one per CPU, at most 4; 1: everything in this process, which otherwise
+            mostly waits). Each leg and each move is planned alone from its own inputs, so the
+            plan is the same for any number.
         move_store: a mapping to keep the planned arm moves in; pass the same one to several
             plans (a batch, a re-plan) to reuse identical moves (keys name the arm model,
             the settings, start, goal, payload and load).
@@ -387,10 +397,11 @@ def plan_mission(
     sched, chosen, est = _schedule(prep)
     st.stop("schedule", t)
 
-    # arm cycles: list the moves of every cycle, then plan the distinct ones (in worker
-    # processes when there are enough of them) while the legs are routed here
-    say("arm moves")
-    t_moves = st.start()
+    # Route the schedule's legs and re-schedule on the routed times (planner.mission.rounds),
+    # then the arm cycles of the final schedule; the pool's workers route each round's legs
+    # and plan the distinct arm moves, each job from its own inputs.
+    say("routing")
+    t = st.start()
     cache = MoveCache(
         prep.arm,
         mission.planning.trajectory_method,
@@ -398,29 +409,32 @@ def plan_mission(
         mission.planning.headroom,
         store={} if move_store is None else move_store,
     )
-    ids = [p.id for p in mission.points]
-    jobs: dict[int, CycleJob] = {}
-    for trip in sched.trips:
-        for slot, i in enumerate(trip):
-            try:
-                jobs[i] = cycle_job(prep, cache, i, slot, chosen[i])
-            except (InfeasibleError, InputError) as exc:
-                violations.append(_job_violation(exc, ids[i]))
-    requests = [r for job in jobs.values() for r in job.requests]
-    pool = move_pool(workers, cache, requests)
+    service_s = _trip_service_s(mission)
+    pool = mission_pool(workers, cache, len(mission.points) + len(sched.trips), prep, router)
     try:
-        pending = cache.submit(requests, pool)
-        st.stop("arm_moves_submit", t_moves, cpu=False)
-        say("routing")
-        t = st.start()
-        legs = _route_legs(prep, sched, chosen, est, router)
+        outcome = route_rounds(prep, sched, chosen, est, router, service_s, pool)
+        sched, legs = outcome.schedule, outcome.legs
         violations.extend(v for leg in legs if (v := leg.violation(mission.planning.verify)))
         st.stop("routing", t)
+
+        say("arm moves")
+        t_moves = st.start()
+        ids = [p.id for p in mission.points]
+        jobs: dict[int, CycleJob] = {}
+        for trip in sched.trips:
+            for slot, i in enumerate(trip):
+                try:
+                    jobs[i] = cycle_job(prep, cache, i, slot, chosen[i])
+                except (InfeasibleError, InputError) as exc:
+                    violations.append(_job_violation(exc, ids[i]))
+        requests = [r for job in jobs.values() for r in job.requests]
+        pending = cache.submit(requests, pool)
+        st.stop("arm_moves_submit", t_moves, cpu=False)
         t_wait = time.perf_counter()
         cache.collect(pending)
         wait_s = time.perf_counter() - t_wait
     finally:
-        if pool is not None:  # (on an error: drop the moves not started yet)
+        if pool is not None:  # (on an error: drop the jobs not started yet)
             pool.shutdown(cancel_futures=True)
     t_assemble = time.perf_counter()
     cycles: dict[int, CycleResult] = {}
@@ -441,25 +455,9 @@ def plan_mission(
     asm = assemble_timeline(prep, sched, legs, cycles)
     st.stop("timeline", t, cpu=False)
     st.times["total"] = time.perf_counter() - st.t0
-    return _verdict(prep, sched, chosen, legs, cycles, asm, violations, st.times, cache, est.calls)
-
-
-def _route_legs(
-    prep: Prepared,
-    sched: Schedule,
-    chosen: dict[int, StopPose],
-    est: Callable[[Pose, Pose], float],
-    router: Router,
-) -> list[LegPlan]:
-    """Every leg, trip by trip: base → the trip's points → base."""
-    ids = [p.id for p in prep.mission.points]
-    legs: list[LegPlan] = []
-    for ti, trip in enumerate(sched.trips):
-        seq = [("base", prep.base_pose), *((ids[i], chosen[i].pose) for i in trip)]
-        seq.append(("base", prep.base_pose))
-        for a, b in itertools.pairwise(seq):
-            legs.append(route_leg(prep, len(legs), ti, (a, b), est(a[1], b[1]), router))
-    return legs
+    plan = _verdict(prep, sched, chosen, legs, cycles, asm, violations, st.times, cache, est.calls)
+    plan.schedule_check = schedule_check(outcome, service_s)
+    return plan
 
 
 def _verdict(

@@ -30,10 +30,12 @@ __all__ = [
     "ActivityRecord",
     "BindingRecord",
     "DrillRecord",
+    "LegErrorRecord",
     "LegRecord",
     "MoveRecord",
     "PlanDocument",
     "SampleRecord",
+    "ScheduleCheckRecord",
     "StopRecord",
     "TripRecord",
     "plan_json_schema",
@@ -188,6 +190,37 @@ class ActivityRecord(_Record):
     )
 
 
+class LegErrorRecord(_Record):
+    """Relative error |routed / estimated − 1| of the scheduler's leg estimates."""
+
+    median: float = Field(description="median over the legs")
+    max: float = Field(description="largest over the legs")
+
+
+class ScheduleCheckRecord(_Record):
+    """How far the schedule's estimated travel was from its routed, verified legs (the
+    schedule is re-optimised on routed times: :mod:`planner.mission.rounds`)."""
+
+    first_estimated_cost_s: float = Field(
+        description="what the first schedule minimised: travel + per-trip service on estimated "
+        "times, s"
+    )
+    rounds: int = Field(description="rounds of routing and re-scheduling on routed times")
+    estimated_cost_s: float = Field(
+        description="what the final schedule minimised (routed times of the legs routed so "
+        "far, scaled estimates of the others), s"
+    )
+    estimated_legs_cost_s: float = Field(
+        description="the estimates of the final schedule's legs + the same service, s"
+    )
+    verified_cost_s: float = Field(
+        description="the final schedule's legs as routed and simulated + the same service, s"
+    )
+    gap_s: float = Field(description="verified_cost_s − estimated_cost_s, s")
+    gap_fraction: float = Field(description="gap_s / estimated_cost_s (0 when that is 0)")
+    leg_error: LegErrorRecord = Field(description="error of the leg estimates, over the legs")
+
+
 class PlanDocument(_Record):
     """plan.json: the verdict of a mission plan, its trips, samples, legs, stops, activities,
     distinct arm moves and violations."""
@@ -204,6 +237,9 @@ class PlanDocument(_Record):
     binding_where: str = Field(description="where it binds, and its share of the mission time")
     schedule_method: str | None = Field(description="`exact`, `heuristic` or `brute_force`")
     estimated_cost_s: MaybeFloat = Field(description="the schedule's estimated cost, s")
+    schedule_check: ScheduleCheckRecord | None = Field(
+        description="the schedule's estimate against its routed legs (null: no schedule or no legs)"
+    )
     trips: list[TripRecord] = Field(description="the trips, in order")
     samples: list[SampleRecord] = Field(description="the samples, in mission time order")
     legs: list[LegRecord] = Field(description="the drive legs, in order")

@@ -170,6 +170,8 @@ def feedback_reserve_A(
     controller: ControllerConfig,
     q_samples: FloatArray | None = None,
     payload_kg: float | None = None,
+    rigid_body: RigidBody | None = None,
+    actuators: ActuatorSet | None = None,
 ) -> FloatArray:
     """Current (n,), A, the PD of ``controller`` asks for in answer to a one-count encoder step:
     (kp + kd·β/T)·(2π/counts)/Ra per joint (motor side, β the velocity filter's gain per tick).
@@ -180,9 +182,10 @@ def feedback_reserve_A(
     Args:
         q_samples: configurations (K, n), m|rad, whose mean inertia sets the derived gains
             (default mid-travel).
+        rigid_body, actuators: as in :func:`derive_gains` (a simulator's, to skip building them).
     """
-    act = ActuatorSet(arm)
-    g = derive_gains(arm, controller, q_samples, payload_kg, actuators=act)
+    act = ActuatorSet(arm) if actuators is None else actuators
+    g = derive_gains(arm, controller, q_samples, payload_kg, rigid_body=rigid_body, actuators=act)
     T = 1.0 / float(controller.rate_hz)
     beta = 1.0 - float(np.exp(-2.0 * np.pi * g.velocity_filter_hz * T))
     count = 2.0 * np.pi / act.counts_per_rev
