@@ -225,6 +225,9 @@ class PlanDocument(_Record):
     """plan.json: the verdict of a mission plan, its trips, samples, legs, stops, activities,
     distinct arm moves and violations."""
 
+    # left out when absent: plans that stopped before routing, and plans written before it
+    _omit_if_none: ClassVar[tuple[str, ...]] = ("schedule_check",)
+
     mission: str = Field(description="mission name")
     mode: str = Field(description="`onboard_auger` or `trailer_ablation`")
     feasible: bool = Field(description="every leg routed and every cycle planned")
@@ -238,7 +241,9 @@ class PlanDocument(_Record):
     schedule_method: str | None = Field(description="`exact`, `heuristic` or `brute_force`")
     estimated_cost_s: MaybeFloat = Field(description="the schedule's estimated cost, s")
     schedule_check: ScheduleCheckRecord | None = Field(
-        description="the schedule's estimate against its routed legs (null: no schedule or no legs)"
+        default=None,
+        description="the schedule's estimate against its routed legs (absent: planning stopped "
+        "before routing)",
     )
     trips: list[TripRecord] = Field(description="the trips, in order")
     samples: list[SampleRecord] = Field(description="the samples, in mission time order")
