@@ -7,6 +7,7 @@ report.html). ``plan_auger_cycle`` and ``plan_arm_move`` plan one cycle or one m
 Modules, one job each: :mod:`~planner.mission.schema` (the file), :mod:`~planner.mission.loading`
 and :mod:`~planner.mission.overrides` (reading it), :mod:`~planner.mission.prepare`,
 :mod:`~planner.mission.scheduler`, :mod:`~planner.mission.legs` (routing and its retry policy),
+:mod:`~planner.mission.rounds` (re-scheduling on routed times),
 :mod:`~planner.mission.jobs` and :mod:`~planner.mission.cycle` (arm cycles),
 :mod:`~planner.mission.pool` (worker processes), :mod:`~planner.mission.assembly` (timeline and
 binding), :mod:`~planner.mission.plan` (the whole), :mod:`~planner.mission.results` (typed
