@@ -15,6 +15,8 @@ from planner.mission import MissionPlan, Route, load_mission, plan_mission
 from planner.mission import rounds as rounds_mod
 from planner.mission.prepare import Pose, Prepared
 
+DEFAULT_ROUNDS = rounds_mod.ROUTE_ROUNDS
+
 
 def _walled_router(prep: Prepared, a: Pose, b: Pose) -> Route:
     """Straight at 1.5 m/s plus 10 s, and 200 s more for a leg that crosses a north-south wall
@@ -37,7 +39,7 @@ def _plan(monkeypatch: pytest.MonkeyPatch, rounds: int) -> MissionPlan:
 
 def test_rescheduling_avoids_what_the_estimates_missed(monkeypatch: pytest.MonkeyPatch) -> None:
     first = _plan(monkeypatch, 1)
-    final = _plan(monkeypatch, rounds_mod.ROUTE_ROUNDS)
+    final = _plan(monkeypatch, DEFAULT_ROUNDS)
     assert first.schedule is not None and final.schedule is not None
     assert first.schedule_check is not None and final.schedule_check is not None
     assert first.schedule_check.rounds == 1
