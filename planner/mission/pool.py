@@ -1,7 +1,7 @@
-"""The worker processes that plan a mission's distinct arm moves while it routes the legs.
+"""The worker processes that route a mission's legs and plan its distinct arm moves.
 
-Each move is planned alone from its own inputs, so the plan is the same for any number of
-workers; the pool only decides where the work runs.
+Each leg and each move is planned alone from its own inputs, so the plan is the same for any
+number of workers; the pool only decides where the work runs.
 """
 
 from __future__ import annotations
@@ -9,12 +9,15 @@ from __future__ import annotations
 import importlib
 import multiprocessing as mp
 import os
+import threading
 from concurrent.futures import ProcessPoolExecutor
 
 from planner.mission.cycle import MoveCache, MoveRequest
+from planner.mission.legs import LegPlan, Router, route_leg
+from planner.mission.prepare import Pose, Prepared
 from planner.procs import die_with_parent, track_pool
 
-__all__ = ["MAX_DEFAULT_WORKERS", "default_workers", "move_pool"]
+__all__ = ["MAX_DEFAULT_WORKERS", "default_workers", "mission_pool", "move_pool", "route_job"]
 
 MAX_DEFAULT_WORKERS = 4
 """Default cap on the processes of one plan (assumed: beyond 4 the routing, done in this
@@ -24,7 +27,7 @@ process, is the longer part of a plan of the bundled size)."""
 # simulator is what the trajectory stage's verification loads on first use).
 _PRELOAD = ("planner.trajectory",)  # loads planner.sim through trajectory.verify
 
-# Below this many moves to plan, starting workers costs more than it saves.
+# Below this many jobs (moves to plan, legs to route), starting workers costs more than it saves.
 _MIN_NEW_MOVES = 4
 
 
@@ -38,23 +41,26 @@ def default_workers() -> int:
 
 
 def move_pool(
-    workers: int | None, cache: MoveCache, requests: list[MoveRequest]
+    workers: int | None, cache: MoveCache, requests: list[MoveRequest], legs: int = 0
 ) -> ProcessPoolExecutor | None:
-    """A pool of forked worker processes for the arm moves, or None to plan them here.
+    """A pool of forked worker processes for the arm moves and the legs, or None to plan
+    everything here.
 
     Args:
-        workers: processes planning moves, this one included (None: :func:`default_workers`);
-            this one routes meanwhile, so the pool has one fewer.
+        workers: worker processes (None: :func:`default_workers`; 1: none, everything here);
+            this process only waits on them.
         cache: the plan's move cache (moves it holds already need no worker).
-        requests: every move the plan needs.
+        requests: the moves the plan needs (known so far).
+        legs: the legs the workers will route (:func:`route_job`; see :func:`mission_pool`).
 
-    Worth it only for verified moves (each simulation takes 0.05–3 s; unverified moves take
-    milliseconds) and where ``fork`` exists (the workers inherit the loaded libraries instead
-    of importing them again); never inside a daemon process (a Dask or multiprocessing
-    worker), which may not have children.
+    Worth it when there are at least four jobs of some weight (verified moves: each simulation
+    takes 0.05–3 s, unverified ones milliseconds; legs: 0.1–1 s each) and where ``fork``
+    exists (the workers inherit the loaded libraries instead of importing them again); never
+    inside a daemon process (a Dask or multiprocessing worker), which may not have children.
     """
-    n = (default_workers() if workers is None else int(workers)) - 1
-    if n < 1 or not cache.verify or len(cache.new_keys(requests)) < _MIN_NEW_MOVES:
+    n = default_workers() if workers is None else int(workers)
+    heavy = (len(cache.new_keys(requests)) if cache.verify else 0) + legs
+    if n < 2 or heavy < _MIN_NEW_MOVES:
         return None
     if "fork" not in mp.get_all_start_methods() or mp.current_process().daemon:
         return None
@@ -69,3 +75,47 @@ def move_pool(
             initargs=(os.getpid(),),
         )
     )
+
+
+_FORKED: tuple[Prepared, Router] | None = None
+"""What forked workers route legs with (set while :func:`mission_pool` forks them, under
+``_FORK_LOCK``: a router need not pickle, a forked worker inherits it)."""
+_FORK_LOCK = threading.Lock()
+
+
+def mission_pool(
+    workers: int | None,
+    cache: MoveCache,
+    legs: int,
+    prep: Prepared,
+    router: Router,
+) -> ProcessPoolExecutor | None:
+    """:func:`move_pool` whose workers also route legs of ``prep`` with ``router``
+    (:func:`route_job`), or None to do everything here.
+
+    The workers are forked at once, while ``prep`` and ``router`` are set for them to inherit;
+    one plan at a time per process forks (threads planning at once wait here briefly).
+    """
+    global _FORKED
+    with _FORK_LOCK:
+        _FORKED = (prep, router)
+        try:
+            pool = move_pool(workers, cache, [], legs)
+            if pool is not None:  # a fork pool starts all its processes on its first job
+                try:
+                    pool.submit(int).result()
+                except BaseException:
+                    pool.shutdown(cancel_futures=True)
+                    raise
+        finally:
+            _FORKED = None
+    return pool
+
+
+def route_job(a: Pose, b: Pose, estimate_s: float) -> LegPlan:
+    """:func:`~planner.mission.legs.route_leg` of ``a`` → ``b`` in a worker of
+    :func:`mission_pool` (index, trip and ids are the caller's to set)."""
+    if _FORKED is None:
+        raise RuntimeError("a leg job ran outside a worker forked by mission_pool")
+    prep, router = _FORKED
+    return route_leg(prep, 0, 0, (("", a), ("", b)), estimate_s, router)
