@@ -3,25 +3,22 @@ straight-line router (a test double for the routing stage, which has its own tes
 
 from __future__ import annotations
 
-import math
 import sys
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pytest
 import yaml
 
 from planner.data import example_mission, missions_dir
-from planner.errors import Violation
-from planner.mission import Prepared, Route, Router
-from planner.mission.prepare import Pose
+from planner.mission import Router
 
 TESTS = Path(__file__).resolve().parent
 # batch workers import the test case functions (tests/batch_case_fns.py) by module name
 sys.path.insert(0, str(TESTS))
+
+from doubles import route_straight  # noqa: E402  (tests/ is on the path from here on)
 
 SITE_MAP = missions_dir() / "sites" / "hanford_200w.geojson"
 """The bundled example site (level ground when used without its DEM)."""
@@ -36,37 +33,6 @@ def quick_mission(n_points: int = 2, **extra: Any) -> dict[str, Any]:
     data["planning"] = {"route_time_budget_s": 0.3, "route_max_iterations": 300, "verify": False}
     data.update(extra)
     return data
-
-
-@dataclass(frozen=True)
-class StraightRoute:
-    """A route along the straight line at 2 m/s."""
-
-    x_m: np.ndarray
-    y_m: np.ndarray
-    yaw_rad: np.ndarray
-    duration_s: float
-    length_m: float
-    feasible: bool = True
-    verified: bool = True
-    reason: str = ""
-    violations: tuple[Violation, ...] = ()
-    binding: tuple[str, ...] = ()
-    stopped_by: str = "direct"
-
-    def write_csv(self, path: str | Path) -> Path:
-        p = Path(path)
-        rows = zip(self.x_m, self.y_m, self.yaw_rad, strict=True)
-        p.write_text("x_m,y_m,yaw_rad\n" + "".join(f"{x},{y},{w}\n" for x, y, w in rows))
-        return p
-
-
-def route_straight(prep: Prepared, a: Pose, b: Pose) -> Route:
-    """A :data:`~planner.mission.Router` that drives the straight line at 2 m/s."""
-    n = 20
-    xs, ys = np.linspace(a[0], b[0], n), np.linspace(a[1], b[1], n)
-    length = float(math.hypot(b[0] - a[0], b[1] - a[1]))
-    return StraightRoute(xs, ys, np.full(n, a[2]), length / 2.0, length)
 
 
 @pytest.fixture
