@@ -16,7 +16,8 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+
+from pydantic import JsonValue
 
 __all__ = [
     "COORD_DECIMALS",
@@ -173,7 +174,7 @@ def _r(x: float) -> float:
     return round(float(x), COORD_DECIMALS)
 
 
-def _pt(p: LonLat) -> list[float]:
+def _pt(p: LonLat) -> list[JsonValue]:
     return [_r(p[0]), _r(p[1])]
 
 
@@ -187,7 +188,7 @@ def _ring_area2(ring: Sequence[LonLat]) -> float:
     )
 
 
-def _oriented(ring: Sequence[LonLat], ccw: bool) -> list[list[float]]:
+def _oriented(ring: Sequence[LonLat], ccw: bool) -> list[JsonValue]:
     pts = list(ring)
     if pts and pts[0] != pts[-1]:
         pts.append(pts[0])
@@ -196,11 +197,11 @@ def _oriented(ring: Sequence[LonLat], ccw: bool) -> list[list[float]]:
     return [_pt(p) for p in pts]
 
 
-def _feature(geometry: dict[str, Any], props: dict[str, Any]) -> dict[str, Any]:
+def _feature(geometry: dict[str, JsonValue], props: dict[str, JsonValue]) -> dict[str, JsonValue]:
     return {"type": "Feature", "properties": props, "geometry": geometry}
 
 
-def _leg_feature(leg: LegLine, layer: str) -> dict[str, Any]:
+def _leg_feature(leg: LegLine, layer: str) -> dict[str, JsonValue]:
     if len(leg.lonlat) < 2:
         raise ValueError(f"leg {leg.leg!r} has {len(leg.lonlat)} points; a line needs 2")
     return _feature(
@@ -218,7 +219,7 @@ def _leg_feature(leg: LegLine, layer: str) -> dict[str, Any]:
     )
 
 
-def plan_geojson(geom: PlanGeometry) -> dict[str, Any]:
+def plan_geojson(geom: PlanGeometry) -> dict[str, JsonValue]:
     """The GeoJSON FeatureCollection of ``geom``: zones first (drawn underneath), then the
     radio range, legs, tracked paths, stops and samples.
 
@@ -226,10 +227,12 @@ def plan_geojson(geom: PlanGeometry) -> dict[str, Any]:
         ValueError: a leg with fewer than 2 points or a non-positive radio radius (a bug in the
             caller: these are built from plans, not typed by users).
     """
-    feats: list[dict[str, Any]] = []
+    feats: list[JsonValue] = []
     for z in geom.zones:
-        polys = [[_oriented(ring, ccw=(k == 0)) for k, ring in enumerate(poly)] for poly in z.rings]
-        g: dict[str, Any] = (
+        polys: list[JsonValue] = [
+            [_oriented(ring, ccw=(k == 0)) for k, ring in enumerate(poly)] for poly in z.rings
+        ]
+        g: dict[str, JsonValue] = (
             {"type": "Polygon", "coordinates": polys[0]}
             if len(polys) == 1
             else {"type": "MultiPolygon", "coordinates": polys}
@@ -287,7 +290,7 @@ def plan_geojson(geom: PlanGeometry) -> dict[str, Any]:
     return {"type": "FeatureCollection", "name": geom.name, "features": feats}
 
 
-def write_geojson(doc: dict[str, Any], path: str | Path) -> Path:
+def write_geojson(doc: dict[str, JsonValue], path: str | Path) -> Path:
     """Write a GeoJSON document (atomically: a temporary file beside it, then renamed)."""
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)

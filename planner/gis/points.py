@@ -28,9 +28,14 @@ import re
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
+
+from pydantic import JsonValue
 
 from planner.errors import InputError
+
+if TYPE_CHECKING:
+    from pyproj import Transformer
 
 __all__ = [
     "ID_PATTERN",
@@ -51,6 +56,9 @@ SOIL_NAMES = ("dry_normal", "rocky")
 
 _LON_NAMES = ("lon_deg", "lon", "longitude", "long", "x")
 _LAT_NAMES = ("lat_deg", "lat", "latitude", "y")
+_Row = tuple[str, Mapping[str, object], float, float]
+"""One point as read: (label for messages, its fields, lon or x, lat or y in the file's CRS)."""
+
 _WGS84_NAMES = {
     "EPSG:4326",
     "OGC:CRS84",
@@ -96,13 +104,19 @@ class PointRecord:
     stop_heading_deg: float | None = None
     source: str = ""
 
-    def as_mission_point(self) -> dict[str, Any]:
+    def as_mission_point(self) -> dict[str, JsonValue]:
         """The inline-YAML form of the point (``missions/README.md``), without unset fields, for
         the mission schema to validate exactly as it validates typed-in points."""
-        out: dict[str, Any] = {"id": self.id, "lon_deg": self.lon_deg, "lat_deg": self.lat_deg}
+        out: dict[str, JsonValue] = {
+            "id": self.id,
+            "lon_deg": self.lon_deg,
+            "lat_deg": self.lat_deg,
+        }
         if self.depth_m is not None:
             out["depth_m"] = self.depth_m
-        if self.soil is not None:
+        if isinstance(self.soil, dict):
+            out["soil"] = {**self.soil}
+        elif self.soil is not None:
             out["soil"] = self.soil
         if self.stop_heading_deg is not None:
             out["stop_heading_deg"] = self.stop_heading_deg
@@ -135,8 +149,8 @@ def read_points(path: str | Path, layer: str | None = None) -> list[PointRecord]
 
 
 def points_from_spec(
-    spec: Mapping[str, Any], base_dir: str | Path, where: str = "points"
-) -> list[dict[str, Any]]:
+    spec: Mapping[str, JsonValue], base_dir: str | Path, where: str = "points"
+) -> list[dict[str, JsonValue]]:
     """The inline form of a mission's ``points: {file: ..., layer: ..., depth_m: ..., soil: ...}``
     (the mission stage calls it before validating the mission, so file points are checked
     exactly like typed-in ones). ``file`` is relative to ``base_dir`` (the mission's folder);
@@ -148,12 +162,13 @@ def points_from_spec(
     """
     allowed = {"file", "layer", "depth_m", "soil", "stop_heading_deg"}
     unknown = sorted(set(spec) - allowed)
-    if unknown or "file" not in spec or not isinstance(spec["file"], str):
+    file = spec.get("file")
+    if unknown or not isinstance(file, str):
         raise PointsFileError(
             where, "", f"expected {{file, layer?, depth_m?, soil?, stop_heading_deg?}}, got "
             f"{sorted(spec)}", "e.g. points: {file: samples.geojson}",
         )  # fmt: skip
-    path = Path(spec["file"])
+    path = Path(file)
     if not path.is_absolute():
         path = Path(base_dir) / path
     layer = spec.get("layer")
@@ -175,7 +190,7 @@ def read_points_geojson(path: str | Path) -> list[PointRecord]:
     p = Path(path)
     f = str(p)
     try:
-        data = json.loads(p.read_text(encoding="utf-8"))
+        data: JsonValue = json.loads(p.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError) as exc:
         raise PointsFileError(f, "", f"cannot read: {exc}") from None
     except json.JSONDecodeError as exc:
@@ -185,7 +200,7 @@ def read_points_geojson(path: str | Path) -> list[PointRecord]:
     if not isinstance(data, dict):
         raise PointsFileError(f, "", "expected a GeoJSON object")
     if data.get("type") == "Feature":
-        features: Any = [data]
+        features: JsonValue = [data]
     elif data.get("type") == "FeatureCollection":
         features = data.get("features")
     else:
@@ -198,7 +213,7 @@ def read_points_geojson(path: str | Path) -> list[PointRecord]:
     if not isinstance(features, list) or not features:
         raise PointsFileError(f, "", "no features", "add one Point feature per sample point")
     to_wgs84 = _geojson_crs(data, f)
-    rows: list[tuple[str, Mapping[str, Any], float, float]] = []
+    rows: list[_Row] = []
     for k, feat in enumerate(features):
         label = f"feature #{k}"
         if not isinstance(feat, dict):
@@ -219,7 +234,7 @@ def read_points_geojson(path: str | Path) -> list[PointRecord]:
     return _records(f, rows)
 
 
-def _geojson_crs(data: Mapping[str, Any], f: str) -> Any:
+def _geojson_crs(data: Mapping[str, JsonValue], f: str) -> Transformer | None:
     crs = data.get("crs")
     if crs is None:
         return None
@@ -237,7 +252,7 @@ def _geojson_crs(data: Mapping[str, Any], f: str) -> Any:
     return _transformer(name, f)
 
 
-def _transformer(crs: Any, f: str) -> Any:
+def _transformer(crs: str, f: str) -> Transformer | None:
     from pyproj import CRS, Transformer
     from pyproj.exceptions import CRSError
 
@@ -250,7 +265,7 @@ def _transformer(crs: Any, f: str) -> Any:
     return Transformer.from_crs(src, "EPSG:4326", always_xy=True)
 
 
-def _point_of(geom: Any, f: str, label: str) -> tuple[float, float]:
+def _point_of(geom: JsonValue, f: str, label: str) -> tuple[float, float]:
     if not isinstance(geom, dict):
         raise PointsFileError(f, label, "has no geometry", "give every feature a Point geometry")
     kind = geom.get("type")
@@ -295,7 +310,7 @@ def read_points_csv(path: str | Path) -> list[PointRecord]:
             "e.g. id,lon_deg,lat_deg,depth_m,soil",
         )
     try:
-        dialect: Any = csv.Sniffer().sniff(lines[0], delimiters=",;\t")
+        dialect: type[csv.Dialect] = csv.Sniffer().sniff(lines[0], delimiters=",;\t")
     except csv.Error:
         dialect = csv.excel
     reader = csv.reader(lines, dialect)
@@ -310,7 +325,7 @@ def read_points_csv(path: str | Path) -> list[PointRecord]:
             f"columns {header} lack id, lon_deg or lat_deg",
             "name the columns id, lon_deg, lat_deg (WGS84 degrees) and optionally depth_m, soil",
         )
-    rows: list[tuple[str, Mapping[str, Any], float, float]] = []
+    rows: list[_Row] = []
     for k, cells in enumerate(reader, start=2):
         label = f"row {k}"
         if len(cells) != len(header):
@@ -361,9 +376,9 @@ def read_points_ogr(path: str | Path, layer: str | None = None) -> list[PointRec
     if geoms is None or len(geoms) == 0:
         raise PointsFileError(f, "", "no features", "add one Point feature per sample point")
     to_wgs84 = _transformer(meta["crs"], f) if meta.get("crs") else None
-    rows: list[tuple[str, Mapping[str, Any], float, float]] = []
+    rows: list[_Row] = []
     for k, g in enumerate(geoms):
-        props: dict[str, Any] = {}
+        props: dict[str, object] = {}
         for name, col in zip(names, fields, strict=True):
             v = col[k]
             if isinstance(v, np.generic):
@@ -393,14 +408,12 @@ def read_points_ogr(path: str | Path, layer: str | None = None) -> list[PointRec
 # --------------------------------------------------------------------------- shared
 
 
-def _transform_rows(
-    rows: list[tuple[str, Mapping[str, Any], float, float]], tr: Any
-) -> list[tuple[str, Mapping[str, Any], float, float]]:
+def _transform_rows(rows: list[_Row], tr: Transformer) -> list[_Row]:
     xs, ys = tr.transform([r[2] for r in rows], [r[3] for r in rows])
     return [(r[0], r[1], float(x), float(y)) for r, x, y in zip(rows, xs, ys, strict=True)]
 
 
-def _find(props: Mapping[str, Any], names: Iterable[str]) -> Any:
+def _find(props: Mapping[str, object], names: Iterable[str]) -> object:
     low = {str(k).lower(): v for k, v in props.items()}
     for n in names:
         # A shapefile's DBF keeps 10 characters of a field name: soil_torque_Nm -> soil_torqu.
@@ -411,10 +424,12 @@ def _find(props: Mapping[str, Any], names: Iterable[str]) -> Any:
     return None
 
 
-def _number(value: Any, f: str, label: str, what: str) -> float:
+def _number(value: object, f: str, label: str, what: str) -> float:
     if isinstance(value, bool):
         raise PointsFileError(f, label, f"{what} {value!r} is not a number")
     try:
+        if not isinstance(value, int | float | str | bytes):
+            raise TypeError(type(value).__name__)
         x = float(value)
     except (TypeError, ValueError):
         raise PointsFileError(
@@ -425,12 +440,12 @@ def _number(value: Any, f: str, label: str, what: str) -> float:
     return x
 
 
-def _optional_number(props: Mapping[str, Any], name: str, f: str, label: str) -> float | None:
+def _optional_number(props: Mapping[str, object], name: str, f: str, label: str) -> float | None:
     v = _find(props, (name,))
     return None if v is None else _number(v, f, label, name)
 
 
-def _records(f: str, rows: list[tuple[str, Mapping[str, Any], float, float]]) -> list[PointRecord]:
+def _records(f: str, rows: list[_Row]) -> list[PointRecord]:
     out: list[PointRecord] = []
     seen: dict[str, str] = {}
     for label, props, lon, lat in rows:
@@ -472,7 +487,7 @@ def _records(f: str, rows: list[tuple[str, Mapping[str, Any], float, float]]) ->
     return out
 
 
-def _soil(props: Mapping[str, Any], f: str, label: str) -> str | dict[str, float] | None:
+def _soil(props: Mapping[str, object], f: str, label: str) -> str | dict[str, float] | None:
     name = _find(props, ("soil",))
     torque = _optional_number(props, "soil_torque_Nm", f, label)
     thrust = _optional_number(props, "soil_thrust_N", f, label)

@@ -12,7 +12,7 @@ The names below are imported on first use: reading a site map (``planner.routing
 from __future__ import annotations
 
 import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from planner.routing.curves import CurvePath, dubins, reeds_shepp
@@ -56,7 +56,7 @@ _WHERE = {
 }
 
 
-def __getattr__(name: str) -> Any:
+def __getattr__(name: str) -> object:
     module = _WHERE.get(name)
     if module is None:
         raise AttributeError(f"module 'planner.routing' has no attribute {name!r}")

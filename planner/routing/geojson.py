@@ -4,9 +4,8 @@ as a planned leg, its tracked path, its end poses and the site (``planner route 
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
+from pydantic import JsonValue
 from shapely.geometry import MultiPolygon, Polygon
 
 from planner.gis.geojson_out import (
@@ -25,7 +24,7 @@ __all__ = ["route_geojson", "route_legs", "site_zones"]
 
 def _rings(site: Site, poly: Polygon | MultiPolygon) -> list[list[list[tuple[float, float]]]]:
     out = []
-    for p in getattr(poly, "geoms", [poly]):
+    for p in poly.geoms if isinstance(poly, MultiPolygon) else [poly]:
         rings = []
         for ring in [p.exterior, *p.interiors]:
             x, y = ring.xy
@@ -79,7 +78,7 @@ def route_legs(
 
 def route_geojson(
     result: RouteResult, site: Site, radio_range_m: float | None = None, range_kind: str = "radio"
-) -> dict[str, Any]:
+) -> dict[str, JsonValue]:
     """One route as GeoJSON: the site's zones, the radio range (if given and the site has a
     base; ``range_kind``: radio or tether), the planned leg, the simulated path, and the start
     and goal poses as stops."""

@@ -27,7 +27,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -188,6 +188,14 @@ class ClearanceMap:
                 )
                 hazard += z.cost_per_m * h[::-1]
         return ClearanceMap(x0, y0, cell, np.asarray(clear, float), hazard)
+
+
+class _SE2State(Protocol):
+    """What we read of an OMPL ``SE2StateSpace`` state (its Python binding is untyped)."""
+
+    def getX(self) -> float: ...
+    def getY(self) -> float: ...
+    def getYaw(self) -> float: ...
 
 
 @dataclass(frozen=True)
@@ -565,7 +573,7 @@ class OmplCarPlanner:
         cost_cls = ob.Cost
 
         class _Motions(ob.MotionValidator):  # the whole motion in one compiled call
-            def checkMotion(self, s1: Any, s2: Any, *last: Any) -> bool:
+            def checkMotion(self, s1: _SE2State, s2: _SE2State, *last: object) -> bool:
                 return mvalid(
                     (s1.getX(), s1.getY(), s1.getYaw()), (s2.getX(), s2.getY(), s2.getYaw())
                 )
@@ -573,7 +581,7 @@ class OmplCarPlanner:
         class _Objective(ob.OptimizationObjective):
             # called often: straight into the compiled kernel, no memo (RRT* rarely asks for
             # the same motion twice); from rest on the edges out of the start
-            def motionCost(self, s1: Any, s2: Any) -> Any:
+            def motionCost(self, s1: _SE2State, s2: _SE2State) -> object:
                 x1, y1, x2, y2 = s1.getX(), s1.getY(), s2.getX(), s2.getY()
                 return cost_cls(
                     edge_cost(
@@ -593,7 +601,7 @@ class OmplCarPlanner:
                     )
                 )
 
-            def stateCost(self, s: Any) -> Any:
+            def stateCost(self, s: _SE2State) -> object:
                 return cost_cls(0.0)
 
         si.setMotionValidator(_Motions(si))

@@ -22,10 +22,11 @@ import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
+from pydantic import JsonValue
 
 from planner.errors import InputError, Violation
 from planner.machines.schema import VehicleModel
@@ -173,7 +174,7 @@ class RouteResult:
         out[-1] = [self.goal_geo.lon_deg, self.goal_geo.lat_deg, self.goal_geo.heading_deg]
         return out
 
-    def to_json(self) -> dict[str, Any]:
+    def to_json(self) -> dict[str, JsonValue]:
         """The JSON document of ``planner route --json`` (SI; angles in degrees where named)."""
         return {
             "feasible": self.feasible,
@@ -205,7 +206,7 @@ class RouteResult:
             "segments": [
                 [{"kind": k, "length_m": v} for k, v in p.segments] for p in self.segments
             ],
-            "path_lonlat": self.path_lonlat(),
+            "path_lonlat": [list(p) for p in self.path_lonlat()],
             "speed_m_per_s": [float(v) for v in self.v_m_per_s],
             "time_s": [float(t) for t in self.t_s],
             "tracked_lonlat": [list(p) for p in self.tracked_lonlat],
@@ -350,8 +351,8 @@ def plan_route(
     a: Pose = (a_loc.x_m, a_loc.y_m, a_loc.yaw_rad)
     b: Pose = (b_loc.x_m, b_loc.y_m, b_loc.yaw_rad)
 
-    def fail(violations: list[Violation], **extra: Any) -> RouteResult:
-        base: dict[str, Any] = dict(
+    def fail(violations: list[Violation]) -> RouteResult:
+        return RouteResult(
             feasible=False,
             verified=False,
             violations=tuple(violations),
@@ -379,8 +380,6 @@ def plan_route(
             start_geo=a_geo,
             goal_geo=b_geo,
         )
-        base.update(extra)
-        return RouteResult(**base)
 
     bad = []
     for label, pose in (("start", a), ("goal", b)):

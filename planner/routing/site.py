@@ -20,10 +20,10 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from pydantic import JsonValue
 from pyproj import CRS, Proj, Transformer
 from shapely import make_valid
 from shapely.geometry import MultiPolygon, Point, Polygon, shape
@@ -176,12 +176,12 @@ class Site:
         return "open ground"
 
 
-def _label(index: int, props: dict[str, Any]) -> str:
+def _label(index: int, props: dict[str, JsonValue]) -> str:
     name = props.get("name")
     return f"'{name}' (#{index})" if isinstance(name, str) and name else f"#{index}"
 
 
-def site_from_geojson(data: Any, file: str = "<geojson>", name: str = "site") -> Site:
+def site_from_geojson(data: JsonValue, file: str = "<geojson>", name: str = "site") -> Site:
     """Validate a GeoJSON FeatureCollection and project it to a local frame.
 
     Raises:
@@ -199,7 +199,7 @@ def site_from_geojson(data: Any, file: str = "<geojson>", name: str = "site") ->
     feats = data.get("features")
     if not isinstance(feats, list) or not feats:
         raise SiteError(file, "", "no features", "add at least a 'boundary' polygon")
-    parsed: list[tuple[str, str, Polygon | MultiPolygon, dict[str, Any]]] = []
+    parsed: list[tuple[str, str, Polygon | MultiPolygon, dict[str, JsonValue]]] = []
     for i, feat in enumerate(feats):
         props = feat.get("properties") if isinstance(feat, dict) else None
         props = props if isinstance(props, dict) else {}
