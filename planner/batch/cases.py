@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 from planner.batch.missions import load_case_mission, plan_case_mission
 from planner.batch.study import Case, CaseParam
@@ -26,6 +26,9 @@ from planner.errors import InfeasibleError
 from planner.machines.loader import load_arm
 from planner.machines.schema import ArmModel
 from planner.mission.drilling import DrillSteady, auger_drilling
+
+if TYPE_CHECKING:
+    from planner.mission import MissionPlan
 
 __all__ = [
     "CaseOutcome",
@@ -183,7 +186,7 @@ auger_drill_case.case_params = _DRILL_PARAMS  # type: ignore[attr-defined]
 # --------------------------------------------------------------------------- missions
 
 
-def check_mission_override(mission_path: Path, path: str, value: Any) -> None:
+def check_mission_override(mission_path: Path, path: str, value: object) -> None:
     """Check that ``mission.<path> = value`` applies to the base mission and validates.
 
     Raises:
@@ -192,6 +195,6 @@ def check_mission_override(mission_path: Path, path: str, value: Any) -> None:
     load_case_mission(mission_path, {path: value}, {})
 
 
-def mission_case(case: Case) -> Any:
+def mission_case(case: Case) -> MissionPlan:
     """Plan the case's mission: the base (or generated) mission with the case's overrides."""
     return plan_case_mission(case)

@@ -18,7 +18,7 @@ import sys
 import traceback
 from collections.abc import Callable
 from pathlib import Path
-from typing import Annotated, Any, ParamSpec, TypeVar
+from typing import Annotated, ParamSpec, TextIO, TypeVar
 
 import typer
 
@@ -76,7 +76,7 @@ def write_json(obj: object, path: Path | None) -> str:
     return _write(obj, path)
 
 
-def emit_json(obj: Any, dest: Path | None) -> str:
+def emit_json(obj: object, dest: Path | None) -> str:
     """Write ``obj`` as JSON to ``dest`` (a file, atomically), to stdout (``-``), or nowhere
     (None). Returns the text."""
     if is_stdout(dest):
@@ -95,18 +95,18 @@ def say(message: str, json_dest: Path | None = None, err: bool = False) -> None:
         typer.echo(message)
 
 
-class _StderrHandler(logging.StreamHandler):
+class _StderrHandler(logging.StreamHandler[TextIO]):
     """Writes to whatever ``sys.stderr`` is at the time of the record (test runners swap it)."""
 
     def __init__(self) -> None:
         super().__init__(sys.stderr)
 
     @property
-    def stream(self) -> Any:
+    def stream(self) -> TextIO:
         return sys.stderr
 
     @stream.setter
-    def stream(self, _value: Any) -> None:
+    def stream(self, _value: TextIO) -> None:
         pass
 
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated
 
 import typer
 from pydantic import BaseModel
@@ -12,12 +12,13 @@ from rich.table import Table
 
 from planner.cli.common import JsonOption, cli_errors, emit_json, write_json
 from planner.machines import Quantity, load_model
+from planner.machines.schema import Joint
 from planner.machines.summary import arm_summary, model_document
 
 __all__ = ["arm_summary", "register"]
 
 
-def _flat(prefix: str, obj: Any, rows: list[tuple[str, str, str, str]]) -> None:
+def _flat(prefix: str, obj: object, rows: list[tuple[str, str, str, str]]) -> None:
     if isinstance(obj, Quantity):
         val = obj.value if isinstance(obj.value, list) else f"{obj.v:.6g}"
         rows.append(
@@ -33,7 +34,7 @@ def _flat(prefix: str, obj: Any, rows: list[tuple[str, str, str, str]]) -> None:
             _flat(f"{prefix}.{key}" if prefix else key, getattr(obj, key), rows)
     elif isinstance(obj, list):
         for k, item in enumerate(obj):
-            name = getattr(item, "name", str(k))
+            name = item.name if isinstance(item, Joint) else str(k)
             _flat(f"{prefix}.{name}", item, rows)
     elif isinstance(obj, dict):
         for key, item in obj.items():

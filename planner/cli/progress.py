@@ -11,7 +11,10 @@ from __future__ import annotations
 import logging
 import time
 from types import TracebackType
-from typing import Any
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from rich.progress import Progress, TaskID
 
 __all__ = ["StageProgress"]
 
@@ -30,8 +33,8 @@ class StageProgress:
         self.stage = ""
         self.stages: list[tuple[str, float]] = []
         self._t0 = time.perf_counter()
-        self._bar: Any = None
-        self._task: Any = None
+        self._bar: Progress | None = None
+        self._task: TaskID | None = None
 
     def __enter__(self) -> StageProgress:
         self._t0 = time.perf_counter()
@@ -64,7 +67,7 @@ class StageProgress:
             self.stage = stage
             self.stages.append((stage, time.perf_counter() - self._t0))
             _log.info("%s: %s (%.1f s)", self.title, stage, time.perf_counter() - self._t0)
-        if self._bar is not None:
+        if self._bar is not None and self._task is not None:
             self._bar.update(self._task, description=stage, completed=done or 0, total=total)
 
     def __exit__(

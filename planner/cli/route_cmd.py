@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated
 
 import typer
 
@@ -53,14 +53,15 @@ def plot_route(site: Site, result: RouteResult, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from matplotlib.collections import LineCollection
+    from shapely.geometry import MultiPolygon, Polygon
 
     fig, ax = plt.subplots(figsize=(9, 7))
 
-    def draw(geom: object, **kw: Any) -> None:
-        polys = getattr(geom, "geoms", [geom])
+    def draw(geom: Polygon | MultiPolygon, color: str, alpha: float) -> None:
+        polys = geom.geoms if isinstance(geom, MultiPolygon) else [geom]
         for p in polys:
             x, y = p.exterior.xy
-            ax.fill(x, y, **kw)
+            ax.fill(x, y, color=color, alpha=alpha)
 
     bx, by = site.boundary.exterior.xy
     ax.plot(bx, by, color="black", lw=1.5, label="boundary")

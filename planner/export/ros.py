@@ -22,17 +22,19 @@ from __future__ import annotations
 
 import json
 import shutil
-from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 from numpy.typing import NDArray
+from pydantic import JsonValue
 
 from planner.errors import InputError
 
 if TYPE_CHECKING:
+    from rosbags.typesys.store import Msg
+
     from planner.machines import ArmModel
     from planner.trajectory.result import MoveResult
 
@@ -117,12 +119,12 @@ def _every(traj: RosTrajectory, stride: int) -> NDArray[np.intp]:
     return idx
 
 
-def joint_trajectory_dict(traj: RosTrajectory, stride: int = 1) -> dict[str, Any]:
+def joint_trajectory_dict(traj: RosTrajectory, stride: int = 1) -> dict[str, JsonValue]:
     """The trajectory as a ``trajectory_msgs/msg/JointTrajectory`` (as ``ros2 topic echo``
     prints it): ``header``, ``joint_names``, ``points`` with ``positions``, ``velocities``,
     ``accelerations``, ``effort`` ([] if unknown) and ``time_from_start {sec, nanosec}``.
     ``stride`` keeps every stride-th sample (and the last)."""
-    pts = []
+    pts: list[JsonValue] = []
     for k in _every(traj, stride):
         pts.append(
             {
@@ -130,7 +132,7 @@ def joint_trajectory_dict(traj: RosTrajectory, stride: int = 1) -> dict[str, Any
                 "velocities": [float(v) for v in traj.velocities[k]],
                 "accelerations": [float(v) for v in traj.accelerations[k]],
                 "effort": [] if traj.effort is None else [float(v) for v in traj.effort[k]],
-                "time_from_start": _stamp(float(traj.time_s[k])),
+                "time_from_start": {**_stamp(float(traj.time_s[k]))},
             }
         )
     return {
@@ -215,7 +217,7 @@ def write_rosbag(
     time_t = ts.types["builtin_interfaces/msg/Time"]
     dur_t = ts.types["builtin_interfaces/msg/Duration"]
 
-    def stamp(ns_total: int) -> Any:
+    def stamp(ns_total: int) -> Msg:
         return time_t(sec=ns_total // 1_000_000_000, nanosec=ns_total % 1_000_000_000)
 
     names = list(traj.joint_names)
@@ -260,12 +262,12 @@ def write_rosbag(
     return p
 
 
-def read_rosbag_states(path: str | Path, topic_suffix: str = "joint_states") -> Sequence[Any]:
+def read_rosbag_states(path: str | Path, topic_suffix: str = "joint_states") -> list[object]:
     """The JointState messages of a bag (deserialised), in order: for checks and tests."""
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
 
-    out = []
+    out: list[object] = []
     with AnyReader([Path(path)], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
         conns = [c for c in reader.connections if c.topic.endswith(topic_suffix)]
         for conn, _t, raw in reader.messages(connections=conns):

@@ -3,14 +3,14 @@
 
 from __future__ import annotations
 
-from typing import Any
+from pydantic import JsonValue
 
 from planner.machines.schema import ArmModel, VehicleModel
 
 __all__ = ["arm_summary", "model_document"]
 
 
-def arm_summary(arm: ArmModel) -> dict[str, Any]:
+def arm_summary(arm: ArmModel) -> dict[str, JsonValue]:
     """The JSON summary of an arm: name, joints with limits and motor constants (SI)."""
     return {
         "name": arm.name,
@@ -43,7 +43,7 @@ def arm_summary(arm: ArmModel) -> dict[str, Any]:
     }
 
 
-def model_document(model: ArmModel | VehicleModel, full: bool = False) -> dict[str, Any]:
+def model_document(model: ArmModel | VehicleModel, full: bool = False) -> dict[str, JsonValue]:
     """``planner model --json``: an arm's summary (:func:`arm_summary`), or with ``full`` (and
     always for a vehicle) every field with its source."""
     if full or isinstance(model, VehicleModel):
