@@ -20,24 +20,27 @@ from contextlib import asynccontextmanager
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import TYPE_CHECKING, Annotated, Literal
 
 from fastapi import Depends, FastAPI, Query, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse, HTMLResponse, JSONResponse, Response
-from fastapi.security import HTTPBearer
+from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from fastapi.staticfiles import StaticFiles
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, JsonValue, field_validator
 from starlette.concurrency import run_in_threadpool
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from planner.errors import InputError, PlannerError
 from planner.service import planning
 from planner.service.auth import Guard
-from planner.service.jobs import FINISHED, JobStore, QueueFull
+from planner.service.jobs import FINISHED, Job, JobStore, QueueFull
 from planner.service.paths import PathRefused
-from planner.service.staging import digest_of, stage_machine, stage_mission, stage_site
+from planner.service.staging import Staged, digest_of, stage_machine, stage_mission, stage_site_refs
 from planner.service.workers import Busy, JobRunner, SyncPool, WorkerDied, WorkerError, warm_context
+
+if TYPE_CHECKING:
+    from starlette.types import ASGIApp
 
 __all__ = ["ServiceConfig", "create_app"]
 
@@ -81,7 +84,7 @@ class ServiceConfig:
 Vector = list[float]
 
 
-def _vector(v: Any) -> Any:
+def _vector(v: object) -> object:
     # "q1,q2,q3" as on the command line, or a JSON list
     if isinstance(v, str):
         try:
@@ -115,7 +118,7 @@ class TrajectoryRequest(BaseModel):
 
     @field_validator("via", "via_tool", mode="before")
     @classmethod
-    def _vias(cls, v: Any) -> Any:
+    def _vias(cls, v: object) -> object:
         return [_vector(x) for x in v] if isinstance(v, list) else v
 
 
@@ -129,7 +132,7 @@ class PoseIn(BaseModel):
     heading_deg: float = Field(allow_inf_nan=False)
 
 
-def _pose(v: Any) -> Any:
+def _pose(v: object) -> object:
     v = _vector(v)
     if isinstance(v, list):
         if len(v) != 3:
@@ -143,8 +146,10 @@ class RouteRequest(BaseModel):
 
     model_config = ConfigDict(extra="forbid", populate_by_name=True)
 
-    site: str | dict[str, Any] = Field(description="site map: path in the data root or GeoJSON")
-    terrain: str | dict[str, Any] | None = Field(
+    site: str | dict[str, JsonValue] = Field(
+        description="site map: path in the data root or GeoJSON"
+    )
+    terrain: str | dict[str, JsonValue] | None = Field(
         default=None, description="DEM: path in the data root, or {esri_ascii, prj}"
     )
     from_: PoseIn = Field(alias="from")
@@ -174,7 +179,7 @@ _MISSION_BODY = {
 }
 
 _BEARER = HTTPBearer(auto_error=False, description="the content of the server's --token-file")
-Authorized = Annotated[Any, Depends(_BEARER)]
+Authorized = Annotated[HTTPAuthorizationCredentials | None, Depends(_BEARER)]
 """The bearer scheme, declared for OpenAPI (and /docs' Authorize button); the check itself is
 :class:`~planner.service.auth.Guard`'s, before the body is read."""
 
@@ -205,7 +210,7 @@ def _error(status: int, message: str, headers: dict[str, str] | None = None) -> 
     return JSONResponse({"error": message, "status": status}, status, headers=headers)
 
 
-def create_app(cfg: ServiceConfig) -> Any:
+def create_app(cfg: ServiceConfig) -> ASGIApp:
     """The ASGI application: the FastAPI app behind the guard (token, body limit)."""
     state: dict[str, _State] = {}
 
@@ -274,7 +279,7 @@ def create_app(cfg: ServiceConfig) -> Any:
     web = resources.files("planner.service") / "web"
 
     @app.get("/healthz", tags=["service"], summary="liveness (no token needed)")
-    async def healthz() -> dict[str, Any]:
+    async def healthz() -> dict[str, str]:
         s = state.get("s")
         return {"status": "ok" if s is not None else "starting"}
 
@@ -327,13 +332,16 @@ def create_app(cfg: ServiceConfig) -> Any:
         simulation. The answer is ``planner route --json``'s document."""
         files: dict[str, bytes] = {}
         try:
-            spec = {"map": req.site, "terrain": req.terrain}
-            site = await run_in_threadpool(stage_site, spec, cfg.data_root, files)
+            site = await run_in_threadpool(
+                stage_site_refs, req.site, req.terrain, cfg.data_root, files
+            )
             vehicle = await run_in_threadpool(
                 stage_machine, req.vehicle, cfg.data_root, files, "vehicle"
             )
         except InputError as exc:
             return _error(400, str(exc))
+        site_map = site.map
+        assert site_map is not None  # RouteRequest.site is required
         options = {
             "towing": req.towing,
             "comms": req.comms,
@@ -350,8 +358,8 @@ def create_app(cfg: ServiceConfig) -> Any:
             files,
             digest_of(files),
             st().scratch,
-            site["map"],
-            site.get("terrain"),
+            site_map,
+            site.terrain,
             vehicle,
             (p0.lon_deg, p0.lat_deg, p0.heading_deg),
             (p1.lon_deg, p1.lat_deg, p1.heading_deg),
@@ -359,7 +367,7 @@ def create_app(cfg: ServiceConfig) -> Any:
         )
         return Response(body, media_type="application/json", headers=_timing(plan_s, t0))
 
-    async def _staged(request: Request) -> Any:
+    async def _staged(request: Request) -> Staged:
         body = await request.body()
         ctype = request.headers.get("content-type", "")
         # reads the referenced files (a DEM can be large): off the event loop
@@ -368,16 +376,16 @@ def create_app(cfg: ServiceConfig) -> Any:
     @app.post(
         "/v1/check", tags=["synchronous"], summary="validate a mission", openapi_extra=_MISSION_BODY
     )
-    async def check(request: Request, _t: Authorized) -> Any:
+    async def check(request: Request, _t: Authorized) -> JSONResponse:
         """What ``planner check`` checks (schema, site, points, machines), without planning."""
         try:
             staged = await _staged(request)
         except InputError as exc:
             return _error(400, str(exc))
-        result: dict[str, Any] = await st().pool.run(
+        result = await st().pool.run(
             planning.check_mission, staged.files, staged.digest, st().scratch
         )
-        return result
+        return JSONResponse(result)
 
     @app.get("/v1/models/{name:path}", tags=["synchronous"], summary="a machine description")
     async def model(
@@ -441,7 +449,7 @@ def create_app(cfg: ServiceConfig) -> Any:
             headers={"Location": f"/v1/jobs/{job.id}"},
         )
 
-    def _job_or_404(job_id: str) -> Any:
+    def _job_or_404(job_id: str) -> Job:
         job = st().store.get(job_id) if _JOB_ID.match(job_id) else None
         if job is None:
             raise StarletteHTTPException(404, f"no job {job_id!r}")
@@ -455,16 +463,16 @@ def create_app(cfg: ServiceConfig) -> Any:
             Query(alias="state"),
         ] = None,
         limit: Annotated[int, Query(ge=1, le=1000)] = 100,
-    ) -> dict[str, Any]:
+    ) -> dict[str, list[dict[str, JsonValue]]]:
         """Every job (or those in ``state``) with its state, progress and error."""
         return {"jobs": [j.to_json() for j in st().store.list_jobs(limit, state_)]}
 
     @app.get("/v1/jobs/{job_id}", tags=["jobs"], summary="one job")
-    async def job(job_id: str, _t: Authorized) -> dict[str, Any]:
+    async def job(job_id: str, _t: Authorized) -> dict[str, JsonValue]:
         """State (queued, running, done, failed, cancelled), progress (0..1), stage, error; once
         done: feasible, verified, total duration, binding constraint and the result files."""
         j = _job_or_404(job_id)
-        doc: dict[str, Any] = j.to_json()
+        doc = j.to_json()
         if j.state == "done":
             base = f"/v1/jobs/{j.id}"
             doc["files"] = {
@@ -476,7 +484,7 @@ def create_app(cfg: ServiceConfig) -> Any:
         return doc
 
     @app.delete("/v1/jobs/{job_id}", tags=["jobs"], summary="cancel a job")
-    async def cancel(job_id: str, _t: Authorized) -> dict[str, Any]:
+    async def cancel(job_id: str, _t: Authorized) -> dict[str, JsonValue]:
         """Cancel a queued or running job (its worker is stopped); 409 once it has finished."""
         _job_or_404(job_id)
         out = st().store.cancel(job_id)
@@ -513,7 +521,7 @@ def create_app(cfg: ServiceConfig) -> Any:
         return FileResponse(_result_file(job_id, "report.html"), media_type="text/html")
 
     @app.get("/v1/jobs/{job_id}/trajectories/", tags=["jobs"], summary="the trajectory files")
-    async def trajectories(job_id: str, _t: Authorized) -> dict[str, Any]:
+    async def trajectories(job_id: str, _t: Authorized) -> dict[str, list[str]]:
         """The names of the job's trajectory CSVs (arm moves and drive legs)."""
         folder = _result_file(job_id, "plan.json").parent / "trajectories"
         names = sorted(p.name for p in folder.glob("*.csv")) if folder.is_dir() else []
@@ -527,7 +535,7 @@ def create_app(cfg: ServiceConfig) -> Any:
         return FileResponse(_result_file(job_id, f"trajectories/{name}"), media_type="text/csv")
 
     # the guard inside CORS: a preflight carries no token
-    guarded: Any = Guard(app, cfg.token, cfg.max_body_bytes)
+    guarded: ASGIApp = Guard(app, cfg.token, cfg.max_body_bytes)
     if cfg.cors_origins:
         from starlette.middleware.cors import CORSMiddleware
 

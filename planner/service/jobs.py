@@ -49,7 +49,8 @@ from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+
+from pydantic import JsonValue
 
 from planner.errors import PlannerError
 
@@ -122,7 +123,7 @@ class Job:
     summary: str | None
     worker: str | None
 
-    def to_json(self) -> dict[str, Any]:
+    def to_json(self) -> dict[str, JsonValue]:
         """The job as the API answers it."""
         return {
             "id": self.id,
@@ -172,10 +173,10 @@ def set_progress(db_path: Path, job_id: str, attempt: int, progress: float, stag
         con.close()
 
 
-def read_outcome(folder: Path) -> dict[str, Any] | None:
+def read_outcome(folder: Path) -> dict[str, JsonValue] | None:
     """The ``outcome.json`` of an attempt or result folder (None if absent or unreadable)."""
     try:
-        data = json.loads((folder / OUTCOME).read_text(encoding="utf-8"))
+        data: JsonValue = json.loads((folder / OUTCOME).read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return None
     return data if isinstance(data, dict) else None
@@ -392,7 +393,7 @@ class JobStore:
         """Mark a queued or running job failed with ``reason`` (only that attempt, if given)."""
         with self._tx() as c:
             q = "UPDATE jobs SET state='failed', finished_s=?, stage='failed', error=? WHERE id=?"
-            args: tuple[Any, ...] = (time.time(), reason[:4000], job_id)
+            args: tuple[float | str | int, ...] = (time.time(), reason[:4000], job_id)
             q += " AND state IN ('queued','running')"
             if attempt is not None:
                 q += " AND attempts=?"
@@ -459,7 +460,7 @@ class JobStore:
             shutil.rmtree(d, ignore_errors=True)
 
 
-def _bool(v: Any) -> int | None:
+def _bool(v: JsonValue) -> int | None:
     return None if v is None else int(bool(v))
 
 

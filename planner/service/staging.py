@@ -26,7 +26,6 @@ import re
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
-from typing import Any
 
 import yaml
 
@@ -36,6 +35,7 @@ from planner.service.paths import PathRefused, confine, read_confined
 __all__ = [
     "MISSION_FILE",
     "Staged",
+    "StagedSite",
     "digest_of",
     "is_bundled_name",
     "note_ref",
@@ -44,6 +44,7 @@ __all__ = [
     "stage_machine",
     "stage_mission",
     "stage_site",
+    "stage_site_refs",
     "write_staged",
 ]
 
@@ -102,8 +103,9 @@ def digest_of(files: Mapping[str, bytes]) -> str:
     return h.hexdigest()
 
 
-def parse_document(body: bytes, content_type: str, what: str = "mission document") -> Any:
-    """JSON (``application/json``) or YAML (anything else), parsed safely.
+def parse_document(body: bytes, content_type: str, what: str = "mission document") -> object:
+    """JSON (``application/json``) or YAML (anything else), parsed safely. Of unknown shape
+    (YAML also holds dates, sets and keys that are not strings): the caller checks it.
 
     Raises:
         InputError: not UTF-8, a syntax error (with line and column), an empty body.
@@ -144,7 +146,7 @@ MAX_NODES = 2_000_000
 is small as text and huge as data)."""
 
 
-def _check_size(doc: Any, what: str) -> None:
+def _check_size(doc: object, what: str) -> None:
     budget = MAX_NODES
     stack = [doc]
     while stack:
@@ -177,35 +179,66 @@ def _name(path: Path) -> str:
     return n if n and n not in (".", "..") else "file"
 
 
+@dataclass(frozen=True)
+class StagedSite:
+    """Where :func:`stage_site_refs` put a site's files (paths inside the staged folder).
+
+    Attributes:
+        map: the site map (None: no map given).
+        terrain: the DEM (None: no terrain given).
+    """
+
+    map: str | None
+    terrain: str | None
+
+
 def stage_site(
-    site: Any, data_root: Path | None, files: dict[str, bytes], field: str = "site"
-) -> dict[str, Any]:
-    """Stage ``site.map`` and ``site.terrain`` into ``files``; the rewritten ``site`` mapping.
+    site: object, data_root: Path | None, files: dict[str, bytes], field: str = "site"
+) -> dict[object, object]:
+    """Stage ``site.map`` and ``site.terrain`` into ``files``; the rewritten ``site`` mapping
+    (its other keys as given, for the mission schema to check).
 
     Raises:
         InputError: not a mapping, a bad inline form; PathRefused: a path refused.
     """
     if not isinstance(site, dict):
         raise InputError(f"{field}: must be a mapping with 'map' (and 'terrain')")
-    out = dict(site)
-    m = site.get("map")
+    out: dict[object, object] = dict(site)
+    staged = stage_site_refs(site.get("map"), site.get("terrain"), data_root, files, field)
+    if staged.map is not None:
+        out["map"] = staged.map
+    if staged.terrain is not None:
+        out["terrain"] = staged.terrain
+    return out
+
+
+def stage_site_refs(
+    m: object, t: object, data_root: Path | None, files: dict[str, bytes], field: str = "site"
+) -> StagedSite:
+    """Stage a site map ``m`` (a path in the data root or a GeoJSON object) and a terrain ``t``
+    (a path, or an inline raster: see the module docstring) into ``files``.
+
+    Raises:
+        InputError: a bad inline form; PathRefused: a path refused.
+    """
+    map_rel: str | None = None
+    terrain_rel: str | None = None
     if isinstance(m, str):
         p, data = read_confined(m, data_root, f"{field}.map")
         rel = f"site/map/{_name(p)}"
         files[rel] = data
-        out["map"] = rel
+        map_rel = rel
         note_ref(files, rel, m)
     elif isinstance(m, dict):
         files["site/map/site.geojson"] = json.dumps(m, sort_keys=True).encode()
-        out["map"] = "site/map/site.geojson"
+        map_rel = "site/map/site.geojson"
     elif m is not None:
         raise InputError(f"{field}.map: give a path in the data root or a GeoJSON object")
-    t = site.get("terrain")
     if isinstance(t, str):
         p, data = read_confined(t, data_root, f"{field}.terrain")
         rel = f"site/terrain/{_name(p)}"
         files[rel] = data
-        out["terrain"] = rel
+        terrain_rel = rel
         note_ref(files, rel, t)
         prj_text = str(PurePosixPath(t).with_suffix(".prj"))
         if p.suffix.lower() == ".asc":
@@ -222,14 +255,14 @@ def stage_site(
             files["site/terrain/terrain.asc"] = str(t["esri_ascii"]).encode()
             if t.get("prj"):
                 files["site/terrain/terrain.prj"] = str(t["prj"]).encode()
-            out["terrain"] = "site/terrain/terrain.asc"
+            terrain_rel = "site/terrain/terrain.asc"
         elif "geotiff_base64" in t:
             try:
                 raw = base64.b64decode(str(t["geotiff_base64"]), validate=True)
             except (binascii.Error, ValueError):
                 raise InputError(f"{field}.terrain.geotiff_base64: not valid base64") from None
             files["site/terrain/terrain.tif"] = raw
-            out["terrain"] = "site/terrain/terrain.tif"
+            terrain_rel = "site/terrain/terrain.tif"
         else:
             raise InputError(
                 f"{field}.terrain: an inline terrain is {{esri_ascii: TEXT, prj: WKT}} or "
@@ -237,36 +270,35 @@ def stage_site(
             )
     elif t is not None:
         raise InputError(f"{field}.terrain: give a path in the data root or an inline raster")
-    return out
+    return StagedSite(map_rel, terrain_rel)
 
 
 def stage_machine(
-    ref: Any, data_root: Path | None, files: dict[str, bytes], field: str, depth: int = 0
-) -> Any:
+    ref: str, data_root: Path | None, files: dict[str, bytes], field: str, depth: int = 0
+) -> str:
     """Stage a machine reference: a bundled name stays; a model file (and the files its
     ``extends`` chain names) is copied into ``machines/``. Returns the staged reference.
 
     Raises:
         PathRefused: a path refused; InputError: a model file that is not YAML, a deep chain.
     """
-    if not isinstance(ref, str) or is_bundled_name(ref):
+    if is_bundled_name(ref):
         return ref
     if depth > 8:
         raise InputError(f"{field}: too many levels of 'extends'")
     p, data = read_confined(ref, data_root, field)
     doc = parse_document(data, "yaml", f"{field} ({ref})")
-    if isinstance(doc, dict) and isinstance(doc.get("extends"), str):
-        base = doc["extends"]
-        if not is_bundled_name(base):
-            root = data_root.resolve() if data_root is not None else None
-            parts = PurePosixPath(base.replace("\\", "/")).parts
-            if ".." in parts:
-                raise PathRefused(f"{field}.extends", base, "'..' is not allowed")
-            if not PurePosixPath(base).is_absolute() and root is not None:
-                base = str(p.parent.relative_to(root) / base)
-            staged = stage_machine(base, data_root, files, f"{field}.extends", depth + 1)
-            doc["extends"] = PurePosixPath(staged).name  # staged files sit side by side
-            data = yaml.safe_dump(doc, sort_keys=False, allow_unicode=True).encode()
+    base = doc.get("extends") if isinstance(doc, dict) else None
+    if isinstance(doc, dict) and isinstance(base, str) and not is_bundled_name(base):
+        root = data_root.resolve() if data_root is not None else None
+        parts = PurePosixPath(base.replace("\\", "/")).parts
+        if ".." in parts:
+            raise PathRefused(f"{field}.extends", base, "'..' is not allowed")
+        if not PurePosixPath(base).is_absolute() and root is not None:
+            base = str(p.parent.relative_to(root) / base)
+        staged = stage_machine(base, data_root, files, f"{field}.extends", depth + 1)
+        doc["extends"] = PurePosixPath(staged).name  # staged files sit side by side
+        data = yaml.safe_dump(doc, sort_keys=False, allow_unicode=True).encode()
     rel = f"machines/{sum(k.startswith('machines/') for k in files)}_{_name(p)}"
     files[rel] = data
     note_ref(files, rel, ref)
@@ -289,8 +321,9 @@ def stage_mission(body: bytes, content_type: str, data_root: Path | None) -> Sta
     if isinstance(machines, dict):
         machines = dict(machines)
         for k in ("vehicle", "arm"):
-            if k in machines:
-                machines[k] = stage_machine(machines[k], data_root, files, f"machines.{k}")
+            ref = machines.get(k)
+            if isinstance(ref, str):  # anything else is left for the mission schema to refuse
+                machines[k] = stage_machine(ref, data_root, files, f"machines.{k}")
         doc["machines"] = machines
     files[MISSION_FILE] = yaml.safe_dump(doc, sort_keys=False, allow_unicode=True).encode()
     # identical documents: the same data, whatever the key order, comments or layout

@@ -22,12 +22,18 @@ from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from multiprocessing.context import BaseContext
+from multiprocessing.process import BaseProcess
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Generic, Literal, TypeVar, TypeVarTuple
+
+from pydantic import JsonValue
 
 from planner.errors import PlannerError
 from planner.service import planning
 from planner.service.jobs import JobStore, set_progress
+
+if TYPE_CHECKING:
+    from distributed import Client, Future
 
 __all__ = [
     "Busy",
@@ -35,6 +41,8 @@ __all__ = [
     "SyncPool",
     "WorkerDied",
     "WorkerError",
+    "WorkerFailed",
+    "WorkerOk",
     "call_safely",
     "job_main",
     "wait_until",
@@ -43,6 +51,9 @@ __all__ = [
 
 _log = logging.getLogger("planner.service")
 T = TypeVar("T")
+Ts = TypeVarTuple("Ts")
+Packed = tuple[dict[str, JsonValue], dict[str, bytes]]
+"""A mission job's answer from a Dask worker: (outcome, {path in out/: bytes})."""
 
 _PRELOAD = ["planner.service.planning", "planner.service.workers", "planner.batch.warm"]
 
@@ -111,12 +122,12 @@ class SyncPool:
         for f in futs:
             f.result()
 
-    async def run(self, fn: Callable[..., T], *args: Any) -> T:
+    async def run(self, fn: Callable[[*Ts], T], *args: *Ts) -> T:
         """``fn(*args)`` in a worker."""
         value, _ = await self.run_timed(fn, *args)
         return value
 
-    async def run_timed(self, fn: Callable[..., T], *args: Any) -> tuple[T, float]:
+    async def run_timed(self, fn: Callable[[*Ts], T], *args: *Ts) -> tuple[T, float]:
         """``(fn(*args), seconds it took in the worker)``.
 
         Raises:
@@ -133,7 +144,7 @@ class SyncPool:
             pool = self._pool
         try:
             loop = asyncio.get_running_loop()
-            kind, value, spent_s = await loop.run_in_executor(pool, call_safely, fn, *args)
+            ans = await loop.run_in_executor(pool, call_safely, fn, *args)
         except BrokenProcessPool:
             with self._lock:
                 if self._pool is pool:
@@ -147,9 +158,9 @@ class SyncPool:
         finally:
             with self._lock:
                 self.pending -= 1
-        if kind != "ok":
-            raise WorkerError(kind, str(value))
-        return value, spent_s
+        if isinstance(ans, WorkerFailed):
+            raise WorkerError(ans.kind, ans.message)
+        return ans.value, ans.spent_s
 
     def close(self) -> None:
         """Stop the workers."""
@@ -178,8 +189,8 @@ def job_main(
 class _Running:
     job_id: str
     attempt: int
-    proc: Any = None  # multiprocessing.Process (local)
-    future: Any = None  # distributed.Future (Dask)
+    proc: BaseProcess | None = None  # local
+    future: Future[Packed] | None = None  # Dask
 
 
 class JobRunner:
@@ -203,7 +214,7 @@ class JobRunner:
         self._stop = threading.Event()
         self._wake = threading.Event()
         self._thread: threading.Thread | None = None
-        self._client: Any = None
+        self._client: Client | None = None
 
     # ------------------------------------------------------------------ control
 
@@ -297,6 +308,8 @@ class JobRunner:
                 self._kill(r)  # cancelled (or gone): end it
                 del self.running[job_id]
                 continue
+            if r.proc is None and r.future is None:
+                continue  # not started (never kept by _fill)
             if r.proc is not None:
                 if r.proc.exitcode is None:
                     continue
@@ -307,18 +320,17 @@ class JobRunner:
                     + (f", signal {-code}" if code is not None and code < 0 else "")
                     + ") before writing a result"
                 )
-            else:
+            elif r.future is not None:
                 if not r.future.done():
                     continue
-                reason = self._collect_dask(r)
+                reason = self._collect_dask(r, r.future)
             del self.running[job_id]
             if self.store.commit_attempt(job_id, r.attempt) is None:
                 self.store.fail(job_id, reason, r.attempt)
 
-    def _collect_dask(self, r: _Running) -> str:
+    def _collect_dask(self, r: _Running, fut: Future[Packed]) -> str:
         from planner.service.jobs import OUTCOME
 
-        fut = r.future
         if fut.status != "finished":
             err = fut.exception() if fut.status == "error" else fut.status
             return f"the Dask task failed: {type(err).__name__}: {err}"
@@ -349,7 +361,7 @@ def _read_tree(folder: Path) -> dict[str, bytes]:
     return {str(p.relative_to(folder)): p.read_bytes() for p in folder.rglob("*") if p.is_file()}
 
 
-def _dask_client(scheduler: str) -> Any:
+def _dask_client(scheduler: str) -> Client:
     try:
         from distributed import Client
     except ImportError as exc:
@@ -377,21 +389,46 @@ def wait_until(pred: Callable[[], bool], timeout_s: float, step_s: float = 0.05)
     return pred()
 
 
-def call_safely(fn: Callable[..., Any], *args: Any) -> tuple[str, Any, float]:
-    """Run ``fn(*args)`` in a worker and never raise: ``("ok", value, seconds)``, or
-    ``("input" | "infeasible" | "internal", message, seconds)``. Our exceptions carry data in
-    their constructors and do not survive pickling back; a message does."""
+@dataclass(frozen=True)
+class WorkerOk(Generic[T]):
+    """:func:`call_safely`'s answer when ``fn`` returned: its ``value`` and the wall-clock time
+    it took in the worker, ``spent_s``, s."""
+
+    value: T
+    spent_s: float
+
+
+@dataclass(frozen=True)
+class WorkerFailed:
+    """:func:`call_safely`'s answer when ``fn`` raised.
+
+    Attributes:
+        kind: ``input`` (bad input: the CLI's message), ``infeasible`` or ``internal`` (a bug,
+            named without a traceback).
+        message: the error's message.
+        spent_s: wall-clock time in the worker, s.
+    """
+
+    kind: Literal["input", "infeasible", "internal"]
+    message: str
+    spent_s: float
+
+
+def call_safely(fn: Callable[[*Ts], T], *args: *Ts) -> WorkerOk[T] | WorkerFailed:
+    """Run ``fn(*args)`` in a worker and never raise: the value, or the error's kind and
+    message. Our exceptions carry data in their constructors and do not survive pickling back;
+    a message does."""
     from planner.errors import InfeasibleError
 
     t0 = time.perf_counter()
     try:
         value = fn(*args)
     except InfeasibleError as exc:
-        return "infeasible", str(exc), time.perf_counter() - t0
+        return WorkerFailed("infeasible", str(exc), time.perf_counter() - t0)
     except PlannerError as exc:
-        return "input", str(exc), time.perf_counter() - t0
+        return WorkerFailed("input", str(exc), time.perf_counter() - t0)
     except Exception as exc:  # a bug: logged here with its traceback, named in the answer
         _log.exception("internal error in %s", getattr(fn, "__name__", fn))
         msg = f"internal error: {type(exc).__name__}: {exc}"[:500]
-        return "internal", msg, time.perf_counter() - t0
-    return "ok", value, time.perf_counter() - t0
+        return WorkerFailed("internal", msg, time.perf_counter() - t0)
+    return WorkerOk(value, time.perf_counter() - t0)
