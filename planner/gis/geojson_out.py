@@ -143,7 +143,7 @@ class RadioRange:
 
 @dataclass(frozen=True)
 class PlanGeometry:
-    """Everything :func:`plan_geojson` draws. Any part may be empty."""
+    """Everything :func:`plan_geojson` draws. Each part may be empty."""
 
     name: str = "plan"
     legs: Sequence[LegLine] = ()

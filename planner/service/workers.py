@@ -189,8 +189,8 @@ def job_main(
 class _Running:
     job_id: str
     attempt: int
-    proc: BaseProcess | None = None  # local
-    future: Future[Packed] | None = None  # Dask
+    handle: BaseProcess | Future[Packed]
+    """The job's process (local) or its Dask task."""
 
 
 class JobRunner:
@@ -256,7 +256,11 @@ class JobRunner:
                 self._fill()
             except Exception:  # keep dispatching; the failing job is marked by _reap/_fill
                 _log.exception("job dispatcher")
-            sentinels = [r.proc.sentinel for r in self.running.values() if r.proc is not None]
+            sentinels = [
+                r.handle.sentinel
+                for r in self.running.values()
+                if isinstance(r.handle, BaseProcess)
+            ]
             if sentinels:
                 multiprocessing.connection.wait(sentinels, timeout=self.poll_s)
             else:
@@ -270,19 +274,20 @@ class JobRunner:
                 return
             attempt_dir = self.store.attempt_dir(job.id, job.attempts)
             shutil.rmtree(attempt_dir, ignore_errors=True)
-            r = _Running(job.id, job.attempts)
+            handle: BaseProcess | Future[Packed]
             try:
                 if self._client is not None:
                     files = _read_tree(self.store.input_dir(job.id))
-                    r.future = self._client.submit(
+                    future: Future[Packed] = self._client.submit(
                         planning.run_packed_mission,
                         files,
                         pure=False,
                         key=f"job-{job.id}-{job.attempts}",
                     )
-                    self.store.set_worker(job.id, f"dask:{r.future.key}")
+                    handle = future
+                    self.store.set_worker(job.id, f"dask:{future.key}")
                 else:
-                    r.proc = self.ctx.Process(  # type: ignore[attr-defined]
+                    proc: BaseProcess = self.ctx.Process(  # type: ignore[attr-defined]
                         target=job_main,
                         args=(
                             str(self.store.input_dir(job.id)),
@@ -294,12 +299,13 @@ class JobRunner:
                         ),
                         name=f"planner-job-{job.id[:8]}",
                     )
-                    r.proc.start()
-                    self.store.set_worker(job.id, f"pid:{r.proc.pid}")
+                    handle = proc
+                    proc.start()
+                    self.store.set_worker(job.id, f"pid:{proc.pid}")
             except Exception as exc:
                 self.store.fail(job.id, f"could not start the job: {exc}", job.attempts)
                 continue
-            self.running[job.id] = r
+            self.running[job.id] = _Running(job.id, job.attempts, handle)
 
     def _reap(self) -> None:
         for job_id, r in list(self.running.items()):
@@ -308,22 +314,21 @@ class JobRunner:
                 self._kill(r)  # cancelled (or gone): end it
                 del self.running[job_id]
                 continue
-            if r.proc is None and r.future is None:
-                continue  # not started (never kept by _fill)
-            if r.proc is not None:
-                if r.proc.exitcode is None:
+            if isinstance(r.handle, BaseProcess):
+                proc = r.handle
+                if proc.exitcode is None:
                     continue
-                code = r.proc.exitcode
-                r.proc.close()
+                code = proc.exitcode
+                proc.close()
                 reason = (
                     f"the job's worker process died (exit code {code}"
                     + (f", signal {-code}" if code is not None and code < 0 else "")
                     + ") before writing a result"
                 )
-            elif r.future is not None:
-                if not r.future.done():
+            else:
+                if not r.handle.done():
                     continue
-                reason = self._collect_dask(r, r.future)
+                reason = self._collect_dask(r, r.handle)
             del self.running[job_id]
             if self.store.commit_attempt(job_id, r.attempt) is None:
                 self.store.fail(job_id, reason, r.attempt)
@@ -350,11 +355,12 @@ class JobRunner:
         return "the Dask task returned no result"
 
     def _kill(self, r: _Running) -> None:
-        if r.proc is not None and r.proc.exitcode is None:
-            r.proc.kill()
-            r.proc.join(timeout=5)
-        if r.future is not None:
-            r.future.cancel()
+        if isinstance(r.handle, BaseProcess):
+            if r.handle.exitcode is None:
+                r.handle.kill()
+                r.handle.join(timeout=5)
+        else:
+            r.handle.cancel()
 
 
 def _read_tree(folder: Path) -> dict[str, bytes]:
