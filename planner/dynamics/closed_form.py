@@ -214,7 +214,7 @@ def closed_form_params(arm: ArmModel, payload_kg: float | None = None) -> Closed
     )
 
 
-# Expressions: q, qd, qdd are 3-vectors of SX, MX or DM. Kept Any: casadi's annotations type
+# Expressions: q, qd, qdd are 3-vectors of SX, MX or DM. Left untyped: casadi's annotations type
 # SX, MX and DM apart, and its overloads refuse the mixes these forms build (a DM constant or
 # DM zeros beside SX/MX symbols), so a union or a constrained TypeVar only adds false errors.
 Expr = Any
