@@ -1,0 +1,404 @@
+"""A joint plant in joint-side SI driven by force (or torque), open or closed loop.
+
+Used by the identification of described logs (:mod:`planner.ident.fit`,
+:mod:`planner.ident.verdict`). Coordinates are the joint's (m or rad); the force is the one the
+drive puts on the joint (N or N·m). Rigid model (the IDM of the EMPS benchmark, with the
+asymmetric friction of Janot et al. 2017 and stiction)::
+
+    M·q̈ = F_applied − Fc,s − Fv,s·q̇ − b_emf·q̇ − offset      moving in sense s
+
+with F_applied = (1 + gain_error)·sat(F_cmd) (sat: the drive's limit). At rest the joint holds
+while |F − offset| ≤ Fs (break-away) and leaves in the sense of the force otherwise; a speed that
+crosses zero inside a substep stops the joint there.
+
+Effects (each with its own parameters in :class:`PlantParams`):
+
+- ``stribeck``: friction Fc,s + excess·exp(−(q̇/v_s)²); the break-away is Fc,s + excess;
+- ``speed_viscous``: an extra viscous force Fv2·q̇·|q̇| (friction growing faster than linear);
+- ``input_offset`` / ``input_gain``: the drive's offset and gain error on the logged input;
+- ``saturation``: the drive clips its force at ±F_sat;
+- ``backlash``: two bodies (motor side ``motor_mass``, load the rest) with a dead zone of
+  total width ``gap`` in the coupling (a stiff critically damped contact); the friction acts on
+  the load and the encoder may sit on the motor side;
+- ``compliance``: two bodies joined by a spring-damper (``stiffness``, ``damping``); the
+  friction acts on the motor side (screw and bearings), the load is free;
+- ``position_ripple``: a load force A·sin(2π·q/period + φ);
+- ``gravity`` (revolute only): A·sin(q + φ).
+
+Closed loop (:class:`LoopParams`): at each sample the controller reads the (quantised) encoder,
+estimates the speed as the description says, computes u (logged input units) with the
+reference and the measured external excitation, clips it at its limit and the drive applies
+``gain·u`` until the next sample. Semi-implicit Euler with substeps.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+__all__ = ["LoopParams", "PlantParams", "PlantRun", "simulate_plant"]
+
+FloatArray = NDArray[np.float64]
+_NP = 32
+_CONTACT_HZ = 150.0
+
+
+@dataclass(frozen=True)
+class PlantParams:
+    """Joint-side plant parameters, SI (m or rad; N or N·m).
+
+    Attributes:
+        mass: total inertia M moved by the drive (kg or kg·m²).
+        coulomb_pos, coulomb_neg: Coulomb friction magnitudes moving + / − (≥ 0).
+        viscous_pos, viscous_neg: viscous friction by sense (≥ 0).
+        stiction: break-away force at rest (≥ 0; with Stribeck the break-away is Fc + excess).
+        offset: constant load force (the IDM's offset; gravity of a vertical screw).
+        back_emf_damping: known damping of a voltage drive (n²·Km·Kb/Ra), 0 for force drives.
+        effects: effect name → parameters (see the module docstring).
+    """
+
+    mass: float
+    coulomb_pos: float
+    coulomb_neg: float
+    viscous_pos: float
+    viscous_neg: float
+    stiction: float = 0.0
+    offset: float = 0.0
+    back_emf_damping: float = 0.0
+    effects: dict[str, dict[str, float]] = field(default_factory=dict)
+
+    def replace(self, **changes: object) -> PlantParams:
+        """A copy with some fields changed."""
+        return replace(self, **changes)  # type: ignore[arg-type]
+
+    def pack(self, sensor_on_motor: bool) -> FloatArray:
+        """The flat vector the kernel reads, shape (32,)."""
+        p = np.zeros(_NP)
+        p[0:8] = (
+            self.mass,
+            self.coulomb_pos,
+            self.coulomb_neg,
+            self.viscous_pos,
+            self.viscous_neg,
+            max(self.stiction, 0.0),
+            self.offset,
+            self.back_emf_damping,
+        )
+        e = self.effects
+        if "stribeck" in e:
+            p[8] = e["stribeck"]["excess"]
+            p[9] = max(e["stribeck"]["speed"], 1e-12)
+        if "speed_viscous" in e:
+            p[10] = e["speed_viscous"]["coefficient"]
+        if "input_gain" in e:
+            p[11] = e["input_gain"]["gain_error"]
+        if "input_offset" in e:
+            p[12] = e["input_offset"]["offset"]
+        if "saturation" in e:
+            p[13] = max(e["saturation"]["limit"], 1e-12)
+        mode = 0
+        frac = 0.25
+        if "compliance" in e:
+            mode = 1
+            c = e["compliance"]
+            frac = c.get("motor_fraction", 0.5)
+            p[16] = c["stiffness"]
+            p[17] = c["damping"]
+            p[19] = 0.0  # friction on the motor side
+        if "backlash" in e:
+            mode = 2
+            b = e["backlash"]
+            frac = b.get("motor_fraction", 0.25)
+            mm = frac * self.mass
+            ml = self.mass - mm
+            jr = mm * ml / self.mass
+            w_c = 2.0 * math.pi * _CONTACT_HZ
+            p[16] = jr * w_c**2
+            p[17] = 2.0 * jr * w_c
+            p[18] = max(b["gap"], 0.0)
+            p[19] = 1.0  # friction on the load
+        p[14] = mode
+        p[15] = frac * self.mass
+        if "position_ripple" in e:
+            r = e["position_ripple"]
+            p[20:23] = (r["amplitude"], max(r["period"], 1e-12), r["phase"])
+        if "gravity" in e:
+            g = e["gravity"]
+            p[23:25] = (g["amplitude"], g["phase"])
+        p[25] = 0.0 if sensor_on_motor or mode == 0 else 1.0
+        return p
+
+    def substeps(self, dt_s: float) -> int:
+        """Substeps per sample that keep the stiff couplings stable."""
+        p = self.pack(True)
+        n = 4
+        if p[14] > 0:
+            mm = p[15]
+            ml = self.mass - mm
+            jr = mm * ml / self.mass
+            w_n = math.sqrt(max(p[16], 1e-12) / jr)
+            n = max(n, math.ceil(dt_s * w_n / 0.2), math.ceil(dt_s * p[17] / jr / 0.5))
+        return int(min(n, 400))
+
+
+@dataclass(frozen=True)
+class LoopParams:
+    """The closed loop, in joint-side SI.
+
+    Attributes:
+        cascade: u = kv·(kp·e − q̇_est) + ki·∫e (True) or u = kp·e − kd·q̇_est + ki·∫e.
+        kp, kd_or_kv, ki: gains (per joint unit of position).
+        two_sample_average: the speed estimate averages q over two samples before the
+            backward difference (EMPS); False: plain backward difference.
+        output_limit: clip of u, logged input units (0: none).
+        gain: joint-side force per logged input unit.
+        quantum: the encoder count the controller reads, joint side (0: exact).
+    """
+
+    cascade: bool
+    kp: float
+    kd_or_kv: float
+    ki: float
+    two_sample_average: bool
+    output_limit: float
+    gain: float
+    quantum: float
+
+    def pack(self) -> FloatArray:
+        """Shape (8,)."""
+        return np.array(
+            [
+                1.0 if self.cascade else 0.0,
+                self.kp,
+                self.kd_or_kv,
+                self.ki,
+                1.0 if self.two_sample_average else 0.0,
+                self.output_limit,
+                self.gain,
+                self.quantum,
+            ]
+        )
+
+
+@njit(cache=True, nogil=True)
+def _friction(v: float, p: FloatArray, sgn: float) -> float:  # pragma: no cover - compiled
+    if sgn > 0.0:
+        f = p[1] + p[3] * v
+    else:
+        f = -p[2] + p[4] * v
+    if p[8] != 0.0:
+        x = v / p[9]
+        f += sgn * p[8] * math.exp(-x * x)
+    if p[10] != 0.0:
+        f += p[10] * v * abs(v)
+    return f
+
+
+@njit(cache=True, nogil=True)
+def _kernel(
+    cmd: FloatArray,
+    ref: FloatArray,
+    ext: FloatArray,
+    closed: bool,
+    lp: FloatArray,
+    dt: float,
+    n_sub: int,
+    p: FloatArray,
+    x0: FloatArray,
+    out: FloatArray,
+) -> None:  # pragma: no cover - compiled
+    m_tot = p[0]
+    fs_param = p[5]
+    off = p[6]
+    b_emf = p[7]
+    g_err = p[11]
+    u_off = p[12]
+    f_sat = p[13]
+    mode = int(p[14])
+    two = mode != 0
+    mm = p[15] if two else m_tot
+    ml = m_tot - p[15]
+    k_c, c_c, gap = p[16], p[17], p[18]
+    fric_on_load = p[19] > 0.5
+    r_a, r_per, r_ph, g_a, g_ph = p[20], p[21], p[22], p[23], p[24]
+    sense_load = p[25] > 0.5
+    half = 0.5 * gap
+    h = dt / n_sub
+    qm, vm, ql, vl = x0[0], x0[1], x0[2], x0[3]
+    if not two:
+        ql = qm
+        vl = vm
+    integ = 0.0
+    qs_prev = x0[4]
+    qf_prev = x0[4]
+    n = cmd.shape[0]
+    for k in range(n):
+        q_sens = ql if sense_load else qm
+        v_sens = vl if sense_load else vm
+        out[k, 0] = q_sens
+        out[k, 1] = v_sens
+        if closed:
+            qz = lp[7]
+            qs = math.floor(q_sens / qz + 0.5) * qz if qz > 0.0 else q_sens
+            if k == 0:
+                qs_prev = qs
+                qf_prev = qs
+            if lp[4] > 0.5:
+                qf = 0.5 * (qs + qs_prev)
+            else:
+                qf = qs
+            dq = (qf - qf_prev) / dt if k > 0 else x0[5]
+            qf_prev = qf
+            qs_prev = qs
+            e = ref[k] - qs
+            integ += e * dt
+            if lp[0] > 0.5:
+                u = lp[2] * (lp[1] * e - dq) + lp[3] * integ
+            else:
+                u = lp[1] * e - lp[2] * dq + lp[3] * integ
+            u += ext[k]
+            if lp[5] > 0.0:
+                if u > lp[5]:
+                    u = lp[5]
+                elif u < -lp[5]:
+                    u = -lp[5]
+            f_cmd = lp[6] * u
+        else:
+            f_cmd = cmd[k]
+        out[k, 2] = f_cmd
+        f_app = f_cmd
+        if f_sat > 0.0:
+            if f_app > f_sat:
+                f_app = f_sat
+            elif f_app < -f_sat:
+                f_app = -f_sat
+        f_app = (1.0 + g_err) * f_app + u_off
+        out[k, 3] = f_app
+        for _ in range(n_sub):
+            # loads on the friction body (b) and on the other body
+            tc = 0.0
+            if two:
+                d = qm - ql
+                contact = True
+                e2 = d
+                if gap > 0.0:
+                    if d > half:
+                        e2 = d - half
+                    elif d < -half:
+                        e2 = d + half
+                    else:
+                        e2 = 0.0
+                        contact = False
+                tc = k_c * e2
+                if contact:
+                    tc += c_c * (vm - vl)
+            q_load = ql if two else qm
+            load = off
+            if r_a != 0.0:
+                load += r_a * math.sin(2.0 * math.pi * q_load / r_per + r_ph)
+            if g_a != 0.0:
+                load += g_a * math.sin(q_load + g_ph)
+            if two and fric_on_load:
+                drive_f = tc - load  # on the load, which carries the friction
+                m_f = ml
+                v = vl
+            elif two:
+                drive_f = f_app - tc  # on the motor, which carries the friction
+                m_f = mm
+                v = vm
+            else:
+                drive_f = f_app - load
+                m_f = m_tot
+                v = vm
+            if v == 0.0:
+                fs = fs_param
+                if p[8] != 0.0:
+                    fs = 0.5 * (p[1] + p[2]) + p[8]
+                if drive_f > max(fs, p[1]):
+                    sgn = 1.0
+                elif drive_f < -max(fs, p[2]):
+                    sgn = -1.0
+                else:
+                    sgn = 0.0
+            else:
+                sgn = 1.0 if v > 0.0 else -1.0
+            if sgn != 0.0:
+                fr = _friction(v, p, sgn)
+                visc = p[3] if sgn > 0.0 else p[4]
+                # friction's viscous part and the back-EMF implicit; the rest explicit
+                fr_expl = fr - visc * v
+                bd = visc + (b_emf if not (two and fric_on_load) else 0.0)
+                v_new = (m_f * v + h * (drive_f - fr_expl)) / (m_f + h * bd)
+                if v_new * sgn <= 0.0:
+                    v_new = 0.0
+            else:
+                v_new = 0.0
+            if two and fric_on_load:
+                vl = v_new
+                ql += h * vl
+                # the motor: drive, back-EMF (implicit), coupling
+                vm = (mm * vm + h * (f_app - tc)) / (mm + h * b_emf)
+                qm += h * vm
+            elif two:
+                vm = v_new
+                qm += h * vm
+                vl += h * (tc - load) / ml
+                ql += h * vl
+            else:
+                vm = v_new
+                qm += h * vm
+
+
+@dataclass(frozen=True)
+class PlantRun:
+    """A simulated run, every array shape (n,).
+
+    Attributes:
+        position: the encoder's body position (m or rad).
+        speed: its speed.
+        force_cmd: the commanded force (gain·u in closed loop, the logged force in open loop).
+        force_applied: what the drive applied (saturation, gain error, offset).
+    """
+
+    position: FloatArray
+    speed: FloatArray
+    force_cmd: FloatArray
+    force_applied: FloatArray
+
+
+def simulate_plant(
+    params: PlantParams,
+    dt_s: float,
+    *,
+    force_cmd: FloatArray | None = None,
+    reference: FloatArray | None = None,
+    excitation: FloatArray | None = None,
+    loop: LoopParams | None = None,
+    q0: float = 0.0,
+    v0: float = 0.0,
+    sensor_on_motor: bool = True,
+    substeps: int | None = None,
+) -> PlantRun:
+    """Simulate one run: open loop from ``force_cmd`` (shape (n,), joint side) or closed loop
+    from ``reference`` (shape (n,), joint side) with ``excitation`` (added to the controller
+    output, logged input units) through ``loop``. Starts at q0 with speed v0 (both bodies)."""
+    closed = loop is not None and reference is not None
+    if closed and reference is not None:
+        n = reference.size
+    elif force_cmd is not None:
+        n = force_cmd.size
+    else:
+        raise ValueError("simulate_plant needs force_cmd, or reference and loop")
+    cmd = np.ascontiguousarray(force_cmd if force_cmd is not None else np.zeros(n), dtype=np.float64)
+    ref = np.ascontiguousarray(reference if reference is not None else np.zeros(n), dtype=np.float64)
+    ext = np.ascontiguousarray(excitation if excitation is not None else np.zeros(n), dtype=np.float64)
+    lp = loop.pack() if loop is not None else np.zeros(8)
+    x0 = np.array([q0, v0, q0, v0, q0, v0])
+    out = np.empty((n, 4))
+    n_sub = params.substeps(dt_s) if substeps is None else substeps
+    _kernel(cmd, ref, ext, closed, lp, dt_s, n_sub, params.pack(sensor_on_motor), x0, out)
+    return PlantRun(out[:, 0].copy(), out[:, 1].copy(), out[:, 2].copy(), out[:, 3].copy())
