@@ -40,7 +40,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-__all__ = ["LoopParams", "PlantParams", "PlantRun", "simulate_plant"]
+__all__ = ["LoopParams", "PlantParams", "PlantRun", "simulate_plant", "simulate_windows"]
 
 FloatArray = NDArray[np.float64]
 _NP = 32
@@ -210,6 +210,7 @@ def _kernel(
     p: FloatArray,
     x0: FloatArray,
     out: FloatArray,
+    xf: FloatArray,
 ) -> None:  # pragma: no cover - compiled
     m_tot = p[0]
     fs_param = p[5]
@@ -351,6 +352,81 @@ def _kernel(
             else:
                 vm = v_new
                 qm += h * vm
+    xf[0] = qm
+    xf[1] = vm
+    xf[2] = ql if two else qm
+    xf[3] = vl if two else vm
+
+
+@njit(cache=True, nogil=True)
+def _kernel_windows(
+    cmd: FloatArray,
+    dt: float,
+    n_sub: int,
+    p: FloatArray,
+    starts: NDArray[np.int64],
+    q0s: FloatArray,
+    v0s: FloatArray,
+    out: FloatArray,
+) -> None:  # pragma: no cover - compiled
+    n = cmd.shape[0]
+    x = np.zeros(6)
+    xf = np.zeros(4)
+    lp = np.zeros(8)
+    sense_load = p[25] > 0.5
+    for w in range(starts.shape[0]):
+        a = starts[w]
+        b = starts[w + 1] if w + 1 < starts.shape[0] else n
+        if w == 0:
+            x[0] = q0s[0]
+            x[1] = v0s[0]
+            x[2] = q0s[0]
+            x[3] = v0s[0]
+        else:
+            # the measured body restarts from the data; the other keeps its deflection
+            dq = xf[2] - xf[0]
+            dv = xf[3] - xf[1]
+            if sense_load:
+                x[2] = q0s[w]
+                x[3] = v0s[w]
+                x[0] = q0s[w] - dq
+                x[1] = v0s[w] - dv
+            else:
+                x[0] = q0s[w]
+                x[1] = v0s[w]
+                x[2] = q0s[w] + dq
+                x[3] = v0s[w] + dv
+        _kernel(cmd[a:b], cmd[a:b], cmd[a:b], False, lp, dt, n_sub, p, x, out[a:b], xf)
+
+
+def simulate_windows(
+    params: PlantParams,
+    dt_s: float,
+    force_cmd: FloatArray,
+    starts: NDArray[np.int64],
+    q0s: FloatArray,
+    v0s: FloatArray,
+    *,
+    sensor_on_motor: bool = True,
+    substeps: int | None = None,
+) -> FloatArray:
+    """Open-loop prediction restarted at each index of ``starts`` (shape (m,), from 0) from the
+    measured position ``q0s`` and speed ``v0s`` (shape (m,)); a two-body model keeps its
+    deflection across restarts. Returns the sensed position, shape (n,)."""
+    n = force_cmd.size
+    out = np.empty((n, 4))
+    n_sub = params.substeps(dt_s) if substeps is None else substeps
+    _kernel_windows(
+        np.ascontiguousarray(force_cmd, dtype=np.float64),
+        dt_s,
+        n_sub,
+        params.pack(sensor_on_motor),
+        np.ascontiguousarray(starts, dtype=np.int64),
+        np.ascontiguousarray(q0s, dtype=np.float64),
+        np.ascontiguousarray(v0s, dtype=np.float64),
+        out,
+    )
+    return out[:, 0].copy()
 
 
 @dataclass(frozen=True)
@@ -400,5 +476,6 @@ def simulate_plant(
     x0 = np.array([q0, v0, q0, v0, q0, v0])
     out = np.empty((n, 4))
     n_sub = params.substeps(dt_s) if substeps is None else substeps
-    _kernel(cmd, ref, ext, closed, lp, dt_s, n_sub, params.pack(sensor_on_motor), x0, out)
+    xf = np.empty(4)
+    _kernel(cmd, ref, ext, closed, lp, dt_s, n_sub, params.pack(sensor_on_motor), x0, out, xf)
     return PlantRun(out[:, 0].copy(), out[:, 1].copy(), out[:, 2].copy(), out[:, 3].copy())

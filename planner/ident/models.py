@@ -1,0 +1,324 @@
+"""Joint models of described logs: the nominal structure, the candidate effects, model files.
+
+The nominal structure is the IDM with asymmetric friction and a break-away level (joint-side SI,
+:class:`planner.ident.plant.PlantParams`). Each candidate effect is a physical term the nominal
+model lacks, with a normalised parameter vector z (O(1), bounded), its map to SI and a few
+starting points built from scales of the data (:class:`Scales`) — not from any simulator's
+defaults. The candidates are the effects real drives show (issue 12): an input offset and a gain
+error of the drive, Stribeck friction, friction growing faster than linearly with speed, drive
+saturation, backlash between two inertias with the friction on the load, and a compliant
+transmission; for revolute joints also a load periodic in the joint angle (a tilted base).
+
+:func:`read_model_file` reads a joint model from YAML (for ``planner discrepancy
+--score-model``): the ``load_side`` names of ``planner identify --json`` (``mass_kg``,
+``coulomb_pos_N``, …) or the generic ones (``mass``, ``coulomb_pos``, …).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import yaml
+from numpy.typing import NDArray
+
+from planner.errors import DatasetError
+from planner.ident.plant import PlantParams
+
+__all__ = [
+    "EFFECTS",
+    "Effect",
+    "Scales",
+    "model_document",
+    "read_model_file",
+]
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Scales:
+    """Scales of the data that set the effects' units and starting points (joint-side SI).
+
+    Attributes:
+        force: typical friction force (mean Coulomb level of the IDIM fit, floored).
+        viscous: typical viscous coefficient.
+        mass: fitted mass.
+        speed: median speed while moving.
+        force_peak: largest logged drive force.
+        quantum: one encoder count.
+        travel: range of the measured position.
+        f_dyn_hz: the loop's or the mechanics' natural frequency.
+        sample_hz: sampling rate.
+        motor_fraction: motor-side share of the mass when known (rotor inertia given), else None.
+        revolute: a revolute joint (the joint-angle load applies).
+        back_emf: the drive has a known back-EMF damping (a voltage drive): only then is a gain
+            error of the drive distinguishable from a scaled mass and friction.
+    """
+
+    force: float
+    viscous: float
+    mass: float
+    speed: float
+    force_peak: float
+    quantum: float
+    travel: float
+    f_dyn_hz: float
+    sample_hz: float
+    motor_fraction: float | None
+    revolute: bool
+    back_emf: bool = False
+
+
+@dataclass(frozen=True)
+class Effect:
+    """One candidate effect.
+
+    Attributes:
+        name: effect name (a key of ``PlantParams.effects``).
+        lower, upper: bounds of z.
+        to_si: z, scales → the effect's SI parameters.
+        starts: scales → starting points of z.
+        meaning: one line on the physics.
+        applies: scales → whether the effect can apply to this joint.
+    """
+
+    name: str
+    lower: Callable[[Scales], tuple[float, ...]]
+    upper: Callable[[Scales], tuple[float, ...]]
+    to_si: Callable[[FloatArray, Scales], dict[str, float]]
+    starts: Callable[[Scales], list[FloatArray]]
+    meaning: str
+    applies: Callable[[Scales], bool] = lambda s: True
+
+    def n_params(self, s: Scales) -> int:
+        """Parameters the effect adds."""
+        return len(self.lower(s))
+
+
+def _fraction_bounds(s: Scales) -> tuple[float, float]:
+    if s.motor_fraction is not None:
+        f = s.motor_fraction
+        return max(0.5 * f, 0.005), min(1.5 * f, 0.95)
+    return 0.02, 0.95
+
+
+def _frac_starts(s: Scales) -> list[float]:
+    if s.motor_fraction is not None:
+        return [s.motor_fraction]
+    return [0.1, 0.4]
+
+
+def _compliance_si(z: FloatArray, s: Scales) -> dict[str, float]:
+    w = 2.0 * math.pi * math.exp(float(z[0]))
+    zeta = math.exp(float(z[1]))
+    frac = float(z[2])
+    jr = frac * (1.0 - frac) * s.mass
+    return {
+        "stiffness": jr * w * w,
+        "damping": 2.0 * zeta * jr * w,
+        "motor_fraction": frac,
+        "frequency_hz": w / (2.0 * math.pi),
+        "damping_ratio": zeta,
+    }
+
+
+def _compliance_starts(s: Scales) -> list[FloatArray]:
+    top = 0.3 * s.sample_hz
+    freqs = [f for f in (s.f_dyn_hz * k for k in (1.5, 3.0, 6.0, 12.0)) if f < top]
+    freqs += [f for f in (2.0, 8.0, 30.0) if f < top]
+    return [
+        np.array([math.log(f), math.log(zeta), fr])
+        for f in sorted(set(freqs))
+        for zeta in (0.05, 0.3)
+        for fr in _frac_starts(s)
+    ]
+
+
+def _backlash_si(z: FloatArray, s: Scales) -> dict[str, float]:
+    return {"gap": s.quantum * math.exp(float(z[0])), "motor_fraction": float(z[1])}
+
+
+def _backlash_starts(s: Scales) -> list[FloatArray]:
+    top = max(0.1 * s.travel / s.quantum, 4.0)
+    gaps = np.exp(np.linspace(math.log(2.0), math.log(top), 6))
+    return [np.array([math.log(g), fr]) for g in gaps for fr in _frac_starts(s)]
+
+
+EFFECTS: dict[str, Effect] = {
+    "input_offset": Effect(
+        "input_offset",
+        lambda s: (-3.0,),
+        lambda s: (3.0,),
+        lambda z, s: {"offset": float(z[0]) * s.force},
+        lambda s: [np.array([0.3]), np.array([-0.3])],
+        "a constant force error of the drive (current-sensor or amplifier offset)",
+    ),
+    "input_gain": Effect(
+        "input_gain",
+        lambda s: (-0.6,),
+        lambda s: (1.5,),
+        lambda z, s: {"gain_error": float(z[0])},
+        lambda s: [np.array([0.15]), np.array([-0.15])],
+        "the drive's gain differs from the description's (torque constant, amplifier gain)",
+        applies=lambda s: s.back_emf,
+    ),
+    "stribeck": Effect(
+        "stribeck",
+        lambda s: (0.0, math.log(0.003)),
+        lambda s: (4.0, math.log(1.5)),
+        lambda z, s: {"excess": float(z[0]) * s.force, "speed": s.speed * math.exp(float(z[1]))},
+        lambda s: [np.array([x, math.log(v)]) for x in (0.3, 0.8) for v in (0.01, 0.04, 0.15, 0.5)],
+        "friction falls from a break-away level to the Coulomb level as speed rises",
+    ),
+    "speed_viscous": Effect(
+        "speed_viscous",
+        lambda s: (0.0,),
+        lambda s: (30.0,),
+        lambda z, s: {"coefficient": float(z[0]) * max(s.viscous, s.force / s.speed) / s.speed},
+        lambda s: [np.array([0.2]), np.array([1.0])],
+        "viscous friction that grows with speed (Fv2·q̇·|q̇|: lubricant, seals)",
+    ),
+    "saturation": Effect(
+        "saturation",
+        lambda s: (0.05,),
+        lambda s: (1.0,),
+        lambda z, s: {"limit": float(z[0]) * s.force_peak},
+        lambda s: [np.array([f]) for f in (0.3, 0.5, 0.7, 0.9)],
+        "the drive clips its force (current limit, supply voltage)",
+    ),
+    "backlash": Effect(
+        "backlash",
+        lambda s: (0.0, _fraction_bounds(s)[0]),
+        lambda s: (math.log(max(0.3 * s.travel / s.quantum, 8.0)), _fraction_bounds(s)[1]),
+        _backlash_si,
+        _backlash_starts,
+        "a dead zone between motor and load: the motor crosses it alone at each reversal",
+    ),
+    "compliance": Effect(
+        "compliance",
+        lambda s: (math.log(0.3), math.log(0.003), _fraction_bounds(s)[0]),
+        lambda s: (math.log(0.4 * s.sample_hz), math.log(3.0), _fraction_bounds(s)[1]),
+        _compliance_si,
+        _compliance_starts,
+        "a flexible transmission: motor and load joined by a spring-damper (screw, belt, gear)",
+    ),
+    "gravity": Effect(
+        "gravity",
+        lambda s: (-20.0, -20.0),
+        lambda s: (20.0, 20.0),
+        lambda z, s: {
+            "amplitude": s.force * math.hypot(float(z[0]), float(z[1])),
+            "phase": math.atan2(float(z[1]), float(z[0])),
+        },
+        lambda s: [0.3 * np.array([math.cos(u), math.sin(u)]) for u in np.arange(4) * math.pi / 2],
+        "a load periodic in the joint angle (gravity with the base tilted)",
+        applies=lambda s: s.revolute and s.travel > 0.2,
+    ),
+}
+"""The candidate effects, by name."""
+
+
+_ALIASES = {
+    "mass": ("mass", "mass_kg", "inertia_kg_m2", "M"),
+    "coulomb_pos": ("coulomb_pos", "coulomb_pos_N", "coulomb_pos_Nm", "Fc_pos"),
+    "coulomb_neg": ("coulomb_neg", "coulomb_neg_N", "coulomb_neg_Nm", "Fc_neg"),
+    "viscous_pos": ("viscous_pos", "viscous_pos_N_s_per_m", "viscous_pos_Nm_s_per_rad", "Fv_pos"),
+    "viscous_neg": ("viscous_neg", "viscous_neg_N_s_per_m", "viscous_neg_Nm_s_per_rad", "Fv_neg"),
+    "stiction": ("stiction", "stiction_N", "stiction_Nm"),
+    "offset": ("offset", "offset_N", "offset_Nm"),
+}
+_SYMMETRIC = {"coulomb": ("coulomb_pos", "coulomb_neg"), "viscous": ("viscous_pos", "viscous_neg")}
+
+
+def params_from_mapping(
+    doc: dict[str, object], file: str, back_emf_damping: float
+) -> PlantParams:
+    """A :class:`PlantParams` from a mapping of joint-side SI values (names as in the module
+    docstring; ``coulomb``/``viscous`` set both senses; Coulomb levels are magnitudes)."""
+    vals: dict[str, float] = {}
+
+    def num(key: str, v: object) -> float:
+        if isinstance(v, dict) and "value" in v:
+            v = v["value"]
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            raise DatasetError(file, f"{key} must be a finite number, got {v!r}")
+        return float(v)
+
+    for sym, (a, b) in _SYMMETRIC.items():
+        for k in (sym, f"{sym}_N", f"{sym}_N_s_per_m"):
+            if k in doc:
+                vals[a] = vals[b] = abs(num(k, doc[k]))
+    for name, keys in _ALIASES.items():
+        for k in keys:
+            if k in doc:
+                vals[name] = num(k, doc[k])
+    for k in ("coulomb_pos", "coulomb_neg"):
+        if k in vals:
+            vals[k] = abs(vals[k])
+    missing = [k for k in ("mass", "coulomb_pos", "coulomb_neg", "viscous_pos", "viscous_neg") if k not in vals]
+    if missing:
+        raise DatasetError(file, f"missing model values: {missing}", "see missions/joint_logs/README.md")
+    if vals["mass"] <= 0.0:
+        raise DatasetError(file, "mass must be > 0")
+    effects: dict[str, dict[str, float]] = {}
+    raw = doc.get("effects")
+    if isinstance(raw, dict):
+        for name, pars in raw.items():
+            if name not in EFFECTS or not isinstance(pars, dict):
+                raise DatasetError(file, f"effects.{name}: unknown effect", f"known: {sorted(EFFECTS)}")
+            effects[str(name)] = {str(k): num(f"effects.{name}.{k}", v) for k, v in pars.items()}
+    return PlantParams(
+        mass=vals["mass"],
+        coulomb_pos=vals["coulomb_pos"],
+        coulomb_neg=vals["coulomb_neg"],
+        viscous_pos=vals["viscous_pos"],
+        viscous_neg=vals["viscous_neg"],
+        stiction=vals.get("stiction", 0.0),
+        offset=vals.get("offset", 0.0),
+        back_emf_damping=back_emf_damping,
+        effects=effects,
+    )
+
+
+def read_model_file(path: str | Path, back_emf_damping: float) -> PlantParams:
+    """Read a joint model (YAML) for ``--score-model``.
+
+    Raises:
+        DatasetError: unreadable file, missing or non-numeric values.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise DatasetError(str(p), "missing model file (--score-model)")
+    try:
+        doc = yaml.safe_load(p.read_text(encoding="utf-8"))
+    except (yaml.YAMLError, UnicodeDecodeError) as exc:
+        raise DatasetError(str(p), f"not valid YAML: {exc}") from exc
+    if not isinstance(doc, dict):
+        raise DatasetError(str(p), "must be a mapping of model values")
+    inner = doc.get("load_side") or doc.get("model") or doc
+    if not isinstance(inner, dict):
+        raise DatasetError(str(p), "load_side/model must be a mapping")
+    merged = dict(inner)
+    if "effects" in doc and "effects" not in merged:
+        merged["effects"] = doc["effects"]
+    return params_from_mapping(merged, str(p), back_emf_damping)
+
+
+def model_document(p: PlantParams, prismatic: bool) -> dict[str, object]:
+    """A model as JSON/YAML values, joint-side SI with units in the names."""
+    f, d = ("N", "N_s_per_m") if prismatic else ("Nm", "Nm_s_per_rad")
+    m = "mass_kg" if prismatic else "inertia_kg_m2"
+    return {
+        m: p.mass,
+        f"coulomb_pos_{f}": p.coulomb_pos,
+        f"coulomb_neg_{f}": p.coulomb_neg,
+        f"viscous_pos_{d}": p.viscous_pos,
+        f"viscous_neg_{d}": p.viscous_neg,
+        f"stiction_{f}": p.stiction,
+        f"offset_{f}": p.offset,
+        "effects": {k: dict(v) for k, v in p.effects.items()},
+    }

@@ -1,0 +1,947 @@
+"""Identification and an honest discrepancy verdict on described logs (issue 12).
+
+1. **Split three ways** (:func:`split_runs`): runs the description assigns (``role``) keep their
+   role; the others are ordered by content (length, peak input, sign — never by name) and dealt
+   to fit, select and test. With too few runs the long fit runs are cut in time (the last third of
+   each is the selection set). ``gap_before``/``gap_after`` are measured on test runs that neither
+   the fit nor the selection saw.
+2. **Nominal fit**: the IDIM bounded QP (:mod:`planner.ident.idim`) on the fit runs starts an
+   output-error refinement (``scipy.optimize.least_squares``) of the same structure on the gap
+   metric; the start or the refinement is kept by the selection runs' gap. A run in which the
+   joint never moves bounds the break-away from below (the largest force it held) and is fitted
+   and scored like any other. A parameter left on a bound is reported.
+3. **Gap metric**: open loop — RMS position error of the simulation restarted from the measured
+   position and speed every :data:`HORIZON_S` (the first window takes its speed from the data, so a
+   run recorded mid-motion starts moving); closed loop — RMS error of the drive force the
+   simulated closed loop commands from the reference (the controller's output sees the plant;
+   the position it tracks hardly does). Each run weighs the same.
+4. **Noise floor** (:func:`noise_floor`): the gap the nominal model itself scores on logs it
+   generated under the measured noise — encoder quantisation at a random sub-count offset, the
+   logged input's white noise (estimated from its sample-to-sample differences) — and the spread
+   between repeated runs when the logs hold repeats.
+5. **Candidates** (:data:`planner.ident.models.EFFECTS`): each added to the nominal fit, started at
+   its starts, refitted (nominal part too) on the fit runs and scored on the selection runs:
+   ln(gap/gap_nominal) + 0.05 per parameter. The best is confirmed on the test runs.
+6. **Verdict**: ``none`` when the nominal test gap is within :data:`FLOOR_FACTOR` of the floor;
+   the effect when the selected candidate has a negative score, removes at least a quarter of the
+   selection gap, and the test gap falls too; otherwise ``unexplained``, with the regimes where the
+   residual lives and what was tried.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import least_squares
+
+from planner.errors import DatasetError, InputError
+from planner.ident.description import LogRun, LogSet
+from planner.ident.idim import IdimResult, derivatives, idim
+from planner.ident.models import EFFECTS, Effect, Scales, model_document
+from planner.ident.plant import LoopParams, PlantParams, simulate_plant, simulate_windows
+
+__all__ = [
+    "FLOOR_FACTOR",
+    "HORIZON_S",
+    "Identification",
+    "Verdict",
+    "diagnose_logset",
+    "identify_logset",
+    "noise_floor",
+    "split_runs",
+]
+
+FloatArray = NDArray[np.float64]
+
+HORIZON_S = 0.5
+FLOOR_FACTOR = 1.5
+"""``none`` only when the nominal test gap is at most this multiple of the noise floor (the
+floor is itself an estimate from a few noise draws)."""
+_PENALTY = 0.05
+_MIN_GAIN = 0.75
+_RESIDUAL_POINTS = 6000
+_NOMINAL = ("mass", "coulomb_pos", "coulomb_neg", "viscous_pos", "viscous_neg", "stiction")
+
+
+# --------------------------------------------------------------------------- split
+
+
+def split_runs(ls: LogSet) -> tuple[tuple[LogRun, ...], tuple[LogRun, ...], tuple[LogRun, ...]]:
+    """(fit, select, test) runs (see the module docstring).
+
+    Raises:
+        DatasetError: nothing left to fit or to test.
+    """
+    fixed: dict[str, list[LogRun]] = {"fit": [], "select": [], "test": []}
+    auto: list[LogRun] = []
+    for r in ls.runs:
+        if r.role in fixed:
+            fixed[r.role].append(r)
+        else:
+            auto.append(r)
+
+    def key(r: LogRun) -> tuple[int, float, float]:
+        peak = float(np.max(np.abs(r.force)))
+        return (r.n, round(peak, 6), float(np.sign(np.mean(r.force))))
+
+    pattern = ("fit", "select", "fit", "test")
+    for k, r in enumerate(sorted(auto, key=key)):
+        fixed[pattern[k % 4]].append(r)
+    if not fixed["test"] and len(fixed["fit"]) > 2:
+        fixed["test"].append(fixed["fit"].pop())
+    if not fixed["select"] and len(fixed["fit"]) > 2:
+        fixed["select"].append(fixed["fit"].pop())
+    if not fixed["select"] or not fixed["test"]:
+        # too few runs: cut the fit runs in time (last third: selection; before it: test if
+        # none was given), so that each set still spans whole runs' worth of regimes
+        cut_fit: list[LogRun] = []
+        for r in fixed["fit"]:
+            n = r.n
+            if n < 600:
+                cut_fit.append(r)
+                continue
+            if not fixed["test"]:
+                a, b = int(n * 0.5), int(n * 0.75)
+                cut_fit.append(r.segment(0, a, f"{r.name}[fit]", "fit"))
+                fixed["select"].append(r.segment(a, b, f"{r.name}[select]", "select"))
+                fixed["test"].append(r.segment(b, n, f"{r.name}[test]", "test"))
+            else:
+                a = int(n * 2 / 3)
+                cut_fit.append(r.segment(0, a, f"{r.name}[fit]", "fit"))
+                fixed["select"].append(r.segment(a, n, f"{r.name}[select]", "select"))
+        fixed["fit"] = cut_fit
+    if not fixed["fit"] or not fixed["test"] or not fixed["select"]:
+        raise DatasetError(
+            str(ls.path),
+            f"cannot split {len(ls.runs)} run(s) into fit, select and test sets",
+            "give at least three runs, or longer runs (≥ 600 samples)",
+        )
+    return tuple(fixed["fit"]), tuple(fixed["select"]), tuple(fixed["test"])
+
+
+# --------------------------------------------------------------------------- evaluation
+
+
+@dataclass(frozen=True)
+class _Prepared:
+    run: LogRun
+    starts: NDArray[np.int64]
+    q0s: FloatArray
+    v0s: FloatArray
+    excitation: FloatArray | None  # closed loop: input the controller does not explain
+    target: FloatArray  # what the metric compares: position (open) or force (closed)
+    stride: int
+
+
+def _controller_output(ls: LogSet, run: LogRun) -> FloatArray:
+    """The controller law evaluated on the measured signals (logged input units)."""
+    c = ls.controller
+    assert c is not None and run.reference is not None
+    q = run.position
+    dt = run.dt_s
+    qf = 0.5 * (q + np.concatenate([q[:1], q[:-1]])) if c.speed_estimate == "two_sample_average" else q
+    dq = np.concatenate([[0.0], np.diff(qf)]) / dt
+    e = run.reference - q
+    integ = np.cumsum(e) * dt
+    kd = c.kv if c.resolved_form == "cascade" else c.kd
+    if c.resolved_form == "cascade":
+        u = (kd or 0.0) * (c.kp * e - dq) + c.ki * integ
+    else:
+        u = c.kp * e - (kd or 0.0) * dq + c.ki * integ
+    return np.asarray(u, dtype=np.float64)
+
+
+def _loop(ls: LogSet) -> LoopParams | None:
+    c = ls.controller
+    if c is None or not ls.closed_loop:
+        return None
+    form = c.resolved_form
+    kd = (c.kv if form == "cascade" else c.kd) or 0.0
+    scale = ls.motor_rad_per_joint_unit if c.gains_side == "motor" else 1.0
+    return LoopParams(
+        cascade=form == "cascade",
+        kp=c.kp if form == "cascade" else c.kp * scale,
+        kd_or_kv=kd * scale,
+        ki=c.ki * scale,
+        two_sample_average=c.speed_estimate == "two_sample_average",
+        output_limit=c.output_limit or 0.0,
+        gain=ls.input_gain,
+        # the fit's loop reads the exact position: a quantised one makes the cost piecewise
+        # constant in the parameters; the noise floor simulates the real, quantised reading
+        quantum=0.0,
+    )
+
+
+def _speed(run: LogRun, cutoff_hz: float) -> FloatArray:
+    return derivatives(run.position, run.dt_s, cutoff_hz).dq if run.n > 30 else np.gradient(run.position, run.dt_s)
+
+
+def _prepare(ls: LogSet, run: LogRun, cutoff_hz: float, resolution: float, points: int) -> _Prepared:
+    n = run.n
+    stride = max(1, n // max(points, 1))
+    if ls.closed_loop:
+        u_law = _controller_output(ls, run)
+        ext = run.input_raw - u_law
+        ext[0] = 0.0
+        v = _speed(run, cutoff_hz)
+        return _Prepared(
+            run, np.zeros(1, dtype=np.int64), run.position[:1].copy(), v[:1].copy(), ext,
+            run.force.copy(), stride,
+        )
+    step = max(1, round(HORIZON_S / run.dt_s))
+    starts = np.arange(0, n, step, dtype=np.int64)
+    if starts.size > 1 and n - starts[-1] < step // 4:
+        starts = starts[:-1]
+    v = _speed(run, cutoff_hz)
+    v0 = v[starts].copy()
+    v0[np.abs(v0) < resolution] = 0.0
+    return _Prepared(run, starts, run.position[starts].copy(), v0, None, run.position.copy(), stride)
+
+
+class _Evaluator:
+    """Simulates a model on prepared runs and measures the gap metric."""
+
+    def __init__(self, ls: LogSet, loop: LoopParams | None) -> None:
+        self.ls = ls
+        self.loop = loop
+        self.sensor_on_motor = ls.position_side == "motor"
+        self.calls = 0
+
+    def predict(self, p: PlantParams, pr: _Prepared) -> FloatArray:
+        self.calls += 1
+        run = pr.run
+        if self.loop is not None:
+            assert run.reference is not None
+            sim = simulate_plant(
+                p,
+                run.dt_s,
+                reference=run.reference,
+                excitation=pr.excitation,
+                loop=self.loop,
+                q0=float(pr.q0s[0]),
+                v0=float(pr.v0s[0]),
+                sensor_on_motor=self.sensor_on_motor,
+            )
+            return sim.force_cmd
+        return simulate_windows(
+            p, run.dt_s, run.force, pr.starts, pr.q0s, pr.v0s, sensor_on_motor=self.sensor_on_motor
+        )
+
+    def errors(self, p: PlantParams, preps: tuple[_Prepared, ...]) -> list[FloatArray]:
+        return [self.predict(p, pr) - pr.target for pr in preps]
+
+    def gaps(self, p: PlantParams, preps: tuple[_Prepared, ...]) -> list[float]:
+        return [float(np.sqrt(np.mean(e**2))) for e in self.errors(p, preps)]
+
+    def gap(self, p: PlantParams, preps: tuple[_Prepared, ...]) -> float:
+        g = self.gaps(p, preps)
+        return float(math.sqrt(np.mean(np.square(g))))
+
+    def residual(self, p: PlantParams, preps: tuple[_Prepared, ...]) -> FloatArray:
+        errs = self.errors(p, preps)
+        parts = [e[:: pr.stride] / math.sqrt(e[:: pr.stride].size * len(preps)) for e, pr in zip(errs, preps, strict=True)]
+        return np.nan_to_num(np.concatenate(parts), nan=1e9, posinf=1e9, neginf=-1e9)
+
+
+# --------------------------------------------------------------------------- parameterisation
+
+
+@dataclass(frozen=True)
+class _Space:
+    """z ↔ PlantParams for the nominal part (+ one effect)."""
+
+    base: PlantParams
+    scales: Scales
+    stiction_min: float
+    effect: Effect | None = None
+
+    def k_nom(self) -> int:
+        return len(_NOMINAL)
+
+    def bounds(self) -> tuple[FloatArray, FloatArray]:
+        s = self.scales
+        lo = [math.log(0.05), 0.0, 0.0, 0.0, 0.0, self.stiction_min / s.force]
+        hi = [math.log(20.0), 50.0, 50.0, 1e3, 1e3, max(60.0, 2.0 * self.stiction_min / s.force)]
+        if self.effect is not None:
+            lo += list(self.effect.lower(s))
+            hi += list(self.effect.upper(s))
+        return np.array(lo), np.array(hi)
+
+    def z_of(self, p: PlantParams) -> FloatArray:
+        s = self.scales
+        return np.array(
+            [
+                math.log(p.mass / s.mass),
+                p.coulomb_pos / s.force,
+                p.coulomb_neg / s.force,
+                p.viscous_pos / s.viscous,
+                p.viscous_neg / s.viscous,
+                max(p.stiction, self.stiction_min) / s.force,
+            ]
+        )
+
+    def params(self, z: FloatArray) -> PlantParams:
+        s = self.scales
+        effects: dict[str, dict[str, float]] = {}
+        if self.effect is not None:
+            effects[self.effect.name] = self.effect.to_si(z[len(_NOMINAL) :], s)
+        return self.base.replace(
+            mass=s.mass * math.exp(float(z[0])),
+            coulomb_pos=float(z[1]) * s.force,
+            coulomb_neg=float(z[2]) * s.force,
+            viscous_pos=float(z[3]) * s.viscous,
+            viscous_neg=float(z[4]) * s.viscous,
+            stiction=float(z[5]) * s.force,
+            effects=effects,
+        )
+
+    def clip(self, z: FloatArray) -> FloatArray:
+        lo, hi = self.bounds()
+        span = hi - lo
+        return np.clip(z, lo + 1e-6 * span, hi - 1e-6 * span)
+
+    def on_bound(self, z: FloatArray) -> list[str]:
+        lo, hi = self.bounds()
+        names = list(_NOMINAL) + [f"{self.effect.name}[{k}]" for k in range(len(z) - len(_NOMINAL))] if self.effect else list(_NOMINAL)
+        out = []
+        for k, (x, a, b) in enumerate(zip(z, lo, hi, strict=True)):
+            tol = 1e-4 * (b - a)
+            if names[k] == "stiction" and self.stiction_min > 0 and abs(x - a) <= tol:
+                out.append("stiction (at the break-away bound of the runs that never moved)")
+            elif names[k] in ("coulomb_pos", "coulomb_neg", "viscous_pos", "viscous_neg", "stiction"):
+                if abs(x - a) <= tol and a == 0.0:
+                    out.append(f"{names[k]} (at 0)")
+                elif abs(x - b) <= tol:
+                    out.append(f"{names[k]} (upper bound)")
+            elif abs(x - a) <= tol or abs(x - b) <= tol:
+                out.append(names[k])
+        return out
+
+
+def _fit(
+    ev: _Evaluator, space: _Space, z0: FloatArray, preps: tuple[_Prepared, ...], max_nfev: int
+) -> FloatArray:
+    lo, hi = space.bounds()
+
+    def fun(z: FloatArray) -> FloatArray:
+        return ev.residual(space.params(z), preps)
+
+    sol = least_squares(
+        fun, space.clip(z0), bounds=(lo, hi), method="trf", diff_step=1e-3, max_nfev=max_nfev,
+        xtol=1e-8, ftol=1e-8,
+    )
+    return np.asarray(sol.x, dtype=np.float64)
+
+
+# --------------------------------------------------------------------------- noise floor
+
+
+def _white_noise_std(x: FloatArray) -> float:
+    """Standard deviation of white noise on a smooth signal: from second differences (robust:
+    median absolute deviation), which a signal smooth at the sample rate hardly touches."""
+    if x.size < 10:
+        return 0.0
+    d2 = np.diff(x, 2)
+    mad = float(np.median(np.abs(d2 - np.median(d2))))
+    return 1.4826 * mad / math.sqrt(6.0)
+
+
+def _repeat_spread(ls: LogSet, ev: _Evaluator, preps: tuple[_Prepared, ...]) -> float | None:
+    """RMS difference of the metric's target between runs with the same input (repeats)."""
+    spreads = []
+    for i, a in enumerate(preps):
+        for b in preps[i + 1 :]:
+            if a.run.n != b.run.n:
+                continue
+            ua = a.run.reference if ev.loop is not None else a.run.force
+            ub = b.run.reference if ev.loop is not None else b.run.force
+            if ua is None or ub is None:
+                continue
+            scale = max(float(np.std(ua)), 1e-30)
+            if float(np.sqrt(np.mean((ua - ub) ** 2))) < 0.02 * scale:
+                ta = a.target - a.target[0] if ev.loop is None else a.target
+                tb = b.target - b.target[0] if ev.loop is None else b.target
+                spreads.append(float(np.sqrt(np.mean((ta - tb) ** 2))) / math.sqrt(2.0))
+    return float(np.median(spreads)) if spreads else None
+
+
+def noise_floor(
+    ls: LogSet,
+    ev: _Evaluator,
+    model: PlantParams,
+    preps: tuple[_Prepared, ...],
+    cutoff_hz: float,
+    resolution: float,
+    seed: int = 12,
+    draws: int = 2,
+) -> tuple[float, dict[str, float]]:
+    """The gap a perfect model would score on these runs (see the module docstring).
+
+    Returns (floor, parts): ``quantisation_and_input_noise`` (Monte Carlo), ``input_noise_std``,
+    ``position_quantum``, and ``repeat_spread`` when repeats exist.
+    """
+    rng = np.random.default_rng(seed)
+    q = ls.position_quantum
+    sigma_u = float(np.median([_white_noise_std(pr.run.input_raw) for pr in preps]))
+    if ev.loop is not None:
+        sigma_u = 0.0  # the logged input is the controller's own output: computed, not measured
+    gaps = []
+    for _ in range(draws):
+        per = []
+        for pr in preps:
+            run = pr.run
+            if ev.loop is not None:
+                assert run.reference is not None
+                sim = simulate_plant(
+                    model, run.dt_s, reference=run.reference, excitation=pr.excitation,
+                    loop=dataclasses.replace(ev.loop, quantum=q), q0=float(pr.q0s[0]) + rng.uniform(0, q), v0=float(pr.v0s[0]),
+                    sensor_on_motor=ev.sensor_on_motor,
+                )
+                synth = dataclasses.replace(
+                    run,
+                    force=sim.force_cmd,
+                    input_raw=sim.force_cmd / ls.input_gain,
+                    position=np.floor(sim.position / q + 0.5) * q,
+                )
+            else:
+                true_force = run.force
+                sim = simulate_plant(
+                    model, run.dt_s, force_cmd=true_force, q0=float(pr.q0s[0]), v0=float(pr.v0s[0]),
+                    sensor_on_motor=ev.sensor_on_motor,
+                )
+                off = rng.uniform(0.0, q)
+                noisy_u = run.input_raw + rng.normal(0.0, sigma_u, run.n) if sigma_u > 0 else run.input_raw
+                synth = dataclasses.replace(
+                    run,
+                    input_raw=noisy_u,
+                    force=noisy_u * ls.input_gain,
+                    position=np.floor((sim.position + off) / q) * q,
+                )
+            sp = _prepare(ls, synth, cutoff_hz, resolution, 10**9)
+            e = ev.predict(model, sp) - sp.target
+            per.append(float(np.mean(e**2)))
+        gaps.append(math.sqrt(float(np.mean(per))))
+    mc = float(np.mean(gaps))
+    parts = {"quantisation_and_input_noise": mc, "input_noise_std": sigma_u, "position_quantum": q}
+    spread = _repeat_spread(ls, ev, preps)
+    floor = mc
+    if spread is not None:
+        parts["repeat_spread"] = spread
+        floor = max(floor, spread)
+    return floor, parts
+
+
+# --------------------------------------------------------------------------- results
+
+
+@dataclass(frozen=True)
+class Identification:
+    """``planner identify`` on a description: IDIM (both structures) and the refined model.
+
+    Attributes:
+        symmetric, asymmetric: the IDIM fits on every run that moves.
+        refined: the asymmetric model refined by output error on the fit runs (None if not run).
+        model: the model reported (the refined one when it scores better on the selection runs).
+        kind: revolute or prismatic.
+        at_bound: parameters the fit left on a bound.
+        notes: plain sentences.
+    """
+
+    dataset: str
+    joint: str
+    kind: str
+    symmetric: IdimResult
+    asymmetric: IdimResult
+    model: PlantParams
+    at_bound: tuple[str, ...]
+    notes: tuple[str, ...]
+    elapsed_s: float
+
+    def load_side(self) -> dict[str, float]:
+        """Load-side values of a prismatic joint (kg, N, N·s/m); the offset is the symmetric
+        structure's (the asymmetric one's Coulomb levels carry it)."""
+        a = self.asymmetric
+        return {
+            "mass_kg": a.get("mass"),
+            "coulomb_pos_N": a.get("coulomb_pos"),
+            "coulomb_neg_N": a.get("coulomb_neg"),
+            "viscous_pos_N_s_per_m": a.get("viscous_pos"),
+            "viscous_neg_N_s_per_m": a.get("viscous_neg"),
+            "offset_N": self.symmetric.get("offset"),
+            "mass_symmetric_kg": self.symmetric.get("mass"),
+            "viscous_symmetric_N_s_per_m": self.symmetric.get("viscous"),
+            "coulomb_symmetric_N": self.symmetric.get("coulomb"),
+        }
+
+    def to_json(self) -> dict[str, Any]:
+        """The ``planner identify --json`` document of a description."""
+        doc: dict[str, Any] = {
+            "dataset": self.dataset,
+            "joint": self.joint,
+            "kind": self.kind,
+            "method": "IDIM (zero-phase Butterworth, central differences, parallel decimation) "
+            "as a bounded QP (OSQP), then output-error refinement",
+            "idim_symmetric": self.symmetric.to_json(),
+            "idim_asymmetric": self.asymmetric.to_json(),
+            "model": model_document(self.model, self.kind == "prismatic"),
+            "at_bound": list(self.at_bound),
+            "notes": list(self.notes),
+            "elapsed_s": self.elapsed_s,
+        }
+        if self.kind == "prismatic":
+            doc["load_side"] = self.load_side()
+        return doc
+
+
+@dataclass(frozen=True)
+class CandidateFit:
+    """One candidate refitted and scored."""
+
+    name: str
+    n_params: int
+    select_gap: float
+    test_gap: float
+    fit_gap: float
+    score: float
+    parameters: dict[str, float]
+    params: PlantParams
+    at_bound: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """The discrepancy workflow's answer on a description (see the module docstring)."""
+
+    dataset: str
+    joint: str
+    kind: str
+    verdict: str
+    missing_effect: str
+    gap_metric: str
+    gap_unit: str
+    gap_before: float
+    gap_after: float
+    noise_floor: float
+    noise_parts: dict[str, float]
+    nominal: PlantParams
+    corrected: PlantParams
+    candidates: tuple[CandidateFit, ...]
+    fit_runs: tuple[str, ...]
+    select_runs: tuple[str, ...]
+    test_runs: tuple[str, ...]
+    per_run: dict[str, dict[str, float]]
+    regimes: tuple[dict[str, float | str], ...]
+    identification: Identification
+    reference_gap: float | None
+    reference_per_run: dict[str, float] | None
+    reference_model: str | None
+    at_bound: tuple[str, ...]
+    elapsed_s: float
+    notes: tuple[str, ...] = field(default_factory=tuple)
+
+    def to_json(self) -> dict[str, Any]:
+        """The ``planner discrepancy --json`` document of a description."""
+        prismatic = self.kind == "prismatic"
+        doc: dict[str, Any] = {
+            "dataset": self.dataset,
+            "joint": self.joint,
+            "missing_effect": self.missing_effect,
+            "verdict": self.verdict,
+            "gap_metric": self.gap_metric,
+            "gap_unit": self.gap_unit,
+            "gap_before": self.gap_before,
+            "gap_after": self.gap_after,
+            "gap_ratio": self.gap_after / self.gap_before if self.gap_before > 0 else None,
+            "noise_floor": self.noise_floor,
+            "noise_floor_parts": self.noise_parts,
+            "parameters": model_document(self.corrected, prismatic),
+            "nominal_parameters": model_document(self.nominal, prismatic),
+            "candidates": [
+                {
+                    "name": c.name,
+                    "n_params": c.n_params,
+                    "held_out_gap": c.select_gap,
+                    "select_gap": c.select_gap,
+                    "test_gap": c.test_gap,
+                    "fit_gap": c.fit_gap,
+                    "score": c.score,
+                    "parameters": c.parameters,
+                    "at_bound": list(c.at_bound),
+                }
+                for c in self.candidates
+            ],
+            "diagnosis": {"regimes": list(self.regimes)},
+            "fit_runs": list(self.fit_runs),
+            "select_runs": list(self.select_runs),
+            "held_out_runs": list(self.test_runs),
+            "test_runs": list(self.test_runs),
+            "per_run": self.per_run,
+            "reference_gap": self.reference_gap,
+            "reference_per_run": self.reference_per_run,
+            "reference_model": self.reference_model,
+            "identify": self.identification.to_json(),
+            "at_bound": list(self.at_bound),
+            "selection": (
+                f"score = ln(select gap / nominal select gap) + {_PENALTY} per parameter; an effect "
+                f"is named if its score < 0, its select gap ≤ {_MIN_GAIN} × the nominal's and its "
+                f"test gap falls too; 'none' only when the nominal test gap ≤ {FLOOR_FACTOR} × the "
+                "noise floor"
+            ),
+            "elapsed_s": self.elapsed_s,
+            "notes": list(self.notes),
+        }
+        if prismatic:
+            doc["load_side"] = self.identification.load_side()
+        return doc
+
+
+# --------------------------------------------------------------------------- workflow
+
+
+def _moving(run: LogRun, quantum: float) -> bool:
+    return float(np.ptp(run.position)) > 2.5 * quantum
+
+
+def _scales(ls: LogSet, ident: IdimResult, runs: tuple[LogRun, ...], mass: float) -> Scales:
+    fc = 0.5 * (ident.get("coulomb_pos") + ident.get("coulomb_neg"))
+    peak = max(float(np.max(np.abs(r.force))) for r in runs)
+    fv = 0.5 * (ident.get("viscous_pos") + ident.get("viscous_neg"))
+    speeds = []
+    for r in runs:
+        v = np.abs(np.gradient(derivatives(r.position, r.dt_s, ident.cutoff_hz).q, r.dt_s)) if r.n > 30 else np.zeros(1)
+        mv = v[v > ls.position_quantum * ident.cutoff_hz]
+        if mv.size:
+            speeds.append(float(np.median(mv)))
+    speed = float(np.median(speeds)) if speeds else ls.position_quantum / runs[0].dt_s
+    force = max(fc, 0.02 * peak, 1e-9)
+    visc = max(fv + ls.back_emf_damping, force / max(speed, 1e-12) * 0.1)
+    travel = max(float(np.ptp(np.concatenate([r.position for r in runs]))), 10 * ls.position_quantum)
+    frac = None
+    if ls.motor is not None and ls.motor.J_rotor_kg_m2 is not None:
+        n = ls.motor_rad_per_joint_unit
+        frac = float(np.clip(n * n * ls.motor.J_rotor_kg_m2 / mass, 0.01, 0.9))
+    return Scales(
+        force=force,
+        viscous=visc,
+        mass=mass,
+        speed=max(speed, 1e-12),
+        force_peak=max(peak, 1e-9),
+        quantum=ls.position_quantum,
+        travel=travel,
+        f_dyn_hz=ident.f_dyn_hz,
+        sample_hz=1.0 / runs[0].dt_s,
+        motor_fraction=frac,
+        revolute=ls.kind == "revolute",
+        back_emf=ls.back_emf_damping > 0.0,
+    )
+
+
+def _start_model(ls: LogSet, a: IdimResult, stiction_min: float) -> PlantParams:
+    fc_hi = max(a.get("coulomb_pos"), a.get("coulomb_neg"))
+    return PlantParams(
+        mass=max(a.get("mass"), 1e-12),
+        coulomb_pos=a.get("coulomb_pos"),
+        coulomb_neg=a.get("coulomb_neg"),
+        viscous_pos=a.get("viscous_pos"),
+        viscous_neg=a.get("viscous_neg"),
+        stiction=max(fc_hi, stiction_min),
+        offset=0.0,
+        back_emf_damping=ls.back_emf_damping,
+    )
+
+
+def _stuck_bound(ls: LogSet, runs: tuple[LogRun, ...]) -> tuple[float, list[str]]:
+    bound, names = 0.0, []
+    for r in runs:
+        if not _moving(r, ls.position_quantum):
+            bound = max(bound, float(np.max(np.abs(r.force))))
+            names.append(r.name)
+    return bound, names
+
+
+def _regimes(
+    ls: LogSet, ev: _Evaluator, p: PlantParams, preps: tuple[_Prepared, ...], cutoff_hz: float
+) -> tuple[dict[str, float | str], ...]:
+    """Where the nominal residual lives: rest/low speed and reversals, steady speed,
+    acceleration transients, and pulses (when logged)."""
+    masks: dict[str, list[NDArray[np.bool_]]] = {k: [] for k in ("low_speed_reversal", "steady_speed", "accelerating", "pulses")}
+    errs = []
+    for pr in preps:
+        run = pr.run
+        e = ev.predict(p, pr) - pr.target
+        s = derivatives(run.position, run.dt_s, cutoff_hz) if run.n > 30 else None
+        v = s.dq if s is not None else np.zeros(run.n)
+        a = s.ddq if s is not None else np.zeros(run.n)
+        ref = max(float(np.percentile(np.abs(v), 95)), 1e-30)
+        low = np.abs(v) < 0.1 * ref
+        acc = (np.abs(a) > 0.2 * max(float(np.percentile(np.abs(a), 95)), 1e-30)) & ~low
+        pulses = np.zeros(run.n, dtype=bool)
+        if run.pulses is not None:
+            edges = np.flatnonzero(np.abs(np.diff(run.pulses)) > 0.1 * max(float(np.ptp(run.pulses)), 1e-30))
+            span = max(1, round(0.05 / run.dt_s))
+            for k in edges:
+                pulses[k : k + span] = True
+        masks["low_speed_reversal"].append(low & ~pulses)
+        masks["accelerating"].append(acc & ~pulses)
+        masks["steady_speed"].append(~low & ~acc & ~pulses)
+        masks["pulses"].append(pulses)
+        errs.append(e)
+    e_all = np.concatenate(errs)
+    total = float(np.sum(e_all**2)) or 1e-30
+    out: list[dict[str, float | str]] = []
+    for name, ms in masks.items():
+        m = np.concatenate(ms)
+        if not m.any():
+            continue
+        out.append(
+            {
+                "regime": name,
+                "share_of_samples": float(m.mean()),
+                "share_of_residual": float(np.sum(e_all[m] ** 2) / total),
+                "rms_residual": float(np.sqrt(np.mean(e_all[m] ** 2))),
+            }
+        )
+    return tuple(out)
+
+
+def _identify(
+    ls: LogSet, fit: tuple[LogRun, ...]
+) -> tuple[IdimResult, IdimResult, list[str]]:
+    notes = []
+    moving = tuple(r for r in fit if _moving(r, ls.position_quantum))
+    if not moving:
+        raise DatasetError(
+            str(ls.path), "no fit run moves the joint", "add runs above the break-away force"
+        )
+    sym = idim(ls, moving, "symmetric")
+    asym = idim(ls, moving, "asymmetric", f_dyn_hz=sym.f_dyn_hz)
+    for res in (sym, asym):
+        if res.at_bound:
+            notes.append(f"IDIM ({res.structure}) ended on a bound: {', '.join(res.at_bound)}")
+    return sym, asym, notes
+
+
+def identify_logset(ls: LogSet, *, refine: bool = True, max_nfev: int = 30) -> Identification:
+    """``planner identify`` on a description: IDIM on every moving run (symmetric and
+    asymmetric structures), then the output-error refinement when ``refine``."""
+    t0 = time.perf_counter()
+    runs = ls.runs
+    sym, asym, notes = _identify(ls, runs)
+    bound, stuck = _stuck_bound(ls, runs)
+    if stuck:
+        notes.append(f"runs that never moved bound the break-away at ≥ {bound:.4g} {ls.force_unit}: {', '.join(stuck)}")
+    model = _start_model(ls, asym, bound)
+    at: list[str] = [f"idim.{n}" for n in asym.at_bound]
+    if refine:
+        cutoff = asym.cutoff_hz
+        res = ls.position_quantum * cutoff
+        loop = _loop(ls)
+        ev = _Evaluator(ls, loop)
+        preps = tuple(_prepare(ls, r, cutoff, res, _RESIDUAL_POINTS // max(len(runs), 1)) for r in runs)
+        sc = _scales(ls, asym, runs, model.mass)
+        space = _Space(model, sc, bound)
+        z = _fit(ev, space, space.z_of(model), preps, max_nfev)
+        refined = space.params(z)
+        if ev.gap(refined, preps) < ev.gap(model, preps):
+            notes.append("output-error refinement kept (lower gap than the IDIM start)")
+            model = refined
+            at = space.on_bound(z)
+    return Identification(
+        dataset=str(ls.path),
+        joint=ls.joint,
+        kind=ls.kind,
+        symmetric=sym,
+        asymmetric=asym,
+        model=model,
+        at_bound=tuple(at),
+        notes=tuple(notes),
+        elapsed_s=time.perf_counter() - t0,
+    )
+
+
+def _metric(ls: LogSet) -> tuple[str, str]:
+    if ls.closed_loop:
+        return (
+            "RMS error of the drive force commanded by the simulated closed loop (the "
+            "description's controller, from the reference and the logged excitation), "
+            f"{ls.force_unit}; each test run weighted equally",
+            ls.force_unit,
+        )
+    return (
+        f"RMS position error, {ls.position_unit} at the joint, of the simulation restarted from "
+        f"the measured position and speed every {HORIZON_S} s; each test run weighted equally",
+        ls.position_unit,
+    )
+
+
+def diagnose_logset(
+    ls: LogSet,
+    *,
+    score_model: PlantParams | None = None,
+    score_model_name: str | None = None,
+    candidates: tuple[str, ...] | None = None,
+    max_nfev: int = 20,
+) -> Verdict:
+    """Run the whole workflow on a loaded description (see the module docstring).
+
+    Raises:
+        DatasetError: the runs cannot be split or none of the fit runs moves.
+        InputError: an unknown candidate name.
+    """
+    t0 = time.perf_counter()
+    names = tuple(EFFECTS) if candidates is None else candidates
+    for n in names:
+        if n not in EFFECTS:
+            raise InputError(f"unknown candidate {n!r}", f"known: {sorted(EFFECTS)}")
+    notes: list[str] = []
+    fit, sel, test = split_runs(ls)
+    sym, asym, id_notes = _identify(ls, fit)
+    notes += id_notes
+    bound, stuck = _stuck_bound(ls, fit)
+    if stuck:
+        notes.append(
+            f"fit runs that never moved bound the break-away at ≥ {bound:.4g} {ls.force_unit}: "
+            + ", ".join(stuck)
+        )
+    cutoff = asym.cutoff_hz
+    resolution = ls.position_quantum * cutoff
+    loop = _loop(ls)
+    ev = _Evaluator(ls, loop)
+    if loop is None and ls.controller is not None:
+        notes.append("a controller is described but not every run has a reference: open loop")
+
+    def prep(rs: tuple[LogRun, ...]) -> tuple[_Prepared, ...]:
+        return tuple(_prepare(ls, r, cutoff, resolution, _RESIDUAL_POINTS // max(len(rs), 1)) for r in rs)
+
+    p_fit, p_sel, p_test = prep(fit), prep(sel), prep(test)
+    start = _start_model(ls, asym, bound)
+    sc = _scales(ls, asym, fit, start.mass)
+    space = _Space(start, sc, bound)
+    z_start = space.z_of(start)
+    z_ref = _fit(ev, space, z_start, p_fit, 2 * max_nfev)
+    refined = space.params(z_ref)
+    if ev.gap(refined, p_sel) <= ev.gap(start, p_sel):
+        nominal, z_nom = refined, z_ref
+    else:
+        nominal, z_nom = start, z_start
+        notes.append("the IDIM start scored better on the selection runs than its refinement")
+    at_nom = space.on_bound(z_nom)
+    gap_sel0 = ev.gap(nominal, p_sel)
+    results: list[CandidateFit] = []
+    for name in names:
+        eff = EFFECTS[name]
+        if not eff.applies(sc):
+            continue
+        sp_e = _Space(nominal, sc, bound, eff)
+        best: tuple[float, FloatArray] | None = None
+        for z_e in eff.starts(sc):
+            z = sp_e.clip(np.concatenate([z_nom, z_e]))
+            r = ev.residual(sp_e.params(z), p_fit)
+            c = float(r @ r)
+            if best is None or c < best[0]:
+                best = (c, z)
+        assert best is not None
+        z_fit = _fit(ev, sp_e, best[1], p_fit, max_nfev)
+        p_c = sp_e.params(z_fit)
+        g_sel = ev.gap(p_c, p_sel)
+        k = eff.n_params(sc)
+        results.append(
+            CandidateFit(
+                name=name,
+                n_params=k,
+                select_gap=g_sel,
+                test_gap=ev.gap(p_c, p_test),
+                fit_gap=ev.gap(p_c, p_fit),
+                score=math.log(max(g_sel, 1e-300) / max(gap_sel0, 1e-300)) + _PENALTY * k,
+                parameters=dict(p_c.effects[name]),
+                params=p_c,
+                at_bound=tuple(sp_e.on_bound(z_fit)),
+            )
+        )
+    results.sort(key=lambda c: c.score)
+    gap0_runs = ev.gaps(nominal, p_test)
+    gap0 = float(math.sqrt(np.mean(np.square(gap0_runs))))
+    floor, parts = noise_floor(ls, ev, nominal, p_test, cutoff, resolution)
+    chosen = results[0] if results else None
+    verdict, corrected, gap1 = "unexplained", nominal, gap0
+    if gap0 <= FLOOR_FACTOR * floor:
+        verdict = "none"
+    elif (
+        chosen is not None
+        and chosen.score < 0.0
+        and chosen.select_gap <= _MIN_GAIN * gap_sel0
+        and chosen.test_gap < gap0
+    ):
+        verdict, corrected, gap1 = chosen.name, chosen.params, chosen.test_gap
+    regimes = _regimes(ls, ev, nominal, p_test, cutoff)
+    if verdict == "unexplained":
+        where = max(regimes, key=lambda r: float(r["share_of_residual"]) / max(float(r["share_of_samples"]), 1e-9))
+        tried = ", ".join(f"{c.name} ({c.score:+.2f})" for c in results) or "no candidate"
+        notes.append(
+            f"unexplained: the nominal test gap {gap0:.4g} {_metric(ls)[1]} is "
+            f"{gap0 / max(floor, 1e-300):.1f}× the noise floor; the residual is densest in "
+            f"{where['regime']} ({100 * float(where['share_of_residual']):.0f} % of it in "
+            f"{100 * float(where['share_of_samples']):.0f} % of the samples); tried: {tried}"
+        )
+        if chosen is not None and chosen.score < 0.0 and chosen.test_gap >= gap0:
+            notes.append(f"{chosen.name} helped the selection runs but not the test runs")
+    gap1_runs = ev.gaps(corrected, p_test)
+    per_run = {
+        pr.run.name: {"gap_before": g0, "gap_after": g1}
+        for pr, g0, g1 in zip(p_test, gap0_runs, gap1_runs, strict=True)
+    }
+    ref_gap = ref_runs = None
+    if score_model is not None:
+        rg = ev.gaps(score_model, p_test)
+        ref_gap = float(math.sqrt(np.mean(np.square(rg))))
+        ref_runs = {pr.run.name: g for pr, g in zip(p_test, rg, strict=True)}
+        for name, g in ref_runs.items():
+            per_run[name]["reference_gap"] = g
+    ident = Identification(
+        dataset=str(ls.path),
+        joint=ls.joint,
+        kind=ls.kind,
+        symmetric=sym,
+        asymmetric=asym,
+        model=nominal,
+        at_bound=tuple(at_nom),
+        notes=tuple(id_notes),
+        elapsed_s=0.0,
+    )
+    metric, unit = _metric(ls)
+    if at_nom:
+        notes.append(f"the nominal fit ended on a bound: {', '.join(at_nom)}")
+    return Verdict(
+        dataset=str(ls.path),
+        joint=ls.joint,
+        kind=ls.kind,
+        verdict=verdict,
+        missing_effect=verdict,
+        gap_metric=metric,
+        gap_unit=unit,
+        gap_before=gap0,
+        gap_after=gap1,
+        noise_floor=floor,
+        noise_parts=parts,
+        nominal=nominal,
+        corrected=corrected,
+        candidates=tuple(results),
+        fit_runs=tuple(r.name for r in fit),
+        select_runs=tuple(r.name for r in sel),
+        test_runs=tuple(r.name for r in test),
+        per_run=per_run,
+        regimes=regimes,
+        identification=ident,
+        reference_gap=ref_gap,
+        reference_per_run=ref_runs,
+        reference_model=score_model_name,
+        at_bound=tuple(at_nom),
+        elapsed_s=time.perf_counter() - t0,
+        notes=tuple(notes),
+    )
