@@ -57,6 +57,9 @@ class Scales:
         revolute: a revolute joint (the joint-angle load applies).
         back_emf: the drive has a known back-EMF damping (a voltage drive): only then is a gain
             error of the drive distinguishable from a scaled mass and friction.
+        motor_rev: one motor revolution in joint units (2π/n: rad or m).
+        ripple: (cycles per motor revolution, a, b) of the force residual's best periods against
+            position (a·sin + b·cos, force units), best first, from the inverse-dynamics screen.
     """
 
     force: float
@@ -71,6 +74,8 @@ class Scales:
     motor_fraction: float | None
     revolute: bool
     back_emf: bool = False
+    motor_rev: float = 2.0 * math.pi
+    ripple: tuple[tuple[float, float, float], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -148,6 +153,29 @@ def _backlash_starts(s: Scales) -> list[FloatArray]:
     return [np.array([math.log(g), fr]) for g in gaps for fr in _frac_starts(s)]
 
 
+def _max_cycles(s: Scales) -> float:
+    return float(max(1.0, min(48.0, s.motor_rev / s.quantum / 8.0)))
+
+
+def _ripple_si(z: FloatArray, s: Scales) -> dict[str, float]:
+    a, b = float(z[0]) * s.force, float(z[1]) * s.force
+    cycles = float(z[2])
+    return {
+        "amplitude": math.hypot(a, b),
+        "period": s.motor_rev / cycles,
+        "phase": math.atan2(b, a),
+        "cycles_per_motor_rev": cycles,
+    }
+
+
+def _ripple_starts(s: Scales) -> list[FloatArray]:
+    out = []
+    for c, a, b in s.ripple[:3]:
+        for k in (1.0, 1.6, 2.5):
+            out.append(np.array([k * a / s.force, k * b / s.force, c]))
+    return out
+
+
 EFFECTS: dict[str, Effect] = {
     "input_offset": Effect(
         "input_offset",
@@ -205,6 +233,24 @@ EFFECTS: dict[str, Effect] = {
         _compliance_si,
         _compliance_starts,
         "a flexible transmission: motor and load joined by a spring-damper (screw, belt, gear)",
+    ),
+    "position_ripple": Effect(
+        "position_ripple",
+        lambda s: (-5.0, -5.0, 0.5),
+        lambda s: (5.0, 5.0, max(_max_cycles(s) + 0.5, 1.5)),
+        _ripple_si,
+        _ripple_starts,
+        "a force periodic in position (cogging, harmonic-drive or screw ripple), whole cycles "
+        "per motor revolution",
+        applies=lambda s: bool(s.ripple),
+    ),
+    "drive_lag": Effect(
+        "drive_lag",
+        lambda s: (math.log(0.2 / s.sample_hz),),
+        lambda s: (math.log(0.5 / max(s.f_dyn_hz, 1e-3)),),
+        lambda z, s: {"time_constant_s": math.exp(float(z[0]))},
+        lambda s: [np.array([math.log(k / s.sample_hz)]) for k in (1.0, 3.0, 10.0)],
+        "the force lags the command (armature inductance L/R, current-loop bandwidth)",
     ),
     "gravity": Effect(
         "gravity",

@@ -23,7 +23,9 @@ Effects (each with its own parameters in :class:`PlantParams`):
 - ``compliance``: two bodies joined by a spring-damper (``stiffness``, ``damping``); the
   friction acts on the motor side (screw and bearings), the load is free;
 - ``position_ripple``: a load force A·sin(2π·q/period + φ);
-- ``gravity`` (revolute only): A·sin(q + φ).
+- ``gravity`` (revolute only): A·sin(q + φ);
+- ``drive_lag``: the force follows its target with a first-order lag τ (armature L/R of a voltage
+  drive, exact with the back-EMF acting through the current; a current loop's bandwidth).
 
 Closed loop (:class:`LoopParams`): at each sample the controller reads the (quantised) encoder,
 estimates the speed as the description says, computes u (logged input units) with the
@@ -129,6 +131,8 @@ class PlantParams:
         if "gravity" in e:
             g = e["gravity"]
             p[23:25] = (g["amplitude"], g["phase"])
+        if "drive_lag" in e:
+            p[26] = max(e["drive_lag"]["time_constant_s"], 0.0)
         p[25] = 0.0 if sensor_on_motor or mode == 0 else 1.0
         return p
 
@@ -230,6 +234,9 @@ def _kernel(
     half = 0.5 * gap
     h = dt / n_sub
     qm, vm, ql, vl = x0[0], x0[1], x0[2], x0[3]
+    tau = p[26]
+    lag_decay = math.exp(-h / tau) if tau > 0.0 else 0.0
+    fa = x0[6]
     if not two:
         ql = qm
         vl = vm
@@ -279,7 +286,19 @@ def _kernel(
                 f_app = -f_sat
         f_app = (1.0 + g_err) * f_app + u_off
         out[k, 3] = f_app
+        if tau > 0.0 and fa != fa:  # NaN: start at the steady drive force
+            fa = f_app - b_emf * vm
         for _ in range(n_sub):
+            if tau > 0.0:
+                # the drive's lag (armature L/R, current-loop bandwidth): the force follows
+                # its target f_app − b_emf·v exponentially; back-EMF acts through it
+                target = f_app - b_emf * vm
+                fa = target + (fa - target) * lag_decay
+                f_use = fa
+                be = 0.0
+            else:
+                f_use = f_app
+                be = b_emf
             # loads on the friction body (b) and on the other body
             tc = 0.0
             if two:
@@ -308,11 +327,11 @@ def _kernel(
                 m_f = ml
                 v = vl
             elif two:
-                drive_f = f_app - tc  # on the motor, which carries the friction
+                drive_f = f_use - tc  # on the motor, which carries the friction
                 m_f = mm
                 v = vm
             else:
-                drive_f = f_app - load
+                drive_f = f_use - load
                 m_f = m_tot
                 v = vm
             if v == 0.0:
@@ -332,7 +351,7 @@ def _kernel(
                 visc = p[3] if sgn > 0.0 else p[4]
                 # friction's viscous part and the back-EMF implicit; the rest explicit
                 fr_expl = fr - visc * v
-                bd = visc + (b_emf if not (two and fric_on_load) else 0.0)
+                bd = visc + (be if not (two and fric_on_load) else 0.0)
                 v_new = (m_f * v + h * (drive_f - fr_expl)) / (m_f + h * bd)
                 if v_new * sgn <= 0.0:
                     v_new = 0.0
@@ -342,7 +361,7 @@ def _kernel(
                 vl = v_new
                 ql += h * vl
                 # the motor: drive, back-EMF (implicit), coupling
-                vm = (mm * vm + h * (f_app - tc)) / (mm + h * b_emf)
+                vm = (mm * vm + h * (f_use - tc)) / (mm + h * be)
                 qm += h * vm
             elif two:
                 vm = v_new
@@ -356,6 +375,7 @@ def _kernel(
     xf[1] = vm
     xf[2] = ql if two else qm
     xf[3] = vl if two else vm
+    xf[4] = fa
 
 
 @njit(cache=True, nogil=True)
@@ -370,13 +390,14 @@ def _kernel_windows(
     out: FloatArray,
 ) -> None:  # pragma: no cover - compiled
     n = cmd.shape[0]
-    x = np.zeros(6)
-    xf = np.zeros(4)
+    x = np.zeros(7)
+    xf = np.zeros(5)
     lp = np.zeros(8)
     sense_load = p[25] > 0.5
     for w in range(starts.shape[0]):
         a = starts[w]
         b = starts[w + 1] if w + 1 < starts.shape[0] else n
+        x[6] = xf[4] if w > 0 else math.nan
         if w == 0:
             x[0] = q0s[0]
             x[1] = v0s[0]
@@ -473,9 +494,9 @@ def simulate_plant(
     ref = np.ascontiguousarray(reference if reference is not None else np.zeros(n), dtype=np.float64)
     ext = np.ascontiguousarray(excitation if excitation is not None else np.zeros(n), dtype=np.float64)
     lp = loop.pack() if loop is not None else np.zeros(8)
-    x0 = np.array([q0, v0, q0, v0, q0, v0])
+    x0 = np.array([q0, v0, q0, v0, q0, v0, math.nan])
     out = np.empty((n, 4))
     n_sub = params.substeps(dt_s) if substeps is None else substeps
-    xf = np.empty(4)
+    xf = np.empty(5)
     _kernel(cmd, ref, ext, closed, lp, dt_s, n_sub, params.pack(sensor_on_motor), x0, out, xf)
     return PlantRun(out[:, 0].copy(), out[:, 1].copy(), out[:, 2].copy(), out[:, 3].copy())

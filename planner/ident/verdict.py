@@ -642,6 +642,58 @@ def _scales(ls: LogSet, ident: IdimResult, runs: tuple[LogRun, ...], mass: float
     )
 
 
+def _ripple_screen(
+    ls: LogSet, runs: tuple[LogRun, ...], a: IdimResult, keep: int = 3
+) -> tuple[tuple[float, float, float], ...]:
+    """Periods of a force periodic in position, from the IDIM force residual.
+
+    For each whole number c of cycles per motor revolution (up to one cycle per 8 counts, at most
+    48), the residual of the moving samples whose ripple frequency c·|q̇|/rev passes the
+    derivative filter is regressed on sin/cos of 2π·c·q/rev; c is ranked by the amplitude over its
+    standard error (samples correlated over the filter's time scale counted once). Returns
+    (c, a, b) of the best ``keep`` with a t statistic above 4, best first."""
+    rev = 2.0 * math.pi / ls.motor_rad_per_joint_unit
+    c_max = int(max(1, min(48, rev / ls.position_quantum / 8.0)))
+    cut = a.cutoff_hz
+    qs, rs, vs = [], [], []
+    for r in runs:
+        if r.n < 200 or not _moving(r, ls.position_quantum):
+            continue
+        sg = derivatives(r.position, r.dt_s, cut)
+        v = sg.dq
+        pos = v > 0
+        phi = np.column_stack(
+            [sg.ddq, np.where(pos, v, 0.0), np.where(pos, 0.0, v), pos * 1.0, -1.0 * (~pos)]
+        )
+        theta = np.array([a.get("mass"), a.get("viscous_pos"), a.get("viscous_neg"), a.get("coulomb_pos"), a.get("coulomb_neg")])
+        res = r.force - ls.back_emf_damping * v - phi @ theta
+        ok = np.abs(v) > ls.position_quantum * cut
+        border = max(50, round(2.0 / (cut * r.dt_s)))
+        ok[:border] = False
+        ok[-border:] = False
+        qs.append(sg.q[ok])
+        rs.append(res[ok])
+        vs.append(np.abs(v[ok]))
+    if not qs:
+        return ()
+    q_all, r_all, v_all = np.concatenate(qs), np.concatenate(rs), np.concatenate(vs)
+    n_corr = max(1.0, 1.0 / (cut * runs[0].dt_s))
+    found = []
+    for c in range(1, c_max + 1):
+        m = c * v_all / rev < 0.5 * cut
+        if m.sum() < 100:
+            continue
+        x = 2.0 * math.pi * c * q_all[m] / rev
+        basis = np.column_stack([np.sin(x), np.cos(x), np.ones_like(x)])
+        coef, *_ = np.linalg.lstsq(basis, r_all[m], rcond=None)
+        resid = r_all[m] - basis @ coef
+        se = float(np.std(resid)) * math.sqrt(2.0 / max(m.sum() / n_corr, 3.0))
+        t = math.hypot(coef[0], coef[1]) / max(se, 1e-300)
+        found.append((t, float(c), float(coef[0]), float(coef[1])))
+    found.sort(reverse=True)
+    return tuple((c, a_, b_) for t, c, a_, b_ in found[:keep] if t > 4.0)
+
+
 def _start_model(ls: LogSet, a: IdimResult, stiction_min: float) -> PlantParams:
     fc_hi = max(a.get("coulomb_pos"), a.get("coulomb_neg"))
     return PlantParams(
@@ -821,7 +873,11 @@ def diagnose_logset(
 
     p_fit, p_sel, p_test = prep(fit), prep(sel), prep(test)
     start = _start_model(ls, asym, bound)
-    sc = _scales(ls, asym, fit, start.mass)
+    sc = dataclasses.replace(
+        _scales(ls, asym, fit, start.mass),
+        motor_rev=2.0 * math.pi / ls.motor_rad_per_joint_unit,
+        ripple=_ripple_screen(ls, fit, asym),
+    )
     space = _Space(start, sc, bound)
     z_start = space.z_of(start)
     z_ref = _fit(ev, space, z_start, p_fit, 2 * max_nfev)
