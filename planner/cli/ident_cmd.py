@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Annotated
 
@@ -11,16 +12,19 @@ from rich.console import Console
 from rich.table import Table
 
 from planner.cli.common import cli_errors, write_json
-from planner.errors import InputError, ModelFileError
+from planner.errors import DatasetError, InputError, ModelFileError
+from planner.ident.bridge import as_discrepancy_result
 from planner.ident.chapter7 import Chapter7Result, identify_chapter7, table_rows
+from planner.ident.description import LogSet, load_logset
 from planner.ident.discrepancy import (
     DiscrepancyResult,
     corrected_model_document,
-    diagnose_dataset,
     load_check,
     simulate_run,
 )
 from planner.ident.logs import JointDataset, read_dataset
+from planner.ident.models import read_model_file
+from planner.ident.verdict import Identification, Verdict, diagnose_logset, identify_logset
 from planner.machines import load_arm, repo_root
 from planner.sim.joint import JointParams
 
@@ -159,66 +163,227 @@ def _write_model(res: DiscrepancyResult, ds: JointDataset, arm: str, out: Path) 
         raise
 
 
+def _emit_json(doc: dict[str, object], json_out: Path | None) -> None:
+    """``--json FILE`` writes the file; ``--json -`` prints the document on stdout."""
+    if json_out is None:
+        return
+    if str(json_out) == "-":
+        typer.echo(write_json(doc, None))
+    else:
+        write_json(doc, json_out)
+
+
+def _console(json_out: Path | None) -> Console:
+    # with --json - the JSON owns stdout: the human summary goes to stderr
+    return Console(width=120, stderr=json_out is not None and str(json_out) == "-")
+
+
+def _print_identification(ident: Identification, console: Console) -> None:
+    unit_f = "N" if ident.kind == "prismatic" else "N·m"
+    unit_v = "N·s/m" if ident.kind == "prismatic" else "N·m·s/rad"
+    unit_m = "kg" if ident.kind == "prismatic" else "kg·m²"
+    table = Table(title=f"IDIM identification (joint side): {ident.joint} ({ident.dataset})")
+    for col in ("parameter", "symmetric", "asymmetric", "unit"):
+        table.add_column(col)
+    s, a = ident.symmetric, ident.asymmetric
+    rows = [
+        ("mass / inertia M", s.get("mass"), a.get("mass"), unit_m),
+        ("viscous Fv+", s.get("viscous"), a.get("viscous_pos"), unit_v),
+        ("viscous Fv−", s.get("viscous"), a.get("viscous_neg"), unit_v),
+        ("Coulomb Fc+", s.get("coulomb"), a.get("coulomb_pos"), unit_f),
+        ("Coulomb Fc−", s.get("coulomb"), a.get("coulomb_neg"), unit_f),
+        ("offset", s.get("offset"), math.nan, unit_f),
+    ]
+    for name, x, y, u in rows:
+        table.add_row(name, f"{x:.5g}", "—" if math.isnan(y) else f"{y:.5g}", u)
+    console.print(table)
+    console.print(
+        f"relative force error {100 * s.relative_error:.2f} % (symmetric) / "
+        f"{100 * a.relative_error:.2f} % (asymmetric); filter {a.cutoff_hz:.1f} Hz, "
+        f"decimation {a.decimation}, f_dyn {a.f_dyn_hz:.2f} Hz, {a.samples} rows"
+    )
+    for note in ident.notes:
+        console.print(f"note: {note}")
+
+
+def _print_verdict(v: Verdict, console: Console) -> None:
+    console.print(f"[bold]{v.joint}[/bold] ({v.dataset})")
+    console.print(
+        f"fit: {', '.join(v.fit_runs)}; select: {', '.join(v.select_runs)}; "
+        f"test: {', '.join(v.test_runs)}"
+    )
+    reg = Table(title="Where the nominal model's test residual lives")
+    for col in ("regime", "samples", "residual share", f"RMS {v.gap_unit}"):
+        reg.add_column(col)
+    for r in v.regimes:
+        reg.add_row(
+            str(r["regime"]),
+            f"{100 * float(r['share_of_samples']):.1f} %",
+            f"{100 * float(r['share_of_residual']):.1f} %",
+            f"{float(r['rms_residual']):.4g}",
+        )
+    console.print(reg)
+    cand = Table(title="Candidates: refitted on the fit runs, chosen on the select runs")
+    for col in ("effect", "params", "select gap", "test gap", "score"):
+        cand.add_column(col)
+    for c in v.candidates:
+        cand.add_row(
+            c.name, str(c.n_params), f"{c.select_gap:.5g}", f"{c.test_gap:.5g}", f"{c.score:+.3f}"
+        )
+    console.print(cand)
+    console.print(f"[bold]verdict: {v.verdict}[/bold]")
+    for name, pars in v.corrected.effects.items():
+        console.print(f"  {name}: " + ", ".join(f"{k} = {x:.5g}" for k, x in pars.items()))
+    console.print(
+        f"test gap ({v.gap_metric}): before {v.gap_before:.5g}, after {v.gap_after:.5g} "
+        f"{v.gap_unit}; noise floor {v.noise_floor:.5g}; {v.elapsed_s:.1f} s"
+    )
+    if v.reference_gap is not None:
+        console.print(
+            f"reference model {v.reference_model}: test gap {v.reference_gap:.5g} {v.gap_unit}"
+        )
+    for note in v.notes:
+        console.print(f"note: {note}")
+
+
 def register(app: typer.Typer) -> None:
     """Add ``identify`` and ``discrepancy`` to ``app``."""
 
     @app.command("identify")
     @cli_errors
     def identify(
-        dataset_dir: Annotated[Path, typer.Argument(help="joint-log data set folder")],
+        dataset: Annotated[
+            Path, typer.Argument(help="dataset description (YAML) or old-format data-set folder")
+        ],
         json_out: Annotated[
-            Path | None, typer.Option("--json", help="write the table here")
+            Path | None, typer.Option("--json", help="write the result here ('-': stdout)")
         ] = None,
     ) -> None:
-        """Chapter-7 identification: friction and gravity from steady-state step speeds."""
-        ds = read_dataset(dataset_dir)
-        res = identify_chapter7(ds)
-        _print_table(
-            res, f"Table 7.1-style identification: {ds.joint} ({ds.path})", Console(width=120)
-        )
-        if json_out is not None:
-            doc = {"dataset": str(ds.path), **res.to_json()}
-            write_json(doc, json_out)
+        """Identify a joint from logs: IDIM (bounded QP) on a description; the seed's chapter-7
+        table (and IDIM) on an old-format folder."""
+        console = _console(json_out)
+        ls = load_logset(dataset)
+        if ls.legacy:
+            ds = read_dataset(ls.path.parent)
+            doc: dict[str, object] = {"dataset": str(ds.path)}
+            try:
+                res = identify_chapter7(ds)
+            except DatasetError as exc:
+                console.print(f"chapter-7 table not available: {exc.message}; IDIM only")
+                doc["chapter7_error"] = exc.message
+            else:
+                _print_table(
+                    res, f"Table 7.1-style identification: {ds.joint} ({ds.path})", console
+                )
+                doc.update(res.to_json())
+            ident = identify_logset(ls, refine=False)
+            _print_identification(ident, console)
+            doc["idim"] = ident.to_json()
+            _emit_json(doc, json_out)
+            return
+        ident = identify_logset(ls)
+        _print_identification(ident, console)
+        _emit_json(ident.to_json(), json_out)
 
     @app.command("discrepancy")
     @cli_errors
     def discrepancy(
-        dataset_dir: Annotated[Path, typer.Argument(help="joint-log data set folder")],
-        json_out: Annotated[Path, typer.Option("--json", help="write the result here")],
+        dataset: Annotated[
+            Path, typer.Argument(help="dataset description (YAML) or old-format data-set folder")
+        ],
+        json_out: Annotated[
+            Path, typer.Option("--json", help="write the result here ('-': stdout)")
+        ],
         plot: Annotated[Path | None, typer.Option("--plot", help="PNG of the responses")] = None,
         write_model: Annotated[
             Path | None, typer.Option("--write-model", help="new arm-model YAML to write")
         ] = None,
         arm: Annotated[
-            str, typer.Option("--arm", help="arm model whose joint is the nominal start")
+            str, typer.Option("--arm", help="arm model whose joint the corrected model replaces")
         ] = "trailer_arm",
+        score_model: Annotated[
+            Path | None,
+            typer.Option(
+                "--score-model", help="a joint model (YAML) to score on the same test runs"
+            ),
+        ] = None,
     ) -> None:
-        """Find where the nominal joint model and the logs disagree and name the missing effect."""
+        """Find where the nominal joint model and the logs disagree: name the missing effect,
+        'unexplained', or 'none' at the noise floor."""
         if write_model is not None and write_model.exists():
             raise InputError(
                 f"--write-model {write_model}: file exists",
                 "choose a new file; it is never overwritten",
             )
-        ds = read_dataset(dataset_dir)
-        model, note = _nominal_model(ds, arm)
-        res = diagnose_dataset(ds, model)
-        console = Console(width=120)
-        console.print(note)
-        _print_discrepancy(res, console)
-        doc = res.to_json()
+        ls = load_logset(dataset)
+        ref = None
+        if score_model is not None:
+            ref = read_model_file(score_model, ls.back_emf_damping)
+        console = _console(json_out)
+        v = diagnose_logset(
+            ls, score_model=ref, score_model_name=None if score_model is None else str(score_model)
+        )
+        _print_verdict(v, console)
+        doc = v.to_json()
         warnings: list[str] = []
-        if model is not None:  # the arm has the joint: compare the fitted load with its links
-            check = load_check(res, ds, arm if not Path(arm).is_file() else Path(arm).resolve())
-            doc["load_check"] = check.to_json()
-            warnings.extend(check.warnings)
+        if ls.legacy:
+            ds = read_dataset(ls.path.parent)
+            model, note = _nominal_model(ds, arm)
+            console.print(note)
+            if model is not None:
+                res, skipped = as_discrepancy_result(v, ds, model)
+                if skipped:
+                    warnings.append(
+                        f"not representable in the arm model, not written: {', '.join(skipped)}"
+                    )
+                check = load_check(res, ds, arm if not Path(arm).is_file() else Path(arm).resolve())
+                doc["load_check"] = check.to_json()
+                warnings.extend(check.warnings)
+                if plot is not None:
+                    _plot(res, ds, plot)
+                    doc["plot"] = str(plot)
+                if write_model is not None:
+                    _write_model(res, ds, arm, write_model)
+                    doc["model_file"] = str(write_model)
+                    console.print(f"wrote {write_model}")
+            elif write_model is not None:
+                raise InputError(
+                    f"--write-model: {note}", "pass --arm with a model that has the joint"
+                )
+        else:
+            if write_model is not None:
+                raise InputError(
+                    "--write-model needs an old-format data set of a joint of the arm model",
+                    "the corrected joint-side model is in the JSON (parameters)",
+                )
+            if plot is not None:
+                _plot_verdict(v, ls, plot)
+                doc["plot"] = str(plot)
         for w in warnings:
             console.print(f"[bold yellow]warning:[/bold yellow] {w}")
         doc["warnings"] = warnings
-        if plot is not None:
-            _plot(res, ds, plot)
-            doc["plot"] = str(plot)
-        if write_model is not None:
-            _write_model(res, ds, arm, write_model)
-            doc["model_file"] = str(write_model)
-            console.print(f"wrote {write_model}")
-        write_json(doc, json_out)
+        _emit_json(doc, json_out)
+
+
+def _plot_verdict(v: Verdict, ls: LogSet, out: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(1, 1, figsize=(10, 4))
+    names = list(v.per_run)
+    before = [v.per_run[n]["gap_before"] for n in names]
+    after = [v.per_run[n]["gap_after"] for n in names]
+    x = range(len(names))
+    ax.bar([k - 0.2 for k in x], before, 0.4, label="nominal")
+    ax.bar([k + 0.2 for k in x], after, 0.4, label=f"corrected ({v.verdict})")
+    ax.axhline(v.noise_floor, color="k", ls="--", lw=1, label="noise floor")
+    ax.set_xticks(list(x), names, rotation=20)
+    ax.set_ylabel(f"test gap, {v.gap_unit}")
+    ax.set_title(f"{ls.joint}: test runs")
+    ax.legend(loc="best")
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)

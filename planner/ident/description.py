@@ -373,7 +373,7 @@ def _read_yaml(path: Path) -> dict[str, object]:
         raise DatasetError(str(path), "missing file", "give a dataset description (YAML)")
     try:
         # the float resolver of YAML 1.1 misses '2e-06'-style numbers: read them as numbers
-        data = yaml.load(path.read_text(encoding="utf-8"), Loader=_NumberLoader)  # noqa: S506
+        data = yaml.load(path.read_text(encoding="utf-8"), Loader=_NumberLoader)
     except (yaml.YAMLError, UnicodeDecodeError) as exc:
         raise DatasetError(str(path), f"not valid YAML: {exc}") from exc
     if not isinstance(data, dict):
@@ -410,7 +410,9 @@ def _read_table(path: Path, names: list[str], run_field: str) -> dict[str, Float
     """Columns of a CSV (header row, comma/semicolon/tab separated) or variables of a .mat."""
     file = str(path)
     if not path.is_file():
-        raise DatasetError(file, f"missing file ({run_field})", "paths are relative to the description")
+        raise DatasetError(
+            file, f"missing file ({run_field})", "paths are relative to the description"
+        )
     if path.suffix.lower() == ".mat":
         import scipy.io
 
@@ -439,9 +441,7 @@ def _read_table(path: Path, names: list[str], run_field: str) -> dict[str, Float
         raise DatasetError(file, "duplicate column names in the header")
     wanted = [k for k, h in enumerate(header) if h in names]
     try:
-        table = np.loadtxt(
-            path, delimiter=dialect.delimiter, skiprows=1, ndmin=2, usecols=wanted
-        )
+        table = np.loadtxt(path, delimiter=dialect.delimiter, skiprows=1, ndmin=2, usecols=wanted)
     except ValueError as exc:
         raise DatasetError(file, f"a row of the named columns is not numbers: {exc}") from exc
     return {header[k]: table[:, j].astype(np.float64) for j, k in enumerate(wanted)}
@@ -467,6 +467,30 @@ def _position_si(
     return x * _si(1.0, unit, dim, file, where)
 
 
+@dataclass(frozen=True)
+class _PosContext:
+    file: str
+    where: str
+    kind: str
+    counts_per_unit: float | None
+    side: str
+    n_tr: float
+
+
+def _to_joint(x: FloatArray, unit: str, role: str, c: _PosContext) -> FloatArray:
+    """A position column (motor or load side, any length/angle unit or counts) at the joint."""
+    where = f"{c.where}.units.{role}"
+    if unit not in UNITS and unit != "counts":
+        raise DatasetError(c.file, f"{where}: unknown unit {unit!r}")
+    si = _position_si(x, unit, c.kind, c.counts_per_unit, c.file, where)
+    dim = "counts" if unit == "counts" else UNITS[unit][0]
+    if c.kind == "prismatic" and dim == "length":
+        return si  # load metres (a motor encoder's reading may be given in load metres)
+    if c.side == "motor" or (c.kind == "prismatic" and dim in ("angle", "counts")):
+        return si / c.n_tr
+    return si
+
+
 def load_logset(path: str | Path) -> LogSet:
     """Read a dataset description (YAML file), or an old-format data-set folder.
 
@@ -477,7 +501,9 @@ def load_logset(path: str | Path) -> LogSet:
     if p.is_dir():
         manifest = p / "dataset.yaml"
         if not manifest.is_file():
-            raise DatasetError(str(p), "no dataset.yaml in this folder", "give the description file")
+            raise DatasetError(
+                str(p), "no dataset.yaml in this folder", "give the description file"
+            )
         data = _read_yaml(manifest)
         if "motor" in data and "input" not in data:
             return _legacy(p)
@@ -500,7 +526,11 @@ def _input_gain(desc: DatasetDescription, file: str) -> tuple[float, str, float]
     n = desc.joint.gear.motor_rad_per_joint_unit
     if inp.kind == "voltage" and inp.motor is not None:
         m = inp.motor
-        return n * m.Km_Nm_per_A / m.Ra_ohm, "V", n * n * m.Km_Nm_per_A * m.Kb_V_s_per_rad / m.Ra_ohm
+        return (
+            n * m.Km_Nm_per_A / m.Ra_ohm,
+            "V",
+            n * n * m.Km_Nm_per_A * m.Kb_V_s_per_rad / m.Ra_ohm,
+        )
     if inp.kind == "current" and inp.Kt_N_m_per_A is not None:
         return (inp.drive_gain or 1.0) * inp.Kt_N_m_per_A * n, "A", 0.0
     gain = inp.drive_gain if inp.drive_gain is not None else 1.0
@@ -571,12 +601,16 @@ def _from_description(desc: DatasetDescription, path: Path) -> LogSet:
         t = arrays["time"] * _si(1.0, units.get("time", "s"), "time", file, f"{where}.units.time")
         dts = np.diff(t)
         if np.any(dts <= 0.0):
-            raise DatasetError(dfile, f"{where}: time is not strictly increasing (row {int(np.argmax(dts <= 0)) + 1})")
+            raise DatasetError(
+                dfile,
+                f"{where}: time is not strictly increasing (row {int(np.argmax(dts <= 0)) + 1})",
+            )
         dt = float(np.median(dts))
         if np.max(np.abs(dts - dt)) > 0.05 * dt + 1e-9:
             raise DatasetError(
                 dfile,
-                f"{where}: non-uniform sampling (step {float(dts[np.argmax(np.abs(dts - dt))]):.6g} s, typical {dt:.6g})",
+                f"{where}: non-uniform sampling (step "
+                f"{float(dts[np.argmax(np.abs(dts - dt))]):.6g} s, typical {dt:.6g})",
                 "resample the run to a fixed period",
             )
         if desc.sample_period_s is not None and abs(dt - desc.sample_period_s) > 0.02 * dt:
@@ -588,29 +622,17 @@ def _from_description(desc: DatasetDescription, path: Path) -> LogSet:
         if u_dim != want:
             raise DatasetError(
                 file,
-                f"{where}.units.input: {u_unit!r} is not a {want} unit (input kind {desc.input.kind})",
+                f"{where}.units.input: {u_unit!r} is not a {want} unit "
+                f"(input kind {desc.input.kind})",
             )
         u = arrays["input"] * UNITS[u_unit][1]
         pos_unit = units.get("position", "m" if kind == "prismatic" else "rad")
-        counts = spec.counts_per_unit
+        ctx = _PosContext(file, where, kind, spec.counts_per_unit, spec.position_side, n_tr)
 
-        def to_joint(x: FloatArray, unit: str, role: str) -> FloatArray:
-            if unit not in UNITS and unit != "counts":
-                raise DatasetError(file, f"{where}.units.{role}: unknown unit {unit!r}")
-            si = _position_si(x, unit, kind, counts, file, f"{where}.units.{role}")
-            dim = "counts" if unit == "counts" else UNITS[unit][0]
-            if spec.position_side == "motor" or (kind == "prismatic" and dim == "angle"):
-                if kind == "prismatic" and dim == "length":
-                    return si  # a motor-side reading already given in load metres
-                return si / n_tr
-            if kind == "prismatic" and dim == "angle":
-                raise DatasetError(file, f"{where}.units.{role}: an angle for a prismatic load")
-            return si
-
-        q = to_joint(arrays["position"], pos_unit, "position")
+        q = _to_joint(arrays["position"], pos_unit, "position", ctx)
         ref = None
         if "reference" in arrays:
-            ref = to_joint(arrays["reference"], units.get("reference", pos_unit), "reference")
+            ref = _to_joint(arrays["reference"], units.get("reference", pos_unit), "reference", ctx)
         pulses = None
         if "pulses" in arrays:
             p_unit = units.get("pulses", in_unit)
@@ -622,13 +644,17 @@ def _from_description(desc: DatasetDescription, path: Path) -> LogSet:
                 pulses = pulses / gain
         cur = None
         if "current" in arrays:
-            cur = arrays["current"] * _si(1.0, units.get("current", "A"), "current", file, f"{where}.units.current")
+            cur = arrays["current"] * _si(
+                1.0, units.get("current", "A"), "current", file, f"{where}.units.current"
+            )
         tq = None
         if "torque" in arrays:
             t_unit = units.get("torque", "N" if kind == "prismatic" else "N*m")
             t_dim = UNITS.get(t_unit, ("", 1.0))[0]
             if t_dim not in ("force", "torque"):
-                raise DatasetError(file, f"{where}.units.torque: {t_unit!r} is not a force or torque")
+                raise DatasetError(
+                    file, f"{where}.units.torque: {t_unit!r} is not a force or torque"
+                )
             tq = arrays["torque"] * UNITS[t_unit][1]
         if spec.counts_per_unit is not None and quantum is None:
             quantum = 1.0 / spec.counts_per_unit / (n_tr if spec.position_side == "motor" else 1.0)

@@ -122,10 +122,8 @@ def natural_frequency_hz(ls: LogSet, mass: float, damping: float) -> float:
     c = ls.controller
     g = ls.input_gain
     if c is not None:
-        if c.resolved_form == "cascade":
-            stiff = g * (c.kv or 0.0) * c.kp
-        else:
-            stiff = g * c.kp
+        cascade = c.resolved_form == "cascade"
+        stiff = g * (c.kv or 0.0) * c.kp if cascade else g * c.kp
         if stiff > 0 and mass > 0:
             return math.sqrt(stiff / mass) / (2.0 * math.pi)
     b = damping + ls.back_emf_damping
@@ -153,7 +151,12 @@ def _rows(
         cols += [v, np.sign(v), np.ones_like(v)]
     else:
         pos = v > 0.0
-        cols += [np.where(pos, v, 0.0), np.where(pos, 0.0, v), pos * 1.0, -1.0 * (~pos)]
+        cols += [
+            np.where(pos, v, 0.0),
+            np.where(pos, 0.0, v),
+            pos.astype(np.float64),
+            -(~pos).astype(np.float64),
+        ]
     for name in extra:
         if name == "speed_viscous":
             cols.append(v * np.abs(v))
@@ -175,7 +178,9 @@ def _rows(
     if nd > 1:
         # parallel filtering of every column then one sample of nd (decimate's own
         # anti-alias filter, both directions); the rest mask decimated with the same phase
-        phi_d = np.column_stack([decimate(phi[:, j], nd, ftype="iir", zero_phase=True) for j in range(phi.shape[1])])
+        phi_d = np.column_stack(
+            [decimate(phi[:, j], nd, ftype="iir", zero_phase=True) for j in range(phi.shape[1])]
+        )
         y_d = decimate(y, nd, ftype="iir", zero_phase=True)
         keep = valid[::nd][: y_d.size]
         # a decimated sample is kept only if the samples it summarises were all valid
@@ -263,7 +268,9 @@ def idim(
         std = np.sqrt(np.maximum(np.diag(cov), 0.0)) / scale
         tol = 1e-9 * np.maximum(np.abs(theta), 1.0)
         at = tuple(
-            n for n, t, lo_ in zip(names, theta, lower, strict=True) if math.isfinite(lo_) and abs(t - lo_) <= tol[names.index(n)] + 1e-12
+            n
+            for n, t, lo_ in zip(names, theta, lower, strict=True)
+            if math.isfinite(lo_) and abs(t - lo_) <= tol[names.index(n)] + 1e-12
         )
         damping = theta[1] if structure == "symmetric" else 0.5 * (theta[1] + theta[2])
         result = IdimResult(
@@ -272,7 +279,7 @@ def idim(
             values=tuple(float(t) for t in theta),
             std=tuple(float(s) for s in std),
             at_bound=at,
-            relative_error=float(np.linalg.norm(resid) / max(np.linalg.norm(y), 1e-30)),
+            relative_error=float(np.linalg.norm(resid)) / max(float(np.linalg.norm(y)), 1e-30),
             rms_error=float(np.sqrt(np.mean(resid**2))),
             cutoff_hz=cutoff,
             f_dyn_hz=f_dyn,

@@ -280,9 +280,7 @@ _ALIASES = {
 _SYMMETRIC = {"coulomb": ("coulomb_pos", "coulomb_neg"), "viscous": ("viscous_pos", "viscous_neg")}
 
 
-def params_from_mapping(
-    doc: dict[str, object], file: str, back_emf_damping: float
-) -> PlantParams:
+def params_from_mapping(doc: dict[str, object], file: str, back_emf_damping: float) -> PlantParams:
     """A :class:`PlantParams` from a mapping of joint-side SI values (names as in the module
     docstring; ``coulomb``/``viscous`` set both senses; Coulomb levels are magnitudes)."""
     vals: dict[str, float] = {}
@@ -305,9 +303,15 @@ def params_from_mapping(
     for k in ("coulomb_pos", "coulomb_neg"):
         if k in vals:
             vals[k] = abs(vals[k])
-    missing = [k for k in ("mass", "coulomb_pos", "coulomb_neg", "viscous_pos", "viscous_neg") if k not in vals]
+    missing = [
+        k
+        for k in ("mass", "coulomb_pos", "coulomb_neg", "viscous_pos", "viscous_neg")
+        if k not in vals
+    ]
     if missing:
-        raise DatasetError(file, f"missing model values: {missing}", "see missions/joint_logs/README.md")
+        raise DatasetError(
+            file, f"missing model values: {missing}", "see missions/joint_logs/README.md"
+        )
     if vals["mass"] <= 0.0:
         raise DatasetError(file, "mass must be > 0")
     effects: dict[str, dict[str, float]] = {}
@@ -315,7 +319,9 @@ def params_from_mapping(
     if isinstance(raw, dict):
         for name, pars in raw.items():
             if name not in EFFECTS or not isinstance(pars, dict):
-                raise DatasetError(file, f"effects.{name}: unknown effect", f"known: {sorted(EFFECTS)}")
+                raise DatasetError(
+                    file, f"effects.{name}: unknown effect", f"known: {sorted(EFFECTS)}"
+                )
             effects[str(name)] = {str(k): num(f"effects.{name}.{k}", v) for k, v in pars.items()}
     return PlantParams(
         mass=vals["mass"],

@@ -190,10 +190,7 @@ class LoopParams:
 
 @njit(cache=True, nogil=True)
 def _friction(v: float, p: FloatArray, sgn: float) -> float:  # pragma: no cover - compiled
-    if sgn > 0.0:
-        f = p[1] + p[3] * v
-    else:
-        f = -p[2] + p[4] * v
+    f = p[1] + p[3] * v if sgn > 0.0 else -p[2] + p[4] * v
     if p[8] != 0.0:
         x = v / p[9]
         f += sgn * p[8] * math.exp(-x * x)
@@ -255,10 +252,7 @@ def _kernel(
             if k == 0:
                 qs_prev = qs
                 qf_prev = qs
-            if lp[4] > 0.5:
-                qf = 0.5 * (qs + qs_prev)
-            else:
-                qf = qs
+            qf = 0.5 * (qs + qs_prev) if lp[4] > 0.5 else qs
             dq = (qf - qf_prev) / dt if k > 0 else x0[5]
             qf_prev = qf
             qs_prev = qs
@@ -490,9 +484,15 @@ def simulate_plant(
         n = force_cmd.size
     else:
         raise ValueError("simulate_plant needs force_cmd, or reference and loop")
-    cmd = np.ascontiguousarray(force_cmd if force_cmd is not None else np.zeros(n), dtype=np.float64)
-    ref = np.ascontiguousarray(reference if reference is not None else np.zeros(n), dtype=np.float64)
-    ext = np.ascontiguousarray(excitation if excitation is not None else np.zeros(n), dtype=np.float64)
+    cmd = np.ascontiguousarray(
+        force_cmd if force_cmd is not None else np.zeros(n), dtype=np.float64
+    )
+    ref = np.ascontiguousarray(
+        reference if reference is not None else np.zeros(n), dtype=np.float64
+    )
+    ext = np.ascontiguousarray(
+        excitation if excitation is not None else np.zeros(n), dtype=np.float64
+    )
     lp = loop.pack() if loop is not None else np.zeros(8)
     x0 = np.array([q0, v0, q0, v0, q0, v0, math.nan])
     out = np.empty((n, 4))

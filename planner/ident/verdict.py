@@ -145,7 +145,11 @@ def _controller_output(ls: LogSet, run: LogRun) -> FloatArray:
     assert c is not None and run.reference is not None
     q = run.position
     dt = run.dt_s
-    qf = 0.5 * (q + np.concatenate([q[:1], q[:-1]])) if c.speed_estimate == "two_sample_average" else q
+    qf = (
+        0.5 * (q + np.concatenate([q[:1], q[:-1]]))
+        if c.speed_estimate == "two_sample_average"
+        else q
+    )
     dq = np.concatenate([[0.0], np.diff(qf)]) / dt
     e = run.reference - q
     integ = np.cumsum(e) * dt
@@ -179,10 +183,16 @@ def _loop(ls: LogSet) -> LoopParams | None:
 
 
 def _speed(run: LogRun, cutoff_hz: float) -> FloatArray:
-    return derivatives(run.position, run.dt_s, cutoff_hz).dq if run.n > 30 else np.gradient(run.position, run.dt_s)
+    return (
+        derivatives(run.position, run.dt_s, cutoff_hz).dq
+        if run.n > 30
+        else np.gradient(run.position, run.dt_s)
+    )
 
 
-def _prepare(ls: LogSet, run: LogRun, cutoff_hz: float, resolution: float, points: int) -> _Prepared:
+def _prepare(
+    ls: LogSet, run: LogRun, cutoff_hz: float, resolution: float, points: int
+) -> _Prepared:
     n = run.n
     stride = max(1, n // max(points, 1))
     if ls.closed_loop:
@@ -191,8 +201,13 @@ def _prepare(ls: LogSet, run: LogRun, cutoff_hz: float, resolution: float, point
         ext[0] = 0.0
         v = _speed(run, cutoff_hz)
         return _Prepared(
-            run, np.zeros(1, dtype=np.int64), run.position[:1].copy(), v[:1].copy(), ext,
-            run.force.copy(), stride,
+            run,
+            np.zeros(1, dtype=np.int64),
+            run.position[:1].copy(),
+            v[:1].copy(),
+            ext,
+            run.force.copy(),
+            stride,
         )
     step = max(1, round(HORIZON_S / run.dt_s))
     starts = np.arange(0, n, step, dtype=np.int64)
@@ -201,7 +216,9 @@ def _prepare(ls: LogSet, run: LogRun, cutoff_hz: float, resolution: float, point
     v = _speed(run, cutoff_hz)
     v0 = v[starts].copy()
     v0[np.abs(v0) < resolution] = 0.0
-    return _Prepared(run, starts, run.position[starts].copy(), v0, None, run.position.copy(), stride)
+    return _Prepared(
+        run, starts, run.position[starts].copy(), v0, None, run.position.copy(), stride
+    )
 
 
 class _Evaluator:
@@ -245,7 +262,10 @@ class _Evaluator:
 
     def residual(self, p: PlantParams, preps: tuple[_Prepared, ...]) -> FloatArray:
         errs = self.errors(p, preps)
-        parts = [e[:: pr.stride] / math.sqrt(e[:: pr.stride].size * len(preps)) for e, pr in zip(errs, preps, strict=True)]
+        parts = [
+            e[:: pr.stride] / math.sqrt(e[:: pr.stride].size * len(preps))
+            for e, pr in zip(errs, preps, strict=True)
+        ]
         return np.nan_to_num(np.concatenate(parts), nan=1e9, posinf=1e9, neginf=-1e9)
 
 
@@ -308,13 +328,23 @@ class _Space:
 
     def on_bound(self, z: FloatArray) -> list[str]:
         lo, hi = self.bounds()
-        names = list(_NOMINAL) + [f"{self.effect.name}[{k}]" for k in range(len(z) - len(_NOMINAL))] if self.effect else list(_NOMINAL)
+        names = (
+            list(_NOMINAL) + [f"{self.effect.name}[{k}]" for k in range(len(z) - len(_NOMINAL))]
+            if self.effect
+            else list(_NOMINAL)
+        )
         out = []
         for k, (x, a, b) in enumerate(zip(z, lo, hi, strict=True)):
             tol = 1e-4 * (b - a)
             if names[k] == "stiction" and self.stiction_min > 0 and abs(x - a) <= tol:
                 out.append("stiction (at the break-away bound of the runs that never moved)")
-            elif names[k] in ("coulomb_pos", "coulomb_neg", "viscous_pos", "viscous_neg", "stiction"):
+            elif names[k] in (
+                "coulomb_pos",
+                "coulomb_neg",
+                "viscous_pos",
+                "viscous_neg",
+                "stiction",
+            ):
                 if abs(x - a) <= tol and a == 0.0:
                     out.append(f"{names[k]} (at 0)")
                 elif abs(x - b) <= tol:
@@ -333,8 +363,14 @@ def _fit(
         return ev.residual(space.params(z), preps)
 
     sol = least_squares(
-        fun, space.clip(z0), bounds=(lo, hi), method="trf", diff_step=1e-3, max_nfev=max_nfev,
-        xtol=1e-8, ftol=1e-8,
+        fun,
+        space.clip(z0),
+        bounds=(lo, hi),
+        method="trf",
+        diff_step=1e-3,
+        max_nfev=max_nfev,
+        xtol=1e-8,
+        ftol=1e-8,
     )
     return np.asarray(sol.x, dtype=np.float64)
 
@@ -399,8 +435,13 @@ def noise_floor(
             if ev.loop is not None:
                 assert run.reference is not None
                 sim = simulate_plant(
-                    model, run.dt_s, reference=run.reference, excitation=pr.excitation,
-                    loop=dataclasses.replace(ev.loop, quantum=q), q0=float(pr.q0s[0]) + rng.uniform(0, q), v0=float(pr.v0s[0]),
+                    model,
+                    run.dt_s,
+                    reference=run.reference,
+                    excitation=pr.excitation,
+                    loop=dataclasses.replace(ev.loop, quantum=q),
+                    q0=float(pr.q0s[0]) + rng.uniform(0, q),
+                    v0=float(pr.v0s[0]),
                     sensor_on_motor=ev.sensor_on_motor,
                 )
                 synth = dataclasses.replace(
@@ -412,11 +453,19 @@ def noise_floor(
             else:
                 true_force = run.force
                 sim = simulate_plant(
-                    model, run.dt_s, force_cmd=true_force, q0=float(pr.q0s[0]), v0=float(pr.v0s[0]),
+                    model,
+                    run.dt_s,
+                    force_cmd=true_force,
+                    q0=float(pr.q0s[0]),
+                    v0=float(pr.v0s[0]),
                     sensor_on_motor=ev.sensor_on_motor,
                 )
                 off = rng.uniform(0.0, q)
-                noisy_u = run.input_raw + rng.normal(0.0, sigma_u, run.n) if sigma_u > 0 else run.input_raw
+                noisy_u = (
+                    run.input_raw + rng.normal(0.0, sigma_u, run.n)
+                    if sigma_u > 0
+                    else run.input_raw
+                )
                 synth = dataclasses.replace(
                     run,
                     input_raw=noisy_u,
@@ -588,7 +637,8 @@ class Verdict:
             "identify": self.identification.to_json(),
             "at_bound": list(self.at_bound),
             "selection": (
-                f"score = ln(select gap / nominal select gap) + {_PENALTY} per parameter; an effect "
+                f"score = ln(select gap / nominal select gap) + {_PENALTY} per parameter; an "
+                "effect "
                 f"is named if its score < 0, its select gap ≤ {_MIN_GAIN} × the nominal's and its "
                 f"test gap falls too; 'none' only when the nominal test gap ≤ {FLOOR_FACTOR} × the "
                 "noise floor"
@@ -614,14 +664,20 @@ def _scales(ls: LogSet, ident: IdimResult, runs: tuple[LogRun, ...], mass: float
     fv = 0.5 * (ident.get("viscous_pos") + ident.get("viscous_neg"))
     speeds = []
     for r in runs:
-        v = np.abs(np.gradient(derivatives(r.position, r.dt_s, ident.cutoff_hz).q, r.dt_s)) if r.n > 30 else np.zeros(1)
+        v = (
+            np.abs(np.gradient(derivatives(r.position, r.dt_s, ident.cutoff_hz).q, r.dt_s))
+            if r.n > 30
+            else np.zeros(1)
+        )
         mv = v[v > ls.position_quantum * ident.cutoff_hz]
         if mv.size:
             speeds.append(float(np.median(mv)))
     speed = float(np.median(speeds)) if speeds else ls.position_quantum / runs[0].dt_s
     force = max(fc, 0.02 * peak, 1e-9)
     visc = max(fv + ls.back_emf_damping, force / max(speed, 1e-12) * 0.1)
-    travel = max(float(np.ptp(np.concatenate([r.position for r in runs]))), 10 * ls.position_quantum)
+    travel = max(
+        float(np.ptp(np.concatenate([r.position for r in runs]))), 10 * ls.position_quantum
+    )
     frac = None
     if ls.motor is not None and ls.motor.J_rotor_kg_m2 is not None:
         n = ls.motor_rad_per_joint_unit
@@ -665,7 +721,15 @@ def _ripple_screen(
         phi = np.column_stack(
             [sg.ddq, np.where(pos, v, 0.0), np.where(pos, 0.0, v), pos * 1.0, -1.0 * (~pos)]
         )
-        theta = np.array([a.get("mass"), a.get("viscous_pos"), a.get("viscous_neg"), a.get("coulomb_pos"), a.get("coulomb_neg")])
+        theta = np.array(
+            [
+                a.get("mass"),
+                a.get("viscous_pos"),
+                a.get("viscous_neg"),
+                a.get("coulomb_pos"),
+                a.get("coulomb_neg"),
+            ]
+        )
         res = r.force - ls.back_emf_damping * v - phi @ theta
         ok = np.abs(v) > ls.position_quantum * cut
         border = max(50, round(2.0 / (cut * r.dt_s)))
@@ -722,7 +786,9 @@ def _regimes(
 ) -> tuple[dict[str, float | str], ...]:
     """Where the nominal residual lives: rest/low speed and reversals, steady speed,
     acceleration transients, and pulses (when logged)."""
-    masks: dict[str, list[NDArray[np.bool_]]] = {k: [] for k in ("low_speed_reversal", "steady_speed", "accelerating", "pulses")}
+    masks: dict[str, list[NDArray[np.bool_]]] = {
+        k: [] for k in ("low_speed_reversal", "steady_speed", "accelerating", "pulses")
+    }
     errs = []
     for pr in preps:
         run = pr.run
@@ -735,7 +801,9 @@ def _regimes(
         acc = (np.abs(a) > 0.2 * max(float(np.percentile(np.abs(a), 95)), 1e-30)) & ~low
         pulses = np.zeros(run.n, dtype=bool)
         if run.pulses is not None:
-            edges = np.flatnonzero(np.abs(np.diff(run.pulses)) > 0.1 * max(float(np.ptp(run.pulses)), 1e-30))
+            edges = np.flatnonzero(
+                np.abs(np.diff(run.pulses)) > 0.1 * max(float(np.ptp(run.pulses)), 1e-30)
+            )
             span = max(1, round(0.05 / run.dt_s))
             for k in edges:
                 pulses[k : k + span] = True
@@ -762,9 +830,7 @@ def _regimes(
     return tuple(out)
 
 
-def _identify(
-    ls: LogSet, fit: tuple[LogRun, ...]
-) -> tuple[IdimResult, IdimResult, list[str]]:
+def _identify(ls: LogSet, fit: tuple[LogRun, ...]) -> tuple[IdimResult, IdimResult, list[str]]:
     notes = []
     moving = tuple(r for r in fit if _moving(r, ls.position_quantum))
     if not moving:
@@ -783,11 +849,21 @@ def identify_logset(ls: LogSet, *, refine: bool = True, max_nfev: int = 30) -> I
     """``planner identify`` on a description: IDIM on every moving run (symmetric and
     asymmetric structures), then the output-error refinement when ``refine``."""
     t0 = time.perf_counter()
-    runs = ls.runs
+    # runs the description keeps for testing are not fitted (they judge the fit elsewhere)
+    runs = tuple(r for r in ls.runs if r.role != "test") or ls.runs
     sym, asym, notes = _identify(ls, runs)
+    if len(runs) < len(ls.runs):
+        notes.append(
+            "fitted on "
+            + ", ".join(r.name for r in runs)
+            + " (the runs with role test are left for planner discrepancy)"
+        )
     bound, stuck = _stuck_bound(ls, runs)
     if stuck:
-        notes.append(f"runs that never moved bound the break-away at ≥ {bound:.4g} {ls.force_unit}: {', '.join(stuck)}")
+        notes.append(
+            f"runs that never moved bound the break-away at ≥ {bound:.4g} {ls.force_unit}: "
+            + ", ".join(stuck)
+        )
     model = _start_model(ls, asym, bound)
     at: list[str] = [f"idim.{n}" for n in asym.at_bound]
     if refine:
@@ -795,7 +871,9 @@ def identify_logset(ls: LogSet, *, refine: bool = True, max_nfev: int = 30) -> I
         res = ls.position_quantum * cutoff
         loop = _loop(ls)
         ev = _Evaluator(ls, loop)
-        preps = tuple(_prepare(ls, r, cutoff, res, _RESIDUAL_POINTS // max(len(runs), 1)) for r in runs)
+        preps = tuple(
+            _prepare(ls, r, cutoff, res, _RESIDUAL_POINTS // max(len(runs), 1)) for r in runs
+        )
         sc = _scales(ls, asym, runs, model.mass)
         space = _Space(model, sc, bound)
         z = _fit(ev, space, space.z_of(model), preps, max_nfev)
@@ -869,7 +947,9 @@ def diagnose_logset(
         notes.append("a controller is described but not every run has a reference: open loop")
 
     def prep(rs: tuple[LogRun, ...]) -> tuple[_Prepared, ...]:
-        return tuple(_prepare(ls, r, cutoff, resolution, _RESIDUAL_POINTS // max(len(rs), 1)) for r in rs)
+        return tuple(
+            _prepare(ls, r, cutoff, resolution, _RESIDUAL_POINTS // max(len(rs), 1)) for r in rs
+        )
 
     p_fit, p_sel, p_test = prep(fit), prep(sel), prep(test)
     start = _start_model(ls, asym, bound)
@@ -937,7 +1017,10 @@ def diagnose_logset(
         verdict, corrected, gap1 = chosen.name, chosen.params, chosen.test_gap
     regimes = _regimes(ls, ev, nominal, p_test, cutoff)
     if verdict == "unexplained":
-        where = max(regimes, key=lambda r: float(r["share_of_residual"]) / max(float(r["share_of_samples"]), 1e-9))
+        where = max(
+            regimes,
+            key=lambda r: float(r["share_of_residual"]) / max(float(r["share_of_samples"]), 1e-9),
+        )
         tried = ", ".join(f"{c.name} ({c.score:+.2f})" for c in results) or "no candidate"
         notes.append(
             f"unexplained: the nominal test gap {gap0:.4g} {_metric(ls)[1]} is "
