@@ -444,7 +444,17 @@ def _read_table(path: Path, names: list[str], run_field: str) -> dict[str, Float
         table = np.loadtxt(path, delimiter=dialect.delimiter, skiprows=1, ndmin=2, usecols=wanted)
     except ValueError as exc:
         raise DatasetError(file, f"a row of the named columns is not numbers: {exc}") from exc
-    return {header[k]: table[:, j].astype(np.float64) for j, k in enumerate(wanted)}
+    out = {header[k]: table[:, j].astype(np.float64) for j, k in enumerate(wanted)}
+    # the other columns are kept when they are numbers (a text column is simply left out)
+    for k, h in enumerate(header):
+        if h in out or not h:
+            continue
+        try:
+            col = np.loadtxt(path, delimiter=dialect.delimiter, skiprows=1, usecols=[k], ndmin=1)
+        except ValueError:
+            continue
+        out[h] = np.asarray(col, dtype=np.float64).reshape(-1)
+    return out
 
 
 def _unit_dimension(role: str, unit: str) -> str:

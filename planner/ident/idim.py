@@ -39,7 +39,13 @@ from scipy.signal import butter, decimate, filtfilt
 from planner.errors import DatasetError
 from planner.ident.description import LogRun, LogSet
 
-__all__ = ["IdimResult", "Signals", "derivatives", "idim", "natural_frequency_hz"]
+__all__ = [
+    "IdimResult",
+    "Signals",
+    "derivatives",
+    "idim",
+    "natural_frequency_hz",
+]
 
 FloatArray = NDArray[np.float64]
 
@@ -213,7 +219,7 @@ def _solve_qp(
         polishing=False,
         verbose=False,
     )
-    res = solver.solve()
+    res = solver.solve(raise_error=False)
     x = np.asarray(res.x, dtype=np.float64)
     if not np.all(np.isfinite(x)):
         x = np.linalg.lstsq(a, y, rcond=None)[0]
@@ -236,7 +242,11 @@ def idim(
     """
     dt = runs[0].dt_s
     nyq = 0.5 / dt
-    f_dyn = f_dyn_hz if f_dyn_hz is not None else nyq / 25.0
+    # open loop: a drive's mechanical pole is slow, but its logs carry the input's steps; a
+    # hundredth of the sampling rate keeps the decimated rows many and the sign(q̇) columns
+    # sharp (the rate was chosen for the rig's dynamics)
+    floor_hz = 0.0 if ls.controller is not None else nyq / 50.0
+    f_dyn = f_dyn_hz if f_dyn_hz is not None else max(nyq / 25.0, floor_hz)
     result: IdimResult | None = None
     for _ in range(3 if f_dyn_hz is None else 1):
         cutoff = min(5.0 * f_dyn, 0.8 * nyq)
@@ -290,7 +300,7 @@ def idim(
         if f_dyn_hz is not None:
             break
         new = natural_frequency_hz(ls, max(theta[0], 1e-12), max(damping, 0.0))
-        new = float(np.clip(new, 0.2, nyq / 10.0))
+        new = float(np.clip(max(new, floor_hz), 0.2, nyq / 10.0))
         if abs(new - f_dyn) < 0.02 * f_dyn:
             break
         f_dyn = new

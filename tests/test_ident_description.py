@@ -1,0 +1,276 @@
+"""Dataset descriptions and IDIM: user-named columns and units, CSV and MAT, relative paths,
+errors naming the file and the field; IDIM recovers a joint simulated here (a plain Euler loop
+written in this file, not the project's plant) with a current drive, a motor encoder in counts,
+a recording that starts mid-motion and a run that never moves; and the shared EMPS benchmark
+against its published values."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import scipy.io
+import yaml
+from typer.testing import CliRunner
+
+from planner.cli.main import app
+from planner.errors import DatasetError
+from planner.ident.description import SCHEMA_PATH, load_logset, schema_document
+from planner.ident.idim import idim
+from planner.ident.verdict import identify_logset
+
+# a prismatic ball-screw axis, joint side
+TRUE = {"mass": 12.0, "fc_pos": 8.0, "fc_neg": 6.0, "fv_pos": 40.0, "fv_neg": 55.0}
+KT = 0.05  # N·m/A
+LEAD = 0.005  # m/rev
+COUNTS = 2000  # per motor rev
+DT = 0.002
+
+
+def _simulate(force: np.ndarray, v0: float = 0.0, fs: float = 9.0) -> np.ndarray:
+    """M·a = F − Fc,s − Fv,s·v with stiction fs; 10 explicit substeps per sample."""
+    m, h = TRUE["mass"], DT / 10
+    q, v = 0.0, v0
+    out = np.empty(force.size)
+    for k, f in enumerate(force):
+        out[k] = q
+        for _ in range(10):
+            if v == 0.0 and abs(f) <= fs:
+                continue
+            s = math.copysign(1.0, v if v != 0.0 else f)
+            fr = (
+                (TRUE["fc_pos"] + TRUE["fv_pos"] * v)
+                if s > 0
+                else (-TRUE["fc_neg"] + TRUE["fv_neg"] * v)
+            )
+            v_new = v + h * (f - fr) / m
+            v = 0.0 if v_new * s < 0 else v_new
+            q += h * v
+    return out
+
+
+def _write_set(folder: Path, mat: bool = False) -> Path:
+    rng = np.random.default_rng(3)
+    n_tr = 2 * math.pi / LEAD
+    data = folder / "data"
+    data.mkdir(parents=True)
+    t = np.arange(2500) * DT
+    runs = []
+    forces = {
+        "op_A_0001": 30.0 * np.sin(2 * math.pi * 0.7 * t)
+        + 12.0 * np.sign(np.sin(2 * math.pi * 2.1 * t)),
+        "op_A_0002": np.where((t > 0.3) & (t < 2.5), 25.0, -20.0) * (t > 0.1),
+        "op_B_0003": 40.0 * np.sin(2 * math.pi * 1.3 * t) ** 3,
+        "op_B_0004": 22.0 * np.sign(np.sin(2 * math.pi * 0.9 * t + 0.4)),
+        "stuck_0005": 5.0 * np.sin(2 * math.pi * 1.0 * t),  # below break-away: never moves
+    }
+    for k, (name, f) in enumerate(forces.items()):
+        q = _simulate(f, v0=0.08 if k == 2 else 0.0)  # op_B_0003 starts mid-motion
+        counts = np.floor(q * n_tr / (2 * math.pi) * COUNTS)
+        current = f / (KT * n_tr) + rng.normal(0, 0.002, f.size)
+        if mat:
+            scipy.io.savemat(
+                data / f"{name}.mat",
+                {"tt": t[:, None], "iq": current[:, None], "enc": counts[:, None]},
+            )
+            runs.append(
+                {
+                    "file": f"data/{name}.mat",
+                    "columns": {"time": "tt", "input": "iq", "position": "enc"},
+                }
+            )
+        else:
+            temp = 25.0 + np.random.default_rng(k).normal(0, 0.1, f.size)
+            table = np.column_stack([t * 1e3, temp, current, counts])
+            np.savetxt(
+                data / f"{name}.csv", table, delimiter=";", header="t_ms;temp_C;Iq;enc", comments=""
+            )
+            runs.append(
+                {
+                    "file": f"data/{name}.csv",
+                    "columns": {"time": "t_ms", "input": "Iq", "position": "enc"},
+                    "units": {"time": "ms", "input": "A", "position": "counts"},
+                }
+            )
+        runs[-1].update({"position_side": "motor", "counts_per_unit": COUNTS / (2 * math.pi)})
+        if mat:
+            runs[-1]["units"] = {"position": "counts"}
+    desc = {
+        "joint": {
+            "name": "axis",
+            "kind": "prismatic",
+            "transmission": {"kind": "ball_screw", "lead_m_per_rev": LEAD},
+        },
+        "input": {"kind": "current", "Kt_N_m_per_A": KT},
+        "sample_period_s": 2e-3,
+        "runs": runs,
+    }
+    path = folder / "desc" / "axis.yaml"
+    path.parent.mkdir()
+    for r in runs:
+        r["file"] = "../" + str(r["file"])
+    path.write_text(yaml.safe_dump(desc, sort_keys=False).replace("0.002", "2e-03"), "utf-8")
+    return path
+
+
+@pytest.fixture(scope="module")
+def csv_set(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return _write_set(tmp_path_factory.mktemp("csv"))
+
+
+def test_schema_is_current() -> None:
+    assert json.loads(SCHEMA_PATH.read_text()) == json.loads(json.dumps(schema_document()))
+
+
+def test_description_reads_user_columns_units_and_relative_paths(csv_set: Path) -> None:
+    ls = load_logset(csv_set)
+    assert ls.kind == "prismatic" and ls.input_kind == "current" and len(ls.runs) == 5
+    assert ls.position_quantum == pytest.approx(LEAD / COUNTS)
+    run = ls.runs[0]
+    assert run.dt_s == pytest.approx(DT)  # ms converted
+    assert "temp_C" in run.extra  # unmapped columns kept, ignored
+    # current → motor torque → load force through the screw
+    assert ls.input_gain == pytest.approx(KT * 2 * math.pi / LEAD)
+
+
+def test_mat_files_read_the_same(tmp_path: Path, csv_set: Path) -> None:
+    a = load_logset(csv_set)
+    b = load_logset(_write_set(tmp_path / "mat", mat=True))
+    assert np.allclose(a.runs[1].position, b.runs[1].position)
+    assert np.allclose(a.runs[1].force, b.runs[1].force)
+
+
+def test_idim_recovers_the_joint(csv_set: Path) -> None:
+    ls = load_logset(csv_set)
+    res = idim(ls, ls.runs, "asymmetric")
+    got = dict(zip(res.names, res.values, strict=True))
+    assert got["mass"] == pytest.approx(TRUE["mass"], rel=0.05)
+    assert got["coulomb_pos"] == pytest.approx(TRUE["fc_pos"], rel=0.1)
+    assert got["coulomb_neg"] == pytest.approx(TRUE["fc_neg"], rel=0.1)
+    assert got["viscous_pos"] == pytest.approx(TRUE["fv_pos"], rel=0.1)
+    assert got["viscous_neg"] == pytest.approx(TRUE["fv_neg"], rel=0.1)
+
+
+def test_identify_cli_uses_the_stuck_run_and_reports_load_side(csv_set: Path) -> None:
+    result = CliRunner().invoke(app, ["identify", str(csv_set), "--json", "-"])
+    assert result.exit_code == 0, result.output
+    doc = json.loads(result.stdout[result.stdout.index("{") :])
+    side = doc["load_side"]
+    for key in (
+        "mass_kg",
+        "coulomb_pos_N",
+        "coulomb_neg_N",
+        "viscous_pos_N_s_per_m",
+        "viscous_neg_N_s_per_m",
+        "offset_N",
+    ):
+        assert key in side
+    assert side["mass_kg"] == pytest.approx(TRUE["mass"], rel=0.05)
+    assert any("never moved" in n for n in doc["notes"])  # the stuck run bounds the break-away
+    assert doc["model"]["stiction_N"] >= 5.0 * 0.99
+
+
+def _bad(csv_set: Path, tmp_path: Path, edit: object) -> tuple[int, str]:
+    doc = yaml.safe_load(csv_set.read_text())
+    edit(doc)  # type: ignore[operator]
+    bad = csv_set.parent / f"bad_{abs(hash(str(doc))) % 10**8}.yaml"
+    bad.write_text(yaml.safe_dump(doc), "utf-8")
+    result = CliRunner().invoke(app, ["identify", str(bad)])
+    return result.exit_code, result.output
+
+
+@pytest.mark.parametrize(
+    ("case", "words"),
+    [
+        ("missing column", "columns.position"),
+        ("wrong unit", "units.input"),
+        ("unreadable file", "missing file"),
+        ("missing role", "columns"),
+    ],
+)
+def test_errors_name_the_file_and_field(
+    csv_set: Path, tmp_path: Path, case: str, words: str
+) -> None:
+    def edit(doc: dict[str, object]) -> None:
+        run = doc["runs"][0]  # type: ignore[index]
+        if case == "missing column":
+            run["columns"]["position"] = "encoder_typo"
+        elif case == "wrong unit":
+            run["units"]["input"] = "m"
+        elif case == "unreadable file":
+            run["file"] = "../data/nothing.csv"
+        else:
+            del run["columns"]["time"]
+
+    code, out = _bad(csv_set, tmp_path, edit)
+    assert code == 2, out
+    assert words in out and "Traceback" not in out
+    with pytest.raises(DatasetError):
+        doc = yaml.safe_load(csv_set.read_text())
+        edit(doc)
+        p = csv_set.parent / "bad_direct.yaml"
+        p.write_text(yaml.safe_dump(doc), "utf-8")
+        load_logset(p)
+
+
+def test_yaml_exponent_numbers_are_numbers(tmp_path: Path, csv_set: Path) -> None:
+    text = csv_set.read_text()
+    assert "2e-03" in text  # written without a dot: YAML 1.1 would read a string
+    assert load_logset(csv_set).runs[0].dt_s == pytest.approx(2e-3)
+
+
+# --------------------------------------------------------------------------- EMPS
+
+
+def _emps() -> Path:
+    env = os.environ.get("PLANNER_SHARED_DIR")
+    base = Path(env) if env else Path(__file__).resolve().parents[2] / "shared"
+    if not (base / "datasets" / "real" / "emps" / "DATA_EMPS.mat").is_file():
+        pytest.skip("shared/datasets/real/emps is not beside the checkout")
+    return Path(__file__).resolve().parents[1] / "missions" / "joint_logs" / "emps.yaml"
+
+
+PUBLISHED_ASYM = {  # Janot, Gautier & Brunot 2019, section 4.2 (and 3.4 for the offset)
+    "mass_kg": 95.1540,
+    "viscous_pos_N_s_per_m": 166.7061,
+    "viscous_neg_N_s_per_m": 240.4236,
+    "coulomb_pos_N": 20.1440,
+    "coulomb_neg_N": 20.6277,
+    "offset_N": -3.1648,
+}
+
+
+def test_emps_identify_matches_the_published_fit() -> None:
+    path = _emps()
+    t0 = time.perf_counter()
+    result = CliRunner().invoke(app, ["identify", str(path), "--json", "-"])
+    assert result.exit_code == 0, result.output
+    assert time.perf_counter() - t0 < 120.0
+    doc = json.loads(result.stdout[result.stdout.index("{") :])
+    for key, want in PUBLISHED_ASYM.items():
+        assert doc["load_side"][key] == pytest.approx(want, rel=0.05), key
+    assert not doc["at_bound"]
+
+
+def test_emps_discrepancy_tests_on_the_pulses_run(tmp_path: Path) -> None:
+    path = _emps()
+    ref = path.parent / "emps_published.yaml"
+    out = tmp_path / "d.json"
+    t0 = time.perf_counter()
+    args = ["discrepancy", str(path), "--json", str(out), "--score-model", str(ref)]
+    result = CliRunner().invoke(app, args)
+    assert result.exit_code == 0, result.output
+    assert time.perf_counter() - t0 < 120.0
+    doc = json.loads(out.read_text())
+    assert doc["test_runs"] == ["DATA_EMPS_PULSES"]
+    assert "force" in doc["gap_metric"]  # closed loop: a metric that sees the plant
+    assert doc["gap_after"] <= doc["reference_gap"]
+    assert doc["verdict"] in ("compliance", "unexplained")  # never a term without meaning
+    assert doc["gap_before"] > doc["noise_floor"]
+    for key in ("verdict", "noise_floor", "test_runs", "per_run", "load_side", "reference_gap"):
+        assert key in doc
