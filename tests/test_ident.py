@@ -169,8 +169,29 @@ def test_too_few_moving_steps(good_dataset: Path, tmp_path: Path) -> None:
     (bad / "dataset.yaml").write_text(text)
     with pytest.raises(DatasetError, match="too few moving steps"):
         identify_chapter7(read_dataset(bad))
+    # the command still answers: the inverse-dynamics fit needs no plateaus
     result = CliRunner().invoke(app, ["identify", str(bad)])
-    assert result.exit_code == 2 and "dataset.yaml" in result.output
+    assert result.exit_code == 0, result.output
+    assert "chapter-7 table not available" in result.output and "IDIM" in result.output
+
+
+def test_two_levels_in_one_run_are_two_plateaus(good_dataset: Path, tmp_path: Path) -> None:
+    # a run holding two torque levels (up, then higher) once crashed find_step (IndexError)
+    from planner.ident.chapter7 import find_plateaus
+
+    ds = read_dataset(good_dataset)
+    run = next(r for r in ds.runs if r.name == "step_p050.csv")
+    v = run.voltage_V.copy()
+    on = np.flatnonzero(np.abs(v) > 0.5 * np.max(np.abs(v)))
+    v[on[len(on) // 2] :] = np.where(
+        np.abs(v[on[len(on) // 2] :]) > 0.5 * np.max(np.abs(v)),
+        1.5 * v[on[0]],
+        v[on[len(on) // 2] :],
+    )
+    plateaus = find_plateaus(run.__class__(run.name, run.path, run.time_s, v, run.motor_angle_rad))
+    assert len(plateaus) == 2
+    assert plateaus[0][3] and not plateaus[1][3]  # the first from rest, the second not
+    assert plateaus[1][2] == pytest.approx(1.5 * plateaus[0][2], rel=0.02)
 
 
 def test_bundled_demo_dataset_identifies() -> None:

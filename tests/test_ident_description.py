@@ -22,7 +22,6 @@ from planner.cli.main import app
 from planner.errors import DatasetError
 from planner.ident.description import SCHEMA_PATH, load_logset, schema_document
 from planner.ident.idim import idim
-from planner.ident.verdict import identify_logset
 
 # a prismatic ball-screw axis, joint side
 TRUE = {"mass": 12.0, "fc_pos": 8.0, "fc_neg": 6.0, "fv_pos": 40.0, "fv_neg": 55.0}
@@ -60,7 +59,7 @@ def _write_set(folder: Path, mat: bool = False) -> Path:
     data = folder / "data"
     data.mkdir(parents=True)
     t = np.arange(2500) * DT
-    runs = []
+    runs: list[dict[str, object]] = []
     forces = {
         "op_A_0001": 30.0 * np.sin(2 * math.pi * 0.7 * t)
         + 12.0 * np.sign(np.sin(2 * math.pi * 2.1 * t)),

@@ -31,6 +31,7 @@ __all__ = [
     "OZ_IN_PER_NM",
     "Chapter7Result",
     "StepRun",
+    "find_plateaus",
     "find_step",
     "identify_chapter7",
     "table_rows",
@@ -53,6 +54,8 @@ class StepRun:
         t_on_s, t_off_s: start and end of the plateau, s.
         lag_s: time the steady line lags the step, s (NaN when not measurable).
         used: whether the step entered the fit; ``note`` says why not.
+        speed_se_rad_per_s, voltage_se_V: standard errors of v_ss and of the plateau voltage
+            (they weight the step in the fit).
     """
 
     run: str
@@ -63,6 +66,8 @@ class StepRun:
     lag_s: float
     used: bool
     note: str
+    speed_se_rad_per_s: float = 0.0
+    voltage_se_V: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -109,57 +114,92 @@ class Chapter7Result:
         return out
 
 
-def find_step(run: Run) -> tuple[int, int, float] | None:
-    """The voltage plateau of a step run: (first index, last index, mean voltage V), or None.
+def _noise_std(v: FloatArray) -> float:
+    """White-noise level of a logged signal, from its second differences (robust MAD)."""
+    if v.size < 10:
+        return 0.0
+    d2 = np.diff(v, 2)
+    return float(1.4826 * np.median(np.abs(d2 - np.median(d2))) / math.sqrt(6.0))
 
-    A step run has one plateau holding every sample above 10 % of the peak voltage, with the
-    voltage near zero before and after. Runs with ramps or several levels return None.
+
+def find_plateaus(run: Run, min_samples: int = 20) -> list[tuple[int, int, float, bool]]:
+    """Every voltage plateau of a run: (first index, last index, mean voltage V, from rest).
+
+    A run may hold one step or several levels (a staircase, a step up then down): the voltage
+    is cut at its jumps — changes of the 5-sample median larger than 10 noise levels (the noise
+    measured from the run's own second differences) and 2 % of the peak — and each piece long
+    enough whose samples stay within max(5 noise levels, 1 % of its level) of its median, at a
+    level above the noise, is a plateau. ``from rest`` says the previous piece was at 0 V (only
+    then does the lag behind the step measure the inertia). Ramps and chirps give none.
     """
+    from scipy.ndimage import median_filter
+
     v = run.voltage_V
     peak = float(np.max(np.abs(v)))
-    if peak <= 0.0:
-        return None
-    big = np.abs(v) > 0.5 * peak
-    if big.sum() < 10:
-        return None
-    level = float(np.median(v[big]))
-    quiet = np.abs(v) < 0.1 * peak
-    noise = float(np.std(v[quiet])) if quiet.sum() > 10 else 0.0
-    tol = max(0.03 * abs(level), 4.0 * noise, 1e-6)
-    on = np.abs(v - level) <= tol
-    idx = np.flatnonzero(on)
-    first, last = int(idx[0]), int(idx[-1])
-    inside = on[first : last + 1]
-    outside = np.concatenate([v[:first], v[last + 1 :]])
-    if inside.mean() < 0.97 or (outside.size and np.max(np.abs(outside)) > 0.1 * peak):
-        return None
-    if last - first < 20:
-        return None
-    return first, last, float(np.mean(v[first : last + 1][inside]))
+    if peak <= 0.0 or v.size < min_samples:
+        return []
+    sigma = _noise_std(v)
+    vm = median_filter(v, size=5, mode="nearest")
+    jump = np.abs(np.diff(vm)) > max(10.0 * sigma, 0.02 * peak)
+    edges = [0, *(int(k) + 1 for k in np.flatnonzero(jump)), v.size]
+    out: list[tuple[int, int, float, bool]] = []
+    prev_level: float | None = None
+    guard = 3  # samples after a jump the median filter smears
+    for a, b in zip(edges[:-1], edges[1:], strict=True):
+        if b - a < min_samples + guard:
+            if b - a > guard:
+                prev_level = float(np.median(v[a:b]))
+            continue
+        seg = v[a + (guard if a > 0 else 0) : b]
+        level = float(np.median(seg))
+        tol = max(5.0 * sigma, 0.01 * abs(level), 1e-6)
+        inside = np.abs(seg - level) <= tol
+        quiet = abs(level) <= max(5.0 * sigma, 0.1 * peak) if sigma > 0 else abs(level) < 1e-9
+        if inside.mean() >= 0.97 and not quiet:
+            first = a + (guard if a > 0 else 0)
+            if a > 0:
+                first = a  # the plateau starts at the jump
+            from_rest = prev_level is not None and abs(prev_level) <= max(5.0 * sigma, 0.1 * peak)
+            out.append((first, b - 1, float(np.mean(seg[inside])), from_rest))
+        prev_level = level
+    return out
 
 
-def _steady(run: Run, first: int, last: int, quantum: float) -> tuple[float, float, str]:
-    """(v_ss rad/s, lag s, note) from the last 40 % of the plateau."""
+def find_step(run: Run) -> tuple[int, int, float] | None:
+    """The first voltage plateau of a run that starts from rest: (first, last, mean V), or None
+    (see :func:`find_plateaus`)."""
+    for first, last, level, from_rest in find_plateaus(run):
+        if from_rest:
+            return first, last, level
+    return None
+
+
+def _steady(run: Run, first: int, last: int, quantum: float) -> tuple[float, float, str, float]:
+    """(v_ss rad/s, lag s, note, standard error of v_ss) from the last 40 % of the plateau."""
     n = last - first + 1
     a = first + int(0.6 * n)
     t = run.time_s[a : last + 1]
     q = run.motor_angle_rad[a : last + 1]
     if t.size < 10:
-        return 0.0, math.nan, "plateau too short for a steady-state window"
+        return 0.0, math.nan, "plateau too short for a steady-state window", math.inf
     slope, icpt = np.polyfit(t, q, 1)
+    resid = q - (slope * t + icpt)
+    # quantised samples: never less than a count's uniform error
+    sd = max(float(np.std(resid)), quantum / math.sqrt(12.0))
+    se = sd / (math.sqrt(t.size) * max(float(np.std(t)), 1e-12))
     half = t.size // 2
     s1 = np.polyfit(t[:half], q[:half], 1)[0]
     s2 = np.polyfit(t[half:], q[half:], 1)[0]
     span = float(t[-1] - t[0])
     resolution = 4.0 * quantum / span
     if abs(slope) < resolution:
-        return 0.0, math.nan, "no steady motion in the window (stopped or stick-slip)"
+        return 0.0, math.nan, "no steady motion in the window (stopped or stick-slip)", se
     if abs(s2 - s1) > max(0.05 * abs(slope), 2.0 * resolution):
-        return float(slope), math.nan, "speed still changing at the end of the plateau"
+        return float(slope), math.nan, "speed still changing at the end of the plateau", se
     q0 = float(run.motor_angle_rad[first])
     t_cross = (q0 - icpt) / slope
     lag = float(t_cross - run.time_s[first])
-    return float(slope), lag, ""
+    return float(slope), lag, "", se
 
 
 def identify_chapter7(ds: JointDataset) -> Chapter7Result:
@@ -170,23 +210,26 @@ def identify_chapter7(ds: JointDataset) -> Chapter7Result:
     """
     steps: list[StepRun] = []
     for run in ds.runs:
-        found = find_step(run)
-        if found is None:
-            continue
-        first, last, volts = found
-        v_ss, lag, note = _steady(run, first, last, ds.angle_quantum_rad)
-        steps.append(
-            StepRun(
-                run=run.name,
-                voltage_V=volts,
-                steady_speed_rad_per_s=v_ss,
-                t_on_s=float(run.time_s[first]),
-                t_off_s=float(run.time_s[last]),
-                lag_s=lag,
-                used=not note,
-                note=note,
+        for first, last, volts, from_rest in find_plateaus(run):
+            v_ss, lag, note, se = _steady(run, first, last, ds.angle_quantum_rad)
+            plateau = run.voltage_V[first : last + 1]
+            v_se = float(np.std(plateau)) / math.sqrt(plateau.size)
+            if not from_rest:
+                lag = math.nan  # the lag behind a step measures the inertia only from rest
+            steps.append(
+                StepRun(
+                    run=run.name,
+                    voltage_V=volts,
+                    steady_speed_rad_per_s=v_ss,
+                    t_on_s=float(run.time_s[first]),
+                    t_off_s=float(run.time_s[last]),
+                    lag_s=lag,
+                    used=not note,
+                    note=note,
+                    speed_se_rad_per_s=se,
+                    voltage_se_V=v_se,
+                )
             )
-        )
     km_ra = ds.motor.Km_Nm_per_A / ds.motor.Ra_ohm
     kb = ds.motor.Kb_V_s_per_rad
     fits: dict[int, tuple[float, float]] = {}
@@ -204,6 +247,14 @@ def identify_chapter7(ds: JointDataset) -> Chapter7Result:
         vel = np.array([p.steady_speed_rad_per_s for p in pts])
         volt = np.array([p.voltage_V for p in pts])
         slope, intercept = np.polyfit(vel, volt, 1)
+        # each step weighted by its own uncertainty (short plateaus of a staircase count less):
+        # σ² = σ_V² + (dV/dv · σ_v)², from the plateau's noise and the steady window's fit
+        sig = np.sqrt(
+            np.array([p.voltage_se_V for p in pts]) ** 2
+            + (slope * np.array([p.speed_se_rad_per_s for p in pts])) ** 2
+        )
+        if np.all(np.isfinite(sig)) and np.all(sig > 0):
+            slope, intercept = np.polyfit(vel, volt, 1, w=1.0 / sig)
         fits[sense] = (float(intercept), float(slope))
     va_pos, slope_pos = fits[1]
     va_neg, slope_neg = fits[-1]
