@@ -101,7 +101,13 @@ def test_position_ripple_through_the_cli(tmp_path: Path) -> None:
     fitted = doc["parameters"]["effect"]["position_ripple"]
     assert fitted["cycles_per_rev"] == true["cycles_per_rev"]  # found from the data
     assert fitted["amplitude_Nm"] == pytest.approx(true["amplitude_Nm"], rel=0.35)
-    assert {c["name"] for c in doc["candidates"]} == set(MAIN_PARAMETER)
+    # the command runs the description workflow (planner.ident.verdict) on old-format sets too
+    from planner.ident.models import EFFECTS
+
+    names = {c["name"] for c in doc["candidates"]}
+    assert "position_ripple" in names and names <= set(EFFECTS)
+    for key in ("verdict", "noise_floor", "test_runs", "per_run"):
+        assert key in doc
     assert png.stat().st_size > 10_000
     # the corrected model loads and carries the effect; it is never overwritten
     arm = load_arm(model)

@@ -332,6 +332,22 @@ def register(app: typer.Typer) -> None:
             console.print(note)
             if model is not None:
                 res, skipped = as_discrepancy_result(v, ds, model)
+                # today's keys keep today's meaning: the arm model's motor-side joint
+                doc["parameters_joint_side"] = doc["parameters"]
+                doc["nominal_parameters_joint_side"] = doc["nominal_parameters"]
+                doc["parameters"] = res.parameters
+                doc["nominal_parameters"] = {
+                    k: getattr(res.nominal, k)
+                    for k in (
+                        "inertia_kg_m2",
+                        "coulomb_pos_Nm",
+                        "coulomb_neg_Nm",
+                        "viscous_pos_Nm_s_per_rad",
+                        "viscous_neg_Nm_s_per_rad",
+                        "stiction_Nm",
+                        "gravity_torque_Nm",
+                    )
+                }
                 if skipped:
                     warnings.append(
                         f"not representable in the arm model, not written: {', '.join(skipped)}"

@@ -59,10 +59,10 @@ def joint_params_of(
             skipped.append(name)
     jp = base.replace(
         inertia_kg_m2=p.mass / n**2,
-        coulomb_pos_Nm=p.coulomb_pos / n,
-        coulomb_neg_Nm=-p.coulomb_neg / n,
-        viscous_pos_Nm_s_per_rad=p.viscous_pos / n**2,
-        viscous_neg_Nm_s_per_rad=p.viscous_neg / n**2,
+        coulomb_pos_Nm=max(p.coulomb_pos, 0.0) / n,
+        coulomb_neg_Nm=-max(p.coulomb_neg, 0.0) / n,
+        viscous_pos_Nm_s_per_rad=max(p.viscous_pos, 0.0) / n**2,
+        viscous_neg_Nm_s_per_rad=max(p.viscous_neg, 0.0) / n**2,
         stiction_Nm=max(p.stiction, p.coulomb_pos, p.coulomb_neg) / n,
         gravity_torque_Nm=gravity,
         rotor_inertia_kg_m2=rotor if rotor is None else min(rotor, 0.9 * p.mass / n**2),

@@ -148,6 +148,7 @@ def _rows(
     cutoff_hz: float,
     nd: int,
     extra: tuple[str, ...],
+    offset: float = 0.0,
 ) -> tuple[FloatArray, FloatArray]:
     dt = run.dt_s
     s = derivatives(run.position, dt, cutoff_hz)
@@ -172,7 +173,7 @@ def _rows(
             raise ValueError(f"unknown IDIM column {name}")
     phi = np.column_stack(cols)
     u = run.input_raw
-    y = run.force - ls.back_emf_damping * v
+    y = run.force - ls.back_emf_damping * v - offset
     valid = np.abs(v) > _speed_resolution(ls, dt, cutoff_hz)
     if ls.saturation is not None:
         valid &= np.abs(u) < 0.999 * ls.saturation
@@ -234,8 +235,10 @@ def idim(
     extra: tuple[str, ...] = (),
     *,
     f_dyn_hz: float | None = None,
+    offset: float = 0.0,
 ) -> IdimResult:
-    """Fit the IDM to ``runs`` (see the module docstring).
+    """Fit the IDM to ``runs`` (see the module docstring); ``offset`` is a known constant
+    force taken off the measured one first (the asymmetric structure cannot fit it).
 
     Raises:
         DatasetError: no run with enough moving samples.
@@ -251,7 +254,7 @@ def idim(
     for _ in range(3 if f_dyn_hz is None else 1):
         cutoff = min(5.0 * f_dyn, 0.8 * nyq)
         nd = max(1, round(0.8 * nyq / (2.0 * f_dyn)))
-        parts = [_rows(ls, r, structure, cutoff, nd, extra) for r in runs]
+        parts = [_rows(ls, r, structure, cutoff, nd, extra, offset) for r in runs]
         phi = np.concatenate([p[0] for p in parts], axis=0)
         y = np.concatenate([p[1] for p in parts])
         k = phi.shape[1]

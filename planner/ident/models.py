@@ -373,4 +373,5 @@ def model_document(p: PlantParams, prismatic: bool) -> dict[str, object]:
         f"stiction_{f}": p.stiction,
         f"offset_{f}": p.offset,
         "effects": {k: dict(v) for k, v in p.effects.items()},
+        "effect": {k: dict(v) for k, v in p.effects.items()},
     }

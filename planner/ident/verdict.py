@@ -21,7 +21,8 @@
    between repeated runs when the logs hold repeats.
 5. **Candidates** (:data:`planner.ident.models.EFFECTS`): each added to the nominal fit, started at
    its starts, refitted (nominal part too) on the fit runs and scored on the selection runs:
-   ln(gap/gap_nominal) + 0.05 per parameter. The best is confirmed on the test runs.
+   ln(gap/gap_nominal) + 0.05 per parameter. The selection done, the nominal model and the best
+   candidate are refitted on the fit and select runs together, and judged on the test runs.
 6. **Verdict**: ``none`` when the nominal test gap is within :data:`FLOOR_FACTOR` of the floor;
    the effect when the selected candidate has a negative score, removes at least a quarter of the
    selection gap, and the test gap falls too; otherwise ``unexplained``, with the regimes where the
@@ -758,16 +759,18 @@ def _ripple_screen(
     return tuple((c, a_, b_) for t, c, a_, b_ in found[:keep] if t > 4.0)
 
 
-def _start_model(ls: LogSet, a: IdimResult, stiction_min: float) -> PlantParams:
-    fc_hi = max(a.get("coulomb_pos"), a.get("coulomb_neg"))
+def _start_model(
+    ls: LogSet, a: IdimResult, stiction_min: float, offset: float = 0.0
+) -> PlantParams:
+    fc_hi = max(a.get("coulomb_pos"), a.get("coulomb_neg"), 0.0)
     return PlantParams(
         mass=max(a.get("mass"), 1e-12),
-        coulomb_pos=a.get("coulomb_pos"),
-        coulomb_neg=a.get("coulomb_neg"),
-        viscous_pos=a.get("viscous_pos"),
-        viscous_neg=a.get("viscous_neg"),
+        coulomb_pos=max(a.get("coulomb_pos"), 0.0),
+        coulomb_neg=max(a.get("coulomb_neg"), 0.0),
+        viscous_pos=max(a.get("viscous_pos"), 0.0),
+        viscous_neg=max(a.get("viscous_neg"), 0.0),
         stiction=max(fc_hi, stiction_min),
-        offset=0.0,
+        offset=offset,
         back_emf_damping=ls.back_emf_damping,
     )
 
@@ -845,6 +848,18 @@ def _identify(ls: LogSet, fit: tuple[LogRun, ...]) -> tuple[IdimResult, IdimResu
     return sym, asym, notes
 
 
+def _nominal_idim(ls: LogSet, fit: tuple[LogRun, ...], sym: IdimResult) -> IdimResult:
+    """The simulation's start: asymmetric friction about the symmetric structure's offset.
+
+    While the joint moves, a constant load (gravity on a vertical screw, a drive offset) and an
+    asymmetry of the Coulomb levels are one and the same; at rest they are not (the break-away
+    levels sit about the load). The offset the symmetric structure finds is kept, and the
+    asymmetric levels are fitted about it — so a load larger than the friction (which would drive
+    one Coulomb level below 0 without an offset) stays a load."""
+    moving = tuple(r for r in fit if _moving(r, ls.position_quantum))
+    return idim(ls, moving, "asymmetric", f_dyn_hz=sym.f_dyn_hz, offset=sym.get("offset"))
+
+
 def identify_logset(ls: LogSet, *, refine: bool = True, max_nfev: int = 30) -> Identification:
     """``planner identify`` on a description: IDIM on every moving run (symmetric and
     asymmetric structures), then the output-error refinement when ``refine``."""
@@ -864,8 +879,9 @@ def identify_logset(ls: LogSet, *, refine: bool = True, max_nfev: int = 30) -> I
             f"runs that never moved bound the break-away at ≥ {bound:.4g} {ls.force_unit}: "
             + ", ".join(stuck)
         )
-    model = _start_model(ls, asym, bound)
-    at: list[str] = [f"idim.{n}" for n in asym.at_bound]
+    nom = _nominal_idim(ls, runs, sym)
+    model = _start_model(ls, nom, bound, sym.get("offset"))
+    at: list[str] = [f"idim.{n}" for n in nom.at_bound]
     if refine:
         cutoff = asym.cutoff_hz
         res = ls.position_quantum * cutoff
@@ -952,7 +968,8 @@ def diagnose_logset(
         )
 
     p_fit, p_sel, p_test = prep(fit), prep(sel), prep(test)
-    start = _start_model(ls, asym, bound)
+    nom_idim = _nominal_idim(ls, fit, sym)
+    start = _start_model(ls, nom_idim, bound, sym.get("offset"))
     sc = dataclasses.replace(
         _scales(ls, asym, fit, start.mass),
         motor_rev=2.0 * math.pi / ls.motor_rad_per_joint_unit,
@@ -970,6 +987,7 @@ def diagnose_logset(
     at_nom = space.on_bound(z_nom)
     gap_sel0 = ev.gap(nominal, p_sel)
     results: list[CandidateFit] = []
+    fitted_z: dict[str, tuple[_Space, FloatArray]] = {}
     for name in names:
         eff = EFFECTS[name]
         if not eff.applies(sc):
@@ -984,6 +1002,7 @@ def diagnose_logset(
                 best = (c, z)
         assert best is not None
         z_fit = _fit(ev, sp_e, best[1], p_fit, max_nfev)
+        fitted_z[name] = (sp_e, z_fit)
         p_c = sp_e.params(z_fit)
         g_sel = ev.gap(p_c, p_sel)
         k = eff.n_params(sc)
@@ -1001,6 +1020,19 @@ def diagnose_logset(
             )
         )
     results.sort(key=lambda c: c.score)
+    # The selection done, the nominal model and the selected candidate are refitted on the fit
+    # and select runs together (all the data not kept for the test), from their fits.
+    p_all = p_fit + p_sel
+    nominal = space.params(_fit(ev, space, z_nom, p_all, max_nfev))
+    if results:
+        sp_c, z_c = fitted_z[results[0].name]
+        p_c = sp_c.params(_fit(ev, sp_c, z_c, p_all, max_nfev))
+        results[0] = dataclasses.replace(
+            results[0],
+            params=p_c,
+            parameters=dict(p_c.effects[results[0].name]),
+            test_gap=ev.gap(p_c, p_test),
+        )
     gap0_runs = ev.gaps(nominal, p_test)
     gap0 = float(math.sqrt(np.mean(np.square(gap0_runs))))
     floor, parts = noise_floor(ls, ev, nominal, p_test, cutoff, resolution)
