@@ -18,6 +18,7 @@ I_eq ≈ lag·(η_v + Kb·Km/Ra), used to start the discrepancy workflow's fit.
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import asdict, dataclass
 
@@ -145,7 +146,7 @@ def find_plateaus(run: Run, min_samples: int = 20) -> list[tuple[int, int, float
     out: list[tuple[int, int, float, bool]] = []
     prev_level: float | None = None
     guard = 3  # samples after a jump the median filter smears
-    for a, b in zip(edges[:-1], edges[1:], strict=True):
+    for a, b in itertools.pairwise(edges):
         if b - a < min_samples + guard:
             if b - a > guard:
                 prev_level = float(np.median(v[a:b]))

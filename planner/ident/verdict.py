@@ -44,7 +44,7 @@ from scipy.optimize import least_squares
 from planner.errors import DatasetError, InputError
 from planner.ident.description import LogRun, LogSet
 from planner.ident.idim import IdimResult, derivatives, idim
-from planner.ident.models import EFFECTS, Effect, Scales, model_document
+from planner.ident.models import EFFECTS, Effect, Scales, model_document, params_from_mapping
 from planner.ident.plant import LoopParams, PlantParams, simulate_plant, simulate_windows
 
 __all__ = [
@@ -984,6 +984,17 @@ def diagnose_logset(
     else:
         nominal, z_nom = start, z_start
         notes.append("the IDIM start scored better on the selection runs than its refinement")
+    if ls.nominal_model:
+        # the description's own nominal model is a second start; the selection runs decide
+        described = params_from_mapping(
+            dict(ls.nominal_model), f"{ls.path}: nominal_model", ls.back_emf_damping
+        ).replace(effects={})
+        space_d = _Space(described, sc, bound)
+        z_d = _fit(ev, space_d, space_d.z_of(described), p_fit, 2 * max_nfev)
+        from_described = space_d.params(z_d)
+        if ev.gap(from_described, p_sel) < ev.gap(nominal, p_sel):
+            nominal, z_nom, space = from_described, z_d, space_d
+            notes.append("the fit from the description's nominal_model scored best on selection")
     at_nom = space.on_bound(z_nom)
     gap_sel0 = ev.gap(nominal, p_sel)
     results: list[CandidateFit] = []
