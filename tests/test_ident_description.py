@@ -273,3 +273,19 @@ def test_emps_discrepancy_tests_on_the_pulses_run(tmp_path: Path) -> None:
     assert doc["gap_before"] > doc["noise_floor"]
     for key in ("verdict", "noise_floor", "test_runs", "per_run", "load_side", "reference_gap"):
         assert key in doc
+
+
+def test_complete_model_gives_none_at_the_noise_floor(csv_set: Path, tmp_path: Path) -> None:
+    # the set's joint is exactly the nominal structure (asymmetric friction, stiction): the
+    # verdict is none, and only because the test gap is at the floor the data themselves set
+    out = tmp_path / "d.json"
+    result = CliRunner().invoke(app, ["discrepancy", str(csv_set), "--json", str(out)])
+    assert result.exit_code == 0, result.output
+    doc = json.loads(out.read_text())
+    assert doc["verdict"] == "none", (doc["gap_before"], doc["noise_floor"], doc["candidates"])
+    assert doc["gap_before"] <= 1.5 * doc["noise_floor"]
+    assert set(doc["per_run"]) == set(doc["test_runs"])
+    assert not set(doc["test_runs"]) & set(doc["fit_runs"]) and not set(doc["test_runs"]) & set(
+        doc["select_runs"]
+    )
+    assert "m at the joint" in doc["gap_metric"]

@@ -128,6 +128,7 @@ def _compliance_si(z: FloatArray, s: Scales) -> dict[str, float]:
         "motor_fraction": frac,
         "frequency_hz": w / (2.0 * math.pi),
         "damping_ratio": zeta,
+        "load_friction_share": float(z[3]),
     }
 
 
@@ -136,21 +137,31 @@ def _compliance_starts(s: Scales) -> list[FloatArray]:
     freqs = [f for f in (s.f_dyn_hz * k for k in (1.5, 3.0, 6.0, 12.0)) if f < top]
     freqs += [f for f in (2.0, 8.0, 30.0) if f < top]
     return [
-        np.array([math.log(f), math.log(zeta), fr])
+        np.array([math.log(f), math.log(zeta), fr, share])
         for f in sorted(set(freqs))
         for zeta in (0.05, 0.3)
         for fr in _frac_starts(s)
+        for share in (0.1, 0.9)
     ]
 
 
 def _backlash_si(z: FloatArray, s: Scales) -> dict[str, float]:
-    return {"gap": s.quantum * math.exp(float(z[0])), "motor_fraction": float(z[1])}
+    return {
+        "gap": s.quantum * math.exp(float(z[0])),
+        "motor_fraction": float(z[1]),
+        "load_friction_share": float(z[2]),
+    }
 
 
 def _backlash_starts(s: Scales) -> list[FloatArray]:
     top = max(0.1 * s.travel / s.quantum, 4.0)
     gaps = np.exp(np.linspace(math.log(2.0), math.log(top), 6))
-    return [np.array([math.log(g), fr]) for g in gaps for fr in _frac_starts(s)]
+    return [
+        np.array([math.log(g), fr, share])
+        for g in gaps
+        for fr in _frac_starts(s)
+        for share in (0.1, 0.9)
+    ]
 
 
 def _max_cycles(s: Scales) -> float:
@@ -220,16 +231,17 @@ EFFECTS: dict[str, Effect] = {
     ),
     "backlash": Effect(
         "backlash",
-        lambda s: (0.0, _fraction_bounds(s)[0]),
-        lambda s: (math.log(max(0.3 * s.travel / s.quantum, 8.0)), _fraction_bounds(s)[1]),
+        lambda s: (0.0, _fraction_bounds(s)[0], 0.0),
+        lambda s: (math.log(max(0.3 * s.travel / s.quantum, 8.0)), _fraction_bounds(s)[1], 1.0),
         _backlash_si,
         _backlash_starts,
-        "a dead zone between motor and load: the motor crosses it alone at each reversal",
+        "a dead zone between motor and load: the motor crosses it alone at each reversal "
+        "(two inertias, the friction shared between them, seen from the encoder's side)",
     ),
     "compliance": Effect(
         "compliance",
-        lambda s: (math.log(0.3), math.log(0.003), _fraction_bounds(s)[0]),
-        lambda s: (math.log(0.4 * s.sample_hz), math.log(3.0), _fraction_bounds(s)[1]),
+        lambda s: (math.log(0.3), math.log(0.003), _fraction_bounds(s)[0], 0.0),
+        lambda s: (math.log(0.4 * s.sample_hz), math.log(3.0), _fraction_bounds(s)[1], 1.0),
         _compliance_si,
         _compliance_starts,
         "a flexible transmission: motor and load joined by a spring-damper (screw, belt, gear)",

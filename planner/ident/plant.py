@@ -17,11 +17,12 @@ Effects (each with its own parameters in :class:`PlantParams`):
 - ``speed_viscous``: an extra viscous force Fv2·q̇·|q̇| (friction growing faster than linear);
 - ``input_offset`` / ``input_gain``: the drive's offset and gain error on the logged input;
 - ``saturation``: the drive clips its force at ±F_sat;
-- ``backlash``: two bodies (motor side ``motor_mass``, load the rest) with a dead zone of
-  total width ``gap`` in the coupling (a stiff critically damped contact); the friction acts on
-  the load and the encoder may sit on the motor side;
-- ``compliance``: two bodies joined by a spring-damper (``stiffness``, ``damping``); the
-  friction acts on the motor side (screw and bearings), the load is free;
+- ``backlash``: two bodies (the motor side ``motor_fraction`` of the mass, the load the rest)
+  with a dead zone of total width ``gap`` in the coupling (a stiff critically damped contact);
+  ``load_friction_share`` of the friction acts on the load (default all of it), the rest on the
+  motor, and the encoder may sit on either side;
+- ``compliance``: two bodies joined by a spring-damper (``stiffness``, ``damping``);
+  ``load_friction_share`` of the friction on the load (default none: screw and bearings);
 - ``position_ripple``: a load force A·sin(2π·q/period + φ);
 - ``gravity`` (revolute only): A·sin(q + φ);
 - ``drive_lag``: the force follows its target with a first-order lag τ (armature L/R of a voltage
@@ -110,7 +111,7 @@ class PlantParams:
             frac = c.get("motor_fraction", 0.5)
             p[16] = c["stiffness"]
             p[17] = c["damping"]
-            p[19] = 0.0  # friction on the motor side
+            p[19] = c.get("load_friction_share", 0.0)
         if "backlash" in e:
             mode = 2
             b = e["backlash"]
@@ -122,7 +123,7 @@ class PlantParams:
             p[16] = jr * w_c**2
             p[17] = 2.0 * jr * w_c
             p[18] = max(b["gap"], 0.0)
-            p[19] = 1.0  # friction on the load
+            p[19] = b.get("load_friction_share", 1.0)
         p[14] = mode
         p[15] = frac * self.mass
         if "position_ripple" in e:
@@ -200,6 +201,34 @@ def _friction(v: float, p: FloatArray, sgn: float) -> float:  # pragma: no cover
 
 
 @njit(cache=True, nogil=True)
+def _body_step(
+    v: float, m: float, drive: float, share: float, bemf: float, p: FloatArray, h: float
+) -> float:  # pragma: no cover - compiled
+    """One substep of a body carrying ``share`` of the friction (stick-slip, viscous and
+    back-EMF implicit): its new speed."""
+    if share <= 0.0:
+        return (m * v + h * drive) / (m + h * bemf)
+    if v == 0.0:
+        fs = p[5]
+        if p[8] != 0.0:
+            fs = 0.5 * (p[1] + p[2]) + p[8]
+        if drive > share * max(fs, p[1]):
+            sgn = 1.0
+        elif drive < -share * max(fs, p[2]):
+            sgn = -1.0
+        else:
+            return 0.0
+    else:
+        sgn = 1.0 if v > 0.0 else -1.0
+    visc = p[3] if sgn > 0.0 else p[4]
+    fr_expl = share * (_friction(v, p, sgn) - visc * v)
+    v_new = (m * v + h * (drive - fr_expl)) / (m + h * (share * visc + bemf))
+    if v_new * sgn <= 0.0:
+        return 0.0
+    return v_new
+
+
+@njit(cache=True, nogil=True)
 def _kernel(
     cmd: FloatArray,
     ref: FloatArray,
@@ -214,7 +243,6 @@ def _kernel(
     xf: FloatArray,
 ) -> None:  # pragma: no cover - compiled
     m_tot = p[0]
-    fs_param = p[5]
     off = p[6]
     b_emf = p[7]
     g_err = p[11]
@@ -225,7 +253,7 @@ def _kernel(
     mm = p[15] if two else m_tot
     ml = m_tot - p[15]
     k_c, c_c, gap = p[16], p[17], p[18]
-    fric_on_load = p[19] > 0.5
+    share_l = p[19]
     r_a, r_per, r_ph, g_a, g_ph = p[20], p[21], p[22], p[23], p[24]
     sense_load = p[25] > 0.5
     half = 0.5 * gap
@@ -316,54 +344,15 @@ def _kernel(
                 load += r_a * math.sin(2.0 * math.pi * q_load / r_per + r_ph)
             if g_a != 0.0:
                 load += g_a * math.sin(q_load + g_ph)
-            if two and fric_on_load:
-                drive_f = tc - load  # on the load, which carries the friction
-                m_f = ml
-                v = vl
-            elif two:
-                drive_f = f_use - tc  # on the motor, which carries the friction
-                m_f = mm
-                v = vm
-            else:
-                drive_f = f_use - load
-                m_f = m_tot
-                v = vm
-            if v == 0.0:
-                fs = fs_param
-                if p[8] != 0.0:
-                    fs = 0.5 * (p[1] + p[2]) + p[8]
-                if drive_f > max(fs, p[1]):
-                    sgn = 1.0
-                elif drive_f < -max(fs, p[2]):
-                    sgn = -1.0
-                else:
-                    sgn = 0.0
-            else:
-                sgn = 1.0 if v > 0.0 else -1.0
-            if sgn != 0.0:
-                fr = _friction(v, p, sgn)
-                visc = p[3] if sgn > 0.0 else p[4]
-                # friction's viscous part and the back-EMF implicit; the rest explicit
-                fr_expl = fr - visc * v
-                bd = visc + (be if not (two and fric_on_load) else 0.0)
-                v_new = (m_f * v + h * (drive_f - fr_expl)) / (m_f + h * bd)
-                if v_new * sgn <= 0.0:
-                    v_new = 0.0
-            else:
-                v_new = 0.0
-            if two and fric_on_load:
-                vl = v_new
-                ql += h * vl
-                # the motor: drive, back-EMF (implicit), coupling
-                vm = (mm * vm + h * (f_use - tc)) / (mm + h * be)
+            if two:
+                # each body carries its share of the friction (load: share_l, motor: the rest)
+                vm_new = _body_step(vm, mm, f_use - tc, 1.0 - share_l, be, p, h)
+                vl_new = _body_step(vl, ml, tc - load, share_l, 0.0, p, h)
+                vm, vl = vm_new, vl_new
                 qm += h * vm
-            elif two:
-                vm = v_new
-                qm += h * vm
-                vl += h * (tc - load) / ml
                 ql += h * vl
             else:
-                vm = v_new
+                vm = _body_step(vm, m_tot, f_use - load, 1.0, be, p, h)
                 qm += h * vm
     xf[0] = qm
     xf[1] = vm

@@ -34,6 +34,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -408,6 +409,54 @@ def _repeat_spread(ls: LogSet, ev: _Evaluator, preps: tuple[_Prepared, ...]) -> 
     return float(np.median(spreads)) if spreads else None
 
 
+def _synthetic(
+    ls: LogSet,
+    ev: _Evaluator,
+    model: PlantParams,
+    pr: _Prepared,
+    rng: np.random.Generator,
+    sigma_u: float,
+) -> LogRun:
+    """A run as ``model`` would have logged it: the encoder at a random sub-count offset, the
+    logged input with its white noise (open loop) or the loop's own output (closed loop)."""
+    run = pr.run
+    q = ls.position_quantum
+    if ev.loop is not None:
+        assert run.reference is not None
+        sim = simulate_plant(
+            model,
+            run.dt_s,
+            reference=run.reference,
+            excitation=pr.excitation,
+            loop=dataclasses.replace(ev.loop, quantum=q),
+            q0=float(pr.q0s[0]) + rng.uniform(0, q),
+            v0=float(pr.v0s[0]),
+            sensor_on_motor=ev.sensor_on_motor,
+        )
+        return dataclasses.replace(
+            run,
+            force=sim.force_cmd,
+            input_raw=sim.force_cmd / ls.input_gain,
+            position=np.floor(sim.position / q + 0.5) * q,
+        )
+    sim = simulate_plant(
+        model,
+        run.dt_s,
+        force_cmd=run.force,
+        q0=float(pr.q0s[0]),
+        v0=float(pr.v0s[0]),
+        sensor_on_motor=ev.sensor_on_motor,
+    )
+    off = rng.uniform(0.0, q)
+    noisy_u = run.input_raw + rng.normal(0.0, sigma_u, run.n) if sigma_u > 0 else run.input_raw
+    return dataclasses.replace(
+        run,
+        input_raw=noisy_u,
+        force=noisy_u * ls.input_gain,
+        position=np.floor((sim.position + off) / q) * q,
+    )
+
+
 def noise_floor(
     ls: LogSet,
     ev: _Evaluator,
@@ -417,11 +466,18 @@ def noise_floor(
     resolution: float,
     seed: int = 12,
     draws: int = 2,
+    refit: tuple[tuple[_Prepared, ...], Callable[[tuple[LogRun, ...]], PlantParams]] | None = None,
 ) -> tuple[float, dict[str, float]]:
     """The gap a perfect model would score on these runs (see the module docstring).
 
-    Returns (floor, parts): ``quantisation_and_input_noise`` (Monte Carlo), ``input_noise_std``,
-    ``position_quantum``, and ``repeat_spread`` when repeats exist.
+    With ``refit`` = (fit runs, fitting procedure) the floor also holds the estimation error of a
+    structure that is complete: synthetic fit runs made by ``model`` are refitted by the same
+    procedure and the refitted model is scored on synthetic test runs (a parametric bootstrap):
+    a correct structure fitted on this much data cannot do better.
+
+    Returns (floor, parts): ``quantisation_and_input_noise`` (Monte Carlo, parameters known),
+    ``with_refit`` (the bootstrap), ``input_noise_std``, ``position_quantum``, and
+    ``repeat_spread`` when repeats exist.
     """
     rng = np.random.default_rng(seed)
     q = ls.position_quantum
@@ -432,55 +488,29 @@ def noise_floor(
     for _ in range(draws):
         per = []
         for pr in preps:
-            run = pr.run
-            if ev.loop is not None:
-                assert run.reference is not None
-                sim = simulate_plant(
-                    model,
-                    run.dt_s,
-                    reference=run.reference,
-                    excitation=pr.excitation,
-                    loop=dataclasses.replace(ev.loop, quantum=q),
-                    q0=float(pr.q0s[0]) + rng.uniform(0, q),
-                    v0=float(pr.v0s[0]),
-                    sensor_on_motor=ev.sensor_on_motor,
-                )
-                synth = dataclasses.replace(
-                    run,
-                    force=sim.force_cmd,
-                    input_raw=sim.force_cmd / ls.input_gain,
-                    position=np.floor(sim.position / q + 0.5) * q,
-                )
-            else:
-                true_force = run.force
-                sim = simulate_plant(
-                    model,
-                    run.dt_s,
-                    force_cmd=true_force,
-                    q0=float(pr.q0s[0]),
-                    v0=float(pr.v0s[0]),
-                    sensor_on_motor=ev.sensor_on_motor,
-                )
-                off = rng.uniform(0.0, q)
-                noisy_u = (
-                    run.input_raw + rng.normal(0.0, sigma_u, run.n)
-                    if sigma_u > 0
-                    else run.input_raw
-                )
-                synth = dataclasses.replace(
-                    run,
-                    input_raw=noisy_u,
-                    force=noisy_u * ls.input_gain,
-                    position=np.floor((sim.position + off) / q) * q,
-                )
+            synth = _synthetic(ls, ev, model, pr, rng, sigma_u)
             sp = _prepare(ls, synth, cutoff_hz, resolution, 10**9)
             e = ev.predict(model, sp) - sp.target
             per.append(float(np.mean(e**2)))
         gaps.append(math.sqrt(float(np.mean(per))))
     mc = float(np.mean(gaps))
     parts = {"quantisation_and_input_noise": mc, "input_noise_std": sigma_u, "position_quantum": q}
-    spread = _repeat_spread(ls, ev, preps)
     floor = mc
+    if refit is not None:
+        fit_preps, procedure = refit
+        synth_fit = tuple(_synthetic(ls, ev, model, pr, rng, sigma_u) for pr in fit_preps)
+        synth_test = tuple(
+            _prepare(ls, _synthetic(ls, ev, model, pr, rng, sigma_u), cutoff_hz, resolution, 10**9)
+            for pr in preps
+        )
+        try:
+            again = procedure(synth_fit)
+        except DatasetError:
+            again = model
+        boot = ev.gap(again, synth_test)
+        parts["with_refit"] = boot
+        floor = max(floor, boot)
+    spread = _repeat_spread(ls, ev, preps)
     if spread is not None:
         parts["repeat_spread"] = spread
         floor = max(floor, spread)
@@ -759,6 +789,24 @@ def _ripple_screen(
     return tuple((c, a_, b_) for t, c, a_, b_ in found[:keep] if t > 4.0)
 
 
+def _held_force(ls: LogSet, runs: tuple[LogRun, ...], offset: float) -> float:
+    """The largest |force − offset| the joint held at rest for at least 20 samples (the encoder
+    within two counts): a lower bound of the break-away seen inside moving runs too."""
+    from numpy.lib.stride_tricks import sliding_window_view
+
+    held = 0.0
+    win = 20
+    for r in runs:
+        if r.n < 2 * win:
+            continue
+        span = np.ptp(sliding_window_view(r.position, win), axis=1)
+        still = np.flatnonzero(span < 2.0 * ls.position_quantum)
+        if still.size:
+            f = np.abs(sliding_window_view(r.force - offset, win)[still])
+            held = max(held, float(np.max(np.min(f, axis=1))))
+    return held
+
+
 def _start_model(
     ls: LogSet, a: IdimResult, stiction_min: float, offset: float = 0.0
 ) -> PlantParams:
@@ -970,6 +1018,12 @@ def diagnose_logset(
     p_fit, p_sel, p_test = prep(fit), prep(sel), prep(test)
     nom_idim = _nominal_idim(ls, fit, sym)
     start = _start_model(ls, nom_idim, bound, sym.get("offset"))
+    held = _held_force(ls, fit, sym.get("offset"))
+    if held > start.stiction:
+        start = start.replace(stiction=held)
+        notes.append(
+            f"the joint held {held:.4g} {ls.force_unit} at rest: the break-away starts there"
+        )
     sc = dataclasses.replace(
         _scales(ls, asym, fit, start.mass),
         motor_rev=2.0 * math.pi / ls.motor_rad_per_joint_unit,
@@ -1046,7 +1100,22 @@ def diagnose_logset(
         )
     gap0_runs = ev.gaps(nominal, p_test)
     gap0 = float(math.sqrt(np.mean(np.square(gap0_runs))))
-    floor, parts = noise_floor(ls, ev, nominal, p_test, cutoff, resolution)
+
+    def refit_nominal(runs: tuple[LogRun, ...]) -> PlantParams:
+        # the nominal pipeline again (IDIM start, output-error refinement) on synthetic runs
+        s_sym = idim(ls, tuple(r for r in runs if _moving(r, ls.position_quantum)), "symmetric")
+        s_bound, _ = _stuck_bound(ls, runs)
+        s_nom = _nominal_idim(ls, runs, s_sym)
+        s_start = _start_model(ls, s_nom, s_bound, s_sym.get("offset"))
+        s_space = _Space(s_start, sc, s_bound)
+        s_preps = tuple(
+            _prepare(ls, r, cutoff, resolution, _RESIDUAL_POINTS // max(len(runs), 1)) for r in runs
+        )
+        return s_space.params(_fit(ev, s_space, s_space.z_of(s_start), s_preps, 2 * max_nfev))
+
+    floor, parts = noise_floor(
+        ls, ev, nominal, p_test, cutoff, resolution, refit=(p_all, refit_nominal)
+    )
     chosen = results[0] if results else None
     verdict, corrected, gap1 = "unexplained", nominal, gap0
     if gap0 <= FLOOR_FACTOR * floor:
