@@ -789,24 +789,6 @@ def _ripple_screen(
     return tuple((c, a_, b_) for t, c, a_, b_ in found[:keep] if t > 4.0)
 
 
-def _held_force(ls: LogSet, runs: tuple[LogRun, ...], offset: float) -> float:
-    """The largest |force − offset| the joint held at rest for at least 20 samples (the encoder
-    within two counts): a lower bound of the break-away seen inside moving runs too."""
-    from numpy.lib.stride_tricks import sliding_window_view
-
-    held = 0.0
-    win = 20
-    for r in runs:
-        if r.n < 2 * win:
-            continue
-        span = np.ptp(sliding_window_view(r.position, win), axis=1)
-        still = np.flatnonzero(span < 2.0 * ls.position_quantum)
-        if still.size:
-            f = np.abs(sliding_window_view(r.force - offset, win)[still])
-            held = max(held, float(np.max(np.min(f, axis=1))))
-    return held
-
-
 def _start_model(
     ls: LogSet, a: IdimResult, stiction_min: float, offset: float = 0.0
 ) -> PlantParams:
@@ -980,7 +962,7 @@ def diagnose_logset(
     score_model: PlantParams | None = None,
     score_model_name: str | None = None,
     candidates: tuple[str, ...] | None = None,
-    max_nfev: int = 20,
+    max_nfev: int = 12,
 ) -> Verdict:
     """Run the whole workflow on a loaded description (see the module docstring).
 
@@ -1018,12 +1000,6 @@ def diagnose_logset(
     p_fit, p_sel, p_test = prep(fit), prep(sel), prep(test)
     nom_idim = _nominal_idim(ls, fit, sym)
     start = _start_model(ls, nom_idim, bound, sym.get("offset"))
-    held = _held_force(ls, fit, sym.get("offset"))
-    if held > start.stiction:
-        start = start.replace(stiction=held)
-        notes.append(
-            f"the joint held {held:.4g} {ls.force_unit} at rest: the break-away starts there"
-        )
     sc = dataclasses.replace(
         _scales(ls, asym, fit, start.mass),
         motor_rev=2.0 * math.pi / ls.motor_rad_per_joint_unit,
@@ -1088,10 +1064,17 @@ def diagnose_logset(
     # The selection done, the nominal model and the selected candidate are refitted on the fit
     # and select runs together (all the data not kept for the test), from their fits.
     p_all = p_fit + p_sel
-    nominal = space.params(_fit(ev, space, z_nom, p_all, max_nfev))
+
+    def refit_all(sp_r: _Space, z_r: FloatArray) -> PlantParams:
+        # kept only if it fits the fit and select runs better than the fit-runs' model
+        before = sp_r.params(z_r)
+        after = sp_r.params(_fit(ev, sp_r, z_r, p_all, max_nfev))
+        return after if ev.gap(after, p_all) <= ev.gap(before, p_all) else before
+
+    nominal = refit_all(space, z_nom)
     if results:
         sp_c, z_c = fitted_z[results[0].name]
-        p_c = sp_c.params(_fit(ev, sp_c, z_c, p_all, max_nfev))
+        p_c = refit_all(sp_c, z_c)
         results[0] = dataclasses.replace(
             results[0],
             params=p_c,
