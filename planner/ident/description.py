@@ -144,7 +144,7 @@ class InputSpec(_Strict):
 class ControllerSpec(_Strict):
     """The closed loop the runs were logged in (the controller's output is the logged input).
 
-    ``form: cascade`` (EMPS): u = kv·(kp·(r − q) − q̇_est) + ki·∫(r − q);
+    ``form: cascade`` (EMPS): u = kv·(kp·(r − q) + ki·∫(r − q) − q̇_est);
     ``form: parallel``: u = kp·(r − q) − kd·q̇_est + ki·∫(r − q). ``speed_estimate`` is the
     controller's own: ``two_sample_average`` (q averaged over two samples, then backward
     difference: EMPS), ``backward_difference``. ``output_limit`` saturates u (logged units).

@@ -155,7 +155,7 @@ class LoopParams:
     """The closed loop, in joint-side SI.
 
     Attributes:
-        cascade: u = kv·(kp·e − q̇_est) + ki·∫e (True) or u = kp·e − kd·q̇_est + ki·∫e.
+        cascade: u = kv·(kp·e + ki·∫e − q̇_est) (True) or u = kp·e − kd·q̇_est + ki·∫e.
         kp, kd_or_kv, ki: gains (per joint unit of position).
         two_sample_average: the speed estimate averages q over two samples before the
             backward difference (EMPS); False: plain backward difference.
@@ -287,7 +287,7 @@ def _kernel(
             e = ref[k] - qs
             integ += e * dt
             if lp[0] > 0.5:
-                u = lp[2] * (lp[1] * e - dq) + lp[3] * integ
+                u = lp[2] * (lp[1] * e + lp[3] * integ - dq)
             else:
                 u = lp[1] * e - lp[2] * dq + lp[3] * integ
             u += ext[k]

@@ -157,7 +157,7 @@ def _controller_output(ls: LogSet, run: LogRun) -> FloatArray:
     integ = np.cumsum(e) * dt
     kd = c.kv if c.resolved_form == "cascade" else c.kd
     if c.resolved_form == "cascade":
-        u = (kd or 0.0) * (c.kp * e - dq) + c.ki * integ
+        u = (kd or 0.0) * (c.kp * e + c.ki * integ - dq)
     else:
         u = c.kp * e - (kd or 0.0) * dq + c.ki * integ
     return np.asarray(u, dtype=np.float64)
@@ -174,7 +174,7 @@ def _loop(ls: LogSet) -> LoopParams | None:
         cascade=form == "cascade",
         kp=c.kp if form == "cascade" else c.kp * scale,
         kd_or_kv=kd * scale,
-        ki=c.ki * scale,
+        ki=c.ki if form == "cascade" else c.ki * scale,
         two_sample_average=c.speed_estimate == "two_sample_average",
         output_limit=c.output_limit or 0.0,
         gain=ls.input_gain,
