@@ -1034,15 +1034,19 @@ def diagnose_logset(
         if not eff.applies(sc):
             continue
         sp_e = _Space(nominal, sc, bound, eff)
-        best: tuple[float, FloatArray] | None = None
+        scored = []
         for z_e in eff.starts(sc):
             z = sp_e.clip(np.concatenate([z_nom, z_e]))
             r = ev.residual(sp_e.params(z), p_fit)
-            c = float(r @ r)
-            if best is None or c < best[0]:
-                best = (c, z)
-        assert best is not None
-        z_fit = _fit(ev, sp_e, best[1], p_fit, max_nfev)
+            scored.append((float(r @ r), z))
+        scored.sort(key=lambda t: t[0])
+        # an effect of several parameters (two bodies, a period) has a rough cost: the two best
+        # starts are refitted and the better fit kept
+        tries = scored[: 2 if eff.n_params(sc) >= 3 else 1]
+        z_fit = min(
+            (_fit(ev, sp_e, z0, p_fit, max_nfev) for _, z0 in tries),
+            key=lambda z1: float(np.sum(ev.residual(sp_e.params(z1), p_fit) ** 2)),
+        )
         fitted_z[name] = (sp_e, z_fit)
         p_c = sp_e.params(z_fit)
         g_sel = ev.gap(p_c, p_sel)
