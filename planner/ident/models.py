@@ -55,6 +55,9 @@ class Scales:
         sample_hz: sampling rate.
         motor_fraction: motor-side share of the mass when known (rotor inertia given), else None.
         revolute: a revolute joint (the joint-angle load applies).
+        motor_mass: the motor side's inertia at the joint (n²·J_rotor) when the description
+            gives the rotor: then the two-body effects fit a factor on it (0.5–1.5), not a
+            share of a total mass that a rigid fit of a two-body joint gets wrong.
         back_emf: the drive has a known back-EMF damping (a voltage drive): only then is a gain
             error of the drive distinguishable from a scaled mass and friction.
         motor_rev: one motor revolution in joint units (2π/n: rad or m).
@@ -73,6 +76,7 @@ class Scales:
     sample_hz: float
     motor_fraction: float | None
     revolute: bool
+    motor_mass: float | None = None
     back_emf: bool = False
     motor_rev: float = 2.0 * math.pi
     ripple: tuple[tuple[float, float, float], ...] = ()
@@ -105,22 +109,28 @@ class Effect:
 
 
 def _fraction_bounds(s: Scales) -> tuple[float, float]:
-    if s.motor_fraction is not None:
-        f = s.motor_fraction
-        return max(0.5 * f, 0.005), min(1.5 * f, 0.95)
+    if s.motor_mass is not None:
+        return 0.5, 1.5  # a factor on the known motor-side inertia
     return 0.02, 0.95
 
 
 def _frac_starts(s: Scales) -> list[float]:
-    if s.motor_fraction is not None:
-        return [s.motor_fraction]
+    if s.motor_mass is not None:
+        return [1.0]
     return [0.1, 0.4]
+
+
+def _fraction(z: float, s: Scales) -> float:
+    """The motor side's share of the mass (``s.mass`` is the model's current mass here)."""
+    if s.motor_mass is not None:
+        return float(np.clip(z * s.motor_mass / s.mass, 0.005, 0.95))
+    return z
 
 
 def _compliance_si(z: FloatArray, s: Scales) -> dict[str, float]:
     w = 2.0 * math.pi * math.exp(float(z[0]))
     zeta = math.exp(float(z[1]))
-    frac = float(z[2])
+    frac = _fraction(float(z[2]), s)
     jr = frac * (1.0 - frac) * s.mass
     return {
         "stiffness": jr * w * w,
@@ -134,21 +144,23 @@ def _compliance_si(z: FloatArray, s: Scales) -> dict[str, float]:
 
 def _compliance_starts(s: Scales) -> list[FloatArray]:
     top = 0.3 * s.sample_hz
-    freqs = [f for f in (s.f_dyn_hz * k for k in (1.5, 3.0, 6.0, 12.0)) if f < top]
-    freqs += [f for f in (2.0, 8.0, 30.0) if f < top]
+    # resonances from 1.5 Hz up, about ×1.6 apart, and at multiples of the loop's (or the
+    # mechanics') own frequency: the cost is narrow around the true one
+    freqs = [f for f in (s.f_dyn_hz * k for k in (1.5, 3.0, 6.0)) if f < top]
+    freqs += [f for f in (1.5 * 1.6**k for k in range(12)) if f < top]
     return [
         np.array([math.log(f), math.log(zeta), fr, share])
         for f in sorted(set(freqs))
-        for zeta in (0.05, 0.3)
+        for zeta in (0.04, 0.2)
         for fr in _frac_starts(s)
-        for share in (0.1, 0.9)
+        for share in (0.0, 0.9)
     ]
 
 
 def _backlash_si(z: FloatArray, s: Scales) -> dict[str, float]:
     return {
         "gap": s.quantum * math.exp(float(z[0])),
-        "motor_fraction": float(z[1]),
+        "motor_fraction": _fraction(float(z[1]), s),
         "load_friction_share": float(z[2]),
     }
 

@@ -311,10 +311,13 @@ class _Space:
     def params(self, z: FloatArray) -> PlantParams:
         s = self.scales
         effects: dict[str, dict[str, float]] = {}
+        mass = s.mass * math.exp(float(z[0]))
         if self.effect is not None:
-            effects[self.effect.name] = self.effect.to_si(z[len(_NOMINAL) :], s)
+            # the effect sees the model's own mass (two bodies split it)
+            here = dataclasses.replace(s, mass=mass)
+            effects[self.effect.name] = self.effect.to_si(z[len(_NOMINAL) :], here)
         return self.base.replace(
-            mass=s.mass * math.exp(float(z[0])),
+            mass=mass,
             coulomb_pos=float(z[1]) * s.force,
             coulomb_neg=float(z[2]) * s.force,
             viscous_pos=float(z[3]) * s.viscous,
@@ -709,10 +712,11 @@ def _scales(ls: LogSet, ident: IdimResult, runs: tuple[LogRun, ...], mass: float
     travel = max(
         float(np.ptp(np.concatenate([r.position for r in runs]))), 10 * ls.position_quantum
     )
-    frac = None
+    frac = motor_mass = None
     if ls.motor is not None and ls.motor.J_rotor_kg_m2 is not None:
         n = ls.motor_rad_per_joint_unit
-        frac = float(np.clip(n * n * ls.motor.J_rotor_kg_m2 / mass, 0.01, 0.9))
+        motor_mass = n * n * ls.motor.J_rotor_kg_m2
+        frac = float(np.clip(motor_mass / mass, 0.01, 0.9))
     return Scales(
         force=force,
         viscous=visc,
@@ -726,6 +730,7 @@ def _scales(ls: LogSet, ident: IdimResult, runs: tuple[LogRun, ...], mass: float
         motor_fraction=frac,
         revolute=ls.kind == "revolute",
         back_emf=ls.back_emf_damping > 0.0,
+        motor_mass=motor_mass,
     )
 
 
