@@ -46,7 +46,11 @@ def _sim_speed() -> None:
 
 def _baseline(ls: LogSet) -> float:
     p = PlantParams(
-        mass=1.0, coulomb_pos=0.0, coulomb_neg=0.0, viscous_pos=1.0, viscous_neg=1.0,
+        mass=1.0,
+        coulomb_pos=0.0,
+        coulomb_neg=0.0,
+        viscous_pos=1.0,
+        viscous_neg=1.0,
         back_emf_damping=ls.back_emf_damping,
     )
     t0 = time.perf_counter()
