@@ -542,7 +542,19 @@ def _input_gain(desc: DatasetDescription, file: str) -> tuple[float, str, float]
             n * n * m.Km_Nm_per_A * m.Kb_V_s_per_rad / m.Ra_ohm,
         )
     if inp.kind == "current" and inp.Kt_N_m_per_A is not None:
-        return (inp.drive_gain or 1.0) * inp.Kt_N_m_per_A * n, "A", 0.0
+        # drive_gain: amperes per logged unit (A/V for an analog current command, A/A default)
+        unit = inp.drive_gain_unit or "A/A"
+        if "/" not in unit:
+            raise DatasetError(
+                file, f"input.drive_gain_unit {unit!r}: write it as OUT/IN, e.g. A/V"
+            )
+        out_u, in_u = unit.split("/", 1)
+        a_per = (inp.drive_gain or 1.0) * _si(1.0, out_u, "current", file, "input.drive_gain_unit")
+        if in_u not in UNITS:
+            raise DatasetError(file, f"input.drive_gain_unit: unknown input unit {in_u!r}")
+        in_dim, in_factor = UNITS[in_u]
+        logged = {"voltage": "V", "current": "A"}.get(in_dim, in_u)
+        return a_per / in_factor * inp.Kt_N_m_per_A * n, logged, 0.0
     gain = inp.drive_gain if inp.drive_gain is not None else 1.0
     unit = inp.drive_gain_unit or ("N/N" if inp.kind == "force" else "N*m/N*m")
     if "/" not in unit:
