@@ -142,24 +142,21 @@ class _Prepared:
 
 
 def _controller_output(ls: LogSet, run: LogRun) -> FloatArray:
-    """The controller law evaluated on the measured signals (logged input units)."""
+    """The controller law evaluated on the measured signals (logged input units), with the
+    loop's joint-side gains (:func:`_loop`)."""
     c = ls.controller
-    assert c is not None and run.reference is not None
+    lp = _loop(ls)
+    assert c is not None and lp is not None and run.reference is not None
     q = run.position
     dt = run.dt_s
-    qf = (
-        0.5 * (q + np.concatenate([q[:1], q[:-1]]))
-        if c.speed_estimate == "two_sample_average"
-        else q
-    )
+    qf = 0.5 * (q + np.concatenate([q[:1], q[:-1]])) if lp.two_sample_average else q
     dq = np.concatenate([[0.0], np.diff(qf)]) / dt
     e = run.reference - q
     integ = np.cumsum(e) * dt
-    kd = c.kv if c.resolved_form == "cascade" else c.kd
-    if c.resolved_form == "cascade":
-        u = (kd or 0.0) * (c.kp * e + c.ki * integ - dq)
+    if lp.cascade:
+        u = lp.kd_or_kv * (lp.kp * e + lp.ki * integ - dq)
     else:
-        u = c.kp * e - (kd or 0.0) * dq + c.ki * integ
+        u = lp.kp * e - lp.kd_or_kv * dq + lp.ki * integ
     return np.asarray(u, dtype=np.float64)
 
 
@@ -201,6 +198,10 @@ def _prepare(
         u_law = _controller_output(ls, run)
         ext = run.input_raw - u_law
         ext[0] = 0.0
+        limit = ls.controller.output_limit if ls.controller is not None else None
+        if limit is not None:
+            # where the logged output sits at its limit the clip, not an excitation, explains it
+            ext[np.abs(run.input_raw) >= 0.999 * limit] = 0.0
         v = _speed(run, cutoff_hz)
         return _Prepared(
             run,
