@@ -20,13 +20,14 @@
    logged input's white noise (estimated from its sample-to-sample differences) — and the spread
    between repeated runs when the logs hold repeats.
 5. **Candidates** (:data:`planner.ident.models.EFFECTS`): each added to the nominal fit, started at
-   its starts, refitted (nominal part too) on the fit runs and scored on the selection runs:
+   its starts, refitted (nominal part too) on the fit runs and scored on the fit and selection
+   runs together (an effect only some runs excite may miss the selection runs):
    ln(gap/gap_nominal) + 0.05 per parameter. The selection done, the nominal model and the best
    candidate are refitted on the fit and select runs together, and judged on the test runs.
 6. **Verdict**: ``none`` when the nominal test gap is within :data:`FLOOR_FACTOR` of the floor;
    the effect when the selected candidate has a negative score, removes at least a quarter of the
-   selection gap, and the test gap falls too; otherwise ``unexplained``, with the regimes where the
-   residual lives and what was tried.
+   gap on the fit and selection runs, and the test gap falls too; otherwise ``unexplained``,
+   with the regimes where the residual lives and what was tried.
 """
 
 from __future__ import annotations
@@ -672,9 +673,9 @@ class Verdict:
             "identify": self.identification.to_json(),
             "at_bound": list(self.at_bound),
             "selection": (
-                f"score = ln(select gap / nominal select gap) + {_PENALTY} per parameter; an "
-                "effect "
-                f"is named if its score < 0, its select gap ≤ {_MIN_GAIN} × the nominal's and its "
+                f"score = ln(gap / nominal gap on the fit and select runs) + {_PENALTY} per "
+                "parameter; an effect "
+                f"is named if its score < 0, its gap there ≤ {_MIN_GAIN} × the nominal's and its "
                 f"test gap falls too; 'none' only when the nominal test gap ≤ {FLOOR_FACTOR} × the "
                 "noise floor"
             ),
@@ -1032,7 +1033,11 @@ def diagnose_logset(
             nominal, z_nom, space = from_described, z_d, space_d
             notes.append("the fit from the description's nominal_model scored best on selection")
     at_nom = space.on_bound(z_nom)
-    gap_sel0 = ev.gap(nominal, p_sel)
+    # candidates are judged on the fit and select runs together: an effect that only some runs
+    # excite (a drive limit reached in the large steps) may miss the select runs altogether;
+    # the per-parameter penalty and the confirmation on the test runs guard the in-sample part
+    p_judge = p_fit + p_sel
+    gap_judge0 = ev.gap(nominal, p_judge)
     results: list[CandidateFit] = []
     fitted_z: dict[str, tuple[_Space, FloatArray]] = {}
     for name in names:
@@ -1056,6 +1061,7 @@ def diagnose_logset(
         fitted_z[name] = (sp_e, z_fit)
         p_c = sp_e.params(z_fit)
         g_sel = ev.gap(p_c, p_sel)
+        g_judge = ev.gap(p_c, p_judge)
         k = eff.n_params(sc)
         results.append(
             CandidateFit(
@@ -1064,7 +1070,7 @@ def diagnose_logset(
                 select_gap=g_sel,
                 test_gap=ev.gap(p_c, p_test),
                 fit_gap=ev.gap(p_c, p_fit),
-                score=math.log(max(g_sel, 1e-300) / max(gap_sel0, 1e-300)) + _PENALTY * k,
+                score=math.log(max(g_judge, 1e-300) / max(gap_judge0, 1e-300)) + _PENALTY * k,
                 parameters=dict(p_c.effects[name]),
                 params=p_c,
                 at_bound=tuple(sp_e.on_bound(z_fit)),
@@ -1116,7 +1122,7 @@ def diagnose_logset(
     elif (
         chosen is not None
         and chosen.score < 0.0
-        and chosen.select_gap <= _MIN_GAIN * gap_sel0
+        and math.exp(chosen.score - _PENALTY * chosen.n_params) <= _MIN_GAIN
         and chosen.test_gap < gap0
     ):
         verdict, corrected, gap1 = chosen.name, chosen.params, chosen.test_gap
