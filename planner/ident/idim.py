@@ -129,7 +129,9 @@ def natural_frequency_hz(ls: LogSet, mass: float, damping: float) -> float:
     g = ls.input_gain
     if c is not None:
         cascade = c.resolved_form == "cascade"
-        stiff = g * (c.kv or 0.0) * c.kp if cascade else g * c.kp
+        # gains on a motor-side angle act n times stronger on the joint coordinate
+        n = ls.motor_rad_per_joint_unit if c.gains_side == "motor" else 1.0
+        stiff = g * (c.kv or 0.0) * n * c.kp if cascade else g * c.kp * n
         if stiff > 0 and mass > 0:
             return math.sqrt(stiff / mass) / (2.0 * math.pi)
     b = damping + ls.back_emf_damping
@@ -251,13 +253,17 @@ def idim(
     floor_hz = 0.0 if ls.controller is not None else nyq / 50.0
     f_dyn = f_dyn_hz if f_dyn_hz is not None else max(nyq / 25.0, floor_hz)
     result: IdimResult | None = None
-    for _ in range(3 if f_dyn_hz is None else 1):
+    for _ in range(5 if f_dyn_hz is None else 1):
         cutoff = min(5.0 * f_dyn, 0.8 * nyq)
         nd = max(1, round(0.8 * nyq / (2.0 * f_dyn)))
         parts = [_rows(ls, r, structure, cutoff, nd, extra, offset) for r in runs]
         phi = np.concatenate([p[0] for p in parts], axis=0)
         y = np.concatenate([p[1] for p in parts])
         k = phi.shape[1]
+        if y.size < 3 * k and nd > 1 and f_dyn_hz is None:
+            # too few decimated rows (short or mostly resting runs): a wider band
+            f_dyn = min(4.0 * f_dyn, nyq / 5.0)
+            continue
         if y.size < 3 * k:
             raise DatasetError(
                 str(ls.path),
@@ -307,5 +313,10 @@ def idim(
         if abs(new - f_dyn) < 0.02 * f_dyn:
             break
         f_dyn = new
-    assert result is not None
+    if result is None:
+        raise DatasetError(
+            str(ls.path),
+            "too few moving samples for the inverse-dynamics fit",
+            "the runs must move the joint",
+        )
     return result

@@ -799,14 +799,15 @@ def _ripple_screen(
 def _start_model(
     ls: LogSet, a: IdimResult, stiction_min: float, offset: float = 0.0
 ) -> PlantParams:
-    fc_hi = max(a.get("coulomb_pos"), a.get("coulomb_neg"), 0.0)
+    # break-away at each sense's own Coulomb level unless the data show more (the fit raises it)
+    fc_lo = max(min(a.get("coulomb_pos"), a.get("coulomb_neg")), 0.0)
     return PlantParams(
         mass=max(a.get("mass"), 1e-12),
         coulomb_pos=max(a.get("coulomb_pos"), 0.0),
         coulomb_neg=max(a.get("coulomb_neg"), 0.0),
         viscous_pos=max(a.get("viscous_pos"), 0.0),
         viscous_neg=max(a.get("viscous_neg"), 0.0),
-        stiction=max(fc_hi, stiction_min),
+        stiction=max(fc_lo, stiction_min),
         offset=offset,
         back_emf_damping=ls.back_emf_damping,
     )
