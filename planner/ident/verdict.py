@@ -228,11 +228,29 @@ def _prepare(
 class _Evaluator:
     """Simulates a model on prepared runs and measures the gap metric."""
 
-    def __init__(self, ls: LogSet, loop: LoopParams | None) -> None:
+    def __init__(self, ls: LogSet, loop: LoopParams | None, cutoff_hz: float = 0.0) -> None:
         self.ls = ls
         self.loop = loop
         self.sensor_on_motor = ls.position_side == "motor"
         self.calls = 0
+        # closed loop: the force error is low-passed (zero phase) at the IDIM band: above it the
+        # controller output is the encoder's quantisation seen through the speed estimate
+        self._ba: tuple[FloatArray, FloatArray] | None = None
+        if loop is not None and cutoff_hz > 0.0:
+            from scipy.signal import butter
+
+            nyq = 0.5 / ls.runs[0].dt_s
+            b, a = butter(4, min(cutoff_hz / nyq, 0.95))
+            self._ba = (np.asarray(b, dtype=np.float64), np.asarray(a, dtype=np.float64))
+
+    def error(self, p: PlantParams, pr: _Prepared) -> FloatArray:
+        """The metric's error signal on one run (simulated − measured target)."""
+        e = self.predict(p, pr) - pr.target
+        if self._ba is not None and e.size > 30:
+            from scipy.signal import filtfilt
+
+            e = np.asarray(filtfilt(self._ba[0], self._ba[1], e), dtype=np.float64)
+        return e
 
     def predict(self, p: PlantParams, pr: _Prepared) -> FloatArray:
         self.calls += 1
@@ -255,7 +273,7 @@ class _Evaluator:
         )
 
     def errors(self, p: PlantParams, preps: tuple[_Prepared, ...]) -> list[FloatArray]:
-        return [self.predict(p, pr) - pr.target for pr in preps]
+        return [self.error(p, pr) for pr in preps]
 
     def gaps(self, p: PlantParams, preps: tuple[_Prepared, ...]) -> list[float]:
         return [float(np.sqrt(np.mean(e**2))) for e in self.errors(p, preps)]
@@ -495,7 +513,7 @@ def noise_floor(
         for pr in preps:
             synth = _synthetic(ls, ev, model, pr, rng, sigma_u)
             sp = _prepare(ls, synth, cutoff_hz, resolution, 10**9)
-            e = ev.predict(model, sp) - sp.target
+            e = ev.error(model, sp)
             per.append(float(np.mean(e**2)))
         gaps.append(math.sqrt(float(np.mean(per))))
     mc = float(np.mean(gaps))
@@ -833,7 +851,7 @@ def _regimes(
     errs = []
     for pr in preps:
         run = pr.run
-        e = ev.predict(p, pr) - pr.target
+        e = ev.error(p, pr)
         s = derivatives(run.position, run.dt_s, cutoff_hz) if run.n > 30 else None
         v = s.dq if s is not None else np.zeros(run.n)
         a = s.ddq if s is not None else np.zeros(run.n)
@@ -924,7 +942,7 @@ def identify_logset(ls: LogSet, *, refine: bool = True, max_nfev: int = 30) -> I
         cutoff = asym.cutoff_hz
         res = ls.position_quantum * cutoff
         loop = _loop(ls)
-        ev = _Evaluator(ls, loop)
+        ev = _Evaluator(ls, loop, cutoff)
         preps = tuple(
             _prepare(ls, r, cutoff, res, _RESIDUAL_POINTS // max(len(runs), 1)) for r in runs
         )
@@ -954,7 +972,7 @@ def _metric(ls: LogSet) -> tuple[str, str]:
         return (
             "RMS error of the drive force commanded by the simulated closed loop (the "
             "description's controller, from the reference and the logged excitation), "
-            f"{ls.force_unit}; each test run weighted equally",
+            f"low-passed at the IDIM band, {ls.force_unit}; each test run weighted equally",
             ls.force_unit,
         )
     return (
@@ -996,7 +1014,7 @@ def diagnose_logset(
     cutoff = asym.cutoff_hz
     resolution = ls.position_quantum * cutoff
     loop = _loop(ls)
-    ev = _Evaluator(ls, loop)
+    ev = _Evaluator(ls, loop, cutoff)
     if loop is None and ls.controller is not None:
         notes.append("a controller is described but not every run has a reference: open loop")
 
