@@ -133,11 +133,6 @@ def test_machine_file_duplicate_key_names_the_machine_file(tmp_path: Path) -> No
     assert e.value.path == str(p) and e.value.field == "name"
 
 
-@pytest.mark.xfail(
-    reason="needs reliab's planner/ident/logs.py hunk (_read_manifest through load_yaml), which "
-    "the lead ports after the ident rewrite; remove this mark then",
-    strict=False,
-)
 def test_joint_log_description_is_strict(tmp_path: Path) -> None:
     src = missions_dir() / "joint_logs" / "trailer_forearm"
     ds = tmp_path / "ds"

@@ -32,12 +32,12 @@ from pathlib import Path
 from typing import Literal
 
 import numpy as np
-import yaml
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from planner.errors import DatasetError
 from planner.machines.units import UNITS, UnitError, to_si
+from planner.yamlio import YamlFileError, load_yaml
 
 __all__ = [
     "SCHEMA_PATH",
@@ -372,31 +372,14 @@ def _read_yaml(path: Path) -> dict[str, object]:
     if not path.is_file():
         raise DatasetError(str(path), "missing file", "give a dataset description (YAML)")
     try:
-        # the float resolver of YAML 1.1 misses '2e-06'-style numbers: read them as numbers
-        data = yaml.load(path.read_text(encoding="utf-8"), Loader=_NumberLoader)
-    except (yaml.YAMLError, UnicodeDecodeError) as exc:
-        raise DatasetError(str(path), f"not valid YAML: {exc}") from exc
+        # strict: UTF-8 (BOM or not), no duplicate keys, YAML 1.2 numbers ('2e-06' is a number)
+        data = load_yaml(path)
+    except YamlFileError as exc:
+        where = f"{exc.field}: " if exc.field else ""
+        raise DatasetError(str(path), f"{where}{exc.problem}", exc.hint) from exc
     if not isinstance(data, dict):
         raise DatasetError(str(path), "must be a mapping at the top level")
     return data
-
-
-class _NumberLoader(yaml.SafeLoader):
-    """SafeLoader that reads 1e-3, 2e-06, 5E+2 (no dot) as floats, as YAML 1.2 does."""
-
-
-_NumberLoader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    __import__("re").compile(
-        r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
-        |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
-        |\.[0-9_]+(?:[eE][-+][0-9]+)?
-        |[-+]?\.(?:inf|Inf|INF)
-        |\.(?:nan|NaN|NAN))$""",
-        __import__("re").X,
-    ),
-    list("-+0123456789."),
-)
 
 
 def _si(value: float, unit: str, dimension: str, file: str, where: str) -> float:

@@ -19,10 +19,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 from numpy.typing import NDArray
 
 from planner.errors import DatasetError
+from planner.yamlio import YamlFileError, load_yaml
 
 __all__ = ["COLUMNS", "JointDataset", "MotorConstants", "Run", "read_dataset", "write_run"]
 
@@ -126,9 +126,10 @@ def _read_manifest(folder: Path) -> dict[str, Any]:
             str(manifest), "missing file", "a data set is a folder with dataset.yaml and CSV runs"
         )
     try:
-        data = yaml.safe_load(manifest.read_text(encoding="utf-8"))
-    except yaml.YAMLError as exc:
-        raise DatasetError(str(manifest), f"not valid YAML: {exc}") from exc
+        data = load_yaml(manifest)  # strict: UTF-8 (BOM or not), no duplicate keys, YAML 1.2
+    except YamlFileError as exc:
+        where = f"{exc.field}: " if exc.field else ""
+        raise DatasetError(str(manifest), f"{where}{exc.problem}", exc.hint) from exc
     if not isinstance(data, dict):
         raise DatasetError(str(manifest), "must be a mapping at the top level")
     return data
