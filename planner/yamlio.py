@@ -22,7 +22,6 @@ from __future__ import annotations
 import re
 from collections.abc import Hashable
 from pathlib import Path
-from typing import Any
 
 import yaml
 from yaml.nodes import MappingNode, Node
@@ -62,7 +61,7 @@ _BOOL_12 = re.compile(r"^(?:true|True|TRUE|false|False|FALSE)$")
 
 
 class _DuplicateKey(yaml.constructor.ConstructorError):
-    def __init__(self, key: Any, first: yaml.Mark, again: yaml.Mark) -> None:
+    def __init__(self, key: Hashable, first: yaml.Mark, again: yaml.Mark) -> None:
         self.key = key
         self.first_line = first.line + 1
         super().__init__(
@@ -81,9 +80,9 @@ MAX_NODES = 2_000_000
 class StrictLoader(yaml.SafeLoader):
     """PyYAML's safe loader with duplicate keys refused and YAML 1.2 floats and booleans."""
 
-    def construct_mapping(self, node: MappingNode, deep: bool = False) -> dict[Hashable, Any]:
+    def construct_mapping(self, node: MappingNode, deep: bool = False) -> dict[Hashable, object]:
         if isinstance(node, MappingNode):
-            seen: dict[Any, Node] = {}
+            seen: dict[Hashable, Node] = {}
             for key_node, _ in node.value:
                 if key_node.tag == "tag:yaml.org,2002:merge":
                     continue  # keys merged in (<<: *base) may be overridden here
@@ -100,7 +99,7 @@ class StrictLoader(yaml.SafeLoader):
 
 def _install_resolvers() -> None:
     # a copy of SafeLoader's resolvers, without YAML 1.1's yes/no/on/off booleans
-    resolvers: dict[Any, list[tuple[str, re.Pattern[str]]]] = {}
+    resolvers: dict[str | None, list[tuple[str, re.Pattern[str]]]] = {}
     for first, entries in yaml.SafeLoader.yaml_implicit_resolvers.items():
         resolvers[first] = [(tag, rx) for tag, rx in entries if tag != "tag:yaml.org,2002:bool"]
     StrictLoader.yaml_implicit_resolvers = resolvers
@@ -159,8 +158,11 @@ def decode(raw: bytes, name: str) -> str:
     return text.removeprefix("\ufeff")
 
 
-def loads_yaml(text: str, name: str) -> Any:
+def loads_yaml(text: str, name: str) -> object:
     """Parse YAML ``text`` strictly (see the module docstring); ``name`` names it in errors.
+
+    Returns the document as PyYAML builds it (dict, list, str, int, float, bool, None, dates):
+    ``object``, so each caller narrows it with ``isinstance`` before reading a field.
 
     Raises:
         YamlFileError: syntax errors (line and column), duplicate keys (with the key's path).
@@ -225,7 +227,7 @@ def _expanded_size(node: Node, memo: dict[int, int]) -> int:
     return size
 
 
-def load_yaml(path: Path) -> Any:
+def load_yaml(path: Path) -> object:
     """Read and parse a YAML file strictly (:func:`read_text`, :func:`loads_yaml`)."""
     p = Path(path)
     return loads_yaml(read_text(p), str(p))

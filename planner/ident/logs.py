@@ -16,7 +16,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -108,7 +107,7 @@ class JointDataset:
         return self.path / "dataset.yaml"
 
 
-def _number(value: Any, file: str, key: str, positive: bool = True) -> float:
+def _number(value: object, file: str, key: str, positive: bool = True) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise DatasetError(file, f"{key} must be a number, got {value!r}")
     out = float(value)
@@ -117,7 +116,7 @@ def _number(value: Any, file: str, key: str, positive: bool = True) -> float:
     return out
 
 
-def _read_manifest(folder: Path) -> dict[str, Any]:
+def _read_manifest(folder: Path) -> dict[str, object]:
     if not folder.is_dir():
         raise DatasetError(str(folder), "no such data-set folder")
     manifest = folder / "dataset.yaml"
@@ -135,7 +134,7 @@ def _read_manifest(folder: Path) -> dict[str, Any]:
     return data
 
 
-def _read_motor(data: dict[str, Any], file: str) -> MotorConstants:
+def _read_motor(data: dict[str, object], file: str) -> MotorConstants:
     motor = data.get("motor")
     if not isinstance(motor, dict):
         raise DatasetError(
@@ -157,7 +156,7 @@ def _read_motor(data: dict[str, Any], file: str) -> MotorConstants:
     )
 
 
-def _read_transmission(data: dict[str, Any], file: str) -> tuple[str | None, float | None]:
+def _read_transmission(data: dict[str, object], file: str) -> tuple[str | None, float | None]:
     tr = data.get("transmission")
     if tr is None:
         return None, None
