@@ -30,8 +30,8 @@ import time
 import weakref
 from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
+from multiprocessing.process import BaseProcess
 from types import FrameType
-from typing import Any
 
 __all__ = [
     "die_with_parent",
@@ -112,8 +112,10 @@ def track_pool(pool: ProcessPoolExecutor) -> ProcessPoolExecutor:
 def terminate_pool(pool: ProcessPoolExecutor, timeout_s: float = 2.0) -> None:
     """Cancel what ``pool`` has not started and end its worker processes now (SIGTERM, then
     SIGKILL after ``timeout_s``)."""
-    # the executor's processes: no public accessor (CPython keeps them in ``_processes``)
-    procs: dict[int, Any] = dict(pool.__dict__.get("_processes") or {})
+    # the executor's processes: no public accessor (CPython keeps them in ``_processes``, pid
+    # → Process); read as untyped, so each value is checked to be a process before use
+    found = dict(pool.__dict__.get("_processes") or {})
+    procs = {pid: p for pid, p in found.items() if isinstance(p, BaseProcess)}
     pool.shutdown(wait=False, cancel_futures=True)
     for p in procs.values():
         with contextlib.suppress(Exception):
