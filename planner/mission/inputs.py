@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import TypeVar
 
 from planner.errors import InputError, ModelFileError
 from planner.machines import ArmModel, VehicleModel, load_arm, load_vehicle
@@ -33,6 +33,9 @@ __all__ = [
 ]
 
 M = TypeVar("M", ArmModel, VehicleModel)
+
+_Loader = Callable[[str, Mapping[str, object] | None], M]
+"""``load_arm`` or ``load_vehicle``: a model name or file and its dotted overrides (or None)."""
 
 
 class MissionFieldError(InputError):
@@ -75,7 +78,7 @@ def load_mission_machines(mission: Mission) -> tuple[VehicleModel, ArmModel]:
             mission field), an arm that does not suit the mode, a payload over a capacity.
     """
     m = mission.machines
-    v_over: dict[str, Any] = dict(m.vehicle_overrides)
+    v_over: dict[str, object] = dict(m.vehicle_overrides)
     fields = {k: f"machines.vehicle_overrides.{k}" for k in v_over}
     if mission.comms.range_m is not None:
         key = "comms.radio_range_m" if mission.comms.kind == "radio" else "comms.tether_length_m"
@@ -141,14 +144,15 @@ def check_comms_station(mission: Mission, site: Site) -> None:
 
 
 def _with_overrides(
-    loader: Callable[..., M],
+    loader: _Loader[M],
     name: str,
-    overrides: Mapping[str, Any],
+    overrides: Mapping[str, object],
     fields: Mapping[str, str],
     name_field: str,
 ) -> M:
     try:
-        base = loader(name)  # invalid by itself: the model file's fault, reported at that file
+        # invalid by itself: the model file's fault, reported at that file
+        base = loader(name, None)
     except ModelFileError as exc:
         unresolved = exc.path == name and not Path(name).is_file()  # found no such model
         if not (unresolved or (exc.path == name and exc.field == "kind")):
@@ -173,7 +177,7 @@ def _with_overrides(
         ) from exc
 
 
-def _fails(loader: Callable[..., Any], name: str, overrides: Mapping[str, Any]) -> bool:
+def _fails(loader: _Loader[M], name: str, overrides: Mapping[str, object]) -> bool:
     try:
         loader(name, overrides)
     except ModelFileError:
