@@ -13,7 +13,7 @@ without loading toppra, pinocchio and the simulator (``planner check`` plans not
 from __future__ import annotations
 
 import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from planner.trajectory.api import METHODS, inverse_model, plan_move, plan_tool_move
@@ -55,7 +55,8 @@ _WHERE = {
 }
 
 
-def __getattr__(name: str) -> Any:
+def __getattr__(name: str) -> object:
+    # mypy types every public name from the TYPE_CHECKING imports above; this only loads them
     module = _WHERE.get(name)
     if module is None:
         raise AttributeError(f"module 'planner.trajectory' has no attribute {name!r}")
