@@ -42,11 +42,13 @@ COMMANDS: dict[str, tuple[str, str]] = {
     ),
     "identify": (
         "ident_cmd",
-        "Chapter-7 identification: friction and gravity from steady-state step speeds.",
+        "Identify a joint from logs: IDIM (bounded QP) on a description; the seed's chapter-7 "
+        "table (and IDIM) on an old-format folder.",
     ),
     "discrepancy": (
         "ident_cmd",
-        "Find where the nominal joint model and the logs disagree and name the missing effect.",
+        "Find where the nominal joint model and the logs disagree: name the missing effect, "
+        "'unexplained', or 'none' at the noise floor.",
     ),
     "plan": ("mission_cmd", "Plan a mission: plan.json, trajectories/ and report.html in OUT."),
     "check": (
@@ -130,9 +132,24 @@ class LazyGroup(typer.core.TyperGroup):
         finally:
             self._listing = False
 
-    def main(self, args: Sequence[str] | None = None, *a: Any, **kw: Any) -> Any:
+    def main(
+        self,
+        args: Sequence[str] | None = None,
+        prog_name: str | None = None,
+        complete_var: str | None = None,
+        standalone_mode: bool = True,
+        windows_expand_args: bool = True,
+        **extra: Any,  # click's signature: Context settings of any type, passed on unread
+    ) -> object:
         argv = list(sys.argv[1:] if args is None else args)
-        return super().main(normalise_json_flag(argv), *a, **kw)
+        return super().main(
+            normalise_json_flag(argv),
+            prog_name,
+            complete_var,
+            standalone_mode,
+            windows_expand_args,
+            **extra,
+        )
 
 
 def _noop() -> None:
