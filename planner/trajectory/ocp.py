@@ -79,7 +79,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Protocol
 
 import casadi as ca
 import numpy as np
@@ -362,7 +362,7 @@ class OcpSolver:
         f = T + 1e-6 * ca.sumsqr(dq) / N
         x = ca.vertcat(T, ca.vec(Q), ca.vec(V))
         p = ca.vertcat(sp, sn, wfrac, vinv, iinv, ripple)
-        opts: dict[str, Any] = {
+        opts: dict[str, str | float | bool] = {
             "expand": True,
             "print_time": False,
             "ipopt.print_level": 0,

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
@@ -39,7 +38,7 @@ class MoveAnswer:
         error: the infeasibility (None when planned).
     """
 
-    document: dict[str, Any]
+    document: dict[str, object]
     result: MoveResult | None
     error: InfeasibleError | None
 
@@ -133,7 +132,7 @@ def answer_move(
                 path_shape=path_shape,
             )
     except InfeasibleError as exc:
-        doc: dict[str, Any] = {
+        doc: dict[str, object] = {
             "feasible": False,
             "verified": False,
             "method": method,
