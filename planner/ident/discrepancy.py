@@ -42,10 +42,10 @@ import math
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from pydantic import JsonValue
 from scipy.optimize import least_squares
 from scipy.signal import savgol_filter
 
@@ -175,14 +175,14 @@ class DiscrepancyResult:
     notes: tuple[str, ...] = field(default_factory=tuple)
 
     @property
-    def parameters(self) -> dict[str, Any]:
+    def parameters(self) -> dict[str, JsonValue]:
         """Fitted parameters of the corrected model: nominal (SI) and the effect's."""
         p = self.corrected
-        out: dict[str, Any] = {k: getattr(p, k) for k in _NOMINAL_NAMES}
-        out["effect"] = {k: dict(v) for k, v in p.effects.items()}
+        out: dict[str, JsonValue] = {k: getattr(p, k) for k in _NOMINAL_NAMES}
+        out["effect"] = {k: {name: x for name, x in v.items()} for k, v in p.effects.items()}
         return out
 
-    def to_json(self) -> dict[str, Any]:
+    def to_json(self) -> dict[str, object]:
         """The ``planner discrepancy --json`` document."""
         nominal = {k: getattr(self.nominal, k) for k in _NOMINAL_NAMES}
         return {
@@ -1122,7 +1122,7 @@ class LoadCheck:
     moving_mass_model_kg: float | None
     warnings: tuple[str, ...]
 
-    def to_json(self) -> dict[str, Any]:
+    def to_json(self) -> dict[str, JsonValue]:
         """The ``load_check`` entry of ``planner discrepancy --json``."""
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
 
@@ -1201,7 +1201,7 @@ def load_check(
 
 def corrected_model_document(
     result: DiscrepancyResult, ds: JointDataset, base_arm: str | Path = "trailer_arm"
-) -> dict[str, Any]:
+) -> dict[str, JsonValue]:
     """An arm-model document (``extends`` + ``overrides``) with the corrected joint.
 
     The joint's whole entry is replaced (the loader's dotted overrides cannot add the new
@@ -1225,7 +1225,7 @@ def corrected_model_document(
     m_ii_n2 = check.inertia_links_kg_m2
     entry = joint.model_dump(exclude_none=True)
 
-    def qty(value: float, source: str) -> dict[str, Any]:
+    def qty(value: float, source: str) -> dict[str, JsonValue]:
         return {"value": float(value), "source": source}
 
     entry["friction"] = {

@@ -37,7 +37,6 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -582,9 +581,9 @@ class Identification:
             "coulomb_symmetric_N": self.symmetric.get("coulomb"),
         }
 
-    def to_json(self) -> dict[str, Any]:
+    def to_json(self) -> dict[str, object]:
         """The ``planner identify --json`` document of a description."""
-        doc: dict[str, Any] = {
+        doc: dict[str, object] = {
             "dataset": self.dataset,
             "joint": self.joint,
             "kind": self.kind,
@@ -648,10 +647,10 @@ class Verdict:
     elapsed_s: float
     notes: tuple[str, ...] = field(default_factory=tuple)
 
-    def to_json(self) -> dict[str, Any]:
+    def to_json(self) -> dict[str, object]:
         """The ``planner discrepancy --json`` document of a description."""
         prismatic = self.kind == "prismatic"
-        doc: dict[str, Any] = {
+        doc: dict[str, object] = {
             "dataset": self.dataset,
             "joint": self.joint,
             "missing_effect": self.missing_effect,
