@@ -130,6 +130,17 @@ def terminate_pool(pool: ProcessPoolExecutor, timeout_s: float = 2.0) -> None:
                 p.join(1.0)
 
 
+def _signal_workers() -> None:
+    """SIGTERM every tracked pool's worker processes now, taking no lock (for a signal handler;
+    :func:`terminate_pool` then shuts the pools down)."""
+    for pool in tuple(_pools):
+        procs = dict(pool.__dict__.get("_processes") or {})
+        for proc in procs.values():
+            if isinstance(proc, BaseProcess) and proc.pid is not None:
+                with contextlib.suppress(OSError):
+                    os.kill(proc.pid, signal.SIGTERM)
+
+
 def _terminate_all() -> None:
     with _lock:
         pools = list(_pools)
@@ -148,8 +159,14 @@ def stop_workers_on_signals() -> Iterator[None]:
         yield
         return
 
+    received: list[int] = []
+
     def on_signal(signum: int, frame: FrameType | None) -> None:
-        _terminate_all()
+        # The handler runs between two bytecodes of the main thread, which may hold a pool's
+        # own locks (inside submit or shutdown): it takes none, it only signals the workers.
+        # The pools are shut down below, once the exception has unwound the planning code.
+        received.append(signum)
+        _signal_workers()
         if signum == signal.SIGINT:
             raise KeyboardInterrupt
         raise SystemExit(128 + signum)
@@ -160,3 +177,5 @@ def stop_workers_on_signals() -> Iterator[None]:
     finally:
         for s, h in old.items():
             signal.signal(s, h)
+        if received:
+            _terminate_all()
