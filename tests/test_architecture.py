@@ -30,11 +30,11 @@ ALLOWED: dict[str, set[str]] = {
     "routing": {"errors", "data", "gis", "machines", "dynamics"},
     "export": {"errors", "data", "machines", "dynamics", "trajectory"},
     "mission": {"errors", "data", "jsonio", "gis", "machines", "dynamics", "trajectory",
-                "routing"},
+                "routing", "export"},
     "batch": {"errors", "data", "jsonio", "gis", "machines", "dynamics", "sim", "trajectory",
-              "routing", "mission"},
+              "routing", "export", "mission"},
     "service": {"errors", "data", "jsonio", "gis", "machines", "dynamics", "trajectory",
-                "routing", "mission", "batch"},
+                "routing", "export", "mission", "batch"},
     "ident": {"errors", "data", "jsonio", "machines", "dynamics", "sim", "trajectory"},
 }  # fmt: skip
 KNOWN_EXCEPTIONS: set[tuple[str, str]] = set()

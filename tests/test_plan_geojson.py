@@ -39,7 +39,9 @@ def planned(tmp_path_factory: pytest.TempPathFactory) -> tuple[MissionPlan, Path
 
 def test_plan_geojson_legs_match_the_leg_csvs(planned: tuple[MissionPlan, Path]) -> None:
     plan, out = planned
-    path = write_plan_geojson(plan_geometry(plan), out.parent / "plan.geojson")
+    path = out / "plan.geojson"  # written by write_outputs
+    again = write_plan_geojson(plan_geometry(plan), out.parent / "plan.geojson")
+    assert json.loads(again.read_text()) == json.loads(path.read_text())
     meta, _fid, wkb, fields = pyogrio.raw.read(path)
     cols = dict(zip(meta["fields"], fields, strict=True))
     geoms = shapely.from_wkb(wkb)
@@ -49,7 +51,11 @@ def test_plan_geojson_legs_match_the_leg_csvs(planned: tuple[MissionPlan, Path])
     for (g, i), leg in zip(legs, plan.legs, strict=True):
         with (out / "trajectories" / f"leg_{leg.index:03d}.csv").open() as fh:
             rows = list(csv.DictReader(fh))
+        assert float(rows[0]["t_s"]) == 0.0  # every leg CSV starts at t = 0
         want = np.array([[float(r["lon_deg"]), float(r["lat_deg"])] for r in rows])
+        # the row at t = 0 stands where the path starts (steering set before moving off)
+        keep = np.r_[True, np.any(np.diff(want, axis=0) != 0.0, axis=1)]
+        want = want[keep]
         assert g.geom_type == "LineString"
         assert np.allclose(np.asarray(g.coords), want, rtol=0, atol=2e-8)  # CSV keeps 1e-8
         assert cols["trip"][i] == leg.trip + 1

@@ -34,7 +34,7 @@ from planner.machines.validation import format_validation_error
 from planner.mission import Mission, MissionError, MissionPlan, load_mission, plan_mission
 from planner.mission.loading import read_mission_tree, validate_mission
 from planner.mission.overrides import RawTree, apply_mission_overrides
-from planner.mission.schema import SiteSpec
+from planner.mission.schema import SiteSpec, TerrainFile
 from planner.routing.site import LocalFrame
 
 __all__ = [
@@ -250,6 +250,17 @@ def write_plane_terrain(
 # --------------------------------------------------------------------------- the case mission
 
 
+def _resolved_terrain(site: SiteSpec, base_dir: Path) -> str | TerrainFile | None:
+    """``site.terrain`` with its file absolute (a declared vertical unit kept)."""
+    dem = site.terrain_file
+    if dem is None:
+        return None
+    path = str((base_dir / dem).resolve())
+    if isinstance(site.terrain, TerrainFile):
+        return site.terrain.model_copy(update={"file": path})
+    return path
+
+
 def case_mission_dict(
     mission_path: Path,
     mission_overrides: Mapping[str, object],
@@ -268,7 +279,7 @@ def case_mission_dict(
     m = validate_mission(read_mission_tree(mission_path), origin)
     site_spec = SiteSpec(
         map=str((base_dir / m.site.map).resolve()),
-        terrain=str((base_dir / m.site.terrain).resolve()) if m.site.terrain else None,
+        terrain=_resolved_terrain(m.site, base_dir),
     )
     machines = m.machines.model_copy(
         update={

@@ -33,6 +33,7 @@ from planner.batch.study import (
     Case,
     CaseFunction,
     CaseResult,
+    RatedResult,
     Study,
     expand_cases,
     resolve_case_function,
@@ -142,10 +143,16 @@ def outcome_of(result: object) -> dict[str, object]:
         raise TypeError(f"the case function returned {type(result).__name__} without 'feasible'")
     if dur is not None and not isinstance(dur, int | float):
         raise TypeError(f"the case function returned total_duration_s = {dur!r}, not a number")
+    rate: object = (
+        result.get("samples_per_hour")
+        if isinstance(result, Mapping)
+        else (result.samples_per_hour if isinstance(result, RatedResult) else None)
+    )
     return {
         "feasible": bool(feasible),
         "total_duration_s": float(dur) if dur is not None else math.nan,
         "binding_constraint": str(binding) if binding else None,
+        "samples_per_hour": float(rate) if isinstance(rate, int | float) else math.nan,
         "error": None,
     }
 

@@ -9,8 +9,9 @@ Layout of ``DIR``:
   whole rows or does not exist. A process killed at any moment loses at most the rows not yet
   flushed, which the next run computes again.
 - ``results.parquet``: the compacted table, one row per case in study order: ``case_id``, the
-  parameter columns, ``feasible``, ``total_duration_s``, ``binding_constraint``, ``error``,
-  ``compute_time_s``. Compaction writes it atomically, then removes the parts it holds; rows
+  parameter columns, ``feasible``, ``total_duration_s``, ``binding_constraint``,
+  ``samples_per_hour`` (1/h; NaN for cases that give none), ``error``, ``compute_time_s``.
+  Compaction writes it atomically, then removes the parts it holds; rows
   are deduplicated by ``case_id`` on reading, so a crash between the two steps repeats nothing.
 """
 
@@ -39,6 +40,7 @@ OUTCOME_COLUMNS = (
     "feasible",
     "total_duration_s",
     "binding_constraint",
+    "samples_per_hour",
     "error",
     "compute_time_s",
 )
@@ -73,6 +75,7 @@ def _rows_frame(rows: list[dict[str, object]], param_columns: list[str]) -> pd.D
     df = pd.DataFrame(rows, columns=cols)
     df["feasible"] = df["feasible"].astype("boolean")
     df["total_duration_s"] = pd.to_numeric(df["total_duration_s"], errors="coerce").astype(float)
+    df["samples_per_hour"] = pd.to_numeric(df["samples_per_hour"], errors="coerce").astype(float)
     df["compute_time_s"] = pd.to_numeric(df["compute_time_s"], errors="coerce").astype(float)
     for c in ("binding_constraint", "error", "case_id"):
         df[c] = df[c].astype("string")

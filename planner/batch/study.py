@@ -56,6 +56,7 @@ __all__ = [
     "CaseParam",
     "Choice",
     "RangeSpec",
+    "RatedResult",
     "Sampling",
     "SiteGenerator",
     "Study",
@@ -410,6 +411,15 @@ class CaseResult(Protocol):
     def total_duration_s(self) -> float: ...
     @property
     def binding_constraint(self) -> str | None: ...
+
+
+@runtime_checkable
+class RatedResult(Protocol):
+    """A case result that also gives its samples per hour (``MissionPlan`` does; the
+    ``samples_per_hour`` column of the results table, NaN for results that do not)."""
+
+    @property
+    def samples_per_hour(self) -> float: ...
 
 
 CaseFunction = Callable[[Case], CaseResult | Mapping[str, object]]

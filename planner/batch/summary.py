@@ -2,9 +2,10 @@
 
 - the feasibility map over two axes (the study's ``summary.x``/``summary.y``, else its first two
   axes): each cell's share of feasible cases (other axes vary inside a cell);
-- the distribution of mission times of the feasible cases;
+- the distribution of mission times and of samples per hour of the feasible cases;
 - which constraint binds where: the most frequent binding constraint per cell;
-- counts, and the distinct errors.
+- counts (per binding constraint with the median samples per hour of its feasible cases), and
+  the distinct errors.
 """
 
 from __future__ import annotations
@@ -129,6 +130,32 @@ def _times(df: pd.DataFrame) -> str | None:
     return _png(fig)
 
 
+def _rates(df: pd.DataFrame) -> str | None:
+    if "samples_per_hour" not in df.columns:  # a results folder from before the column
+        return None
+    ok = df[df["feasible"].fillna(False).astype(bool)]["samples_per_hour"].dropna()
+    ok = ok[np.isfinite(ok)]
+    if ok.empty:
+        return None
+    fig, ax = plt.subplots(figsize=(6.4, 3.6))
+    ax.hist(ok.to_numpy(float), bins=min(40, max(5, len(ok) // 5)), color="tab:green")
+    ax.set_xlabel("samples per hour of feasible cases, 1/h")
+    ax.set_ylabel("cases")
+    ax.set_title(f"samples per hour: median {ok.median():.3g}, best {ok.max():.3g}")
+    return _png(fig)
+
+
+def _median_rate(df: pd.DataFrame, binding: pd.Series) -> dict[str, str]:
+    """Binding constraint -> median samples per hour of its feasible cases, formatted."""
+    if "samples_per_hour" not in df.columns:
+        return {}
+    ok = df["feasible"].fillna(False).astype(bool) & np.isfinite(
+        pd.to_numeric(df["samples_per_hour"], errors="coerce").astype(float)
+    )
+    med = df[ok].groupby(binding[ok])["samples_per_hour"].median()
+    return {str(k): f"{float(v):.3g}" for k, v in med.items()}
+
+
 def write_summary(study: Study, table: pd.DataFrame, path: Path) -> Path:
     """Write the summary page of a results table (see the module docstring)."""
     x, y = summary_axes(study)
@@ -148,12 +175,21 @@ def write_summary(study: Study, table: pd.DataFrame, path: Path) -> Path:
     times = _times(table) if n else None
     if times is not None:
         parts.append(f'<img src="data:image/png;base64,{times}">')
+    rates = _rates(table) if n else None
+    if rates is not None:
+        parts.append(f'<img src="data:image/png;base64,{rates}">')
     if n:
-        counts = table["binding_constraint"].fillna("(error)").value_counts()
+        binding = table["binding_constraint"].fillna("(error)")
+        counts = binding.value_counts()
+        rate = _median_rate(table, binding)
         rows = "".join(
-            f"<tr><td>{html.escape(str(k))}</td><td>{v}</td></tr>" for k, v in counts.items()
+            f"<tr><td>{html.escape(str(k))}</td><td>{v}</td><td>{rate.get(k, '')}</td></tr>"
+            for k, v in counts.items()
         )
-        parts.append(f"<h2>Binding constraints</h2><table>{rows}</table>")
+        parts.append(
+            "<h2>Binding constraints</h2><table><tr><th>constraint</th><th>cases</th>"
+            f"<th>median samples/h (feasible)</th></tr>{rows}</table>"
+        )
     if n_err:
         errs = table["error"].dropna().astype(str).value_counts().head(10)
         rows = "".join(

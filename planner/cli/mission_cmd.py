@@ -11,6 +11,7 @@ from planner.cli.common import EXIT_INFEASIBLE, JsonOption, cli_errors, emit_jso
 from planner.cli.progress import StageProgress
 from planner.data import example_mission
 from planner.mission import MissionPlan, load_mission, plan_mission, prepare_mission, write_outputs
+from planner.mission.merit import figures_of_merit_of
 
 __all__ = ["DEMO_MISSION", "DEMO_OUT", "demo_mission", "register", "summary_json"]
 
@@ -34,11 +35,14 @@ def _summary(plan: MissionPlan, out: Path) -> str:
         f"planned in {wall:.1f} s ({plan.cache.get('misses', 0)} distinct arm moves, "
         f"{plan.cache.get('hits', 0)} reused)",
     ]
+    lines.insert(1, figures_of_merit_of(plan).headline())
     for v in plan.violations[:10]:
         lines.append(f"  {v.constraint} at {v.where}: {v.message}")
     if len(plan.violations) > 10:
         lines.append(f"  ... {len(plan.violations) - 10} more in plan.json")
-    lines.append(f"wrote {out}/plan.json, {out}/trajectories/; report: {out}/report.html")
+    lines.append(
+        f"wrote {out}/plan.json, {out}/plan.geojson, {out}/trajectories/; report: {out}/report.html"
+    )
     return "\n".join(lines)
 
 
@@ -56,6 +60,7 @@ def summary_json(plan: MissionPlan, out: Path) -> dict[str, Any]:
         "binding_where": plan.binding_where,
         "violations": len(plan.violations),
         "planning_time_s": plan.stage_time_s.get("total"),
+        "figures_of_merit": plan.figures_of_merit().model_dump(mode="json"),
         "out": str(out),
         "plan_json": str(out / "plan.json"),
     }

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import hashlib
 import time
+from collections.abc import Callable
 from concurrent.futures import Executor, Future
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
@@ -432,30 +433,55 @@ class MoveCache:
         which worker planned it or in what order)."""
         self.collect(self.submit(requests, pool))
 
-    def submit(self, requests: list[MoveRequest], pool: Executor | None = None) -> PendingMoves:
+    def submit(
+        self,
+        requests: list[MoveRequest],
+        pool: Executor | None = None,
+        progress: Callable[[int, int], None] | None = None,
+    ) -> PendingMoves:
         """Start planning the distinct new moves of ``requests`` in ``pool`` and return at
-        once (without a pool: plan them now); :meth:`collect` waits for them."""
+        once (without a pool: plan them now, calling ``progress(done, total)`` as each one is
+        planned); :meth:`collect` waits for them."""
         jobs = self._jobs(requests)
         if pool is None or len(jobs) < 2:
-            for job in jobs:
+            for k, job in enumerate(jobs):
                 self._put(job.key, _run_job(job))
+                if progress is not None:
+                    progress(k + 1, len(jobs))
             return PendingMoves({}, {})
         return PendingMoves(
             {job.key: pool.submit(_run_job, job) for job in jobs}, {job.key: job for job in jobs}
         )
 
-    def collect(self, pending: PendingMoves) -> None:
-        """Wait for the moves of :meth:`submit` and store them.
+    def collect(
+        self, pending: PendingMoves, progress: Callable[[int, int], None] | None = None
+    ) -> None:
+        """Wait for the moves of :meth:`submit` and store them, calling ``progress(done,
+        total)`` as each one is stored (moves already finished first).
 
         This process works too: the moves no worker has started yet are taken back from the
         pool's queue (the shortest first: the pool took the longest first) and planned here.
         """
+        total = len(pending.futures)
+        done = 0
+
+        def stored(key: str, entry: _Entry) -> None:
+            nonlocal done
+            self._put(key, entry)
+            done += 1
+            if progress is not None:
+                progress(done, total)
+
+        for key, fut in list(pending.futures.items()):
+            if fut.done() and not fut.cancelled():
+                stored(key, fut.result())
+                del pending.futures[key]
         for key, fut in reversed(pending.futures.items()):
             if fut.cancel():
-                self._put(key, _run_job(pending.jobs[key]))
+                stored(key, _run_job(pending.jobs[key]))
         for key, fut in pending.futures.items():
             if not fut.cancelled():
-                self._put(key, fut.result())
+                stored(key, fut.result())
         pending.futures.clear()
         pending.jobs.clear()
 

@@ -1,5 +1,10 @@
-"""Writing a plan: ``plan.json``, ``trajectories/`` (one CSV per distinct arm move and per leg)
-and ``report.html``, replacing the output folder whole or not at all."""
+"""Writing a plan: ``plan.json``, ``plan.geojson`` (legs, stops, samples, zones, radio range for
+QGIS), ``trajectories/`` (per distinct arm move a CSV and a ROS 2 JointTrajectory YAML, per leg
+a CSV) and ``report.html``, replacing the output folder whole or not at all.
+
+Columns of the CSVs (units in the names): legs :data:`planner.routing.route.LEG_CSV_COLUMNS`
+(the same for every leg, from t = 0); arm moves ``time_s, q1..qn, qd1..qdn, qdd1..qddn,
+V1..Vn`` (:meth:`planner.trajectory.result.MoveResult.write_csv`)."""
 
 from __future__ import annotations
 
@@ -9,15 +14,20 @@ from pathlib import Path
 
 import numpy as np
 
+from planner.export.ros import ros_trajectory, write_joint_trajectory
+from planner.gis import write_plan_geojson
 from planner.jsonio import write_json
+from planner.mission.geo import plan_geometry
 from planner.mission.legs import LegPlan
 from planner.mission.plan import MissionPlan
+from planner.routing.route import write_leg_csv
 
 __all__ = ["write_outputs", "write_trajectories"]
 
 
 def write_outputs(plan: MissionPlan, out_dir: Path, report: bool = True) -> Path:
-    """Write ``plan.json``, ``trajectories/`` and (``report``) ``report.html`` to ``out_dir``.
+    """Write ``plan.json``, ``plan.geojson``, ``trajectories/`` and (``report``)
+    ``report.html`` to ``out_dir``.
 
     Everything goes to a temporary folder beside ``out_dir`` first, which then replaces
     ``out_dir`` in two renames; an earlier output is never left half overwritten (if writing
@@ -32,6 +42,7 @@ def write_outputs(plan: MissionPlan, out_dir: Path, report: bool = True) -> Path
         tmp.mkdir()
         write_trajectories(plan, tmp / "trajectories")
         write_json(plan.to_json(), tmp / "plan.json")
+        write_plan_geojson(plan_geometry(plan), tmp / "plan.geojson")
         if report:
             # imported here: matplotlib loads only when a report is written
             from planner.mission.report import write_report
@@ -50,11 +61,15 @@ def write_outputs(plan: MissionPlan, out_dir: Path, report: bool = True) -> Path
 
 
 def write_trajectories(plan: MissionPlan, folder: Path) -> None:
-    """``move_<key>.csv`` for each distinct arm move and ``leg_<index>.csv`` for each leg, into
-    ``folder`` (created)."""
+    """``move_<key>.csv`` and ``move_<key>.ros.yaml`` (a ``trajectory_msgs/JointTrajectory``,
+    :mod:`planner.export.ros`) for each distinct arm move and ``leg_<index>.csv`` for each leg,
+    into ``folder`` (created)."""
     folder.mkdir(parents=True, exist_ok=True)
+    arm = plan.prepared.arm if plan.prepared is not None else None
     for key, mv in plan.moves.items():
         mv.result.write_csv(folder / f"move_{key}.csv")
+        if arm is not None:
+            write_joint_trajectory(ros_trajectory(mv.result, arm), folder / f"move_{key}.ros.yaml")
     for leg in plan.legs:
         _write_leg_csv(plan, leg, folder / f"leg_{leg.index:03d}.csv")
 
@@ -63,12 +78,23 @@ def _write_leg_csv(plan: MissionPlan, leg: LegPlan, path: Path) -> None:
     if leg.route is not None:
         leg.route.write_csv(path)
         return
-    # a leg that does not move: its two poses
+    # a leg that does not move (its ends coincide): its two poses, standing, at t = 0
     prep = plan.prepared
-    xy = leg.path_xy_m
-    lines = ["x_m,y_m,yaw_rad,lon_deg,lat_deg"]
-    if prep is not None and len(xy):
-        lon, lat = prep.site.frame.to_lonlat(xy[:, 0], xy[:, 1])
-        for (x, y, yaw), lo, la in zip(xy, np.atleast_1d(lon), np.atleast_1d(lat), strict=True):
-            lines.append(f"{x:.3f},{y:.3f},{yaw:.6f},{lo:.8f},{la:.8f}")
-    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    xy = leg.path_xy_m if prep is not None else np.zeros((0, 3))
+    n = len(xy)
+    if prep is not None and n:
+        x, y, yaw = xy[:, 0], xy[:, 1], xy[:, 2]
+        lon, lat = prep.site.frame.to_lonlat(x, y)
+        lon, lat = np.atleast_1d(lon).astype(float), np.atleast_1d(lat).astype(float)
+        heading = np.array(
+            [
+                prep.site.frame.heading_from_yaw(a, b, w)
+                for a, b, w in zip(lon, lat, yaw, strict=True)
+            ]
+        )
+    else:
+        x = y = yaw = lon = lat = heading = np.zeros(0)
+    zeros = np.zeros(n)
+    write_leg_csv(
+        path, zeros, zeros, x, y, yaw, lon, lat, heading, zeros, zeros, np.ones(n), ("stop",) * n
+    )

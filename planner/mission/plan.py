@@ -17,10 +17,12 @@ leg or move failed and why.
 
 from __future__ import annotations
 
+import inspect
 import itertools
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -47,6 +49,7 @@ from planner.mission.legs import (
     route_leg,
     travel_matrix,
 )
+from planner.mission.merit import figures_of_merit_of
 from planner.mission.pool import move_pool
 from planner.mission.poses import StopPose, load_mount
 from planner.mission.prepare import Pose, Prepared, prepare_mission
@@ -54,6 +57,7 @@ from planner.mission.results import (
     ActivityRecord,
     BindingRecord,
     LegRecord,
+    MeritRecord,
     MoveRecord,
     PlanDocument,
     SampleRecord,
@@ -68,12 +72,51 @@ from planner.routing import prepare_site
 __all__ = [
     "MissionPlan",
     "MoveStore",
+    "Progress",
+    "ProgressCallback",
     "plan_arm_move",
     "plan_auger_cycle",
     "plan_mission",
 ]
 
 FloatArray = NDArray[np.float64]
+
+
+class Progress(Protocol):
+    """``progress(stage, done, total)``: ``stage`` starts (counts None), or ``done`` of
+    ``total`` items of it are finished (``"routing"``: legs routed; ``"arm moves"``: distinct
+    moves planned). ``planner.cli.progress.StageProgress`` is one."""
+
+    def __call__(self, stage: str, done: int | None = None, total: int | None = None) -> None: ...
+
+
+ProgressCallback = Progress | Callable[[str], None]
+"""What ``plan_mission(progress=)`` takes: a :class:`Progress`, or a callback of the stage name
+alone (called once per stage, as before the counts existed)."""
+
+
+def _progress_of(progress: ProgressCallback | None) -> Progress:
+    """``progress`` as a :class:`Progress`; a one-argument callback hears each stage once."""
+    if progress is None:
+        return _silent
+    try:
+        inspect.signature(progress).bind("stage", 0, 0)
+    except (TypeError, ValueError):  # takes the stage name alone (or hides its signature)
+        heard: set[str] = set()
+        by_name: Callable[[str], None] = progress
+
+        def stages(stage: str, done: int | None = None, total: int | None = None) -> None:
+            if stage not in heard:
+                heard.add(stage)
+                by_name(stage)
+
+        return stages
+    counting: Progress = progress  # type: ignore[assignment]
+    return counting
+
+
+def _silent(stage: str, done: int | None = None, total: int | None = None) -> None:
+    pass
 
 
 @dataclass
@@ -131,6 +174,22 @@ class MissionPlan:
         """The timeline's activities."""
         return self.timeline.activities
 
+    @property
+    def samples_per_hour(self) -> float:
+        """Samples taken per hour of mission time (0 when nothing is planned), 1/h."""
+        return figures_of_merit_of(self).samples_per_hour
+
+    def figures_of_merit(self) -> MeritRecord:
+        """Samples per hour and the time by activity kind (:mod:`~planner.mission.merit`)."""
+        fom = figures_of_merit_of(self)
+        return MeritRecord(
+            samples=fom.samples,
+            duration_s=fom.duration_s,
+            samples_per_hour=fom.samples_per_hour,
+            time_by_kind_s=fom.time_by_kind_s,
+            share_by_kind=fom.share_by_kind,
+        )
+
     def document(self) -> PlanDocument:
         """plan.json as a typed document."""
         m = self.mission
@@ -144,6 +203,7 @@ class MissionPlan:
             binding_where=self.binding_where,
             schedule_method=None if self.schedule is None else self.schedule.method,
             estimated_cost_s=None if self.schedule is None else self.schedule.cost_s,
+            figures_of_merit=self.figures_of_merit(),
             trips=self.trips,
             samples=self.samples,
             legs=[_leg_record(leg) for leg in self.legs],
@@ -345,7 +405,7 @@ def _job_violation(exc: InputError | InfeasibleError, pid: str) -> Violation:
 def plan_mission(
     mission: Mission,
     router: Router | None = None,
-    progress: Callable[[str], None] | None = None,
+    progress: ProgressCallback | None = None,
     workers: int | None = None,
     move_store: MoveStore | None = None,
 ) -> MissionPlan:
@@ -357,7 +417,10 @@ def plan_mission(
             yaw_rad) in the site frame); default: ``planner.routing.plan_route`` with the
             mission's margins, comms, budget and seed, retried with other seeds
             (:func:`~planner.mission.legs.default_router`).
-        progress: called with a short message at each stage.
+        progress: ``progress(stage)`` as each stage starts (``"scheduling"``, ``"arm moves"``,
+            ``"routing"``) and ``progress(stage, done, total)`` as legs are routed and
+            distinct arm moves finish (:class:`Progress`); a callback that takes the stage
+            name alone is called once per stage.
         workers: processes that plan the distinct arm moves, this one included (None: one
             per CPU, at most 4; 1: everything in this process). The others start while this
             one routes the legs, then this one joins them. Each move is planned alone from its
@@ -369,7 +432,7 @@ def plan_mission(
     Raises:
         InputError: bad input found while preparing (see :func:`prepare_mission`).
     """
-    say = progress or (lambda _msg: None)
+    say = _progress_of(progress)
     st = _Stages()
     t = st.start()
     prep = prepare_mission(mission)
@@ -409,15 +472,17 @@ def plan_mission(
     requests = [r for job in jobs.values() for r in job.requests]
     pool = move_pool(workers, cache, requests)
     try:
-        pending = cache.submit(requests, pool)
+        pending = cache.submit(requests, pool, lambda k, n: say("arm moves", k, n))
         st.stop("arm_moves_submit", t_moves, cpu=False)
         say("routing")
         t = st.start()
-        legs = _route_legs(prep, sched, chosen, est, router)
+        legs = _route_legs(prep, sched, chosen, est, router, say)
         violations.extend(v for leg in legs if (v := leg.violation(mission.planning.verify)))
         st.stop("routing", t)
         t_wait = time.perf_counter()
-        cache.collect(pending)
+        if pending.futures:
+            say("arm moves", 0, len(pending.futures))
+        cache.collect(pending, lambda k, n: say("arm moves", k, n))
         wait_s = time.perf_counter() - t_wait
     finally:
         if pool is not None:  # (on an error: drop the moves not started yet)
@@ -450,15 +515,20 @@ def _route_legs(
     chosen: dict[int, StopPose],
     est: Callable[[Pose, Pose], float],
     router: Router,
+    say: Progress = _silent,
 ) -> list[LegPlan]:
-    """Every leg, trip by trip: base → the trip's points → base."""
+    """Every leg, trip by trip: base → the trip's points → base (``say("routing", done,
+    total)`` after each)."""
     ids = [p.id for p in prep.mission.points]
     legs: list[LegPlan] = []
+    total = sum(len(trip) + 1 for trip in sched.trips)
+    say("routing", 0, total)
     for ti, trip in enumerate(sched.trips):
         seq = [("base", prep.base_pose), *((ids[i], chosen[i].pose) for i in trip)]
         seq.append(("base", prep.base_pose))
         for a, b in itertools.pairwise(seq):
             legs.append(route_leg(prep, len(legs), ti, (a, b), est(a[1], b[1]), router))
+            say("routing", len(legs), total)
     return legs
 
 

@@ -70,8 +70,11 @@ def prepare_mission(mission: Mission) -> Prepared:
             a depth beyond the arm, a base outside the site.
     """
     site = load_site(mission.site.map)
+    dem = mission.site.terrain_file
     terrain = (
-        load_terrain(mission.site.terrain, site) if mission.site.terrain else flat_terrain(site)
+        load_terrain(dem, site, vertical_unit=mission.site.terrain_vertical_unit)
+        if dem
+        else flat_terrain(site)
     )
     v_over: dict[str, object] = dict(mission.machines.vehicle_overrides)
     if mission.comms.range_m is not None:

@@ -271,6 +271,7 @@ def render_report(plan: MissionPlan) -> str:
         + (f"<p>{html.escape(notes[title])}</p>" if notes.get(title) else "")
         for title, data in imgs
     )
+    fom = plan.figures_of_merit()
     summary = _table(
         [
             ["mission", m.name],
@@ -279,6 +280,15 @@ def render_report(plan: MissionPlan) -> str:
             [
                 "total duration",
                 f"{plan.total_duration_s:.0f} s ({plan.total_duration_s / 60:.1f} min)",
+            ],
+            ["samples per hour", f"{fom.samples_per_hour:.1f} ({fom.samples} samples)"],
+            [
+                "time by activity",
+                ", ".join(
+                    f"{k} {t:.0f} s ({100 * fom.share_by_kind[k]:.0f} %)"
+                    for k, t in sorted(fom.time_by_kind_s.items(), key=lambda kv: -kv[1])
+                    if t > 0
+                ),
             ],
             ["trips", len(plan.trips)],
             ["points", len(m.points)],

@@ -31,6 +31,7 @@ __all__ = [
     "BindingRecord",
     "DrillRecord",
     "LegRecord",
+    "MeritRecord",
     "MoveRecord",
     "PlanDocument",
     "SampleRecord",
@@ -188,6 +189,23 @@ class ActivityRecord(_Record):
     )
 
 
+class MeritRecord(_Record):
+    """Figures of merit of the plan: samples per hour and where the time goes
+    (:func:`planner.mission.merit.figures_of_merit_of`)."""
+
+    samples: int = Field(description="samples taken (ablation: spots)")
+    duration_s: float = Field(description="mission time, s")
+    samples_per_hour: float = Field(
+        description="samples / mission time, 1/h (0 when nothing is planned)"
+    )
+    time_by_kind_s: dict[str, float] = Field(
+        description="total time of each activity kind, s (every kind, zeros included)"
+    )
+    share_by_kind: dict[str, float] = Field(
+        description="share of the mission time of each activity kind, 0..1"
+    )
+
+
 class PlanDocument(_Record):
     """plan.json: the verdict of a mission plan, its trips, samples, legs, stops, activities,
     distinct arm moves and violations."""
@@ -204,6 +222,9 @@ class PlanDocument(_Record):
     binding_where: str = Field(description="where it binds, and its share of the mission time")
     schedule_method: str | None = Field(description="`exact`, `heuristic` or `brute_force`")
     estimated_cost_s: MaybeFloat = Field(description="the schedule's estimated cost, s")
+    figures_of_merit: MeritRecord = Field(
+        description="samples per hour and the time by activity kind"
+    )
     trips: list[TripRecord] = Field(description="the trips, in order")
     samples: list[SampleRecord] = Field(description="the samples, in mission time order")
     legs: list[LegRecord] = Field(description="the drive legs, in order")

@@ -4,7 +4,10 @@ Every field carries its unit in its name (``depth_m``, ``unload_s``, ``heading_d
 description; :func:`mission_json_schema` publishes the JSON Schema built from these models to
 ``missions/mission.schema.json`` (``write_mission_schema``), and a test keeps that file current.
 
-Paths (``site.map``, ``site.terrain``, ``machines.*``) are relative to the mission file. Values
+Paths (``site.map``, ``site.terrain``, ``points.file``, ``machines.*``) are relative to the mission
+file. ``points`` may name a GIS file instead of listing the points (:class:`PointsFile`): the
+loader reads it through :func:`planner.gis.points_from_spec` before validation, so
+:class:`Mission` itself always holds the points inline. Values
 the seed does not give are defaults marked "assumed" in their description; override any of them
 in the mission file.
 """
@@ -27,10 +30,13 @@ __all__ = [
     "Mission",
     "MountSpec",
     "PlanningSpec",
+    "PointsFile",
     "SafetySpec",
     "SamplePoint",
     "ServiceTimes",
     "SiteSpec",
+    "TerrainFile",
+    "VerticalUnit",
     "mission_json_schema",
     "write_mission_schema",
 ]
@@ -101,6 +107,40 @@ class SamplePoint(_Strict):
         return SOIL_PRESETS[self.soil]
 
 
+class PointsFile(_Strict):
+    """Sample points read from a GIS file (``points: {file: samples.geojson}``): GeoJSON Point
+    features, CSV lon/lat columns, or a GeoPackage / shapefile layer (see missions/README.md).
+
+    The file's features carry ``id`` and optionally ``depth_m``, ``soil``
+    (``soil_torque_Nm``/``soil_thrust_N``) and ``stop_heading_deg``; the values given here are
+    defaults for features without them. The points are then checked exactly as inline ones.
+    """
+
+    file: str = Field(
+        description="`.geojson`/`.json` (Point features), `.csv` (columns id, lon_deg, lat_deg, "
+        "depth_m?, soil?), or `.gpkg`/`.shp`/any OGR format; relative to the mission file"
+    )
+    layer: str | None = Field(
+        default=None, description="layer of a multi-layer file (GeoPackage); null: the first"
+    )
+    depth_m: float | None = Field(
+        default=None,
+        gt=0.0,
+        le=1.0,
+        description="depth of the points whose feature gives none, m; null: 0.10 m",
+    )
+    soil: SoilSpec | None = Field(
+        default=None, description="soil of the points whose feature gives none; null: dry_normal"
+    )
+    stop_heading_deg: float | None = Field(
+        default=None,
+        ge=0.0,
+        lt=360.0,
+        description="vehicle heading at the stop of points whose feature gives none, degrees "
+        "clockwise from north; null: the planner chooses",
+    )
+
+
 class BasePose(_Strict):
     """Where the vehicle starts and ends each trip: the protected area by the truck."""
 
@@ -111,6 +151,25 @@ class BasePose(_Strict):
     )
 
 
+VerticalUnit = Literal["m", "cm", "mm", "ft", "us_ft"]
+"""Units of DEM heights (``planner.routing.terrain.VERTICAL_UNITS``; ft: international foot,
+us_ft: US survey foot)."""
+
+
+class TerrainFile(_Strict):
+    """An elevation raster with a declared vertical unit (``terrain: {file, vertical_unit}``)."""
+
+    file: str = Field(
+        description="elevation raster (GeoTIFF or ESRI ASCII grid with .prj), relative to the "
+        "mission file"
+    )
+    vertical_unit: VerticalUnit | None = Field(
+        default=None,
+        description="unit of the heights: `m`, `cm`, `mm`, `ft` (0.3048 m) or `us_ft` (US survey "
+        "foot, 1200/3937 m); null: the unit the file declares, else metres",
+    )
+
+
 class SiteSpec(_Strict):
     """The site map and terrain (paths relative to the mission file)."""
 
@@ -118,10 +177,21 @@ class SiteSpec(_Strict):
         description="GeoJSON site map (RFC 7946, lon/lat): polygons with properties.kind "
         "`boundary`, `obstacle` or `hazard` (see the routing docs)"
     )
-    terrain: str | None = Field(
+    terrain: str | TerrainFile | None = Field(
         default=None,
-        description="elevation raster (GeoTIFF or ESRI ASCII grid with .prj); null: level ground",
+        description="elevation raster (GeoTIFF or ESRI ASCII grid with .prj), or `{file, "
+        "vertical_unit}` to declare the unit of its heights; null: level ground",
     )
+
+    @property
+    def terrain_file(self) -> str | None:
+        """The DEM's path (None: level ground)."""
+        return self.terrain.file if isinstance(self.terrain, TerrainFile) else self.terrain
+
+    @property
+    def terrain_vertical_unit(self) -> str | None:
+        """The declared vertical unit of the DEM (None: the file's own, else metres)."""
+        return self.terrain.vertical_unit if isinstance(self.terrain, TerrainFile) else None
 
 
 class Machines(_Strict):
@@ -356,7 +426,11 @@ class Mission(_Strict):
     base: BasePose
     machines: Machines = Field(default_factory=Machines)
     comms: CommsSpec = Field(default_factory=CommsSpec)
-    points: list[SamplePoint] = Field(min_length=1, description="sampling points")
+    points: list[SamplePoint] = Field(
+        min_length=1,
+        description="sampling points, inline; or `{file: samples.geojson | samples.csv | "
+        "samples.gpkg, layer?, depth_m?, soil?}` to read them from a GIS file (PointsFile)",
+    )
     service: ServiceTimes = Field(default_factory=ServiceTimes)
     safety: SafetySpec = Field(default_factory=SafetySpec)
     auger: AugerSpec = Field(default_factory=AugerSpec)
@@ -380,9 +454,21 @@ class Mission(_Strict):
         return len(self.auger.tool_slots_m) if self.mode == "onboard_auger" else None
 
 
+class _MissionFile(Mission):
+    """A sampling mission: site, base, machines, mode, points, service times, margins."""
+
+    # the file as written: points inline or from a GIS file (the loader reads the file)
+    model_config = ConfigDict(title="Mission")
+    points: Annotated[list[SamplePoint], Field(min_length=1)] | PointsFile = Field(  # type: ignore[assignment]
+        description="sampling points, inline; or `{file: samples.geojson | samples.csv | "
+        "samples.gpkg, layer?, depth_m?, soil?}` to read them from a GIS file (PointsFile)",
+    )
+
+
 def mission_json_schema() -> dict[str, JsonValue]:
-    """The JSON Schema of the mission file (draft 2020-12), from the pydantic models."""
-    schema: dict[str, JsonValue] = Mission.model_json_schema()
+    """The JSON Schema of the mission file (draft 2020-12), from the pydantic models: the file
+    as written (``points`` inline or a :class:`PointsFile`)."""
+    schema: dict[str, JsonValue] = _MissionFile.model_json_schema()
     schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"
     schema["$id"] = "https://example.invalid/planner/mission.schema.json"
     return schema

@@ -48,6 +48,7 @@ from planner.routing.vehicle_sim import (
 )
 
 __all__ = [
+    "LEG_CSV_COLUMNS",
     "Comms",
     "GeoPose",
     "LocalPose",
@@ -56,9 +57,80 @@ __all__ = [
     "Violation",
     "plan_route",
     "prepare_site",
+    "write_leg_csv",
 ]
 
 Comms = Literal["radio", "tether", "none"]
+
+LEG_CSV_COLUMNS = (
+    "t_s",
+    "s_m",
+    "x_m",
+    "y_m",
+    "yaw_rad",
+    "lon_deg",
+    "lat_deg",
+    "heading_deg",
+    "v_m_per_s",
+    "kappa_per_m",
+    "direction",
+    "limit",
+)
+"""Columns of every drive-leg CSV, one row per path sample: time from the leg's start (s),
+driven length (m), site-frame x east and y north (m) and yaw anticlockwise from east (rad),
+WGS84 lon/lat (deg), heading clockwise from north (deg), speed magnitude (m/s), steering
+curvature (1/m, left > 0), direction (+1 forward, -1 reverse) and the speed limit that binds
+(``top_speed``, ``power``, ``reverse``, ``lateral``, ``steering``, ``stop``)."""
+
+
+def write_leg_csv(
+    path: str | Path,
+    t_s: NDArray[np.float64],
+    s_m: NDArray[np.float64],
+    x_m: NDArray[np.float64],
+    y_m: NDArray[np.float64],
+    yaw_rad: NDArray[np.float64],
+    lon_deg: NDArray[np.float64],
+    lat_deg: NDArray[np.float64],
+    heading_deg: NDArray[np.float64],
+    v_m_per_s: NDArray[np.float64],
+    kappa_per_m: NDArray[np.float64],
+    direction: NDArray[np.float64],
+    limit: tuple[str, ...],
+) -> Path:
+    """Write a drive leg as CSV with the :data:`LEG_CSV_COLUMNS` (arrays of shape (N,) in
+    those units, in path order; ``t_s`` from the leg's start). A path whose first sample is
+    later than t = 0 (the vehicle stands while the steering is set) gets a first row at t = 0
+    at the same pose, standing, steering straight, so every leg CSV starts at t = 0."""
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    with p.open("w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(LEG_CSV_COLUMNS)
+
+        def row(k: int, t: float, s: float, v: float, kappa: float, lim: str) -> None:
+            w.writerow(
+                [
+                    f"{t:.3f}",
+                    f"{s:.3f}",
+                    f"{x_m[k]:.3f}",
+                    f"{y_m[k]:.3f}",
+                    f"{yaw_rad[k]:.6f}",
+                    f"{lon_deg[k]:.8f}",
+                    f"{lat_deg[k]:.8f}",
+                    f"{heading_deg[k]:.3f}",
+                    f"{v:.4f}",
+                    f"{kappa:.6f}",
+                    int(direction[k]),
+                    lim,
+                ]
+            )
+
+        if len(t_s) and t_s[0] > 0.0:
+            row(0, 0.0, float(s_m[0]), 0.0, 0.0, "stop")
+        for k in range(len(t_s)):
+            row(k, t_s[k], s_m[k], v_m_per_s[k], kappa_per_m[k], limit[k] if limit else "")
+    return p
 
 
 @dataclass(frozen=True)
@@ -212,44 +284,23 @@ class RouteResult:
         }
 
     def write_csv(self, path: str | Path) -> Path:
-        """One row per path sample: t_s, s_m, x_m, y_m, lon_deg, lat_deg, heading_deg,
-        v_m_per_s, kappa_per_m, direction, limit (the binding speed limit)."""
-        p = Path(path)
-        p.parent.mkdir(parents=True, exist_ok=True)
-        with p.open("w", newline="", encoding="utf-8") as fh:
-            w = csv.writer(fh)
-            w.writerow(
-                [
-                    "t_s",
-                    "s_m",
-                    "x_m",
-                    "y_m",
-                    "lon_deg",
-                    "lat_deg",
-                    "heading_deg",
-                    "v_m_per_s",
-                    "kappa_per_m",
-                    "direction",
-                    "limit",
-                ]
-            )
-            for k in range(len(self.s_m)):
-                w.writerow(
-                    [
-                        f"{self.t_s[k]:.3f}",
-                        f"{self.s_m[k]:.3f}",
-                        f"{self.x_m[k]:.3f}",
-                        f"{self.y_m[k]:.3f}",
-                        f"{self.lon_deg[k]:.8f}",
-                        f"{self.lat_deg[k]:.8f}",
-                        f"{self.heading_deg[k]:.3f}",
-                        f"{self.v_m_per_s[k]:.4f}",
-                        f"{self.kappa_per_m[k]:.6f}",
-                        int(self.direction[k]),
-                        self.binding[k],
-                    ]
-                )
-        return p
+        """One row per path sample with the :data:`LEG_CSV_COLUMNS`, from t = 0 (the leg's
+        start; :func:`write_leg_csv`)."""
+        return write_leg_csv(
+            path,
+            self.t_s,
+            self.s_m,
+            self.x_m,
+            self.y_m,
+            self.yaw_rad,
+            self.lon_deg,
+            self.lat_deg,
+            self.heading_deg,
+            self.v_m_per_s,
+            self.kappa_per_m,
+            self.direction,
+            self.binding,
+        )
 
 
 def _to_local(ctx: SiteContext, pose: GeoPose | LocalPose) -> tuple[LocalPose, GeoPose]:

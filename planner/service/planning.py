@@ -32,7 +32,6 @@ __all__ = [
     "check_mission",
     "die_with_parent",
     "model_answer",
-    "plan_geojson",
     "route_answer",
     "run_mission",
     "run_packed_mission",
@@ -43,9 +42,31 @@ __all__ = [
 
 MISSION_FILE = "mission.yaml"
 _PR_SET_PDEATHSIG = 1
-_PROGRESS = {"scheduling": 0.15, "arm moves": 0.25, "routing": 0.35}
-"""Fraction of a mission done when plan_mission reports each stage (coarse: routing and the
-arm moves take most of the time)."""
+_PROGRESS = {"scheduling": (0.15, 0.15), "arm moves": (0.2, 0.5), "routing": (0.5, 0.85)}
+"""Fraction of a mission done over each stage plan_mission reports, from its start to the
+last of its counted items (legs routed, distinct arm moves planned): routing and the arm moves
+take most of the time. The arm moves finish after the routing when worker processes plan them;
+the fraction never goes back."""
+
+
+class _JobProgress:
+    """``plan_mission``'s progress (:class:`planner.mission.plan.Progress`) as the job's
+    ``progress(fraction, stage)``, monotone, and only when it moves by 1 % or the stage
+    changes (each report is a database write)."""
+
+    def __init__(self, say: Callable[[float, str], None]) -> None:
+        self.say = say
+        self.fraction = 0.0
+        self.stage = ""
+
+    def __call__(self, stage: str, done: int | None = None, total: int | None = None) -> None:
+        lo, hi = _PROGRESS.get(stage, (0.3, 0.3))
+        frac = lo + (hi - lo) * done / total if done is not None and total else lo
+        frac = max(self.fraction, frac)
+        if stage == self.stage and frac < self.fraction + 0.01:
+            return
+        self.fraction, self.stage = frac, stage
+        self.say(frac, stage if total is None else f"{stage} ({done}/{total})")
 
 
 def warm() -> None:
@@ -372,15 +393,6 @@ class _cwd:
 # --------------------------------------------------------------------------- missions
 
 
-def plan_geojson(plan: MissionPlan) -> dict[str, Any]:
-    """plan.geojson of a mission plan (:func:`planner.gis.geojson_out.plan_geojson` of
-    :func:`planner.mission.geo.plan_geometry`: legs, stops, samples, zones, radio range)."""
-    from planner.gis.geojson_out import plan_geojson as geojson_of
-    from planner.mission.geo import plan_geometry
-
-    return geojson_of(plan_geometry(plan))
-
-
 def _summary(plan: MissionPlan) -> str:
     verdict = (
         "feasible, verified"
@@ -426,14 +438,9 @@ def run_mission(
         with _cwd(input_dir):
             say(0.05, "preparing")
             mission = load_mission(input_dir / MISSION_FILE)
-            plan = plan_mission(
-                mission,
-                progress=lambda msg: say(_PROGRESS.get(msg, 0.3), msg),
-                workers=workers,
-            )
+            plan = plan_mission(mission, progress=_JobProgress(say), workers=workers)
             say(0.9, "writing outputs")
-            out = write_outputs(plan, attempt_dir / "out")
-            _write_atomic(out / "plan.geojson", _json_bytes(plan_geojson(plan)))
+            write_outputs(plan, attempt_dir / "out")  # plan.geojson included
         outcome = {
             "feasible": bool(plan.feasible),
             "verified": bool(plan.verified),
