@@ -13,7 +13,10 @@ from planner.mission.legs import Route
 from planner.mission.prepare import Pose, Prepared
 from planner.routing.route import write_leg_csv
 
-_EMPTY = field(default_factory=lambda: np.zeros(0))
+
+def _empty() -> np.ndarray:
+    return np.zeros(0)
+
 
 
 @dataclass(frozen=True)
@@ -35,9 +38,9 @@ class StraightRoute:
     violations: tuple[Violation, ...] = ()
     binding: tuple[str, ...] = ()
     stopped_by: str = "direct"
-    lon_deg: np.ndarray = _EMPTY
-    lat_deg: np.ndarray = _EMPTY
-    heading_deg: np.ndarray = _EMPTY
+    lon_deg: np.ndarray = field(default_factory=_empty)
+    lat_deg: np.ndarray = field(default_factory=_empty)
+    heading_deg: np.ndarray = field(default_factory=_empty)
 
     def write_csv(self, path: str | Path) -> Path:
         n = len(self.x_m)
