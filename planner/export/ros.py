@@ -21,6 +21,7 @@ The bag holds, on ``/<arm>/joint_trajectory``, one JointTrajectory message (stam
 from __future__ import annotations
 
 import json
+import math
 import shutil
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -140,15 +141,50 @@ def joint_trajectory_dict(traj: RosTrajectory, stride: int = 1) -> dict[str, Any
     }
 
 
+def _yaml_float(v: float) -> str:
+    # YAML 1.1 (PyYAML, ROS's launch tools) reads a float only with a dot: 1e-05 -> 1.0e-05
+    if not math.isfinite(v):
+        return ".nan" if math.isnan(v) else (".inf" if v > 0 else "-.inf")
+    text = repr(v)
+    if "." not in text:
+        text = text.replace("e", ".0e") if "e" in text else text + ".0"
+    return text
+
+
+def _yaml_text(doc: dict[str, Any]) -> str:
+    """:func:`joint_trajectory_dict`'s document as block YAML with flow lists, written directly:
+    ``yaml.safe_dump`` takes minutes on a mission's 1 kHz moves; this reads back equal."""
+
+    def flow(values: Sequence[float]) -> str:
+        return "[" + ", ".join(_yaml_float(v) for v in values) + "]"
+
+    head = doc["header"]
+    lines = [
+        "header:",
+        f"  stamp: {{sec: {head['stamp']['sec']}, nanosec: {head['stamp']['nanosec']}}}",
+        f"  frame_id: {json.dumps(head['frame_id'])}",
+        "joint_names: [" + ", ".join(json.dumps(n) for n in doc["joint_names"]) + "]",
+        "points:" if doc["points"] else "points: []",
+    ]
+    for pt in doc["points"]:
+        t = pt["time_from_start"]
+        lines += [
+            f"- positions: {flow(pt['positions'])}",
+            f"  velocities: {flow(pt['velocities'])}",
+            f"  accelerations: {flow(pt['accelerations'])}",
+            f"  effort: {flow(pt['effort'])}",
+            f"  time_from_start: {{sec: {t['sec']}, nanosec: {t['nanosec']}}}",
+        ]
+    return "\n".join(lines) + "\n"
+
+
 def write_joint_trajectory(traj: RosTrajectory, path: str | Path, stride: int = 1) -> Path:
     """Write :func:`joint_trajectory_dict` as YAML (``.yaml``/``.yml``, loadable by
     ``ros2 topic pub --yaml`` style tools) or JSON (any other suffix), atomically."""
     p = Path(path)
     doc = joint_trajectory_dict(traj, stride)
     if p.suffix.lower() in (".yaml", ".yml"):
-        import yaml
-
-        text = yaml.safe_dump(doc, sort_keys=False, default_flow_style=None, width=120)
+        text = _yaml_text(doc)
     else:
         text = json.dumps(doc, indent=1) + "\n"
     p.parent.mkdir(parents=True, exist_ok=True)

@@ -22,7 +22,12 @@ from planner.mission.legs import LegPlan
 from planner.mission.plan import MissionPlan
 from planner.routing.route import write_leg_csv
 
-__all__ = ["write_outputs", "write_trajectories"]
+__all__ = ["ROS_STRIDE", "write_outputs", "write_trajectories"]
+
+ROS_STRIDE = 10
+"""Every 10th sample of a move's 1 kHz trajectory (and its last) goes to its ROS YAML: 100 Hz
+waypoints, each with position, velocity and acceleration, which joint_trajectory_controller's
+quintic interpolation follows within the planned motion; the 1 kHz samples are in the CSV."""
 
 
 def write_outputs(plan: MissionPlan, out_dir: Path, report: bool = True) -> Path:
@@ -61,15 +66,17 @@ def write_outputs(plan: MissionPlan, out_dir: Path, report: bool = True) -> Path
 
 
 def write_trajectories(plan: MissionPlan, folder: Path) -> None:
-    """``move_<key>.csv`` and ``move_<key>.ros.yaml`` (a ``trajectory_msgs/JointTrajectory``,
-    :mod:`planner.export.ros`) for each distinct arm move and ``leg_<index>.csv`` for each leg,
+    """``move_<key>.csv`` (1 kHz) and ``move_<key>.ros.yaml`` (a
+    ``trajectory_msgs/JointTrajectory`` at 100 Hz, :data:`ROS_STRIDE`; :mod:`planner.export.ros`)
+    for each distinct arm move and ``leg_<index>.csv`` for each leg,
     into ``folder`` (created)."""
     folder.mkdir(parents=True, exist_ok=True)
     arm = plan.prepared.arm if plan.prepared is not None else None
     for key, mv in plan.moves.items():
         mv.result.write_csv(folder / f"move_{key}.csv")
         if arm is not None:
-            write_joint_trajectory(ros_trajectory(mv.result, arm), folder / f"move_{key}.ros.yaml")
+            traj = ros_trajectory(mv.result, arm)
+            write_joint_trajectory(traj, folder / f"move_{key}.ros.yaml", stride=ROS_STRIDE)
     for leg in plan.legs:
         _write_leg_csv(plan, leg, folder / f"leg_{leg.index:03d}.csv")
 
