@@ -18,7 +18,6 @@ def _empty() -> np.ndarray:
     return np.zeros(0)
 
 
-
 @dataclass(frozen=True)
 class StraightRoute:
     """A route along the straight line at 2 m/s (test double: routing has its own tests).
