@@ -9,6 +9,7 @@ document rewritten to point at copies in a folder of its own::
     site/map/<name>.geojson      the site map (inline: site/map/site.geojson)
     site/terrain/<name>.asc|.tif the DEM, with the .prj beside an ESRI ASCII grid
     machines/<k>_<name>.yaml     machine files, with their ``extends`` chains (rewritten)
+    points/<name>                a ``points: {file}`` GIS file (a shapefile with its parts)
 
 The staged files go with the job (to a Dask worker too), so a job re-run after a restart plans
 exactly what was accepted, and the digest of the files identifies identical submissions.
@@ -43,6 +44,7 @@ __all__ = [
     "readable",
     "stage_machine",
     "stage_mission",
+    "stage_points",
     "stage_site",
     "write_staged",
 ]
@@ -202,21 +204,9 @@ def stage_site(
         raise InputError(f"{field}.map: give a path in the data root or a GeoJSON object")
     t = site.get("terrain")
     if isinstance(t, str):
-        p, data = read_confined(t, data_root, f"{field}.terrain")
-        rel = f"site/terrain/{_name(p)}"
-        files[rel] = data
-        out["terrain"] = rel
-        note_ref(files, rel, t)
-        prj_text = str(PurePosixPath(t).with_suffix(".prj"))
-        if p.suffix.lower() == ".asc":
-            # the grid's CRS lives beside it; optional (rasterio then says there is none)
-            try:
-                pp = confine(prj_text, data_root, f"{field}.terrain (.prj)")
-            except PathRefused:
-                pp = None
-            if pp is not None:
-                _, prj = read_confined(prj_text, data_root, f"{field}.terrain (.prj)")
-                files[f"site/terrain/{p.stem}.prj"] = prj
+        out["terrain"] = _stage_dem(t, data_root, files, f"{field}.terrain")
+    elif isinstance(t, dict) and isinstance(t.get("file"), str):  # {file, vertical_unit}
+        out["terrain"] = {**t, "file": _stage_dem(t["file"], data_root, files, f"{field}.terrain")}
     elif isinstance(t, dict):
         if "esri_ascii" in t:
             files["site/terrain/terrain.asc"] = str(t["esri_ascii"]).encode()
@@ -238,6 +228,55 @@ def stage_site(
     elif t is not None:
         raise InputError(f"{field}.terrain: give a path in the data root or an inline raster")
     return out
+
+
+def _stage_dem(t: str, data_root: Path | None, files: dict[str, bytes], field: str) -> str:
+    """Stage a DEM file (and the ``.prj`` beside an ESRI ASCII grid); its staged path."""
+    p, data = read_confined(t, data_root, field)
+    rel = f"site/terrain/{_name(p)}"
+    files[rel] = data
+    note_ref(files, rel, t)
+    prj_text = str(PurePosixPath(t).with_suffix(".prj"))
+    if p.suffix.lower() == ".asc":
+        # the grid's CRS lives beside it; optional (rasterio then says there is none)
+        try:
+            pp = confine(prj_text, data_root, f"{field} (.prj)")
+        except PathRefused:
+            pp = None
+        if pp is not None:
+            _, prj = read_confined(prj_text, data_root, f"{field} (.prj)")
+            files[f"site/terrain/{p.stem}.prj"] = prj
+    return rel
+
+
+_SHAPEFILE_PARTS = (".shx", ".dbf", ".prj", ".cpg")
+"""Files a shapefile's ``.shp`` needs beside it (``.shx``, ``.dbf``) or may have."""
+
+
+def stage_points(spec: Any, data_root: Path | None, files: dict[str, bytes]) -> Any:
+    """Stage a mission's ``points: {file: ...}`` (a shapefile with its parts); inline points
+    stay. Returns the staged ``points``.
+
+    Raises:
+        PathRefused: a path refused.
+    """
+    if not (isinstance(spec, dict) and isinstance(spec.get("file"), str)):
+        return spec
+    f = spec["file"]
+    p, data = read_confined(f, data_root, "points.file")
+    rel = f"points/{_name(p)}"
+    files[rel] = data
+    note_ref(files, rel, f)
+    if p.suffix.lower() == ".shp":
+        for suffix in _SHAPEFILE_PARTS:
+            part = str(PurePosixPath(f).with_suffix(suffix))
+            try:
+                confine(part, data_root, f"points.file ({suffix})")
+            except PathRefused:
+                continue  # missing: the reader names what the shapefile lacks
+            _, extra = read_confined(part, data_root, f"points.file ({suffix})")
+            files[f"points/{p.stem}{suffix}"] = extra
+    return {**spec, "file": rel}
 
 
 def stage_machine(
@@ -285,6 +324,8 @@ def stage_mission(body: bytes, content_type: str, data_root: Path | None) -> Sta
     files: dict[str, bytes] = {}
     if "site" in doc:
         doc["site"] = stage_site(doc["site"], data_root, files)
+    if "points" in doc:
+        doc["points"] = stage_points(doc["points"], data_root, files)
     machines = doc.get("machines")
     if isinstance(machines, dict):
         machines = dict(machines)
