@@ -207,8 +207,10 @@ class MeritRecord(_Record):
 
 
 class PlanDocument(_Record):
-    """plan.json: the verdict of a mission plan, its trips, samples, legs, stops, activities,
-    distinct arm moves and violations."""
+    """plan.json: the verdict of a mission plan, its figures of merit, trips, samples, legs,
+    stops, activities, distinct arm moves and violations."""
+
+    _omit_if_none: ClassVar[tuple[str, ...]] = ("figures_of_merit",)
 
     mission: str = Field(description="mission name")
     mode: str = Field(description="`onboard_auger` or `trailer_ablation`")
@@ -222,8 +224,10 @@ class PlanDocument(_Record):
     binding_where: str = Field(description="where it binds, and its share of the mission time")
     schedule_method: str | None = Field(description="`exact`, `heuristic` or `brute_force`")
     estimated_cost_s: MaybeFloat = Field(description="the schedule's estimated cost, s")
-    figures_of_merit: MeritRecord = Field(
-        description="samples per hour and the time by activity kind"
+    figures_of_merit: MeritRecord | None = Field(
+        default=None,
+        description="samples per hour and the time by activity kind (every plan has them; "
+        "absent only in plan.json files written before they existed)",
     )
     trips: list[TripRecord] = Field(description="the trips, in order")
     samples: list[SampleRecord] = Field(description="the samples, in mission time order")

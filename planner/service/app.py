@@ -178,7 +178,8 @@ Authorized = Annotated[Any, Depends(_BEARER)]
 """The bearer scheme, declared for OpenAPI (and /docs' Authorize button); the check itself is
 :class:`~planner.service.auth.Guard`'s, before the body is read."""
 
-_TRAJ_NAME = re.compile(r"^[A-Za-z0-9_.-]{1,200}\.csv$")
+_TRAJ_NAME = re.compile(r"^[A-Za-z0-9_.-]{1,200}\.(csv|ros\.yaml)$")
+"""A file of a plan's ``trajectories/``: CSV, or an arm move's ROS 2 JointTrajectory YAML."""
 _JOB_ID = re.compile(r"^[0-9a-f]{32}$")
 
 
@@ -514,17 +515,24 @@ def create_app(cfg: ServiceConfig) -> Any:
 
     @app.get("/v1/jobs/{job_id}/trajectories/", tags=["jobs"], summary="the trajectory files")
     async def trajectories(job_id: str, _t: Authorized) -> dict[str, Any]:
-        """The names of the job's trajectory CSVs (arm moves and drive legs)."""
+        """The names of the job's trajectory files: CSVs (arm moves and drive legs) and the arm
+        moves' ROS 2 JointTrajectory YAML."""
         folder = _result_file(job_id, "plan.json").parent / "trajectories"
-        names = sorted(p.name for p in folder.glob("*.csv")) if folder.is_dir() else []
+        names = (
+            sorted(p.name for p in folder.iterdir() if _TRAJ_NAME.match(p.name))
+            if folder.is_dir()
+            else []
+        )
         return {"trajectories": names}
 
-    @app.get("/v1/jobs/{job_id}/trajectories/{name}", tags=["jobs"], summary="one trajectory CSV")
+    @app.get("/v1/jobs/{job_id}/trajectories/{name}", tags=["jobs"], summary="one trajectory file")
     async def trajectory_csv(job_id: str, name: str, _t: Authorized) -> FileResponse:
-        """One CSV of ``trajectories/`` (1 kHz arm moves, drive legs)."""
+        """One file of ``trajectories/`` (CSV: 1 kHz arm moves, drive legs; ``.ros.yaml``: an
+        arm move as a ROS 2 JointTrajectory)."""
         if not _TRAJ_NAME.match(name):
             raise StarletteHTTPException(400, f"{name!r} is not a trajectory file name")
-        return FileResponse(_result_file(job_id, f"trajectories/{name}"), media_type="text/csv")
+        kind = "application/yaml" if name.endswith(".yaml") else "text/csv"
+        return FileResponse(_result_file(job_id, f"trajectories/{name}"), media_type=kind)
 
     # the guard inside CORS: a preflight carries no token
     guarded: Any = Guard(app, cfg.token, cfg.max_body_bytes)
