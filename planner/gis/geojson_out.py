@@ -207,6 +207,7 @@ def _leg_feature(leg: LegLine, layer: str) -> dict[str, Any]:
         {"type": "LineString", "coordinates": [_pt(p) for p in leg.lonlat]},
         {
             "layer": layer,
+            "kind": layer,
             "name": leg.leg,
             "trip": int(leg.trip),
             "duration_s": _num(leg.duration_s),
@@ -220,7 +221,9 @@ def _leg_feature(leg: LegLine, layer: str) -> dict[str, Any]:
 
 def plan_geojson(geom: PlanGeometry) -> dict[str, Any]:
     """The GeoJSON FeatureCollection of ``geom``: zones first (drawn underneath), then the
-    radio range, legs, tracked paths, stops and samples.
+    radio range, legs, tracked paths, stops and samples. Every feature has ``layer`` (``zone``,
+    ``radio_range``, ``leg``, ``tracked``, ``stop``, ``sample``) and ``kind`` (what it is: the
+    zone's kind, ``radio`` or ``tether``, else the layer's name).
 
     Raises:
         ValueError: a leg with fewer than 2 points or a non-positive radio radius (a bug in the
@@ -261,6 +264,7 @@ def plan_geojson(geom: PlanGeometry) -> dict[str, Any]:
                 {"type": "Point", "coordinates": _pt((s.lon_deg, s.lat_deg))},
                 {
                     "layer": "stop",
+                    "kind": "stop",
                     "name": s.name,
                     "trip": int(s.trip),
                     "heading_deg": _num(s.heading_deg),
@@ -276,6 +280,7 @@ def plan_geojson(geom: PlanGeometry) -> dict[str, Any]:
                 {"type": "Point", "coordinates": _pt((p.lon_deg, p.lat_deg))},
                 {
                     "layer": "sample",
+                    "kind": "sample",
                     "name": p.id,
                     "trip": p.trip,
                     "depth_m": _num(p.depth_m),
