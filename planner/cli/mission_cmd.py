@@ -12,6 +12,10 @@ from planner.cli.progress import StageProgress
 from planner.data import example_mission
 from planner.mission import MissionPlan, load_mission, plan_mission, prepare_mission, write_outputs
 from planner.mission.merit import figures_of_merit_of
+from planner.mission.messages import naming_mission_file
+from planner.mission.reach import comms_unreachable
+from planner.outputs import check_output_dir
+from planner.procs import stop_workers_on_signals
 
 __all__ = ["DEMO_MISSION", "DEMO_OUT", "demo_mission", "register", "summary_json"]
 
@@ -27,15 +31,28 @@ def _summary(plan: MissionPlan, out: Path) -> str:
         if plan.verified
         else ("feasible, NOT fully verified" if plan.feasible else "NOT feasible")
     )
-    wall = plan.stage_time_s.get("total", float("nan"))
+    if not plan.feasible and plan.violations:  # the headline names the cause
+        verdict = f"NOT feasible: {plan.violations[0].message}"
+    wall = plan.stage_time_s.get("total")
     lines = [
         f"{plan.mission.name}: {verdict}; {plan.total_duration_s:.0f} s "
         f"({plan.total_duration_s / 60.0:.1f} min), {len(plan.trips)} trips, "
         f"{len(plan.samples)} samples; binding: {plan.binding_constraint} ({plan.binding_where})",
-        f"planned in {wall:.1f} s ({plan.cache.get('misses', 0)} distinct arm moves, "
-        f"{plan.cache.get('hits', 0)} reused)",
     ]
     lines.insert(1, figures_of_merit_of(plan).headline())
+    if wall is not None:
+        lines.append(
+            f"planned in {wall:.1f} s ({plan.cache.get('misses', 0)} distinct arm moves, "
+            f"{plan.cache.get('hits', 0)} reused)"
+        )
+    # "time_budget": the search stopped on the wall clock, so the leg may differ run to run
+    capped = [leg.index for leg in plan.legs if leg.route and leg.route.stopped_by == "time_budget"]
+    if capped:  # the plan may then depend on the machine's load
+        lines.append(
+            f"note: the route search of leg(s) {', '.join(map(str, capped))} stopped on the "
+            "wall-clock cap planning.route_time_budget_s, not on its iteration cap: "
+            "these legs can differ from run to run (remove the cap to make them repeatable)"
+        )
     for v in plan.violations[:10]:
         lines.append(f"  {v.constraint} at {v.where}: {v.message}")
     if len(plan.violations) > 10:
@@ -71,6 +88,7 @@ def demo_mission(
     workers: int | None = None,
     figures: Path | None = None,
     json_out: Path | None = None,
+    force: bool = False,
 ) -> MissionPlan:
     """Plan the bundled auger mission (``missions/auger_3x3.yaml``), write its outputs to
     ``out_dir``, the report's figures as PNG to ``figures`` (default ``out_dir/figures``) and
@@ -78,8 +96,10 @@ def demo_mission(
     from planner.mission.figures import write_figures
 
     mission = load_mission(example_mission(DEMO_MISSION))
-    plan = plan_mission(mission, workers=workers)
-    write_outputs(plan, Path(out_dir))
+    check_output_dir(Path(out_dir), "plan", force)  # refused before planning, not after
+    with stop_workers_on_signals():
+        plan = plan_mission(mission, workers=workers)
+        write_outputs(plan, Path(out_dir), force=force)
     pngs = write_figures(plan, figures if figures is not None else Path(out_dir) / "figures")
     emit_json({**summary_json(plan, Path(out_dir)), "figures": [str(p) for p in pngs]}, json_out)
     say(_summary(plan, Path(out_dir)), json_out)
@@ -88,6 +108,11 @@ def demo_mission(
 
 
 _WORKERS_HELP = "processes planning arm moves, this one included (default: one per CPU, ≤ 4)"
+_OUT_HELP = (
+    "output folder: new, empty, or an earlier plan output (only the files planner wrote there "
+    "are replaced)"
+)
+_FORCE_HELP = "write into a non-empty folder that is not a plan output (no file in it is removed)"
 
 
 def register(app: typer.Typer) -> None:
@@ -97,7 +122,7 @@ def register(app: typer.Typer) -> None:
     @cli_errors
     def plan_cmd(
         mission_file: Annotated[Path, typer.Argument(help="mission YAML file")],
-        out: Annotated[Path, typer.Option("--out", help="output folder (replaced whole)")],
+        out: Annotated[Path, typer.Option("--out", help=_OUT_HELP)],
         seed: Annotated[int | None, typer.Option("--seed", help="override planning.seed")] = None,
         no_report: Annotated[bool, typer.Option("--no-report", help="skip report.html")] = False,
         workers: Annotated[int | None, typer.Option("--workers", help=_WORKERS_HELP)] = None,
@@ -105,18 +130,25 @@ def register(app: typer.Typer) -> None:
         no_progress: Annotated[
             bool, typer.Option("--no-progress", help="no progress display on stderr")
         ] = False,
+        force: Annotated[bool, typer.Option("--force", help=_FORCE_HELP)] = False,
     ) -> None:
         """Plan a mission: plan.json, trajectories/ and report.html in OUT.
 
         Exit 0 feasible, 1 not feasible (plan.json says where and why), 2 bad input.
         """
         overrides = {"planning.seed": seed} if seed is not None else None
-        mission = load_mission(mission_file, overrides)
+        check_output_dir(out, "plan", force)  # refused before planning, not after
         show = not no_progress and not is_stdout(json_out)
-        with StageProgress(mission.name, enabled=show) as bar:
-            plan = plan_mission(mission, progress=bar, workers=workers)
-            bar("writing outputs")
-            write_outputs(plan, out, report=not no_report)
+        try:
+            with naming_mission_file(mission_file), stop_workers_on_signals():
+                mission = load_mission(mission_file, overrides)
+                with StageProgress(mission.name, enabled=show) as bar:
+                    plan = plan_mission(mission, progress=bar, workers=workers)
+                    bar("writing outputs")
+                    write_outputs(plan, out, report=not no_report, force=force)
+        except KeyboardInterrupt:  # Ctrl-C: the workers are stopped, nothing half written
+            typer.echo(f"interrupted: {out} is as it was before", err=True)
+            raise typer.Exit(130) from None
         emit_json(summary_json(plan, out), json_out)
         say(_summary(plan, out), json_out)
         if not plan.feasible:
@@ -129,8 +161,9 @@ def register(app: typer.Typer) -> None:
         json_out: JsonOption = None,
     ) -> None:
         """Validate a mission file (schema, site, points, machines) without planning."""
-        mission = load_mission(mission_file)
-        prep = prepare_mission(mission)
+        with naming_mission_file(mission_file):
+            mission = load_mission(mission_file)
+            prep = prepare_mission(mission)
         no_stop = [s.point_id for s in prep.stops if not s.candidates]
         emit_json(
             {
@@ -150,22 +183,27 @@ def register(app: typer.Typer) -> None:
             f"{len(mission.points)} points, arm {prep.arm.name}, vehicle {prep.vehicle.name}",
             json_out,
         )
+        far = comms_unreachable(prep)
+        for u in far:
+            typer.echo(f"warning: {u.message}", err=True)
         if no_stop:
             say(f"warning: no valid vehicle stop for points {', '.join(no_stop)}", err=True)
+        if no_stop or far:
             raise typer.Exit(EXIT_INFEASIBLE)
 
     @app.command("demo")
     @cli_errors
     def demo_cmd(
-        out: Annotated[Path, typer.Option("--out", help="output folder")] = DEMO_OUT,
+        out: Annotated[Path, typer.Option("--out", help=_OUT_HELP)] = DEMO_OUT,
         workers: Annotated[int | None, typer.Option("--workers", help=_WORKERS_HELP)] = None,
         figures: Annotated[
             Path | None,
             typer.Option("--figures", help="folder for the PNG figures (default OUT/figures)"),
         ] = None,
         json_out: JsonOption = None,
+        force: Annotated[bool, typer.Option("--force", help=_FORCE_HELP)] = False,
     ) -> None:
         """Plan the bundled 9-sample auger mission into out/demo/ and summarise it."""
-        plan = demo_mission(out, workers, figures, json_out)
+        plan = demo_mission(out, workers, figures, json_out, force)
         if not plan.feasible:
             raise typer.Exit(EXIT_INFEASIBLE)

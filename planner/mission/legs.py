@@ -286,6 +286,7 @@ def default_router(prep: Prepared, ctx: SiteContext) -> Router:
     """``planner.routing.plan_route`` over ``ctx`` with the mission's settings, and the retry
     policy below."""
     m = prep.mission
+    budget = m.planning.route_time_budget_s  # None: no wall-clock cap
 
     def route(p: Prepared, a: Pose, b: Pose) -> Route:
         # A leg that finds no route, or whose tracking simulation fails, is planned again with
@@ -303,7 +304,8 @@ def default_router(prep: Prepared, ctx: SiteContext) -> Router:
                 comms=m.comms.kind,
                 payload_kg=m.machines.vehicle_payload_kg,
                 margin_m=m.safety.obstacle_margin_m,
-                time_budget_s=m.planning.route_time_budget_s * 2**attempt,
+                # no wall-clock cap unless the user set one: the iteration cap decides
+                time_budget_s=None if budget is None else budget * 2**attempt,
                 max_iterations=m.planning.route_max_iterations * 2**attempt,
                 seed=m.planning.seed + 1 + 1000 * attempt,
                 simulate=m.planning.verify,

@@ -1,6 +1,6 @@
 """Writing a plan: ``plan.json``, ``plan.geojson`` (legs, stops, samples, zones, radio range for
 QGIS), ``trajectories/`` (per distinct arm move a CSV and a ROS 2 JointTrajectory YAML, per leg
-a CSV) and ``report.html``, replacing the output folder whole or not at all.
+a CSV) and ``report.html``, into an output folder the tool owns (:mod:`planner.outputs`).
 
 Columns of the CSVs (units in the names): legs :data:`planner.routing.route.LEG_CSV_COLUMNS`
 (the same for every leg, from t = 0); arm moves ``time_s, q1..qn, qd1..qdn, qdd1..qddn,
@@ -8,8 +8,6 @@ V1..Vn`` (:meth:`planner.trajectory.result.MoveResult.write_csv`)."""
 
 from __future__ import annotations
 
-import shutil
-import time
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +18,7 @@ from planner.jsonio import write_json
 from planner.mission.geo import plan_geometry
 from planner.mission.legs import LegPlan
 from planner.mission.plan import MissionPlan
+from planner.outputs import publish_dir
 from planner.routing.route import write_leg_csv
 
 __all__ = ["ROS_STRIDE", "write_outputs", "write_trajectories"]
@@ -30,21 +29,23 @@ waypoints, each with position, velocity and acceleration, which joint_trajectory
 quintic interpolation follows within the planned motion; the 1 kHz samples are in the CSV."""
 
 
-def write_outputs(plan: MissionPlan, out_dir: Path, report: bool = True) -> Path:
+def write_outputs(
+    plan: MissionPlan, out_dir: Path, report: bool = True, force: bool = False
+) -> Path:
     """Write ``plan.json``, ``plan.geojson``, ``trajectories/`` and (``report``)
     ``report.html`` to ``out_dir``.
 
-    Everything goes to a temporary folder beside ``out_dir`` first, which then replaces
-    ``out_dir`` in two renames; an earlier output is never left half overwritten (if writing
-    fails, the old folder is untouched and the temporary one removed). Returns ``out_dir``.
+    Through :func:`planner.outputs.publish_dir`: everything is written to a temporary folder
+    beside ``out_dir`` first, then published; only files an earlier plan output wrote (its
+    marker lists them) are replaced or removed, a non-empty folder that is not a plan output
+    is refused unless ``force`` (and even then no file in it is removed or overwritten).
+    Returns ``out_dir``.
+
+    Raises:
+        planner.outputs.OutputFolderError: ``out_dir`` is a file, or a foreign folder.
     """
-    out_dir = Path(out_dir)
-    parent = out_dir.resolve().parent
-    parent.mkdir(parents=True, exist_ok=True)
-    tmp = parent / f".{out_dir.name}.tmp-{time.time_ns()}"
-    old = parent / f".{out_dir.name}.old-{time.time_ns()}"
-    try:
-        tmp.mkdir()
+
+    def write(tmp: Path) -> None:
         write_trajectories(plan, tmp / "trajectories")
         write_json(plan.to_json(), tmp / "plan.json")
         write_plan_geojson(plan_geometry(plan), tmp / "plan.geojson")
@@ -53,16 +54,9 @@ def write_outputs(plan: MissionPlan, out_dir: Path, report: bool = True) -> Path
             from planner.mission.report import write_report
 
             write_report(plan, tmp / "report.html")
-        if out_dir.exists():
-            out_dir.rename(old)
-        tmp.rename(out_dir)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        if old.exists() and not out_dir.exists():
-            old.rename(out_dir)
-        raise
-    shutil.rmtree(old, ignore_errors=True)
-    return out_dir
+
+    publish_dir(Path(out_dir), "plan", write, force=force)
+    return Path(out_dir)
 
 
 def write_trajectories(plan: MissionPlan, folder: Path) -> None:

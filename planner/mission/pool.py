@@ -12,6 +12,7 @@ import os
 from concurrent.futures import ProcessPoolExecutor
 
 from planner.mission.cycle import MoveCache, MoveRequest
+from planner.procs import die_with_parent, track_pool
 
 __all__ = ["MAX_DEFAULT_WORKERS", "default_workers", "move_pool"]
 
@@ -59,4 +60,12 @@ def move_pool(
         return None
     for name in _PRELOAD:
         importlib.import_module(name)
-    return ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context("fork"))
+    # the workers end with this process, however it ends (killed, SIGTERM, Ctrl-C)
+    return track_pool(
+        ProcessPoolExecutor(
+            max_workers=n,
+            mp_context=mp.get_context("fork"),
+            initializer=die_with_parent,
+            initargs=(os.getpid(),),
+        )
+    )
