@@ -33,11 +33,11 @@ ALLOWED: dict[str, set[str]] = {
     "routing": {"errors", "data", "yamlio", "gis", "machines", "dynamics"},
     "export": {"errors", "data", "machines", "dynamics", "trajectory"},
     "mission": {"errors", "data", "jsonio", "yamlio", "outputs", "procs", "gis", "machines",
-                "dynamics", "trajectory", "routing"},
+                "dynamics", "trajectory", "routing", "export"},
     "batch": {"errors", "data", "jsonio", "yamlio", "outputs", "procs", "gis", "machines",
-              "dynamics", "sim", "trajectory", "routing", "mission"},
+              "dynamics", "sim", "trajectory", "routing", "export", "mission"},
     "service": {"errors", "data", "jsonio", "yamlio", "outputs", "procs", "gis", "machines",
-                "dynamics", "trajectory", "routing", "mission", "batch"},
+                "dynamics", "trajectory", "routing", "export", "mission", "batch"},
     "ident": {"errors", "data", "jsonio", "yamlio", "machines", "dynamics", "sim", "trajectory"},
 }  # fmt: skip
 KNOWN_EXCEPTIONS: set[tuple[str, str]] = set()

@@ -208,6 +208,7 @@ def _leg_feature(leg: LegLine, layer: str) -> dict[str, JsonValue]:
         {"type": "LineString", "coordinates": [_pt(p) for p in leg.lonlat]},
         {
             "layer": layer,
+            "kind": layer,
             "name": leg.leg,
             "trip": int(leg.trip),
             "duration_s": _num(leg.duration_s),
@@ -221,7 +222,9 @@ def _leg_feature(leg: LegLine, layer: str) -> dict[str, JsonValue]:
 
 def plan_geojson(geom: PlanGeometry) -> dict[str, JsonValue]:
     """The GeoJSON FeatureCollection of ``geom``: zones first (drawn underneath), then the
-    radio range, legs, tracked paths, stops and samples.
+    radio range, legs, tracked paths, stops and samples. Every feature has ``layer`` (``zone``,
+    ``radio_range``, ``leg``, ``tracked``, ``stop``, ``sample``) and ``kind`` (what it is: the
+    zone's kind, ``radio`` or ``tether``, else the layer's name).
 
     Raises:
         ValueError: a leg with fewer than 2 points or a non-positive radio radius (a bug in the
@@ -264,6 +267,7 @@ def plan_geojson(geom: PlanGeometry) -> dict[str, JsonValue]:
                 {"type": "Point", "coordinates": _pt((s.lon_deg, s.lat_deg))},
                 {
                     "layer": "stop",
+                    "kind": "stop",
                     "name": s.name,
                     "trip": int(s.trip),
                     "heading_deg": _num(s.heading_deg),
@@ -279,6 +283,7 @@ def plan_geojson(geom: PlanGeometry) -> dict[str, JsonValue]:
                 {"type": "Point", "coordinates": _pt((p.lon_deg, p.lat_deg))},
                 {
                     "layer": "sample",
+                    "kind": "sample",
                     "name": p.id,
                     "trip": p.trip,
                     "depth_m": _num(p.depth_m),

@@ -74,8 +74,11 @@ def prepare_mission(mission: Mission) -> Prepared:
             radio or tether comms on a site without the operator station.
     """
     site = load_site(mission.site.map)
+    dem = mission.site.terrain_file
     terrain = (
-        load_terrain(mission.site.terrain, site) if mission.site.terrain else flat_terrain(site)
+        load_terrain(dem, site, vertical_unit=mission.site.terrain_vertical_unit)
+        if dem
+        else flat_terrain(site)
     )
     check_comms_station(mission, site)  # the routing stage would refuse it mid-plan
     # overrides blamed at their mission field; arm vs mode and payload capacities checked

@@ -32,6 +32,7 @@ __all__ = [
     "DrillRecord",
     "LegErrorRecord",
     "LegRecord",
+    "MeritRecord",
     "MoveRecord",
     "PlanDocument",
     "SampleRecord",
@@ -221,12 +222,30 @@ class ScheduleCheckRecord(_Record):
     leg_error: LegErrorRecord = Field(description="error of the leg estimates, over the legs")
 
 
-class PlanDocument(_Record):
-    """plan.json: the verdict of a mission plan, its trips, samples, legs, stops, activities,
-    distinct arm moves and violations."""
+class MeritRecord(_Record):
+    """Figures of merit of the plan: samples per hour and where the time goes
+    (:func:`planner.mission.merit.figures_of_merit_of`)."""
 
-    # left out when absent: plans that stopped before routing, and plans written before it
-    _omit_if_none: ClassVar[tuple[str, ...]] = ("schedule_check",)
+    samples: int = Field(description="samples taken (ablation: spots)")
+    duration_s: float = Field(description="mission time, s")
+    samples_per_hour: float = Field(
+        description="samples / mission time, 1/h (0 when nothing is planned)"
+    )
+    time_by_kind_s: dict[str, float] = Field(
+        description="total time of each activity kind, s (every kind, zeros included)"
+    )
+    share_by_kind: dict[str, float] = Field(
+        description="share of the mission time of each activity kind, 0..1"
+    )
+
+
+class PlanDocument(_Record):
+    """plan.json: the verdict of a mission plan, its figures of merit, trips, samples, legs,
+    stops, activities, distinct arm moves and violations."""
+
+    # left out when absent: plans that stopped before routing (schedule_check), and plans
+    # written before the field existed
+    _omit_if_none: ClassVar[tuple[str, ...]] = ("schedule_check", "figures_of_merit")
 
     mission: str = Field(description="mission name")
     mode: str = Field(description="`onboard_auger` or `trailer_ablation`")
@@ -244,6 +263,11 @@ class PlanDocument(_Record):
         default=None,
         description="the schedule's estimate against its routed legs (absent: planning stopped "
         "before routing)",
+    )
+    figures_of_merit: MeritRecord | None = Field(
+        default=None,
+        description="samples per hour and the time by activity kind (every plan has them; "
+        "absent only in plan.json files written before they existed)",
     )
     trips: list[TripRecord] = Field(description="the trips, in order")
     samples: list[SampleRecord] = Field(description="the samples, in mission time order")

@@ -92,6 +92,7 @@ def route_rounds(
     router: Router,
     overhead_s: float,
     pool: Executor | None = None,
+    progress: Callable[[int, int], None] | None = None,
 ) -> RoutedSchedule:
     """Route ``sched`` and re-schedule on routed times (module docstring).
 
@@ -102,7 +103,9 @@ def route_rounds(
         overhead_s: the per-trip service time of the schedule's cost, s.
         pool: a pool from :func:`~planner.mission.pool.mission_pool` (its workers route with
             the router they inherited), or None to route here.
+        progress: ``progress(done, total)`` as the legs of a round are routed.
     """
+    tell = progress or (lambda _done, _total: None)
     mission = prep.mission
     n_pts = len(mission.points)
     poses = [prep.base_pose] + [chosen[i].pose for i in range(n_pts)]
@@ -114,13 +117,16 @@ def route_rounds(
         rounds += 1
         ends = [(a[1], b[1]) for _ti, (a, b) in schedule_legs(prep, sched, chosen)]
         need = [ab for ab in dict.fromkeys(ends) if ab not in routed]
+        tell(0, len(need))
         if pool is not None and len(need) > 1:
             futures = [pool.submit(route_job, a, b, est(a, b)) for a, b in need]
-            for key, fut in zip(need, futures, strict=True):
+            for k, (key, fut) in enumerate(zip(need, futures, strict=True)):
                 routed[key] = fut.result()
+                tell(k + 1, len(need))
         else:
-            for a, b in need:
+            for k, (a, b) in enumerate(need):
                 routed[(a, b)] = route_leg(prep, 0, 0, (("", a), ("", b)), est(a, b), router)
+                tell(k + 1, len(need))
         cost = sum(_routed_s(routed[ab]) for ab in ends)
         tried.append((cost + overhead_s * len(sched.trips), rounds, sched))
         if rounds >= ROUTE_ROUNDS or not need:
