@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import pytest
 import yaml
-from doubles import straight_router
+from doubles import route_straight
 from typer.testing import CliRunner
 
 from planner.cli.main import app
@@ -84,7 +84,7 @@ def _write_csv(path: Path, points: list[dict[str, Any]]) -> Path:
 
 
 def _plan_doc(mission_path: Path) -> dict[str, Any]:
-    plan = plan_mission(load_mission(mission_path), router=straight_router, workers=1)
+    plan = plan_mission(load_mission(mission_path), router=route_straight, workers=1)
     doc = plan.to_json()
     return {k: v for k, v in doc.items() if k not in TIMING}
 

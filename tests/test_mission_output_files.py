@@ -23,7 +23,7 @@ import pyogrio
 import pyogrio.raw
 import pytest
 import yaml
-from doubles import straight_router
+from doubles import route_straight
 
 from planner.batch.cases import CaseOutcome
 from planner.batch.loading import load_study
@@ -60,7 +60,7 @@ def planned(tmp_path_factory: pytest.TempPathFactory) -> tuple[MissionPlan, Path
     def progress(stage: str, done: int | None = None, total: int | None = None) -> None:
         calls.append((stage, done, total))
 
-    plan = plan_mission(_mission(), router=straight_router, workers=1, progress=progress)
+    plan = plan_mission(_mission(), router=route_straight, workers=1, progress=progress)
     out = tmp_path_factory.mktemp("plan") / "out"
     write_outputs(plan, out, report=False)
     return plan, out, calls
@@ -232,11 +232,11 @@ def test_progress_counts_legs_and_moves(planned: tuple[MissionPlan, Path, list[A
 
 def test_a_stage_name_callback_still_works() -> None:
     heard: list[str] = []
-    plan_mission(_mission(2), router=straight_router, workers=1, progress=heard.append)
+    plan_mission(_mission(2), router=route_straight, workers=1, progress=heard.append)
     assert heard == ["scheduling", "arm moves", "routing"]
 
 
 def test_stage_progress_takes_the_counts() -> None:
     with StageProgress("m", enabled=False) as bar:
-        plan_mission(_mission(2), router=straight_router, workers=1, progress=bar)
+        plan_mission(_mission(2), router=route_straight, workers=1, progress=bar)
     assert [s for s, _ in bar.stages] == ["scheduling", "arm moves", "routing"]
