@@ -3,6 +3,7 @@ layering (the study's data needs nothing of the mission planner)."""
 
 from __future__ import annotations
 
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -65,6 +66,8 @@ def test_outcomes_of_records_and_mappings() -> None:
     from planner.batch.cases import CaseOutcome
 
     rec = outcome_of(CaseOutcome(True, 12.5, "voltage:spindle"))
+    rate = rec.pop("samples_per_hour")
+    assert isinstance(rate, float) and math.isnan(rate)  # a case function that gives no rate
     assert rec == {
         "feasible": True,
         "total_duration_s": 12.5,

@@ -220,23 +220,32 @@ def test_study_table_gains_samples_per_hour(
 
 def test_progress_counts_legs_and_moves(planned: tuple[MissionPlan, Path, list[Any]]) -> None:
     plan, _, calls = planned
+    # the legs are routed in rounds (the schedule is re-optimised on routed times): each round
+    # counts its new legs from 0 to all of them; the first round routes every leg of the plan
     routing = [(d, t) for s, d, t in calls if s == "routing" and t is not None]
-    assert routing[0] == (0, len(plan.legs)) and routing[-1] == (len(plan.legs), len(plan.legs))
-    assert [d for d, _ in routing] == list(range(len(plan.legs) + 1))
+    assert routing[0] == (0, len(plan.legs))
+    rounds: list[list[tuple[int, int]]] = []
+    for d, t in routing:
+        if d == 0:
+            rounds.append([])
+        rounds[-1].append((d, t))
+    for r in rounds:
+        total = r[0][1]
+        assert r == [(k, total) for k in range(total + 1)]
     moves = [(d, t) for s, d, t in calls if s == "arm moves" and t is not None]
     assert moves and moves[-1] == (len(plan.moves), len(plan.moves))
     assert [d for d, _ in moves] == list(range(1, len(plan.moves) + 1))
     stages = [s for s, d, _ in calls if d is None]
-    assert stages == ["scheduling", "arm moves", "routing"]
+    assert stages == ["scheduling", "routing", "arm moves"]
 
 
 def test_a_stage_name_callback_still_works() -> None:
     heard: list[str] = []
     plan_mission(_mission(2), router=route_straight, workers=1, progress=heard.append)
-    assert heard == ["scheduling", "arm moves", "routing"]
+    assert heard == ["scheduling", "routing", "arm moves"]
 
 
 def test_stage_progress_takes_the_counts() -> None:
     with StageProgress("m", enabled=False) as bar:
         plan_mission(_mission(2), router=route_straight, workers=1, progress=bar)
-    assert [s for s, _ in bar.stages] == ["scheduling", "arm moves", "routing"]
+    assert [s for s, _ in bar.stages] == ["scheduling", "routing", "arm moves"]

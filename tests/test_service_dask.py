@@ -46,7 +46,10 @@ def test_mission_on_a_dask_cluster(tmp_path: Path) -> None:
                 assert plan["mission"] == "small_on_dask" and len(plan["samples"]) == 1
                 assert c.get(f"/v1/jobs/{job['id']}/report.html").status_code == 200
                 names = c.get(f"/v1/jobs/{job['id']}/trajectories/").json()["trajectories"]
-                assert len(names) == len(plan["moves"]) + len(plan["legs"])
+                csvs = [n for n in names if n.endswith(".csv")]
+                ros = [n for n in names if n.endswith(".ros.yaml")]
+                assert len(csvs) == len(plan["moves"]) + len(plan["legs"])
+                assert len(ros) == len(plan["moves"])  # each arm move also as ROS 2 YAML
                 # the plan is the one a local worker makes
                 from planner.service.planning import run_mission
                 from planner.service.staging import stage_mission, write_staged

@@ -491,7 +491,7 @@ def plan_mission(
                 except (InfeasibleError, InputError) as exc:
                     violations.append(_job_violation(exc, ids[i]))
         requests = [r for job in jobs.values() for r in job.requests]
-        pending = cache.submit(requests, pool)
+        pending = cache.submit(requests, pool, lambda k, n: say("arm moves", k, n))
         st.stop("arm_moves_submit", t_moves, cpu=False)
         t_wait = time.perf_counter()
         if pending.futures:

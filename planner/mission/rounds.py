@@ -117,7 +117,8 @@ def route_rounds(
         rounds += 1
         ends = [(a[1], b[1]) for _ti, (a, b) in schedule_legs(prep, sched, chosen)]
         need = [ab for ab in dict.fromkeys(ends) if ab not in routed]
-        tell(0, len(need))
+        if need:
+            tell(0, len(need))
         if pool is not None and len(need) > 1:
             futures = [pool.submit(route_job, a, b, est(a, b)) for a, b in need]
             for k, (key, fut) in enumerate(zip(need, futures, strict=True)):
