@@ -83,9 +83,11 @@ def test_wheel_installs_and_plans_the_bundled_example(tmp_path: Path) -> None:
         _run([str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
              tmp_path, env).stdout.strip()
     )  # fmt: skip
-    # the wheel alone, unpacked by this interpreter's pip into the fresh environment
-    _run([sys.executable, "-m", "pip", "install", "--no-deps", "--no-index", "-q",
-          "--prefix", str(fresh), str(wheel)], tmp_path, env)  # fmt: skip
+    # the wheel alone, unpacked by this interpreter's pip into the fresh environment;
+    # --ignore-installed: without it pip first uninstalls the checkout's own (editable) planner
+    # from the environment running the tests, --prefix or not
+    _run([sys.executable, "-m", "pip", "install", "--no-deps", "--no-index", "--ignore-installed",
+          "-q", "--prefix", str(fresh), str(wheel)], tmp_path, env)  # fmt: skip
     _share_dependencies(site)
 
     elsewhere = tmp_path / "elsewhere"
