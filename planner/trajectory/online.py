@@ -160,6 +160,17 @@ _SX_UNARY = {
 }
 
 
+def _casadi_call(f: ca.Function) -> Callable[..., tuple[list[float], ...]]:
+    """``f`` called through casadi, with :func:`sx_to_python`'s interface (≈ 10 µs slower)."""
+
+    def call(*args: Sequence[float]) -> tuple[list[float], ...]:
+        out = f(*[list(a) for a in args])
+        outs = out if isinstance(out, tuple | list) else (out,)
+        return tuple(np.asarray(o, dtype=float).ravel(order="F").tolist() for o in outs)
+
+    return call
+
+
 def sx_to_python(f: ca.Function) -> Callable[..., tuple[list[float], ...]]:
     """Straight-line Python (floats, ``math``) for a casadi SX Function of vector inputs.
 
@@ -301,7 +312,11 @@ class OnlineMotion:
         self._refresh = np.where(depends, self._refresh, np.inf)
         # (joint, distance) of the joints whose motion can make the limits stale.
         self._refresh_joints = [(j, float(d)) for j, d in enumerate(self._refresh) if depends[j]]
-        self._limits_fast = sx_to_python(self._limits_function(q, *terms))
+        limits = self._limits_function(q, *terms)
+        try:
+            self._limits_fast = sx_to_python(limits)
+        except NotImplementedError:  # an operation the translator lacks: casadi's own call
+            self._limits_fast = _casadi_call(limits)
         # Tracking tolerances: position in encoder counts at the joint, the rest relative.
         count = 2.0 * math.pi / (self.act.counts_per_rev * self.act.n)
         self._tol_q: list[float] = (resync_counts * count).tolist()
