@@ -63,7 +63,7 @@ def _summary(plan: MissionPlan, out: Path) -> str:
     return "\n".join(lines)
 
 
-def summary_json(plan: MissionPlan, out: Path) -> dict[str, Any]:
+def summary_json(plan: MissionPlan, out: Path) -> dict[str, object]:
     """The ``--json`` document of ``plan``/``demo``: the verdict and headline numbers (SI);
     the whole plan is in ``OUT/plan.json``."""
     return {

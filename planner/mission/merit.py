@@ -33,7 +33,7 @@ class FiguresOfMerit:
     time_by_kind_s: dict[str, float]
     share_by_kind: dict[str, float]
 
-    def to_json(self) -> dict[str, Any]:
+    def to_json(self) -> dict[str, object]:
         """Plain-JSON form (SI)."""
         return {
             "samples": self.samples,

@@ -25,6 +25,8 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from pydantic import JsonValue
+
 if TYPE_CHECKING:
     from planner.mission import MissionPlan
 
@@ -129,7 +131,7 @@ class _readable_errors:
         raise InputError(readable(str(exc), self.folder)) from None
 
 
-def _json_bytes(doc: Any) -> bytes:
+def _json_bytes(doc: object) -> bytes:
     from planner.jsonio import write_json
 
     return write_json(doc, None).encode()
@@ -318,7 +320,7 @@ def route_answer(
     return _json_bytes(result.to_json())
 
 
-def validate_mission(files: Mapping[str, bytes], digest: str, scratch: Path) -> dict[str, Any]:
+def validate_mission(files: Mapping[str, bytes], digest: str, scratch: Path) -> dict[str, object]:
     """Read and validate a staged mission (schema only: what a submission is checked for).
 
     Raises:
@@ -332,7 +334,7 @@ def validate_mission(files: Mapping[str, bytes], digest: str, scratch: Path) -> 
     return {"name": m.name, "mode": m.mode, "points": len(m.points)}
 
 
-def check_mission(files: Mapping[str, bytes], digest: str, scratch: Path) -> dict[str, Any]:
+def check_mission(files: Mapping[str, bytes], digest: str, scratch: Path) -> dict[str, object]:
     """``POST /v1/check``: what ``planner check`` checks (schema, site, points, machines) as
     JSON: ``valid``, the mission's name, mode, points, machines, and the points with no valid
     vehicle stop (``valid`` is false when there are any).
@@ -420,7 +422,7 @@ def run_mission(
     attempt_dir: Path,
     progress: Callable[[float, str], None] | None = None,
     workers: int = 1,
-) -> dict[str, Any]:
+) -> dict[str, JsonValue]:
     """Plan the staged mission in ``input_dir``; write ``attempt_dir/out/`` (plan.json,
     plan.geojson, report.html, trajectories/) and then ``attempt_dir/outcome.json``, the
     attempt's commit mark. Returns the outcome: ``feasible``, ``verified``,
@@ -433,7 +435,7 @@ def run_mission(
 
     say = progress or (lambda _f, _s: None)
     attempt_dir.mkdir(parents=True, exist_ok=True)
-    outcome: dict[str, Any]
+    outcome: dict[str, JsonValue]
     try:
         with _cwd(input_dir):
             say(0.05, "preparing")
@@ -457,7 +459,9 @@ def run_mission(
     return outcome
 
 
-def run_packed_mission(files: Mapping[str, bytes]) -> tuple[dict[str, Any], dict[str, bytes]]:
+def run_packed_mission(
+    files: Mapping[str, bytes],
+) -> tuple[dict[str, JsonValue], dict[str, bytes]]:
     """A mission job on a Dask worker: the staged inputs in, ``(outcome, {path in out/: bytes})``
     back (the worker shares no folder with the server)."""
     import shutil
