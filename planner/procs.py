@@ -92,6 +92,11 @@ def die_with_parent(parent_pid: int) -> None:
     Call it first in a pool's initializer, with the pid of the process that made the pool
     (``os.getpid()`` there, passed in ``initargs``).
     """
+    # A forked worker inherits the parent's Python handlers (stop_workers_on_signals): run in
+    # the worker they would raise inside the pool's result pipe and block it. The worker ends
+    # on SIGTERM at once; Ctrl-C at a terminal reaches the parent, which ends the workers.
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     forked_by_it = os.getppid() == parent_pid
     if forked_by_it:
         set_parent_death_signal(signal.SIGKILL)
@@ -160,8 +165,11 @@ def stop_workers_on_signals() -> Iterator[None]:
         return
 
     received: list[int] = []
+    owner_pid = os.getpid()
 
     def on_signal(signum: int, frame: FrameType | None) -> None:
+        if os.getpid() != owner_pid:  # a worker forked before its initializer reset this
+            os._exit(128 + signum)
         # The handler runs between two bytecodes of the main thread, which may hold a pool's
         # own locks (inside submit or shutdown): it takes none, it only signals the workers.
         # The pools are shut down below, once the exception has unwound the planning code.

@@ -107,10 +107,12 @@ def test_no_worker_outlives_a_stopped_plan(tmp_path: Path, sig: int) -> None:
         left = _wait_gone(token)
         assert not left, f"processes left after {signal.Signals(sig).name}: {left}"
         expected = {signal.SIGKILL: -signal.SIGKILL, signal.SIGTERM: 143, signal.SIGINT: 130}
-        assert proc.returncode == expected[sig]
+        err = proc.stderr.read().decode(errors="replace") if proc.stderr else ""
+        assert proc.returncode == expected[sig], err[-2000:]
         if sig != signal.SIGKILL:  # a handled signal: the run cleans up itself
             assert not [p for p in tmp_path.iterdir() if ".tmp-" in p.name]
-            assert b"Traceback" not in (proc.stderr.read() if proc.stderr else b"")
+            assert "Traceback" not in err
+            assert "internal error" not in err
     finally:
         _cleanup(token)
         if proc.poll() is None:
@@ -191,3 +193,64 @@ def test_no_batch_worker_outlives_a_stopped_study(tmp_path: Path, sig: int) -> N
         if proc.poll() is None:
             proc.kill()
         proc.wait()
+
+
+def test_an_interrupt_wrapped_by_an_import_is_still_an_interrupt() -> None:
+    """Ctrl-C while a class body is being created (an import in progress) reaches the CLI as
+    ``RuntimeError: Error calling __set_name__`` on Python < 3.12: still exit 130, no
+    "internal error"."""
+    import typer
+    from typer.testing import CliRunner
+
+    from planner.cli.common import cli_errors
+
+    class Interrupts:
+        def __set_name__(self, owner: type, name: str) -> None:
+            raise KeyboardInterrupt
+
+    def body() -> None:
+        type("Imported", (), {"attr": Interrupts()})
+
+    app = typer.Typer()
+    app.command()(cli_errors(body))
+    result = CliRunner().invoke(app, [])
+    assert result.exit_code == 130, result.output
+    assert "internal error" not in result.output
+
+
+def test_a_worker_ends_on_sigterm_even_with_the_parents_handler_inherited() -> None:
+    """A worker forked while ``stop_workers_on_signals`` is active inherits its Python
+    handler; the pool initializer resets it, so SIGTERM ends the worker at once instead of
+    raising inside the pool's result pipe (which blocked the pool's shutdown)."""
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    from planner.procs import die_with_parent, stop_workers_on_signals
+
+    with stop_workers_on_signals():
+        pool = ProcessPoolExecutor(
+            1,
+            mp_context=mp.get_context("fork"),
+            initializer=die_with_parent,
+            initargs=(os.getpid(),),
+        )
+        try:
+            pid = pool.submit(os.getpid).result(timeout=30)
+            handlers = pool.submit(_handlers).result(timeout=30)
+            assert handlers == (signal.SIG_DFL, signal.SIG_IGN)
+            os.kill(pid, signal.SIGTERM)
+            deadline = time.monotonic() + 10
+            while time.monotonic() < deadline and Path(f"/proc/{pid}/stat").exists():
+                stat = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+                if stat == "Z":
+                    break
+                time.sleep(0.02)
+            else:
+                pass
+            assert not Path(f"/proc/{pid}/stat").exists() or stat == "Z"
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _handlers() -> tuple[object, object]:
+    return signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)

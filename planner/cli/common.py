@@ -130,6 +130,22 @@ P = ParamSpec("P")
 R = TypeVar("R")
 
 
+def _interruption(exc: BaseException) -> BaseException | None:
+    """The ``KeyboardInterrupt`` or ``SystemExit`` that ``exc`` was raised from, if any.
+
+    Why: a signal handler's exception raised inside a class body being created (an import in
+    progress) reaches us wrapped (Python < 3.12: ``RuntimeError: Error calling __set_name__``).
+    """
+    seen: set[int] = set()
+    cur: BaseException | None = exc
+    while cur is not None and id(cur) not in seen:
+        if isinstance(cur, KeyboardInterrupt | SystemExit):
+            return cur
+        seen.add(id(cur))
+        cur = cur.__cause__ or cur.__context__
+    return None
+
+
 def cli_errors(func: Callable[P, R]) -> Callable[P, R]:
     """Turn package errors into a one-line message on stderr and the right exit code.
 
@@ -147,6 +163,12 @@ def cli_errors(func: Callable[P, R]) -> Callable[P, R]:
         except (typer.Exit, typer.Abort, KeyboardInterrupt):
             raise
         except Exception as exc:  # a bug, not a user error: say so without a traceback
+            stop = _interruption(exc)
+            if isinstance(stop, SystemExit):  # SIGTERM, re-raised as another error
+                raise typer.Exit(stop.code if isinstance(stop.code, int) else 1) from None
+            if stop is not None:
+                typer.echo("interrupted", err=True)
+                raise typer.Exit(130) from None
             if os.environ.get("PLANNER_DEBUG"):
                 traceback.print_exc(file=sys.stderr)
             typer.echo(

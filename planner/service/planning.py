@@ -13,12 +13,8 @@ files the server has already confined to ``--data-root``.
 
 from __future__ import annotations
 
-import ctypes
 import json
 import os
-import select
-import signal
-import threading
 import time
 from collections import OrderedDict
 from collections.abc import Callable, Mapping
@@ -26,6 +22,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from pydantic import JsonValue
+
+from planner.procs import die_with_parent
 
 if TYPE_CHECKING:
     from planner.mission import MissionPlan
@@ -43,7 +41,6 @@ __all__ = [
 ]
 
 MISSION_FILE = "mission.yaml"
-_PR_SET_PDEATHSIG = 1
 _PROGRESS = {"scheduling": (0.15, 0.15), "arm moves": (0.2, 0.5), "routing": (0.5, 0.85)}
 """Fraction of a mission done over each stage plan_mission reports, from its start to the
 last of its counted items (legs routed, distinct arm moves planned): routing and the arm moves
@@ -74,41 +71,6 @@ class _JobProgress:
 def warm() -> None:
     """Import the planning stack and load the compiled kernels: the batch pool's warm-up."""
     import planner.batch.warm  # noqa: F401  (importing it warms up)
-
-
-def die_with_parent(server_pid: int) -> None:
-    """End this worker when the server process ``server_pid`` ends, however it ends (SIGKILL
-    included): a watcher thread waits on the server's pidfd. The fork server that forked this
-    process outlives the server while any of its children lives, so its death is no signal.
-    Also ignores Ctrl-C (the server handles it)."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
-    except (OSError, AttributeError):  # not Linux
-        pass
-    try:
-        fd = os.pidfd_open(server_pid)
-    except (AttributeError, OSError):  # not Linux ≥ 5.3, or the server is gone already
-        if not _alive(server_pid):
-            os._exit(1)
-        return
-
-    def watch() -> None:
-        select.select([fd], [], [])
-        os.kill(os.getpid(), signal.SIGKILL)
-
-    threading.Thread(target=watch, name="planner-server-watch", daemon=True).start()
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
 
 
 class _readable_errors:
