@@ -10,7 +10,7 @@ neither covers every case alone:
   forked it exits, however it exits; and a watchdog thread on the planning process itself
   (``pidfd_open``, else polling its pid), which also covers a worker forked by a fork server
   (whose direct parent is the server, not the planner) and systems without ``prctl``.
-- **In the parent** (:func:`stop_workers_on_signals`): SIGTERM and SIGINT first terminate the
+- **In the parent** (:func:`stop_workers_on_signals`): SIGTERM and SIGINT first kill the
   worker processes of every pool registered with :func:`track_pool`, then unwind as
   ``SystemExit(143)`` / ``KeyboardInterrupt``, so ``finally`` blocks (temporary folders) run
   and no pool waits for a move still being planned.
@@ -30,6 +30,7 @@ import time
 import weakref
 from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
+from multiprocessing.connection import Connection
 from multiprocessing.process import BaseProcess
 from types import FrameType
 
@@ -136,14 +137,27 @@ def terminate_pool(pool: ProcessPoolExecutor, timeout_s: float = 2.0) -> None:
 
 
 def _signal_workers() -> None:
-    """SIGTERM every tracked pool's worker processes now, taking no lock (for a signal handler;
-    :func:`terminate_pool` then shuts the pools down)."""
+    """SIGKILL every tracked pool's worker processes now and close this process's end of the
+    pool's result pipe, taking no lock (for a signal handler; :func:`terminate_pool` then shuts
+    the pools down).
+
+    Why the pipe: a worker killed while writing a result leaves half a message in it, and the
+    pool's manager thread then waits in ``recv`` for the rest forever (``shutdown`` and the
+    interpreter's exit both join that thread). With every writer closed, it reads end-of-file
+    instead, marks the pool broken and ends. CPython keeps the pipe in ``_result_queue._writer``
+    (no public accessor): read untyped and checked to be a connection before use.
+    """
     for pool in tuple(_pools):
         procs = dict(pool.__dict__.get("_processes") or {})
         for proc in procs.values():
             if isinstance(proc, BaseProcess) and proc.pid is not None:
                 with contextlib.suppress(OSError):
-                    os.kill(proc.pid, signal.SIGTERM)
+                    os.kill(proc.pid, signal.SIGKILL)
+        queue = pool.__dict__.get("_result_queue")
+        writer = vars(queue).get("_writer") if queue is not None else None
+        if isinstance(writer, Connection):
+            with contextlib.suppress(OSError):
+                writer.close()
 
 
 def _terminate_all() -> None:

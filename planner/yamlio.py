@@ -77,7 +77,14 @@ MAX_NODES = 2_000_000
 10⁵ points has ~10⁶; a "billion laughs" file of nested aliases would expand to 10⁹)."""
 
 
-class StrictLoader(yaml.SafeLoader):
+# libyaml's parser where PyYAML was built with it: 10-20× faster than the pure-Python one
+# (the machine files alone took 0.25 s of a 0.5 s `planner check`); same events, same nodes.
+_Base: type[yaml.SafeLoader] = (
+    yaml.CSafeLoader if getattr(yaml, "__with_libyaml__", False) else yaml.SafeLoader  # type: ignore[assignment]
+)
+
+
+class StrictLoader(_Base):  # type: ignore[valid-type,misc]
     """PyYAML's safe loader with duplicate keys refused and YAML 1.2 floats and booleans."""
 
     def construct_mapping(self, node: MappingNode, deep: bool = False) -> dict[Hashable, object]:
@@ -196,10 +203,8 @@ def loads_yaml(text: str, name: str) -> object:
         problem = str(exc.problem or exc)
         raise YamlFileError(name, "", f"YAML syntax error at {where}: {problem}") from None
     except yaml.reader.ReaderError as exc:
-        line = text.count("\n", 0, max(exc.position, 0)) + 1
-        char = (
-            exc.character if isinstance(exc.character, int) else ord(str(exc.character)[:1] or " ")
-        )
+        pos, char = _bad_char(text, exc)
+        line = text.count("\n", 0, pos) + 1
         raise YamlFileError(
             name, "", f"control character U+{char:04X} at line {line}: not YAML text"
         ) from None
@@ -210,6 +215,16 @@ def loads_yaml(text: str, name: str) -> object:
     finally:
         if loader is not None:
             loader.dispose()
+
+
+def _bad_char(text: str, exc: yaml.reader.ReaderError) -> tuple[int, int]:
+    """Index and code point of the character a reader error is about (libyaml's error gives a
+    byte offset and no character: the first character YAML does not allow is the one)."""
+    m = yaml.reader.Reader.NON_PRINTABLE.search(text)
+    if m is not None:
+        return m.start(), ord(m.group()[0])
+    char = exc.character if isinstance(exc.character, int) else ord(str(exc.character)[:1] or " ")
+    return max(exc.position, 0), char
 
 
 def _expanded_size(node: Node, memo: dict[int, int]) -> int:

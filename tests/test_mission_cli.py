@@ -61,7 +61,7 @@ def test_demo_command_plans_the_bundled_mission_into_out_demo(
     # The wiring of `planner demo` (make demo): the bundled mission, out/demo/, the summary.
     # Planning is made quick here (no verification, straight legs); the benchmark plans it
     # in full.
-    import planner.cli.mission_cmd as cmd
+    import planner.mission.plan as plan_module  # the CLI imports it when it plans
 
     seen: list[Any] = []
 
@@ -72,7 +72,7 @@ def test_demo_command_plans_the_bundled_mission_into_out_demo(
         )
         return plan_mission(fast, router=straight_router, workers=workers)
 
-    monkeypatch.setattr(cmd, "plan_mission", quick)
+    monkeypatch.setattr(plan_module, "plan_mission", quick)
     monkeypatch.chdir(tmp_path)
     res = RUNNER.invoke(app, ["demo"])
     assert res.exit_code == 0, res.output

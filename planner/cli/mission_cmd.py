@@ -3,19 +3,23 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
 from planner.cli.common import EXIT_INFEASIBLE, JsonOption, cli_errors, emit_json, is_stdout, say
 from planner.cli.progress import StageProgress
 from planner.data import example_mission
-from planner.mission import MissionPlan, load_mission, plan_mission, prepare_mission, write_outputs
+from planner.mission.loading import load_mission
 from planner.mission.merit import figures_of_merit_of
 from planner.mission.messages import naming_mission_file
+from planner.mission.prepare import prepare_mission
 from planner.mission.reach import comms_unreachable
 from planner.outputs import check_output_dir
 from planner.procs import stop_workers_on_signals
+
+if TYPE_CHECKING:  # planning is imported where a command plans: `planner check` plans nothing
+    from planner.mission.plan import MissionPlan
 
 __all__ = ["DEMO_MISSION", "DEMO_OUT", "demo_mission", "register", "summary_json"]
 
@@ -94,6 +98,8 @@ def demo_mission(
     ``out_dir``, the report's figures as PNG to ``figures`` (default ``out_dir/figures``) and
     print a short summary (feasible, total time, trips, samples, the report)."""
     from planner.mission.figures import write_figures
+    from planner.mission.outputs import write_outputs
+    from planner.mission.plan import plan_mission
 
     mission = load_mission(example_mission(DEMO_MISSION))
     check_output_dir(Path(out_dir), "plan", force)  # refused before planning, not after
@@ -136,6 +142,9 @@ def register(app: typer.Typer) -> None:
 
         Exit 0 feasible, 1 not feasible (plan.json says where and why), 2 bad input.
         """
+        from planner.mission.outputs import write_outputs
+        from planner.mission.plan import plan_mission
+
         overrides = {"planning.seed": seed} if seed is not None else None
         check_output_dir(out, "plan", force)  # refused before planning, not after
         show = not no_progress and not is_stdout(json_out)

@@ -25,7 +25,6 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.dynamics.rigid_body import dh_transform
 from planner.errors import InputError
 from planner.machines.schema import ArmModel
 
@@ -37,6 +36,7 @@ __all__ = [
     "Structure",
     "UnreachableTargetError",
     "auger_spindle_angle",
+    "dh_transform",
     "forward_kinematics",
     "inverse_kinematics",
     "jacobian",
@@ -170,6 +170,21 @@ class IKSolution:
 
 
 # --------------------------------------------------------------------------- structure
+
+
+def dh_transform(a_m: float, alpha_rad: float, d_m: float, theta_rad: float) -> FloatArray:
+    """Homogeneous transform of one modified D-H row (here, not in rigid_body, so that
+    kinematics needs no pinocchio), ``T_prev_from_this``, shape (4, 4)."""
+    ca, sa = np.cos(alpha_rad), np.sin(alpha_rad)
+    ct, st = np.cos(theta_rad), np.sin(theta_rad)
+    return np.array(
+        [
+            [ct, -st, 0.0, a_m],
+            [st * ca, ct * ca, -sa, -sa * d_m],
+            [st * sa, ct * sa, ca, ca * d_m],
+            [0.0, 0.0, 0.0, 1.0],
+        ]
+    )
 
 
 def _rows(arm: ArmModel) -> list[tuple[float, float, float, float]]:

@@ -18,26 +18,13 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
+from planner.dynamics.kinematics import dh_transform
 from planner.errors import InputError
 from planner.machines.schema import ArmModel
 
 __all__ = ["RigidBody", "dh_transform", "inertia_matrix", "resolve_payload_kg"]
 
 FloatArray = NDArray[np.float64]
-
-
-def dh_transform(a_m: float, alpha_rad: float, d_m: float, theta_rad: float) -> FloatArray:
-    """Homogeneous transform of one modified D-H row, ``T_prev_from_this``, shape (4, 4)."""
-    ca, sa = np.cos(alpha_rad), np.sin(alpha_rad)
-    ct, st = np.cos(theta_rad), np.sin(theta_rad)
-    return np.array(
-        [
-            [ct, -st, 0.0, a_m],
-            [st * ca, ct * ca, -sa, -sa * d_m],
-            [st * sa, ct * sa, ca, ca * d_m],
-            [0.0, 0.0, 0.0, 1.0],
-        ]
-    )
 
 
 def inertia_matrix(six: list[float]) -> FloatArray:

@@ -13,19 +13,72 @@ and :mod:`~planner.mission.overrides` (reading it), :mod:`~planner.mission.prepa
 binding), :mod:`~planner.mission.plan` (the whole), :mod:`~planner.mission.results` (typed
 records and plan.schema.json), :mod:`~planner.mission.outputs` and
 :mod:`~planner.mission.report` (files).
+
+The names below are imported on first use: `planner check` (load and prepare a mission) loads
+neither the router, nor the trajectory stage, nor the report.
 """
 
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING
+
 from planner.errors import Violation
-from planner.mission.cycle import CycleResult, MoveCache, PlannedMove
-from planner.mission.legs import LegPlan, Route, Router
-from planner.mission.loading import load_mission
-from planner.mission.outputs import write_outputs
-from planner.mission.overrides import MissionError, apply_mission_overrides
-from planner.mission.plan import MissionPlan, plan_arm_move, plan_auger_cycle, plan_mission
-from planner.mission.prepare import Prepared, prepare_mission
-from planner.mission.results import PlanDocument, plan_json_schema, write_plan_schema
-from planner.mission.schema import SOIL_PRESETS, Mission, mission_json_schema, write_mission_schema
-from planner.mission.timeline import KINDS, Activity, Timeline
+
+if TYPE_CHECKING:
+    from planner.mission.cycle import CycleResult, MoveCache, PlannedMove
+    from planner.mission.legs import LegPlan, Route, Router
+    from planner.mission.loading import load_mission
+    from planner.mission.outputs import write_outputs
+    from planner.mission.overrides import MissionError, apply_mission_overrides
+    from planner.mission.plan import MissionPlan, plan_arm_move, plan_auger_cycle, plan_mission
+    from planner.mission.prepare import Prepared, prepare_mission
+    from planner.mission.results import PlanDocument, plan_json_schema, write_plan_schema
+    from planner.mission.schema import (
+        SOIL_PRESETS,
+        Mission,
+        mission_json_schema,
+        write_mission_schema,
+    )
+    from planner.mission.timeline import KINDS, Activity, Timeline
+
+_WHERE = {
+    "Activity": "timeline",
+    "CycleResult": "cycle",
+    "KINDS": "timeline",
+    "LegPlan": "legs",
+    "Mission": "schema",
+    "MissionError": "overrides",
+    "MissionPlan": "plan",
+    "MoveCache": "cycle",
+    "PlanDocument": "results",
+    "PlannedMove": "cycle",
+    "Prepared": "prepare",
+    "Route": "legs",
+    "Router": "legs",
+    "SOIL_PRESETS": "schema",
+    "Timeline": "timeline",
+    "apply_mission_overrides": "overrides",
+    "load_mission": "loading",
+    "mission_json_schema": "schema",
+    "plan_arm_move": "plan",
+    "plan_auger_cycle": "plan",
+    "plan_json_schema": "results",
+    "plan_mission": "plan",
+    "prepare_mission": "prepare",
+    "write_mission_schema": "schema",
+    "write_outputs": "outputs",
+    "write_plan_schema": "results",
+}
+
+
+def __getattr__(name: str) -> object:
+    # mypy types every public name from the TYPE_CHECKING imports above; this only loads them
+    module = _WHERE.get(name)
+    if module is None:
+        raise AttributeError(f"module 'planner.mission' has no attribute {name!r}")
+    return getattr(importlib.import_module(f"planner.mission.{module}"), name)
+
 
 __all__ = [
     "KINDS",

@@ -38,12 +38,10 @@ from __future__ import annotations
 
 import math
 from concurrent.futures import Executor
-from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.dynamics import RigidBody
 from planner.errors import InfeasibleError, InputError
 from planner.machines import ArmModel
 from planner.mission.ablation import (
@@ -54,6 +52,7 @@ from planner.mission.ablation import (
     solve_ik,
 )
 from planner.mission.drilling import DrillSteady, LoadSpec, auger_drilling, steady_drilling
+from planner.mission.geometry import AugerGeometry, auger_geometry
 from planner.mission.moves import (
     TRACE_BLOCK_S,
     CycleResult,
@@ -65,7 +64,7 @@ from planner.mission.moves import (
     SimTrace,
     assemble_cycle,
 )
-from planner.mission.schema import AugerSpec, SafetySpec
+from planner.mission.schema import AugerSpec
 
 # The cycle's building blocks live in planner.mission.moves (requests, cache, planned moves),
 # planner.mission.drilling (soil loads, steady drilling) and planner.mission.ablation; they are
@@ -97,105 +96,6 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
-
-
-@dataclass(frozen=True)
-class AugerGeometry:
-    """Joint positions of the auger cycle (m for joints 1–2, rad for the spindle).
-
-    Attributes:
-        q_stow: stowed for driving, shape (3,).
-        slots_m: joint-1 positions of the tools.
-        engage_m, threaded_m, travel_m: joint-2 positions: meeting a nut, threaded on, top.
-        drill_m: joint-1 position over the point.
-        surface_q2_m: joint-2 position with the tip at the ground.
-        above_q2_m: joint-2 position with the tip ``ground_clearance_m`` above the ground.
-        max_depth_m: deepest the tip can go below level ground, m.
-        thread_rad: spindle turn to thread a tool on, rad.
-    """
-
-    q_stow: FloatArray
-    slots_m: tuple[float, ...]
-    engage_m: float
-    threaded_m: float
-    travel_m: float
-    drill_m: float
-    surface_q2_m: float
-    above_q2_m: float
-    max_depth_m: float
-    thread_rad: float
-    height_per_q2: float = 1.0
-
-    def bottom_q2_m(self, depth_m: float) -> float:
-        """Joint-2 position with the tip ``depth_m`` below the ground, m."""
-        return self.surface_q2_m - depth_m / self.height_per_q2
-
-
-def auger_geometry(
-    arm: ArmModel, auger: AugerSpec, safety: SafetySpec, mount_height_m: float
-) -> AugerGeometry:
-    """Joint positions of the cycle from the arm model and its mounting height.
-
-    The tip height above the ground is ``mount_height_m − y0_tip`` (y0 points down, 8.13); it is
-    linear in the vertical joint, so two evaluations of the forward kinematics give it exactly.
-
-    Raises:
-        InputError: a fixture position outside the joint travel, or a mounting from which the
-            tip cannot reach the ground.
-    """
-    body = RigidBody(arm, payload_kg=0.0)
-    j1, j2 = arm.joints[0], arm.joints[1]
-
-    def height(q2: float) -> float:
-        return mount_height_m - float(
-            body.p_tool_in_base_m(np.array([auger.drill_position_m, q2, 0.0]))[1]
-        )
-
-    h0, h1 = height(0.0), height(1.0)
-    slope = h1 - h0  # m of tip height per m of joint 2
-    if slope < 1e-9:
-        raise InputError(f"{arm.name}: joint 2 does not raise the tool tip (dh/dq2 = {slope:g})")
-    surface = -h0 / slope
-    lowest = min(height(j2.lower.v), height(j2.upper.v))
-    for name, v, jn in (
-        ("auger.drill_position_m", auger.drill_position_m, j1),
-        ("auger.engage_vertical_m", auger.engage_vertical_m, j2),
-        ("auger.travel_vertical_m", auger.travel_vertical_m, j2),
-        *((f"auger.tool_slots_m[{k}]", s, j1) for k, s in enumerate(auger.tool_slots_m)),
-    ):
-        if not jn.lower.v - 1e-9 <= v <= jn.upper.v + 1e-9:
-            raise InputError(
-                f"{name} = {v} m is outside joint {jn.name}'s travel [{jn.lower.v}, {jn.upper.v}] m"
-            )
-    thread_drop = auger.thread_turns * auger.thread_pitch_m_per_rev
-    threaded = auger.engage_vertical_m - thread_drop / slope
-    if threaded < j2.lower.v:
-        raise InputError(
-            f"threading {auger.thread_turns} turns from auger.engage_vertical_m goes below joint "
-            f"{j2.name}'s travel",
-            "raise engage_vertical_m or reduce thread_turns",
-        )
-    above = surface + safety.ground_clearance_m / slope
-    if not j2.lower.v <= surface <= j2.upper.v or above > j2.upper.v:
-        raise InputError(
-            f"with the arm mounted {mount_height_m} m above the ground the tool tip cannot reach "
-            f"the ground (joint {j2.name} would need {surface:.3f} m)",
-            "check mount.origin_m",
-        )
-    q_stow = np.array([auger.tool_slots_m[0], auger.travel_vertical_m, 0.0])
-    return AugerGeometry(
-        q_stow=q_stow,
-        slots_m=tuple(auger.tool_slots_m),
-        engage_m=auger.engage_vertical_m,
-        threaded_m=threaded,
-        travel_m=auger.travel_vertical_m,
-        drill_m=auger.drill_position_m,
-        surface_q2_m=surface,
-        above_q2_m=above,
-        max_depth_m=max(0.0, -lowest),
-        thread_rad=2.0 * math.pi * auger.thread_turns,
-        height_per_q2=slope,
-    )
 
 
 def check_auger_motor(

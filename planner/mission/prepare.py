@@ -8,10 +8,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.dynamics import RigidBody
+from planner.dynamics.kinematics import forward_kinematics
 from planner.errors import InputError
 from planner.machines import ArmModel, VehicleModel
-from planner.mission.cycle import AugerGeometry, auger_geometry
+from planner.mission.geometry import AugerGeometry, auger_geometry
 from planner.mission.inputs import check_comms_station, load_mission_machines
 from planner.mission.poses import (
     ArmMount,
@@ -111,7 +111,7 @@ def prepare_mission(mission: Mission) -> Prepared:
                     "sample at most 0.140 m deep (seed 8.1) or change the mounting",
                 )
         body_q = np.array([geom.drill_m, geom.surface_q2_m, 0.0])
-        p_work = RigidBody(arm, payload_kg=0.0).p_tool_in_base_m(body_q)
+        p_work = forward_kinematics(arm, body_q).p_tool_in_base_m
     else:
         # the spot at the nominal reach along x0, on the ground (z0 up, frame {0} at mount z)
         p_work = np.array([mount.work_reach_m, 0.0, -float(mount.origin_m[2])])
