@@ -13,6 +13,8 @@ import ast
 from collections.abc import Iterator
 from pathlib import Path
 
+import pytest
+
 import planner
 
 PKG = Path(planner.__file__).resolve().parent
@@ -25,6 +27,7 @@ ALLOWED: dict[str, set[str]] = {
     "yamlio": {"errors"},
     "outputs": {"errors"},
     "procs": set(),
+    "lazy": set(),
     "gis": {"errors"},
     "machines": {"errors", "data", "yamlio"},
     "dynamics": {"errors", "data", "machines"},
@@ -40,6 +43,8 @@ ALLOWED: dict[str, set[str]] = {
                 "dynamics", "trajectory", "routing", "export", "mission", "batch"},
     "ident": {"errors", "data", "jsonio", "yamlio", "machines", "dynamics", "sim", "trajectory"},
 }  # fmt: skip
+for _deps in ALLOWED.values():
+    _deps.add("lazy")  # the PEP 562 helper of the stage packages' __init__
 KNOWN_EXCEPTIONS: set[tuple[str, str]] = set()
 """Edges allowed against the rule (none)."""
 
@@ -176,3 +181,39 @@ def test_loading_the_mission_stage_does_not_load_the_report_stack() -> None:
         [sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=PKG.parent
     )
     assert out.stdout.strip() == "False"
+
+
+LAZY_PACKAGES = ["planner.batch", "planner.dynamics", "planner.mission", "planner.routing",
+                 "planner.trajectory"]  # fmt: skip
+
+
+@pytest.mark.parametrize("package", LAZY_PACKAGES)
+def test_every_public_name_of_a_lazy_package_resolves(package: str) -> None:
+    import importlib
+
+    mod = importlib.import_module(package)
+    missing = [n for n in mod.__all__ if getattr(mod, n, None) is None]
+    assert not missing, f"{package}: {missing} in __all__ do not resolve"
+    with pytest.raises(AttributeError, match="no attribute 'no_such_name'"):
+        _ = mod.no_such_name
+
+
+def test_checking_a_mission_loads_no_planning_library() -> None:
+    # `planner check` validates a mission (schema, site, DEM, machines, stop candidates): it
+    # must start fast, so it loads neither the solvers nor the router nor the simulator
+    import subprocess
+    import sys
+
+    heavy = ["pinocchio", "casadi", "numba", "ompl", "toppra", "ruckig", "matplotlib",
+             "scipy.ndimage", "planner.trajectory.api", "planner.sim"]  # fmt: skip
+    code = (
+        "import sys\n"
+        "from planner.cli.main import main\n"
+        "sys.argv = ['planner', 'check', 'missions/auger_3x3.yaml']\n"
+        "try:\n    main()\nexcept SystemExit:\n    pass\n"
+        f"print([m for m in {heavy!r} if m in sys.modules])"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=PKG.parent
+    )
+    assert out.stdout.strip().splitlines()[-1] == "[]", out.stdout + out.stderr

@@ -10,8 +10,9 @@ by :mod:`~planner.batch.loading`) →
 
 from __future__ import annotations
 
-import importlib
 from typing import TYPE_CHECKING
+
+from planner.lazy import lazy_attributes
 
 if TYPE_CHECKING:
     from planner.batch.cases import CaseOutcome, auger_drill_case, drill_steady, mission_case
@@ -57,11 +58,7 @@ _WHERE = {
 }
 
 
-def __getattr__(name: str) -> object:
-    module = _WHERE.get(name)
-    if module is None:
-        raise AttributeError(f"module 'planner.batch' has no attribute {name!r}")
-    return getattr(importlib.import_module(f"planner.batch.{module}"), name)
+__getattr__ = lazy_attributes(__name__, _WHERE)
 
 
 __all__ = [

@@ -8,8 +8,9 @@ neither pinocchio nor CasADi nor numba.
 
 from __future__ import annotations
 
-import importlib
 from typing import TYPE_CHECKING
+
+from planner.lazy import lazy_attributes
 
 if TYPE_CHECKING:
     from planner.dynamics.actuator import ActuatorSet, MotorState
@@ -69,12 +70,7 @@ _WHERE = {
 }
 
 
-def __getattr__(name: str) -> object:
-    # mypy types every public name from the TYPE_CHECKING imports above; this only loads them
-    module = _WHERE.get(name)
-    if module is None:
-        raise AttributeError(f"module 'planner.dynamics' has no attribute {name!r}")
-    return getattr(importlib.import_module(f"planner.dynamics.{module}"), name)
+__getattr__ = lazy_attributes(__name__, _WHERE)
 
 
 __all__ = [

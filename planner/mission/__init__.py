@@ -20,10 +20,10 @@ neither the router, nor the trajectory stage, nor the report.
 
 from __future__ import annotations
 
-import importlib
 from typing import TYPE_CHECKING
 
 from planner.errors import Violation
+from planner.lazy import lazy_attributes
 
 if TYPE_CHECKING:
     from planner.mission.cycle import CycleResult, MoveCache, PlannedMove
@@ -72,12 +72,7 @@ _WHERE = {
 }
 
 
-def __getattr__(name: str) -> object:
-    # mypy types every public name from the TYPE_CHECKING imports above; this only loads them
-    module = _WHERE.get(name)
-    if module is None:
-        raise AttributeError(f"module 'planner.mission' has no attribute {name!r}")
-    return getattr(importlib.import_module(f"planner.mission.{module}"), name)
+__getattr__ = lazy_attributes(__name__, _WHERE)
 
 
 __all__ = [

@@ -11,8 +11,9 @@ The names below are imported on first use: reading a site map (``planner.routing
 
 from __future__ import annotations
 
-import importlib
 from typing import TYPE_CHECKING
+
+from planner.lazy import lazy_attributes
 
 if TYPE_CHECKING:
     from planner.routing.curves import CurvePath, dubins, reeds_shepp
@@ -56,11 +57,7 @@ _WHERE = {
 }
 
 
-def __getattr__(name: str) -> object:
-    module = _WHERE.get(name)
-    if module is None:
-        raise AttributeError(f"module 'planner.routing' has no attribute {name!r}")
-    return getattr(importlib.import_module(f"planner.routing.{module}"), name)
+__getattr__ = lazy_attributes(__name__, _WHERE)
 
 
 __all__ = [

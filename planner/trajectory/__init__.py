@@ -12,8 +12,9 @@ without loading toppra, pinocchio and the simulator (``planner check`` plans not
 
 from __future__ import annotations
 
-import importlib
 from typing import TYPE_CHECKING
+
+from planner.lazy import lazy_attributes
 
 if TYPE_CHECKING:
     from planner.trajectory.api import METHODS, inverse_model, plan_move, plan_tool_move
@@ -55,12 +56,7 @@ _WHERE = {
 }
 
 
-def __getattr__(name: str) -> object:
-    # mypy types every public name from the TYPE_CHECKING imports above; this only loads them
-    module = _WHERE.get(name)
-    if module is None:
-        raise AttributeError(f"module 'planner.trajectory' has no attribute {name!r}")
-    return getattr(importlib.import_module(f"planner.trajectory.{module}"), name)
+__getattr__ = lazy_attributes(__name__, _WHERE)
 
 
 __all__ = [
