@@ -10,6 +10,7 @@ constraints (:mod:`planner.trajectory.constraints`), the simulator integrates th
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -23,6 +24,10 @@ __all__ = ["ArmEffects"]
 FloatArray = NDArray[np.float64]
 
 _CONTACT_HZ = 150.0  # backlash contact stiffness, as planner.sim.joint: nearly rigid at 1 kHz
+_BY_MODEL: dict[int, tuple[ArmModel, ArmEffects]] = {}
+"""ArmEffects by id of the (frozen) model object, which the entry keeps alive (so the id is
+not reused while it is cached)."""
+_BY_MODEL_LOCK = threading.Lock()
 
 
 @dataclass(frozen=True)
@@ -72,12 +77,25 @@ class ArmEffects:
 
     @classmethod
     def from_arm(cls, arm: ArmModel) -> ArmEffects:
-        """Read and check ``Joint.effects`` of every joint.
+        """Read and check ``Joint.effects`` of every joint (once per model object: the models
+        are frozen, and the planner asks for them at every path evaluation).
 
         Raises:
             InputError: an unknown effect, missing or unknown parameters, a non-finite or
                 vector value, or a value of the wrong sign — naming the joint and the effect.
         """
+        hit = _BY_MODEL.get(id(arm))
+        if hit is not None and hit[0] is arm:
+            return hit[1]
+        out = cls._read(arm)
+        with _BY_MODEL_LOCK:
+            if len(_BY_MODEL) >= 32:
+                _BY_MODEL.pop(next(iter(_BY_MODEL)))
+            _BY_MODEL[id(arm)] = (arm, out)
+        return out
+
+    @classmethod
+    def _read(cls, arm: ArmModel) -> ArmEffects:
         n = len(arm.joints)
         cols = {
             k: np.zeros(n)

@@ -40,7 +40,12 @@ from planner.trajectory.path import (
     joints_for_tool_points,
 )
 from planner.trajectory.result import CSV_RATE_HZ, Binding, JointTrajectory, MoveResult
-from planner.trajectory.toppra_backend import ToppraSolution, sample_profile, solve_toppra
+from planner.trajectory.toppra_backend import (
+    ToppraSolution,
+    sample_profile,
+    screening_duration,
+    solve_toppra,
+)
 from planner.trajectory.verify import (
     TRACKING_TOLERANCE_M,
     ControllerConfig,
@@ -267,20 +272,12 @@ def _shape_search(
         evals += 1
         try:
             path = ShapedPath(q0, q1, limits.speed, cd)
-            sol = solve_toppra(
-                rigid,
-                act,
-                path,
-                limits,
-                SHAPE_GRID,
-                external_load,
-                tool_force,
-                max_iter=SHAPE_ITERATIONS,
-                max_tighten=0,
+            # = solve_toppra(..., SHAPE_GRID, max_iter=SHAPE_ITERATIONS, max_tighten=0)
+            return screening_duration(
+                rigid, act, path, limits, SHAPE_GRID, external_load, tool_force
             )
         except InfeasibleError:
             return float("inf")
-        return sol.duration_s
 
     best = duration(best_cd)
     step = 0.4

@@ -81,6 +81,7 @@ from planner.dynamics.closed_form_kernel import bias_batch, closed_form_packed, 
 from planner.dynamics.effects import ArmEffects
 from planner.dynamics.loads import ExternalLoad, ToolForce
 from planner.errors import InputError
+from planner.trajectory import rows_kernel as rk
 from planner.trajectory.path import JointPath
 
 __all__ = [
@@ -261,6 +262,13 @@ class PathDynamics:
         with np.errstate(divide="ignore"):
             bound = np.where(np.abs(self.dq) > 0.0, speed_limit / np.abs(self.dq), np.inf)
         self.x_max = np.minimum(np.min(bound, axis=1) ** 2, 1e8)
+        # C order for the compiled rows (one specialisation of the kernels, the one the
+        # warmup compiles), whatever layout the path's arrays come in
+        c_order = np.ascontiguousarray
+        self.Ia, self.Ib, self.Ig = c_order(self.Ia), c_order(self.Ib), c_order(self.Ig)
+        self.emf, self.visc = c_order(self.emf), c_order(self.visc)
+        self.ripple_a, self.ripple_b = c_order(self.ripple_a), c_order(self.ripple_b)
+        self.direction, self.x_max = c_order(self.direction, dtype=float), c_order(self.x_max)
 
     def load_current_A(
         self,
@@ -395,6 +403,25 @@ class MotorLimitConstraint(LinearConstraint):
             tuple[FloatArray, FloatArray, FloatArray, list[tuple[FloatArray, FloatArray, int]]]
             | None
         ) = None
+        self._packed: tuple[FloatArray, ...] | None = None
+        # The compiled rows (rows_kernel): the per-joint parameters and the friction senses.
+        act = dyn.act
+        jp = np.zeros((rk.JP_SIZE, n))
+        sx = dyn.effects.stribeck_excess_Nm
+        jp[rk.JP_RA], jp[rk.JP_KM] = act.Ra, act.Km
+        jp[rk.JP_CP], jp[rk.JP_CN] = act.coulomb_pos_Nm, act.coulomb_neg_Nm
+        jp[rk.JP_BRKP] = np.maximum(act.stiction_Nm, act.coulomb_pos_Nm + sx)
+        jp[rk.JP_BRKN] = -np.maximum(act.stiction_Nm, -act.coulomb_neg_Nm + sx)
+        jp[rk.JP_BP], jp[rk.JP_BN] = act.viscous_pos, act.viscous_neg
+        jp[rk.JP_SX_A] = dyn.stribeck_A
+        jp[rk.JP_RIP_A] = dyn.ripple_bound_A
+        jp[rk.JP_I], jp[rk.JP_V] = limits.current_A, limits.voltage_V
+        self._jp = jp
+        two = bool(np.any(self.d_lo != self.d_hi))
+        self._senses = np.ascontiguousarray(
+            np.stack([self.d_lo, self.d_hi]) if two else self.d_lo[None], dtype=float
+        )
+        self._at_rest = dyn.at_rest.astype(float)
         self._format_string = "    Kind: DC motor voltage/current/speed limits\n"
 
     def set_reference(
@@ -415,6 +442,53 @@ class MotorLimitConstraint(LinearConstraint):
         if scale_I is not None:
             self.scale_I = scale_I
         self._rows_cache = None
+        self._packed = None
+
+    def packed_rows(self) -> tuple[FloatArray, ...]:
+        """The rows of :meth:`rows` from the compiled kernel
+        (:func:`planner.trajectory.rows_kernel.motor_rows`: the same numbers): a, b, c, |δ|, L
+        (each (P, M)) and the √x bound of each column (M,). Computed once per reference."""
+        if self._packed is None:
+            d = self.dyn
+            self._packed = rk.motor_rows(
+                d.Ia,
+                d.Ib,
+                d.Ig,
+                np.ascontiguousarray(self.load_A, dtype=float),
+                d.emf,
+                d.visc,
+                d.ripple_a,
+                d.ripple_b,
+                d.direction,
+                self._at_rest,
+                self._senses,
+                self.x_ref,
+                d.x_max,
+                np.ascontiguousarray(self.scale_V, dtype=float),
+                np.ascontiguousarray(self.scale_I, dtype=float),
+                self._jp,
+                self.voltage_rows,
+            )
+        return self._packed
+
+    def packed_gap(self, u: FloatArray, x: FloatArray, active_tol: float = 1e-3) -> float:
+        """:meth:`linearisation_gap` on :meth:`packed_rows` (compiled; the same number)."""
+        a, b, c, dabs, lim, kind = self.packed_rows()
+        return float(
+            rk.linearisation_gap(
+                a,
+                b,
+                c,
+                dabs,
+                lim,
+                kind,
+                self.x_ref,
+                self.dyn.x_max,
+                np.ascontiguousarray(u, dtype=float),
+                np.ascontiguousarray(x, dtype=float),
+                active_tol,
+            )
+        )
 
     def rows(self) -> tuple[FloatArray, FloatArray, FloatArray]:
         """a, b, c of the rows a·u + b·x + c ≤ 0 at the grid points, each shape (P, m)."""

@@ -24,11 +24,19 @@ from toppra.solverwrapper.cy_seidel_solverwrapper import seidelWrapper
 
 from planner.dynamics import ActuatorSet, RigidBody
 from planner.dynamics.loads import ExternalLoad, ToolForce
-from planner.errors import InfeasibleError
+from planner.errors import InfeasibleError, InputError
 from planner.trajectory.constraints import MotorLimitConstraint, PathDynamics, PlanningLimits
 from planner.trajectory.path import JointPath
+from planner.trajectory.reachability_kernel import reachability
 
-__all__ = ["ProfileSamples", "ToppraSolution", "path_grid", "sample_profile", "solve_toppra"]
+__all__ = [
+    "ProfileSamples",
+    "ToppraSolution",
+    "path_grid",
+    "sample_profile",
+    "screening_duration",
+    "solve_toppra",
+]
 
 FloatArray = NDArray[np.float64]
 
@@ -224,6 +232,71 @@ def path_grid(length_s: float, segments: int, end_refine: int = 6) -> FloatArray
     return np.concatenate([[0.0], fine, base[1:-1], length_s - fine[::-1], [length_s]])
 
 
+def _first_reference(
+    rigid: RigidBody,
+    act: ActuatorSet,
+    path: JointPath,
+    limits: PlanningLimits,
+    s: FloatArray,
+    external_load: ExternalLoad | None,
+    tool_force: ToolForce | None,
+    voltage_rows: bool,
+) -> tuple[PathDynamics, MotorLimitConstraint, FloatArray, FloatArray]:
+    """The path dynamics at the grid points ``s``, the constraint, the first reference x_ref
+    (P,) and the load current there (P, n), A."""
+    dyn = PathDynamics(rigid, act, path, s, limits.speed, True, limits.control_period_s)
+    con = MotorLimitConstraint(dyn, limits, voltage_rows)
+    # Initial reference: the steady speed at which the first joint reaches its voltage limit.
+    zero_load = np.zeros_like(dyn.q)
+    _, _, _, _, gv, dv = dyn.coefficients(dyn.direction, zero_load)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cruise = np.where(
+            np.abs(dv) > 0.0, np.maximum(limits.voltage_V - np.abs(gv), 0.0) / np.abs(dv), np.inf
+        )
+    x_ref = np.minimum(np.min(cruise, axis=1) ** 2, dyn.x_max)
+    x_ref = np.where(np.isfinite(x_ref) & (x_ref > 0.0), x_ref, 0.25 * dyn.x_max)
+    t_ref = _times(s, np.maximum(x_ref, 1e-12))
+    load_A = dyn.load_current_A(x_ref, t_ref, external_load, tool_force)
+    return dyn, con, x_ref, load_A
+
+
+def screening_duration(
+    rigid: RigidBody,
+    act: ActuatorSet,
+    path: JointPath,
+    limits: PlanningLimits,
+    grid_points: int = 50,
+    external_load: ExternalLoad | None = None,
+    tool_force: ToolForce | None = None,
+) -> float:
+    """Duration (s) of the first convexification solve of :func:`solve_toppra` on ``path``
+    (around the cruise-speed reference, rows at the grid points only): exactly
+    ``solve_toppra(..., max_iter=1, max_tighten=0).duration_s``, without the midpoint check and
+    the exact-model ratios that solve goes on to compute. An estimate for comparing paths (the
+    path-shape search of :func:`planner.trajectory.plan_move`); never a plan.
+
+    Raises:
+        InfeasibleError: no profile satisfies the rows (without the diagnosis of
+            :func:`solve_toppra`).
+    """
+    s = path_grid(path.length_s, grid_points)
+    dyn, con, x_ref, load_A = _first_reference(
+        rigid, act, path, limits, s, external_load, tool_force, True
+    )
+    con.set_reference(x_ref, load_A)
+    a_r, b_r, c_r = con.packed_rows()[:3]
+    _K, xs, ok = reachability(a_r, b_r, c_r, dyn.x_max, s)
+    if not ok:
+        raise InfeasibleError(
+            "current",
+            "the path",
+            "no velocity profile satisfies the motor limits on this path",
+            "try another path shape",
+        )
+    x = np.maximum(np.sqrt(xs) ** 2, 0.0)
+    return float(_times(s, x)[-1])
+
+
 def solve_toppra(
     rigid: RigidBody,
     act: ActuatorSet,
@@ -237,6 +310,7 @@ def solve_toppra(
     max_tighten: int = 4,
     voltage_rows: bool = True,
     end_refine: int = 6,
+    engine: str = "compiled",
 ) -> ToppraSolution:
     """Rest-to-rest time-optimal profile along ``path`` under ``limits``.
 
@@ -250,30 +324,26 @@ def solve_toppra(
         voltage_rows: False plans with the current (torque) limit alone, no back-EMF: the
             constant-torque baseline, only for comparisons.
         end_refine: halvings of the first and last segment (:func:`path_grid`; 0: uniform).
+        engine: ``"compiled"``: toppra's passes and seidel LP in one compiled kernel
+            (:mod:`planner.trajectory.reachability_kernel`, equal to toppra's to rounding,
+            ≈ 20× faster); ``"toppra"``: toppra's own ``TOPPRA`` class and solver (the
+            reference the kernel is tested against).
 
     Raises:
         InfeasibleError: no profile satisfies the limits (naming the joint and limit).
+        InputError: an unknown ``engine``.
     """
+    if engine not in ("compiled", "toppra"):
+        raise InputError(f"engine must be 'compiled' or 'toppra', got {engine!r}")
     names = list(act.names)
     s = path_grid(path.length_s, grid_points, end_refine)
     s_mid = 0.5 * (s[:-1] + s[1:])
     T_c = limits.control_period_s
-    dyn = PathDynamics(rigid, act, path, s, limits.speed, True, T_c)
+    dyn, con, x_ref, load_A = _first_reference(
+        rigid, act, path, limits, s, external_load, tool_force, voltage_rows
+    )
     mid = PathDynamics(rigid, act, path, s_mid, limits.speed, False, T_c)
-    con = MotorLimitConstraint(dyn, limits, voltage_rows)
     has_loads = external_load is not None or tool_force is not None
-
-    # Initial reference: the steady speed at which the first joint reaches its voltage limit.
-    zero_load = np.zeros_like(dyn.q)
-    _, _, _, _, gv, dv = dyn.coefficients(dyn.direction, zero_load)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        cruise = np.where(
-            np.abs(dv) > 0.0, np.maximum(limits.voltage_V - np.abs(gv), 0.0) / np.abs(dv), np.inf
-        )
-    x_ref = np.minimum(np.min(cruise, axis=1) ** 2, dyn.x_max)
-    x_ref = np.where(np.isfinite(x_ref) & (x_ref > 0.0), x_ref, 0.25 * dyn.x_max)
-    t_ref = _times(s, np.maximum(x_ref, 1e-12))
-    load_A = dyn.load_current_A(x_ref, t_ref, external_load, tool_force)
     scale_V = np.ones_like(dyn.q)
     scale_I = np.ones_like(dyn.q)
 
@@ -286,12 +356,17 @@ def solve_toppra(
         prev = np.inf
         for _ in range(max_iter):
             con.set_reference(x_ref, load_A, scale_V, scale_I)
-            if algo is None:
-                algo = _ReusedTOPPRA(con, path, s)
+            if engine == "compiled":
+                a_r, b_r, c_r = con.packed_rows()[:3]
+                _K, xs, ok = reachability(a_r, b_r, c_r, dyn.x_max, s)
+                sd = np.sqrt(xs) if ok else None
             else:
-                algo.refresh()
-            with _toppra_quiet():
-                _sdd, sd, _v = algo.compute_parameterization(0.0, 0.0)
+                if algo is None:
+                    algo = _ReusedTOPPRA(con, path, s)
+                else:
+                    algo.refresh()
+                with _toppra_quiet():
+                    _sdd, sd, _v = algo.compute_parameterization(0.0, 0.0)
             iterations += 1
             if sd is None or not np.all(np.isfinite(sd)):
                 raise _diagnose(dyn, limits, names, load_A)
@@ -301,8 +376,11 @@ def solve_toppra(
             # Converged when the duration has settled, or (without loads, which move with the
             # reference) when the rows around this reference are within tol of the exact model
             # at the solution: a new reference could not free more than that.
+            gap = con.packed_gap if engine == "compiled" else con.linearisation_gap
             settled = abs(prev - dur) <= tol * dur or (
-                not has_loads and con.linearisation_gap(np.diff(x) / (2.0 * np.diff(s)), x) <= tol
+                not has_loads
+                and _ + 1 < max_iter  # the last solve of the run in any case
+                and gap(np.diff(x) / (2.0 * np.diff(s)), x) <= tol
             )
             x_ref = x
             if has_loads:
