@@ -55,6 +55,7 @@ Z_T, Z_EIMP, Z_ACCT = 0, 1, 2
 # --- rigid-body closed-form parameters rb: planner.dynamics.closed_form_kernel (RB_* rows)
 
 EV_STICK, EV_BREAKAWAY, EV_LIMIT = 0, 1, 2
+_N_WORK = 15  # rows of the per-run scratch space of _advance / _substep_links / _solve
 _EPS_T = 1e-12
 
 
@@ -187,13 +188,17 @@ def _solve(
     u: np.ndarray,
     i_mid: np.ndarray,
     f: np.ndarray,
+    wk: np.ndarray,
+    M: np.ndarray,
 ) -> None:
     """``PythonEngine._solve``: mid-step solution with the stuck set, releasing joints whose
-    holding torque exceeds breakaway; w, u, i_mid, f out."""
+    holding torque exceeds breakaway; w, u, i_mid, f out. ``wk`` (≥ 8, n) and ``M`` (n, n):
+    scratch space (allocated once per run: a tick is ≈ 1 µs of arithmetic, and each small
+    array allocated per substep cost about a twentieth of that)."""
     nj = V.size
     half = 0.5 * h
-    Ra_e = np.empty(nj)
-    V_e = np.empty(nj)
+    Ra_e = wk[0]
+    V_e = wk[1]
     for j in range(nj):
         if C[C_HAS_L] != 0.0:
             Ra_e[j] = P[P_RA, j] + 2.0 * P[P_LA, j] / h
@@ -203,13 +208,12 @@ def _solve(
             V_e[j] = V[j]
     qd = S[S_QD]
     s = S[S_S]
-    tau = np.empty(nj)
-    arm = np.empty(nj)
-    c_s = np.empty(nj)
-    b_s = np.empty(nj)
-    M = np.empty((nj, nj))
-    bias = np.empty(nj)
-    rhs = np.empty(nj)
+    tau = wk[2]
+    arm = wk[3]
+    c_s = wk[4]
+    b_s = wk[5]
+    bias = wk[6]
+    rhs = wk[7]
     _bias(rb, qm, qd, bias)
     while True:
         any_stuck = False
@@ -457,25 +461,30 @@ def _substep_links(
     ys: np.ndarray,
     ev: np.ndarray,
     evn: np.ndarray,
+    wk: np.ndarray,
+    mk: np.ndarray,
+    blocked: np.ndarray,
 ) -> None:
     """``PythonEngine._substep_links``: the links over h, split at zero-velocity and end-stop
-    events."""
-    nj = V.size
-    tau_ext = np.empty(nj)
+    events. ``wk`` (N_WORK, n), ``mk`` (2, n, n), ``blocked`` (n,): scratch space."""
+    tau_ext = wk[8]
     _loads(Z[Z_T] + 0.5 * h, qm, S[S_QD], li, lf, xs, ys, tau_ext)
     remaining = h
-    blocked = np.zeros(nj, dtype=np.bool_)
-    w = np.empty(nj)
-    u = np.empty(nj)
-    i_mid = np.empty(nj)
-    f = np.empty(nj)
-    s_before = np.empty(nj)
-    M = np.empty((nj, nj))
+    blocked[:] = False
+    w = wk[9]
+    u = wk[10]
+    i_mid = wk[11]
+    f = wk[12]
+    s_before = wk[13]
+    M = mk[1]
+    nj = V.size
     s, q, qd = S[S_S], S[S_Q], S[S_QD]
     tries = 4 * nj + 8
     for it in range(tries + 1):  # (one call site per function: the kernel compiles faster)
         s_before[:] = s
-        _solve(remaining, V, qm, tau_ext, blocked, P, S, C, Z, rb, ev, evn, w, u, i_mid, f)
+        _solve(
+            remaining, V, qm, tau_ext, blocked, P, S, C, Z, rb, ev, evn, w, u, i_mid, f, wk, mk[0]
+        )
         alpha, jev, kind = 1.0, -1, 0
         for j in range(nj):
             sj = s[j]
@@ -505,7 +514,7 @@ def _substep_links(
             return
         h1 = alpha * remaining
         if h1 > _EPS_T * h:
-            _solve(h1, V, qm, tau_ext, blocked, P, S, C, Z, rb, ev, evn, w, u, i_mid, f)
+            _solve(h1, V, qm, tau_ext, blocked, P, S, C, Z, rb, ev, evn, w, u, i_mid, f, wk, mk[0])
             _commit(h1, V, w, u, i_mid, f, tau_ext, P, S, Z)
             remaining -= h1
         j = jev
@@ -548,17 +557,21 @@ def _advance(
     ys: np.ndarray,
     ev: np.ndarray,
     evn: np.ndarray,
+    wk: np.ndarray,
+    mk: np.ndarray,
+    blocked: np.ndarray,
 ) -> None:
-    """``PythonEngine.advance``: equal substeps ≤ dt_s with V held."""
+    """``PythonEngine.advance``: equal substeps ≤ dt_s with V held (``wk``, ``mk``,
+    ``blocked``: scratch space, as :func:`_substep_links`)."""
     k = max(1, math.ceil(duration / C[C_DT] - 1e-9))
     h = duration / k
     nj = V.size
-    qm = np.empty(nj)
+    qm = wk[14]
     for _ in range(k):
         for j in range(nj):
             qm[j] = S[S_Q, j] + 0.5 * h * S[S_QD, j]
         _effect_loads(h, qm, P, S, C)
-        _substep_links(h, V, qm, P, S, C, Z, rb, li, lf, xs, ys, ev, evn)
+        _substep_links(h, V, qm, P, S, C, Z, rb, li, lf, xs, ys, ev, evn, wk, mk, blocked)
         if C[C_ANY_TB] != 0.0:
             _advance_rotors(h, V, P, S, Z, ev, evn)
 
@@ -633,6 +646,9 @@ def run(
     w_f = gains[4].copy()
     w_fr = gains[4].copy()
     wr = np.empty(nj)
+    wk = np.empty((_N_WORK, nj))
+    mk = np.empty((2, nj, nj))
+    blocked = np.zeros(nj, dtype=np.bool_)
     for j in range(nj):
         x = S[S_THM, j] if P[P_TB, j] != 0.0 else P[P_N, j] * S[S_Q, j]
         th_prev[j] = math.floor(x / res[j] + 1e-9) * res[j] if quant else x
@@ -669,7 +685,7 @@ def run(
             Z[Z_ACCT] = 0.0
             Z[Z_T] = t[k]
             dur = T if closed_loop else t[k + 1] - t[k]
-            _advance(dur, vc, P, S, C, Z, rb, li, lf, xs, ys, ev, evn)
+            _advance(dur, vc, P, S, C, Z, rb, li, lf, xs, ys, ev, evn, wk, mk, blocked)
             inv = 1.0 / Z[Z_ACCT]
             for j in range(nj):
                 o_i[k, j] = S[S_ACCI, j] * inv

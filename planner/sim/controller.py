@@ -21,6 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planner.dynamics import ActuatorSet, RigidBody
+from planner.dynamics.closed_form_kernel import closed_form_packed, mass_batch
 from planner.errors import InputError
 from planner.machines.schema import ArmModel
 
@@ -141,7 +142,12 @@ def derive_gains(
         qs = np.where(continuous, 0.0, 0.5 * (lower + upper))[None, :]
     else:
         qs = np.atleast_2d(q_samples)
-    diag = np.mean([np.diag(rb.mass_matrix(x)) for x in qs], axis=0)
+    packed, _why = closed_form_packed(rb)
+    if packed is not None:
+        # the closed forms (equal to pinocchio's CRBA to 1e-9, checked when packed), one call
+        diag = np.mean(np.diagonal(mass_batch(packed, np.ascontiguousarray(qs, dtype=float)), axis1=1, axis2=2), axis=0)
+    else:
+        diag = np.mean([np.diag(rb.mass_matrix(x)) for x in qs], axis=0)
     i_eq = a.J_motor_kg_m2 + diag / a.n**2
     b = 0.5 * (a.viscous_pos + a.viscous_neg) + a.Km * a.Kb / a.Ra
     wn = 2.0 * math.pi * bw

@@ -6,6 +6,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 from planner.errors import InputError
@@ -100,30 +101,51 @@ class ArmReference:
                 np.zeros((k, self.dof)),
                 np.zeros((k, self.dof)),
             )
-        tc = np.clip(t, T[0], T[-1])
-        j = np.clip(np.searchsorted(T, tc, side="right") - 1, 0, T.size - 2)
-        dt = (T[j + 1] - T[j])[:, None]
-        s = ((tc - T[j])[:, None]) / dt
-        h00 = 2 * s**3 - 3 * s**2 + 1
-        h10 = s**3 - 2 * s**2 + s
-        h01 = -2 * s**3 + 3 * s**2
-        h11 = s**3 - s**2
-        q = (
-            h00 * self.q[j]
-            + h10 * dt * self.qd[j]
-            + h01 * self.q[j + 1]
-            + h11 * dt * self.qd[j + 1]
+        tt = np.ascontiguousarray(t.reshape(-1), dtype=float)
+        j = np.clip(np.searchsorted(T, np.clip(tt, T[0], T[-1]), side="right") - 1, 0, T.size - 2)
+        return _hermite(
+            T,
+            np.ascontiguousarray(self.q),
+            np.ascontiguousarray(self.qd),
+            np.ascontiguousarray(self.qdd),
+            tt,
+            j.astype(np.int64),
         )
-        qd = (
-            h00 * self.qd[j]
-            + h10 * dt * self.qdd[j]
-            + h01 * self.qd[j + 1]
-            + h11 * dt * self.qdd[j + 1]
-        )
-        qdd = (1 - s) * self.qdd[j] + s * self.qdd[j + 1]
-        after = (t > T[-1])[:, None]
-        before = (t < T[0])[:, None]
-        q = np.where(after, self.q[-1], np.where(before, self.q[0], q))
-        qd = np.where(after, 0.0, np.where(before, self.qd[0], qd))
-        qdd = np.where(after | before, 0.0, qdd)
-        return q, qd, qdd
+
+
+@njit(cache=True, error_model="numpy")
+def _hermite(
+    T: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, t: np.ndarray, seg: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:meth:`ArmReference.sample` at times ``t`` (K,) in segments ``seg`` (K,) of the samples
+    (T,), q, qd, qdd (T, n): cubic Hermite in q and qd, linear in qdd, held outside (compiled:
+    the vectorised numpy form allocates some 20 arrays of K × n, ≈ 1 ms a move)."""
+    K, n = t.size, q.shape[1]
+    oq, oqd, oqdd = np.empty((K, n)), np.empty((K, n)), np.empty((K, n))
+    t_first, t_last = T[0], T[-1]
+    for k in range(K):
+        tk = t[k]
+        if tk > t_last:
+            for i in range(n):
+                oq[k, i], oqd[k, i], oqdd[k, i] = q[-1, i], 0.0, 0.0
+            continue
+        if tk < t_first:
+            for i in range(n):
+                oq[k, i], oqd[k, i], oqdd[k, i] = q[0, i], qd[0, i], 0.0
+            continue
+        j = seg[k]
+        dt = T[j + 1] - T[j]
+        s = (tk - T[j]) / dt
+        s2 = s * s
+        s3 = s2 * s
+        h00 = 2 * s3 - 3 * s2 + 1
+        h10 = s3 - 2 * s2 + s
+        h01 = -2 * s3 + 3 * s2
+        h11 = s3 - s2
+        for i in range(n):
+            oq[k, i] = h00 * q[j, i] + h10 * dt * qd[j, i] + h01 * q[j + 1, i] + h11 * dt * qd[j + 1, i]
+            oqd[k, i] = (
+                h00 * qd[j, i] + h10 * dt * qdd[j, i] + h01 * qd[j + 1, i] + h11 * dt * qdd[j + 1, i]
+            )
+            oqdd[k, i] = (1 - s) * qdd[j, i] + s * qdd[j + 1, i]
+    return oq, oqd, oqdd
