@@ -30,7 +30,8 @@ from planner.errors import InfeasibleError, InputError
 from planner.machines.loader import load_arm
 from planner.machines.schema import ArmModel
 from planner.trajectory import ocp, online
-from planner.trajectory.constraints import PlanningLimits
+from planner.trajectory import screen_kernel as sk
+from planner.trajectory.constraints import PlanningLimits, packed_joint_rows
 from planner.trajectory.path import (
     JointPath,
     ShapedPath,
@@ -40,8 +41,10 @@ from planner.trajectory.path import (
     joints_for_tool_points,
 )
 from planner.trajectory.result import CSV_RATE_HZ, Binding, JointTrajectory, MoveResult
+from planner.trajectory.screen_kernel import shaped_screening
 from planner.trajectory.toppra_backend import (
     ToppraSolution,
+    path_grid,
     sample_profile,
     screening_duration,
     solve_toppra,
@@ -244,6 +247,19 @@ def _other_joint_binds(sol: ToppraSolution) -> bool:
     return int(np.count_nonzero(active)) > 1
 
 
+def _screening_parameters(
+    act: ActuatorSet, effects: ArmEffects, limits: PlanningLimits
+) -> tuple[FloatArray, FloatArray]:
+    """The packed joint parameters of :func:`planner.trajectory.screen_kernel.shaped_screening`
+    (kp) and of the compiled rows (jp)."""
+    kp = np.zeros((sk.KP_SIZE, len(act.names)))
+    kp[sk.KP_N], kp[sk.KP_ETA], kp[sk.KP_JM] = act.n, act.efficiency, act.J_motor_kg_m2
+    kp[sk.KP_KM], kp[sk.KP_KB], kp[sk.KP_RA] = act.Km, act.Kb, act.Ra
+    kp[sk.KP_SPEED] = limits.speed
+    kp[sk.KP_GA], kp[sk.KP_GP] = effects.gravity_amplitude_Nm, effects.gravity_phase_rad
+    return kp, packed_joint_rows(act, effects, limits)
+
+
 def _shape_search(
     rigid: RigidBody,
     act: ActuatorSet,
@@ -264,12 +280,26 @@ def _shape_search(
     free = [j for j in range(dq.size) if j != slowest and tj[j] > 1e-3 * tj[slowest]]
     best_cd = np.zeros((2, dq.size))
     evals = 0
+    # The compiled screening (screen_kernel) where it applies: no loads, closed-form dynamics.
+    packed, _why = closed_form_packed(rigid)
+    compiled = packed is not None and external_load is None and tool_force is None
+    if compiled:
+        kp, jp = _screening_parameters(act, ArmEffects.from_arm(rigid.arm), limits)
+        grid = path_grid(ShapedPath(q0, q1, limits.speed, best_cd).length_s, SHAPE_GRID)
+        length_s = float(grid[-1])
 
     def duration(cd: FloatArray) -> float:
         nonlocal evals
         if np.any(np.abs(cd[0]) + np.abs(cd[1]) >= SHAPE_BOUND):
             return float("inf")
         evals += 1
+        if compiled:
+            assert packed is not None
+            return float(
+                shaped_screening(
+                    q0, dq, length_s, cd, grid, packed, kp, jp, limits.control_period_s
+                )
+            )
         try:
             path = ShapedPath(q0, q1, limits.speed, cd)
             # = solve_toppra(..., SHAPE_GRID, max_iter=SHAPE_ITERATIONS, max_tighten=0)

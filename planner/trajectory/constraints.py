@@ -88,6 +88,7 @@ __all__ = [
     "MotorLimitConstraint",
     "PathDynamics",
     "PlanningLimits",
+    "packed_joint_rows",
     "sqrt_bound_line",
 ]
 
@@ -358,6 +359,23 @@ class PathDynamics:
         return np.abs(self.ripple_a * u[:, None] + self.ripple_b * x[:, None])
 
 
+def packed_joint_rows(act: ActuatorSet, effects: ArmEffects, limits: PlanningLimits) -> FloatArray:
+    """The per-joint parameters of the compiled rows (:mod:`planner.trajectory.rows_kernel`,
+    rows ``JP_*``), (JP_SIZE, n): as :meth:`PathDynamics.coefficients` and
+    :meth:`PathDynamics.spread_A` read them."""
+    jp = np.zeros((rk.JP_SIZE, len(act.names)))
+    sx = effects.stribeck_excess_Nm
+    jp[rk.JP_RA], jp[rk.JP_KM] = act.Ra, act.Km
+    jp[rk.JP_CP], jp[rk.JP_CN] = act.coulomb_pos_Nm, act.coulomb_neg_Nm
+    jp[rk.JP_BRKP] = np.maximum(act.stiction_Nm, act.coulomb_pos_Nm + sx)
+    jp[rk.JP_BRKN] = -np.maximum(act.stiction_Nm, -act.coulomb_neg_Nm + sx)
+    jp[rk.JP_BP], jp[rk.JP_BN] = act.viscous_pos, act.viscous_neg
+    jp[rk.JP_SX_A] = sx / act.Km
+    jp[rk.JP_RIP_A] = np.abs(effects.ripple_amplitude_Nm) / act.Km
+    jp[rk.JP_I], jp[rk.JP_V] = limits.current_A, limits.voltage_V
+    return jp
+
+
 class MotorLimitConstraint(LinearConstraint):
     """Voltage, current and no-load-speed limits of every joint as one toppra constraint.
 
@@ -405,18 +423,7 @@ class MotorLimitConstraint(LinearConstraint):
         ) = None
         self._packed: tuple[FloatArray, ...] | None = None
         # The compiled rows (rows_kernel): the per-joint parameters and the friction senses.
-        act = dyn.act
-        jp = np.zeros((rk.JP_SIZE, n))
-        sx = dyn.effects.stribeck_excess_Nm
-        jp[rk.JP_RA], jp[rk.JP_KM] = act.Ra, act.Km
-        jp[rk.JP_CP], jp[rk.JP_CN] = act.coulomb_pos_Nm, act.coulomb_neg_Nm
-        jp[rk.JP_BRKP] = np.maximum(act.stiction_Nm, act.coulomb_pos_Nm + sx)
-        jp[rk.JP_BRKN] = -np.maximum(act.stiction_Nm, -act.coulomb_neg_Nm + sx)
-        jp[rk.JP_BP], jp[rk.JP_BN] = act.viscous_pos, act.viscous_neg
-        jp[rk.JP_SX_A] = dyn.stribeck_A
-        jp[rk.JP_RIP_A] = dyn.ripple_bound_A
-        jp[rk.JP_I], jp[rk.JP_V] = limits.current_A, limits.voltage_V
-        self._jp = jp
+        self._jp = packed_joint_rows(dyn.act, dyn.effects, limits)
         two = bool(np.any(self.d_lo != self.d_hi))
         self._senses = np.ascontiguousarray(
             np.stack([self.d_lo, self.d_hi]) if two else self.d_lo[None], dtype=float
