@@ -57,10 +57,13 @@ import numpy as np
 from numpy.typing import NDArray
 from ruckig import ControlInterface, InputParameter, OutputParameter, Result, Ruckig, RuckigError
 
+from planner.dynamics import RigidBody
 from planner.dynamics.actuator import ActuatorSet
+from planner.dynamics.closed_form_kernel import closed_form_packed
 from planner.dynamics.closed_form import casadi_dynamics, resolve_payload_kg
 from planner.errors import InfeasibleError, InputError
 from planner.machines.schema import ArmModel
+from planner.trajectory import online_kernel as ok_
 from planner.trajectory.ocp import motor_voltage_V
 from planner.trajectory.result import JointTrajectory
 
@@ -317,12 +320,19 @@ class OnlineMotion:
             self._limits_fast = sx_to_python(limits)
         except NotImplementedError:  # an operation the translator lacks: casadi's own call
             self._limits_fast = _casadi_call(limits)
+        # The compiled limits (online_kernel) where the closed forms apply; the translation
+        # above otherwise.
+        packed, _why = closed_form_packed(
+            RigidBody(arm, payload_kg=self.payload_kg, with_armature=False)
+        )
+        self._rb_packed = packed
+        self._op = self._packed_parameters()
         # Tracking tolerances: position in encoder counts at the joint, the rest relative.
         count = 2.0 * math.pi / (self.act.counts_per_rev * self.act.n)
         self._tol_q: list[float] = (resync_counts * count).tolist()
         self._resync_fraction = float(resync_fraction)
-        self._tol: list[float] = []  # (3n,): position, velocity, acceleration tolerances
-        self._range3n = range(3 * n)
+        # position, velocity, acceleration tolerances, (n,) each
+        self._tol3: tuple[list[float], list[float], list[float]] = ([], [], [])
         self._ruckig = Ruckig(n, self.dt_s)
         self._inp = InputParameter(n)
         self._out = OutputParameter(n)
@@ -337,7 +347,8 @@ class OnlineMotion:
         self._q_ref: list[float] = []
         self._target: tuple[list[float], list[float], list[float]] | None = None
         # The last set point (position, velocity, acceleration lists) and its plan's duration.
-        self._set_point: list[float] | None = None  # (3n,): position, velocity, acceleration
+        # position, velocity, acceleration lists (n,) each
+        self._set_point: tuple[list[float], list[float], list[float]] | None = None
         self._set_q: list[float] = []  # (n,): the position part
         self._duration_s = 0.0
         self.recoveries = 0
@@ -440,8 +451,40 @@ class OnlineMotion:
             q_ref=np.array(ql),
         )
 
+    def _packed_parameters(self) -> FloatArray:
+        """The per-joint parameters of :func:`planner.trajectory.online_kernel.online_limits`."""
+        a = self.act
+        op = np.zeros((ok_.OP_SIZE, self.dof))
+        op[ok_.OP_N], op[ok_.OP_NE] = a.n, a.n * a.efficiency
+        op[ok_.OP_K] = a.Ra / a.Km
+        op[ok_.OP_VB] = a.V_max_V * (1.0 - self.margin)
+        op[ok_.OP_TB] = a.Km * a.I_peak_A * (1.0 - self.margin)
+        op[ok_.OP_JM] = a.J_motor_kg_m2
+        op[ok_.OP_CP], op[ok_.OP_CN] = a.coulomb_pos_Nm, a.coulomb_neg_Nm
+        op[ok_.OP_BP], op[ok_.OP_BN] = a.viscous_pos, a.viscous_neg
+        op[ok_.OP_EMF] = a.Kb * a.n
+        op[ok_.OP_VNL] = a.no_load_speed_rad_per_s / a.n
+        op[ok_.OP_RA], op[ok_.OP_KM], op[ok_.OP_KB] = a.Ra, a.Km, a.Kb
+        op[ok_.OP_TAU_E] = np.where(a.Ra > 0.0, a.La / np.where(a.Ra > 0.0, a.Ra, 1.0), 0.0)
+        return op
+
     def _limit_lists(self, ql: list[float]) -> tuple[list[float], ...]:
         """(v_max, v_min, a_max, a_min, j_max) lists at ``ql``, fast; the reference raises."""
+        if self._rb_packed is not None:
+            res, ok_c = ok_.online_limits(
+                np.array(ql),
+                self._rb_packed,
+                self._op,
+                self.speed_fraction,
+                self.dt_s,
+                self._resync_fraction,
+            )
+            if ok_c > 0.0:  # not NaN
+                return tuple(res.tolist()[:5])
+            ref = self.limits_reference(np.array(ql))
+            return tuple(
+                x.tolist() for x in (ref.v_max, ref.v_min, ref.a_max, ref.a_min, ref.j_max)
+            )
         try:
             vp, vn, ap, an, jerk, ok = self._limits_fast(ql)
         except ArithmeticError:
@@ -544,9 +587,27 @@ class OnlineMotion:
 
     def _refresh_limits(self, ql: list[float]) -> None:
         self.refreshes += 1
+        if self._rb_packed is not None:
+            res, ok_c = ok_.online_limits(
+                np.array(ql),
+                self._rb_packed,
+                self._op,
+                self.speed_fraction,
+                self.dt_s,
+                self._resync_fraction,
+            )
+            if ok_c > 0.0:  # not NaN
+                rows = res.tolist()
+                self._apply_lists(tuple(rows[:5]), ql, (rows[5], rows[6]))
+                return
         self._apply_lists(self._limit_lists(ql), ql)
 
-    def _apply_lists(self, lists: tuple[list[float], ...], q_ref: list[float]) -> None:
+    def _apply_lists(
+        self,
+        lists: tuple[list[float], ...],
+        q_ref: list[float],
+        tolerances: tuple[list[float], list[float]] | None = None,
+    ) -> None:
         inp = self._inp
         v_max, v_min, a_max, a_min, j_max = lists
         inp.max_velocity = v_max
@@ -559,10 +620,12 @@ class OnlineMotion:
         self._lim_lists = lists
         self._q_ref = q_ref
         self._limits = None  # built on demand by the property
-        f = self._resync_fraction
-        tol_v = [f * max(hi, -lo) for hi, lo in zip(v_max, v_min, strict=True)]
-        tol_a = [f * max(hi, -lo) for hi, lo in zip(a_max, a_min, strict=True)]
-        self._tol = self._tol_q + tol_v + tol_a
+        if tolerances is None:
+            f = self._resync_fraction
+            tol_v = [f * max(hi, -lo) for hi, lo in zip(v_max, v_min, strict=True)]
+            tol_a = [f * max(hi, -lo) for hi, lo in zip(a_max, a_min, strict=True)]
+            tolerances = (tol_v, tol_a)
+        self._tol3 = (self._tol_q, tolerances[0], tolerances[1])
 
     def _apply(self, lim: MotionLimits) -> None:
         lists = (lim.v_max, lim.v_min, lim.a_max, lim.a_min, lim.j_max)
@@ -612,14 +675,22 @@ class OnlineMotion:
         sp = self._set_point
         follow = False
         if sp is not None:
-            cur = ql + vl + al
-            follow = cur == sp  # exact feedback
-            if not follow:
-                # Within the tracking tolerance of the last set point (a NaN fails the test).
-                follow = True
-                tol = self._tol
-                for i in self._range3n:
-                    if not abs(cur[i] - sp[i]) <= tol[i]:
+            # Within the tracking tolerance of the last set point (exact feedback passes with a
+            # difference of 0; a NaN fails): three short zips, no list built.
+            tq, tv, ta = self._tol3
+            follow = True
+            for c, s_, t in zip(ql, sp[0], tq):
+                if not abs(c - s_) <= t:
+                    follow = False
+                    break
+            if follow:
+                for c, s_, t in zip(vl, sp[1], tv):
+                    if not abs(c - s_) <= t:
+                        follow = False
+                        break
+            if follow:
+                for c, s_, t in zip(al, sp[2], ta):
+                    if not abs(c - s_) <= t:
                         follow = False
                         break
         if follow:
@@ -651,7 +722,7 @@ class OnlineMotion:
         if res.value < 0:
             res, recovery = self._recover(ql, vl, al)
         pos, vel, acc = out.new_position, out.new_velocity, out.new_acceleration
-        self._set_point = pos + vel + acc
+        self._set_point = (pos, vel, acc)
         self._set_q = pos
         if out.new_calculation:
             self._duration_s = out.trajectory.duration
@@ -717,10 +788,7 @@ class OnlineMotion:
                 return r, "previous_limits"
             sp = self._set_point
             if sp is not None:
-                n = self.dof
-                inp.current_position = sp[:n]
-                inp.current_velocity = sp[n : 2 * n]
-                inp.current_acceleration = sp[2 * n :]
+                inp.current_position, inp.current_velocity, inp.current_acceleration = sp
                 r = attempt()
                 if r is not None:
                     return r, "previous_plan"
