@@ -45,6 +45,23 @@ def warm_up(echo: bool = True) -> float:
             f"  [{k}/{len(_MISSIONS) + 1}] one sample of {name} ({mission.mode}), planned and "
             f"verified: {time.perf_counter() - t0:.1f} s"
         )
+    # The arm level as a controller calls it (the compiled toppra, path-shape search and
+    # verification kernels; the online step's limits): one move per bundled arm.
+    t0 = time.perf_counter()
+    import numpy as np
+
+    from planner.machines.loader import load_arm
+    from planner.trajectory import plan_move
+    from planner.trajectory.online import OnlineMotion
+
+    for arm_name in ("trailer_arm", "auger_arm"):
+        arm = load_arm(arm_name)
+        lo = np.array([j.lower.v for j in arm.joints])
+        hi = np.array([j.upper.v for j in arm.joints])
+        lo, hi = np.maximum(lo, -1.0), np.minimum(hi, 1.0)
+        plan_move(arm, lo + 0.2 * (hi - lo), lo + 0.8 * (hi - lo))
+        OnlineMotion(arm)
+    say(f"  arm moves and the online step: {time.perf_counter() - t0:.1f} s")
     total = time.perf_counter() - t_all
     say(f"planner warmup: done in {total:.1f} s; later runs load the compiled kernels")
     return total

@@ -145,7 +145,12 @@ def derive_gains(
     packed, _why = closed_form_packed(rb)
     if packed is not None:
         # the closed forms (equal to pinocchio's CRBA to 1e-9, checked when packed), one call
-        diag = np.mean(np.diagonal(mass_batch(packed, np.ascontiguousarray(qs, dtype=float)), axis1=1, axis2=2), axis=0)
+        diag = np.mean(
+            np.diagonal(
+                mass_batch(packed, np.ascontiguousarray(qs, dtype=float)), axis1=1, axis2=2
+            ),
+            axis=0,
+        )
     else:
         diag = np.mean([np.diag(rb.mass_matrix(x)) for x in qs], axis=0)
     i_eq = a.J_motor_kg_m2 + diag / a.n**2

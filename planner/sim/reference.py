@@ -143,9 +143,14 @@ def _hermite(
         h01 = -2 * s3 + 3 * s2
         h11 = s3 - s2
         for i in range(n):
-            oq[k, i] = h00 * q[j, i] + h10 * dt * qd[j, i] + h01 * q[j + 1, i] + h11 * dt * qd[j + 1, i]
+            oq[k, i] = (
+                h00 * q[j, i] + h10 * dt * qd[j, i] + h01 * q[j + 1, i] + h11 * dt * qd[j + 1, i]
+            )
             oqd[k, i] = (
-                h00 * qd[j, i] + h10 * dt * qdd[j, i] + h01 * qd[j + 1, i] + h11 * dt * qdd[j + 1, i]
+                h00 * qd[j, i]
+                + h10 * dt * qdd[j, i]
+                + h01 * qd[j + 1, i]
+                + h11 * dt * qdd[j + 1, i]
             )
             oqdd[k, i] = (1 - s) * qdd[j, i] + s * qdd[j + 1, i]
     return oq, oqd, oqdd

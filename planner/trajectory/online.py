@@ -59,8 +59,8 @@ from ruckig import ControlInterface, InputParameter, OutputParameter, Result, Ru
 
 from planner.dynamics import RigidBody
 from planner.dynamics.actuator import ActuatorSet
-from planner.dynamics.closed_form_kernel import closed_form_packed
 from planner.dynamics.closed_form import casadi_dynamics, resolve_payload_kg
+from planner.dynamics.closed_form_kernel import closed_form_packed
 from planner.errors import InfeasibleError, InputError
 from planner.machines.schema import ArmModel
 from planner.trajectory import online_kernel as ok_
@@ -327,6 +327,16 @@ class OnlineMotion:
         )
         self._rb_packed = packed
         self._op = self._packed_parameters()
+        if packed is not None:
+            # Load (or compile) the kernel here, not inside the control loop's first step.
+            ok_.online_limits(
+                np.where(np.isfinite(self.lower), 0.5 * (self.lower + self.upper), 0.0),
+                packed,
+                self._op,
+                self.speed_fraction,
+                self.dt_s,
+                float(resync_fraction),
+            )
         # Tracking tolerances: position in encoder counts at the joint, the rest relative.
         count = 2.0 * math.pi / (self.act.counts_per_rev * self.act.n)
         self._tol_q: list[float] = (resync_counts * count).tolist()
@@ -674,22 +684,22 @@ class OnlineMotion:
         out = self._out
         sp = self._set_point
         follow = False
-        if sp is not None:
+        if sp is not None and len(ql) == n and len(vl) == n and len(al) == n:
             # Within the tracking tolerance of the last set point (exact feedback passes with a
-            # difference of 0; a NaN fails): three short zips, no list built.
+            # difference of 0; a NaN fails): three short zips (lengths checked), no list built.
             tq, tv, ta = self._tol3
             follow = True
-            for c, s_, t in zip(ql, sp[0], tq):
+            for c, s_, t in zip(ql, sp[0], tq, strict=False):
                 if not abs(c - s_) <= t:
                     follow = False
                     break
             if follow:
-                for c, s_, t in zip(vl, sp[1], tv):
+                for c, s_, t in zip(vl, sp[1], tv, strict=False):
                     if not abs(c - s_) <= t:
                         follow = False
                         break
             if follow:
-                for c, s_, t in zip(al, sp[2], ta):
+                for c, s_, t in zip(al, sp[2], ta, strict=False):
                     if not abs(c - s_) <= t:
                         follow = False
                         break

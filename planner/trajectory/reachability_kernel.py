@@ -214,7 +214,9 @@ def reachability(
     K = np.zeros((P, 2))
     xs = np.full(P, np.nan)
 
-    def stage(i: int, g0: float, g1: float, x_lo: float, x_hi: float, n_lo: float, n_hi: float) -> bool:
+    def stage(
+        i: int, g0: float, g1: float, x_lo: float, x_hi: float, n_lo: float, n_hi: float
+    ) -> bool:
         low[0], high[0] = _VAR_MIN, _VAR_MAX
         low[1], high[1] = 0.0, min(_VAR_MAX, x_max[i])
         if x_lo == x_lo:
@@ -245,7 +247,7 @@ def reachability(
         if lo != lo or hi != hi:
             K[:i] = nan
             return K, xs, False
-    if _FWD_SMALL < K[0, 0] or K[0, 1] + _FWD_SMALL < 0.0:
+    if K[0, 0] > _FWD_SMALL or K[0, 1] + _FWD_SMALL < 0.0:
         return K, xs, False
     xs[0] = 0.0
     tries = 0
