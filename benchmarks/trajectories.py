@@ -2,9 +2,11 @@
 
 On seeded random moves per arm across the joint ranges it prints:
 
-- toppra compute time (N = 100 grid points, all √x-convexification iterations), median, and as a
-  ratio to a baseline measured in this process: stock toppra with velocity and acceleration
-  limits only (what TOTG-style planners do) on the same paths and grid;
+- toppra compute time (N = 100 grid points, all √x-convexification iterations, toppra's passes
+  compiled: ``solve_toppra``'s default engine), median, and as ratios to baselines measured in
+  this process: the same solve through toppra's own TOPPRA class and seidel solver
+  (``engine="toppra"``), and stock toppra with velocity and acceleration limits only (what
+  TOTG-style planners do) on the same paths and grid;
 - the share of toppra plans (and OCP plans) verified by forward simulation;
 - toppra duration / OCP duration (median, max), both for ``plan_move``'s toppra (with its
   path-shape search) and for the plain straight line, under the same limits; OCP compute time;
@@ -116,6 +118,7 @@ def bench_arm(name: str, moves: int, seed: int, with_ocp: bool, verify: bool) ->
     # Baseline acceleration limit: peak torque over the motor-side inertia, no load.
     alim = act.Km * act.I_peak_A / (act.J_motor_kg_m2 * act.n)
     t_ours, t_base, t_shape, t_ocp, naive_v = [], [], [], [], []
+    t_ref: list[float] = []  # the same solve through toppra's own TOPPRA class and solver
     t_drake: list[float] = []
     t_move: list[float] = []
     r_best, r_line = [], []
@@ -130,6 +133,9 @@ def bench_arm(name: str, moves: int, seed: int, with_ocp: bool, verify: bool) ->
         t0 = time.perf_counter()
         solve_toppra(rb, act, path, limits, GRID)
         t_ours.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        solve_toppra(rb, act, path, limits, GRID, engine="toppra")
+        t_ref.append(time.perf_counter() - t0)
         bare = PlanningLimits.from_actuators(act)
         naive = solve_toppra(rb, act, path, bare, GRID, voltage_rows=False)
         smp = sample_profile(path, naive, 2000.0)
@@ -155,10 +161,12 @@ def bench_arm(name: str, moves: int, seed: int, with_ocp: bool, verify: bool) ->
             n_ocp_ver += int(bool(res.extra.get("ocp_verified", False)))
     print(f"\n== {name}: {moves} seeded random moves, N = {GRID} ==")
     mo, mb = median(t_ours), median(t_base)
+    mr = median(t_ref)
     print(
-        f"toppra straight line (motor model, √x iterations): median {1e3 * mo:.1f} ms "
-        f"(target ≤ 15 ms); stock toppra v/a limits baseline {1e3 * mb:.1f} ms; "
-        f"ratio {mo / mb:.2f}×"
+        f"toppra straight line (motor model, √x iterations, compiled passes): median "
+        f"{1e3 * mo:.2f} ms (target ≤ 15 ms); the same through toppra's own TOPPRA class "
+        f"{1e3 * mr:.2f} ms ({mr / mo:.1f}× slower); stock toppra v/a limits baseline "
+        f"{1e3 * mb:.2f} ms; ratio {mo / mb:.2f}×"
     )
     print(
         f"path-shape search (plan_move default): chosen in {n_shaped}/{moves} moves; "
@@ -175,8 +183,9 @@ def bench_arm(name: str, moves: int, seed: int, with_ocp: bool, verify: bool) ->
         md = median(t_drake)
         print(
             f"Drake TOPP-RA (speed + peak torque limits, URDF export, N = {GRID}): median "
-            f"{1e3 * md:.1f} ms; ours (full motor model) {1e3 * mo:.1f} ms -> ours "
-            f"{md / mo:.1f}× faster (target ≥ 3×)"
+            f"{1e3 * md:.1f} ms; ours (full motor model) {1e3 * mo:.2f} ms -> ours "
+            f"{md / mo:.1f}× faster (target ≥ 3×); through toppra's own class "
+            f"{md / mr:.1f}×"
         )
     else:
         print("Drake TOPP-RA comparison skipped: pydrake not installed (pip install drake)")

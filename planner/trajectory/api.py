@@ -14,6 +14,7 @@ rest-to-rest. Methods:
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -81,6 +82,29 @@ SHAPE_BUDGET = 16
 """Most toppra solves of one path-shape search."""
 SHAPE_BOUND = 0.95
 """|c| + |d| of a ShapedPath stays below this (φ' ≥ 0.05: no joint nearly stops mid-move)."""
+
+
+_LOCAL = threading.local()
+"""Per thread (a RigidBody keeps pinocchio data): ``arms``, the rigid body and actuators of a
+(frozen) model and payload, by (id of the model, payload)."""
+
+
+def _arm_models(model: ArmModel, payload_kg: float | None) -> tuple[RigidBody, ActuatorSet]:
+    """The rigid body and actuators of ``model``, built once per model object and payload
+    (building the pinocchio model and checking the closed forms against it cost ≈ 1 ms of a
+    plan; the planner only reads them)."""
+    arms: dict[tuple[int, float | None], tuple[ArmModel, RigidBody, ActuatorSet]]
+    arms = _LOCAL.__dict__.setdefault("arms", {})
+    key = (id(model), payload_kg)
+    hit = arms.get(key)
+    if hit is not None and hit[0] is model:
+        return hit[1], hit[2]
+    rigid = RigidBody(model, payload_kg=payload_kg)
+    act = ActuatorSet(model)
+    if len(arms) >= 16:
+        arms.pop(next(iter(arms)))
+    arms[key] = (model, rigid, act)
+    return rigid, act
 
 
 def resolve_arm(arm: ArmModel | str | Path) -> ArmModel:
@@ -503,8 +527,7 @@ def plan_move(
             f"unknown path_shape {path_shape!r}", f"choose one of {', '.join(PATH_SHAPES)}"
         )
     model = resolve_arm(arm)
-    rigid = RigidBody(model, payload_kg=payload_kg)
-    act = ActuatorSet(model)
+    rigid, act = _arm_models(model, payload_kg)
     names = list(act.names)
     q0 = as_joint_vector(model, q_from, "from")
     q1 = as_joint_vector(model, q_to, "to")

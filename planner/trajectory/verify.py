@@ -27,7 +27,6 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.dynamics import ActuatorSet
 from planner.dynamics.loads import ExternalLoad, ToolForce
 from planner.errors import InputError, PlannerError, Violation
 from planner.machines.schema import ArmModel
@@ -246,9 +245,9 @@ def verify_trajectory(
     """
     t0 = time.perf_counter()
     ctl = _controller(controller)
-    act = ActuatorSet(arm)
     names = [j.name for j in arm.joints]
     sim = _simulator(arm, payload_kg, external_load, tool_force)
+    act = sim.actuators  # (its La may be the effect's; the checks read I_peak, V_max, speed)
     try:
         ref = sampled_reference(sim, trajectory, float(ctl.rate_hz), ctl.load_feedforward)
         res = sim.track(ref, ctl, settle_s=settle_s)
