@@ -77,6 +77,7 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 _AT_REST = 0.0  # the default target velocity/acceleration, recognised by identity (fast)
+_WORKING, _FINISHED = Result.Working, Result.Finished
 
 
 @dataclass(frozen=True)
@@ -729,14 +730,14 @@ class OnlineMotion:
         except RuckigError:
             res = Result.Error
         recovery = ""
-        if res.value < 0:
+        if res != _WORKING and res != _FINISHED:  # an error (no enum .value: faster)
             res, recovery = self._recover(ql, vl, al)
         pos, vel, acc = out.new_position, out.new_velocity, out.new_acceleration
         self._set_point = (pos, vel, acc)
         self._set_q = pos
         if out.new_calculation:
             self._duration_s = out.trajectory.duration
-        if res.value == 1:  # Finished
+        if res == _FINISHED:
             return OnlineOutput(
                 np.array(pos), np.array(vel), np.array(acc), 0.0, True, not follow, recovery
             )
