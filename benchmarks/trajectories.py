@@ -28,6 +28,7 @@ shared machine are inflated by other load; the ratios are the figures to compare
 from __future__ import annotations
 
 import argparse
+import logging
 import statistics
 import time
 from typing import Any, cast
@@ -90,6 +91,9 @@ def drake_toppra_s(
         return None
     from planner.dynamics.urdf import arm_urdf
 
+    # Drake warns (through Python logging) about every URDF friction and gear-ratio tag it
+    # ignores, on every parse: once is enough to know, and the limits here are explicit.
+    logging.getLogger("drake").setLevel(logging.ERROR)
     plant = MultibodyPlant(0.0)
     Parser(plant).AddModelsFromString(arm_urdf(arm), "urdf")
     plant.Finalize()

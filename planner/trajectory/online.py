@@ -686,24 +686,26 @@ class OnlineMotion:
         sp = self._set_point
         follow = False
         if sp is not None and len(ql) == n and len(vl) == n and len(al) == n:
-            # Within the tracking tolerance of the last set point (exact feedback passes with a
-            # difference of 0; a NaN fails): three short zips (lengths checked), no list built.
-            tq, tv, ta = self._tol3
-            follow = True
-            for c, s_, t in zip(ql, sp[0], tq, strict=False):
-                if not abs(c - s_) <= t:
-                    follow = False
-                    break
-            if follow:
-                for c, s_, t in zip(vl, sp[1], tv, strict=False):
+            # Exact feedback (the set point passed back), else within the tracking tolerance
+            # of the last set point (a NaN fails): three short zips, no list built.
+            follow = ql == sp[0] and vl == sp[1] and al == sp[2]
+            if not follow:
+                tq, tv, ta = self._tol3
+                follow = True
+                for c, s_, t in zip(ql, sp[0], tq, strict=False):
                     if not abs(c - s_) <= t:
                         follow = False
                         break
-            if follow:
-                for c, s_, t in zip(al, sp[2], ta, strict=False):
-                    if not abs(c - s_) <= t:
-                        follow = False
-                        break
+                if follow:
+                    for c, s_, t in zip(vl, sp[1], tv, strict=False):
+                        if not abs(c - s_) <= t:
+                            follow = False
+                            break
+                if follow:
+                    for c, s_, t in zip(al, sp[2], ta, strict=False):
+                        if not abs(c - s_) <= t:
+                            follow = False
+                            break
         if follow:
             out.pass_to_input(inp)
             ql = self._set_q
