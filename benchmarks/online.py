@@ -41,7 +41,13 @@ class Run:
     """Step times (µs) of one configuration, and what the steps did."""
 
     times_us: list[float]
-    states: list[tuple[list[float], list[float], list[float], list[float]]]
+    # The states passed to each step, as numpy arrays (n,) in four lists: arrays are not
+    # tracked by Python's cyclic GC, so recording them adds no collections to the timed calls
+    # (a tuple of lists per step made the GC run every ~140 steps, inside the timed call).
+    q: list[np.ndarray]
+    qd: list[np.ndarray]
+    qdd: list[np.ndarray]
+    goal: list[np.ndarray]
     resyncs: int = 0
     recoveries: int = 0
     refreshes: int = 0
@@ -68,7 +74,7 @@ def run_loop(
     om = OnlineMotion(arm, **kw)
     count = 2.0 * np.pi / (ActuatorSet(arm).counts_per_rev * ActuatorSet(arm).n)
     rng = np.random.default_rng(seed)
-    run = Run([], [])
+    run = Run([], [], [], [], [])
     clock = time.perf_counter
     for q0, goal in moves:
         lim = om.limits_at(q0)
@@ -89,7 +95,10 @@ def run_loop(
             t0 = clock()
             o = om.step(q_m, qd_m, qdd_m, goal)
             run.times_us.append(1e6 * (clock() - t0))
-            run.states.append((q_m.tolist(), qd_m.tolist(), qdd_m.tolist(), goal.tolist()))
+            run.q.append(q_m)
+            run.qd.append(qd_m)
+            run.qdd.append(qdd_m)
+            run.goal.append(goal)
             run.steps += 1
             q, qd, qdd = o.q, o.qd, o.qdd
             if o.finished:
@@ -108,7 +117,8 @@ def raw_ruckig_us(arm: ArmModel, states: Run) -> tuple[list[float], list[float]]
     replan, cont = [], []
     clock = time.perf_counter
     goal_prev = None
-    for q, qd, qdd, goal in states.states:
+    for q_a, qd_a, qdd_a, goal_a in zip(states.q, states.qd, states.qdd, states.goal, strict=True):
+        q, qd, qdd, goal = q_a.tolist(), qd_a.tolist(), qdd_a.tolist(), goal_a.tolist()
         if goal != goal_prev:
             lim = om.limits_at(np.array(q))
             inp.max_velocity, inp.min_velocity = lim.v_max.tolist(), lim.v_min.tolist()

@@ -32,8 +32,14 @@ last time (the margin covers the change of M and g within that distance). The wh
 (closed forms and the limit formulas above) is one casadi SX graph, translated once per
 :class:`OnlineMotion` into straight-line Python on floats: a refresh costs a few µs instead of a
 casadi call and some forty numpy operations (≈ 200 µs), so it does not make the control loop's
-tail. The numpy form (:meth:`OnlineMotion.limits_reference`) stays as the reference the tests
-compare with, and gives the error message when a motor cannot move its load.
+tail. Where the closed forms are the seed's two structures the limits come from a compiled
+kernel on them instead (:mod:`planner.trajectory.online_kernel`, ≈ 2 µs with the call). When a
+followed plan's next set point (≈ q + q̇·T) would leave the region of the limits in use, the new
+limits are derived at the current set point and applied at the next step, where ruckig
+re-plans: the switch happens at the same step as deriving them there would make it, but the
+derivation and the re-plan fall on two steps, so neither makes the loop's tail. The numpy form
+(:meth:`OnlineMotion.limits_reference`) stays as the reference the tests compare with, and
+gives the error message when a motor cannot move its load.
 
 Feedback. A controller passes back either the returned set point (exact feedback) or the measured
 state. A measured state within ``resync_counts`` encoder counts (position) and ``resync_fraction``
@@ -342,8 +348,8 @@ class OnlineMotion:
         count = 2.0 * math.pi / (self.act.counts_per_rev * self.act.n)
         self._tol_q: list[float] = (resync_counts * count).tolist()
         self._resync_fraction = float(resync_fraction)
-        # position, velocity, acceleration tolerances, (n,) each
-        self._tol3: tuple[list[float], list[float], list[float]] = ([], [], [])
+        self._tol: list[float] = []  # (3n,): position, velocity, acceleration tolerances
+        self._range3n = range(3 * n)
         self._ruckig = Ruckig(n, self.dt_s)
         self._inp = InputParameter(n)
         self._out = OutputParameter(n)
@@ -354,12 +360,17 @@ class OnlineMotion:
         self._zeros: list[float] = [0.0] * n
         self._limits: MotionLimits | None = None
         self._previous: tuple[tuple[list[float], ...], list[float]] | None = None
+        # Limits derived one step ahead of leaving their predecessors' region: (lists, the
+        # configuration they were derived at, tolerances), applied at the next step.
+        self._pending: (
+            tuple[tuple[list[float], ...], list[float], tuple[list[float], list[float]] | None]
+            | None
+        ) = None
         self._lim_lists: tuple[list[float], ...] = ()
         self._q_ref: list[float] = []
         self._target: tuple[list[float], list[float], list[float]] | None = None
         # The last set point (position, velocity, acceleration lists) and its plan's duration.
-        # position, velocity, acceleration lists (n,) each
-        self._set_point: tuple[list[float], list[float], list[float]] | None = None
+        self._set_point: list[float] | None = None  # (3n,): position, velocity, acceleration
         self._set_q: list[float] = []  # (n,): the position part
         self._duration_s = 0.0
         self.recoveries = 0
@@ -596,8 +607,11 @@ class OnlineMotion:
             )
         return self._limits
 
-    def _refresh_limits(self, ql: list[float]) -> None:
-        self.refreshes += 1
+    def _limit_rows(
+        self, ql: list[float]
+    ) -> tuple[tuple[list[float], ...], tuple[list[float], list[float]] | None]:
+        """The limit lists at ``ql`` and, from the compiled kernel, the velocity and
+        acceleration tolerances (None: :meth:`_apply_lists` computes them)."""
         if self._rb_packed is not None:
             res, ok_c = ok_.online_limits(
                 np.array(ql),
@@ -609,9 +623,14 @@ class OnlineMotion:
             )
             if ok_c > 0.0:  # not NaN
                 rows = res.tolist()
-                self._apply_lists(tuple(rows[:5]), ql, (rows[5], rows[6]))
-                return
-        self._apply_lists(self._limit_lists(ql), ql)
+                return tuple(rows[:5]), (rows[5], rows[6])
+        return self._limit_lists(ql), None
+
+    def _refresh_limits(self, ql: list[float]) -> None:
+        self.refreshes += 1
+        self._pending = None
+        lists, tols = self._limit_rows(ql)
+        self._apply_lists(lists, ql, tols)
 
     def _apply_lists(
         self,
@@ -636,7 +655,7 @@ class OnlineMotion:
             tol_v = [f * max(hi, -lo) for hi, lo in zip(v_max, v_min, strict=True)]
             tol_a = [f * max(hi, -lo) for hi, lo in zip(a_max, a_min, strict=True)]
             tolerances = (tol_v, tol_a)
-        self._tol3 = (self._tol_q, tolerances[0], tolerances[1])
+        self._tol = self._tol_q + tolerances[0] + tolerances[1]
 
     def _apply(self, lim: MotionLimits) -> None:
         lists = (lim.v_max, lim.v_min, lim.a_max, lim.a_min, lim.j_max)
@@ -685,27 +704,17 @@ class OnlineMotion:
         out = self._out
         sp = self._set_point
         follow = False
-        if sp is not None and len(ql) == n and len(vl) == n and len(al) == n:
-            # Exact feedback (the set point passed back), else within the tracking tolerance
-            # of the last set point (a NaN fails): three short zips, no list built.
-            follow = ql == sp[0] and vl == sp[1] and al == sp[2]
-            if not follow:
-                tq, tv, ta = self._tol3
+        if sp is not None:
+            cur = ql + vl + al
+            follow = cur == sp  # exact feedback
+            if not follow and len(cur) == 3 * n:
+                # Within the tracking tolerance of the last set point (a NaN fails the test).
                 follow = True
-                for c, s_, t in zip(ql, sp[0], tq, strict=False):
-                    if not abs(c - s_) <= t:
+                tol = self._tol
+                for i in self._range3n:
+                    if not abs(cur[i] - sp[i]) <= tol[i]:
                         follow = False
                         break
-                if follow:
-                    for c, s_, t in zip(vl, sp[1], tv, strict=False):
-                        if not abs(c - s_) <= t:
-                            follow = False
-                            break
-                if follow:
-                    for c, s_, t in zip(al, sp[2], ta, strict=False):
-                        if not abs(c - s_) <= t:
-                            follow = False
-                            break
         if follow:
             out.pass_to_input(inp)
             ql = self._set_q
@@ -718,6 +727,12 @@ class OnlineMotion:
             inp.current_position = ql
             inp.current_velocity = vl
             inp.current_acceleration = al
+        pending = self._pending
+        if pending is not None:
+            # derived at the last step, where the plan was about to leave the region of the
+            # limits in use: applied now (ruckig re-plans), so no step does both
+            self._pending = None
+            self._apply_lists(*pending)
         if not self._lim_lists:
             self._refresh_limits(ql)
         else:
@@ -727,6 +742,21 @@ class OnlineMotion:
                 if d > dist or -d > dist:
                     self._refresh_limits(ql)
                     break
+            else:
+                if follow and pending is None:
+                    # Will the next set point (≈ q + q̇·T) leave the region? Derive the limits
+                    # here (at the set point, the centre of their region) and apply them at
+                    # the next step: the same switch as deriving them there, in two halves.
+                    sp = self._set_point
+                    assert sp is not None  # follow
+                    dt = self.dt_s
+                    for i, dist in self._refresh_joints:
+                        d = ql[i] + sp[n + i] * dt - ref[i]
+                        if d > dist or -d > dist:
+                            self.refreshes += 1
+                            lists, tols = self._limit_rows(ql)
+                            self._pending = (lists, ql, tols)
+                            break
         try:
             res = self._ruckig.update(inp, out)
         except RuckigError:
@@ -735,7 +765,7 @@ class OnlineMotion:
         if res != _WORKING and res != _FINISHED:  # an error (no enum .value: faster)
             res, recovery = self._recover(ql, vl, al)
         pos, vel, acc = out.new_position, out.new_velocity, out.new_acceleration
-        self._set_point = (pos, vel, acc)
+        self._set_point = pos + vel + acc
         self._set_q = pos
         if out.new_calculation:
             self._duration_s = out.trajectory.duration
@@ -801,7 +831,10 @@ class OnlineMotion:
                 return r, "previous_limits"
             sp = self._set_point
             if sp is not None:
-                inp.current_position, inp.current_velocity, inp.current_acceleration = sp
+                n = self.dof
+                inp.current_position = sp[:n]
+                inp.current_velocity = sp[n : 2 * n]
+                inp.current_acceleration = sp[2 * n :]
                 r = attempt()
                 if r is not None:
                     return r, "previous_plan"
