@@ -6,6 +6,14 @@ reference is moved to each solution until the duration settles or the bounds cos
 exactly how, and why it is conservative). After it
 settles, the exact model is evaluated at every segment midpoint; where it exceeds a limit, that
 joint's limit is tightened at the two ends of the segment and the iteration resumes.
+
+Each solve is toppra's algorithm (reachability analysis with its seidel LP, interpolation
+scheme) on the rows of :class:`MotorLimitConstraint`. By default it runs compiled
+(:mod:`planner.trajectory.reachability_kernel`, the rows from
+:mod:`planner.trajectory.rows_kernel`), equal to toppra's own ``TOPPRA`` class to rounding and
+≈ 5× faster, because a solve of 100 stages is ≈ 0.1 ms of LPs inside 3–4 ms of Python around
+them; ``engine="toppra"`` runs toppra's class itself (the reference the kernel is tested
+against).
 """
 
 from __future__ import annotations
