@@ -152,3 +152,31 @@ def test_tracking_tolerance_follows_the_plan_and_resyncs_beyond_it() -> None:
     strict = OnlineMotion(arm, resync_counts=0.0, resync_fraction=0.0)
     o = strict.step(q, z, z, goal)
     assert strict.step(o.q + 1e-9, o.qd, o.qdd, goal).resynced
+
+
+@pytest.mark.parametrize("name", ARMS)
+def test_limits_in_use_are_always_those_of_the_region_the_arm_is_in(name: str) -> None:
+    """The limits derived one step ahead (applied at the next step) are never used outside the
+    refresh distance of where they were derived, and the set points keep within them."""
+    arm = load_arm(name)
+    om = OnlineMotion(arm)
+    lo, hi = _box(arm)
+    q, goal = lo + 0.15 * (hi - lo), lo + 0.85 * (hi - lo)
+    z = np.zeros(arm.dof)
+    o = om.step(q, z, z, goal)
+    reach = np.array([j.type == "prismatic" for j in arm.joints])
+    dist = np.where(reach, 0.005, 0.02)
+    steps = 0
+    while not o.finished and steps < 20_000:
+        lim = om.limits
+        assert lim is not None
+        # the set point was made under these limits: within them, and near where they hold
+        depends = np.isfinite(om._refresh)
+        travel = np.abs(o.qd) * om.dt_s
+        assert np.all(np.abs(o.q - lim.q_ref)[depends] <= (dist + 2.0 * travel + 1e-12)[depends])
+        assert np.all(o.qd <= lim.v_max * (1 + 1e-9) + 1e-12)
+        assert np.all(o.qd >= lim.v_min * (1 + 1e-9) - 1e-12)
+        o = om.step(o.q, o.qd, o.qdd, goal)
+        steps += 1
+    assert o.finished
+    assert om.refreshes > 0 or name == "auger_arm"  # (the auger's limits hardly vary)
