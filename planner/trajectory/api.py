@@ -150,8 +150,11 @@ def inverse_model(
             f = tool_force(float(time_s[k]), rigid.p_tool_in_base_m(q[k]), J @ qd[k])
             tau[k] -= J.T @ np.asarray(f, dtype=float)
     st = act.voltage_for(qd, qdd, tau)
+    effects = ArmEffects.from_arm(rigid.arm)
+    if not effects.any:  # (their torques would be zeros: ≈ 1 ms of exp/sin on a long move)
+        return st.voltage_V, st.current_A
     # Joint.effects (Stribeck, ripple, joint-angle load) as the motor sees them, moving rigidly
-    extra_A = ArmEffects.from_arm(rigid.arm).motor_load_Nm(q, qd, act.n, act.efficiency) / act.Km
+    extra_A = effects.motor_load_Nm(q, qd, act.n, act.efficiency) / act.Km
     return st.voltage_V + act.Ra * extra_A, st.current_A + extra_A
 
 
