@@ -33,7 +33,7 @@ last time (the margin covers the change of M and g within that distance). The wh
 :class:`OnlineMotion` into straight-line Python on floats: a refresh costs a few µs instead of a
 casadi call and some forty numpy operations (≈ 200 µs), so it does not make the control loop's
 tail. Where the closed forms are the seed's two structures the limits come from a compiled
-kernel on them instead (:mod:`planner.trajectory.online_kernel`, ≈ 2 µs with the call). When a
+kernel on them instead (:mod:`planner.trajectory.online_kernel`, 2–5 µs with the call). When a
 followed plan's next set point (≈ q + q̇·T) would leave the region of the limits in use, the new
 limits are derived at the current set point and applied at the next step, where ruckig
 re-plans: the switch happens at the same step as deriving them there would make it, but the
