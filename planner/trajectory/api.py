@@ -14,6 +14,7 @@ rest-to-rest. Methods:
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -30,7 +31,8 @@ from planner.errors import InfeasibleError, InputError
 from planner.machines.loader import load_arm
 from planner.machines.schema import ArmModel
 from planner.trajectory import ocp, online
-from planner.trajectory.constraints import PlanningLimits
+from planner.trajectory import screen_kernel as sk
+from planner.trajectory.constraints import PlanningLimits, packed_joint_rows
 from planner.trajectory.path import (
     JointPath,
     ShapedPath,
@@ -40,7 +42,14 @@ from planner.trajectory.path import (
     joints_for_tool_points,
 )
 from planner.trajectory.result import CSV_RATE_HZ, Binding, JointTrajectory, MoveResult
-from planner.trajectory.toppra_backend import ToppraSolution, sample_profile, solve_toppra
+from planner.trajectory.screen_kernel import shaped_screening
+from planner.trajectory.toppra_backend import (
+    ToppraSolution,
+    path_grid,
+    sample_profile,
+    screening_duration,
+    solve_toppra,
+)
 from planner.trajectory.verify import (
     TRACKING_TOLERANCE_M,
     ControllerConfig,
@@ -73,6 +82,29 @@ SHAPE_BUDGET = 16
 """Most toppra solves of one path-shape search."""
 SHAPE_BOUND = 0.95
 """|c| + |d| of a ShapedPath stays below this (φ' ≥ 0.05: no joint nearly stops mid-move)."""
+
+
+_LOCAL = threading.local()
+"""Per thread (a RigidBody keeps pinocchio data): ``arms``, the rigid body and actuators of a
+(frozen) model and payload, by (id of the model, payload)."""
+
+
+def _arm_models(model: ArmModel, payload_kg: float | None) -> tuple[RigidBody, ActuatorSet]:
+    """The rigid body and actuators of ``model``, built once per model object and payload
+    (building the pinocchio model and checking the closed forms against it cost ≈ 1 ms of a
+    plan; the planner only reads them)."""
+    arms: dict[tuple[int, float | None], tuple[ArmModel, RigidBody, ActuatorSet]]
+    arms = _LOCAL.__dict__.setdefault("arms", {})
+    key = (id(model), payload_kg)
+    hit = arms.get(key)
+    if hit is not None and hit[0] is model:
+        return hit[1], hit[2]
+    rigid = RigidBody(model, payload_kg=payload_kg)
+    act = ActuatorSet(model)
+    if len(arms) >= 16:
+        arms.pop(next(iter(arms)))
+    arms[key] = (model, rigid, act)
+    return rigid, act
 
 
 def resolve_arm(arm: ArmModel | str | Path) -> ArmModel:
@@ -118,8 +150,11 @@ def inverse_model(
             f = tool_force(float(time_s[k]), rigid.p_tool_in_base_m(q[k]), J @ qd[k])
             tau[k] -= J.T @ np.asarray(f, dtype=float)
     st = act.voltage_for(qd, qdd, tau)
+    effects = ArmEffects.from_arm(rigid.arm)
+    if not effects.any:  # (their torques would be zeros: ≈ 1 ms of exp/sin on a long move)
+        return st.voltage_V, st.current_A
     # Joint.effects (Stribeck, ripple, joint-angle load) as the motor sees them, moving rigidly
-    extra_A = ArmEffects.from_arm(rigid.arm).motor_load_Nm(q, qd, act.n, act.efficiency) / act.Km
+    extra_A = effects.motor_load_Nm(q, qd, act.n, act.efficiency) / act.Km
     return st.voltage_V + act.Ra * extra_A, st.current_A + extra_A
 
 
@@ -239,6 +274,19 @@ def _other_joint_binds(sol: ToppraSolution) -> bool:
     return int(np.count_nonzero(active)) > 1
 
 
+def _screening_parameters(
+    act: ActuatorSet, effects: ArmEffects, limits: PlanningLimits
+) -> tuple[FloatArray, FloatArray]:
+    """The packed joint parameters of :func:`planner.trajectory.screen_kernel.shaped_screening`
+    (kp) and of the compiled rows (jp)."""
+    kp = np.zeros((sk.KP_SIZE, len(act.names)))
+    kp[sk.KP_N], kp[sk.KP_ETA], kp[sk.KP_JM] = act.n, act.efficiency, act.J_motor_kg_m2
+    kp[sk.KP_KM], kp[sk.KP_KB], kp[sk.KP_RA] = act.Km, act.Kb, act.Ra
+    kp[sk.KP_SPEED] = limits.speed
+    kp[sk.KP_GA], kp[sk.KP_GP] = effects.gravity_amplitude_Nm, effects.gravity_phase_rad
+    return kp, packed_joint_rows(act, effects, limits)
+
+
 def _shape_search(
     rigid: RigidBody,
     act: ActuatorSet,
@@ -259,28 +307,34 @@ def _shape_search(
     free = [j for j in range(dq.size) if j != slowest and tj[j] > 1e-3 * tj[slowest]]
     best_cd = np.zeros((2, dq.size))
     evals = 0
+    # The compiled screening (screen_kernel) where it applies: no loads, closed-form dynamics.
+    packed, _why = closed_form_packed(rigid)
+    compiled = packed is not None and external_load is None and tool_force is None
+    if compiled:
+        kp, jp = _screening_parameters(act, ArmEffects.from_arm(rigid.arm), limits)
+        grid = path_grid(ShapedPath(q0, q1, limits.speed, best_cd).length_s, SHAPE_GRID)
+        length_s = float(grid[-1])
 
     def duration(cd: FloatArray) -> float:
         nonlocal evals
         if np.any(np.abs(cd[0]) + np.abs(cd[1]) >= SHAPE_BOUND):
             return float("inf")
         evals += 1
+        if compiled:
+            assert packed is not None
+            return float(
+                shaped_screening(
+                    q0, dq, length_s, cd, grid, packed, kp, jp, limits.control_period_s
+                )
+            )
         try:
             path = ShapedPath(q0, q1, limits.speed, cd)
-            sol = solve_toppra(
-                rigid,
-                act,
-                path,
-                limits,
-                SHAPE_GRID,
-                external_load,
-                tool_force,
-                max_iter=SHAPE_ITERATIONS,
-                max_tighten=0,
+            # = solve_toppra(..., SHAPE_GRID, max_iter=SHAPE_ITERATIONS, max_tighten=0)
+            return screening_duration(
+                rigid, act, path, limits, SHAPE_GRID, external_load, tool_force
             )
         except InfeasibleError:
             return float("inf")
-        return sol.duration_s
 
     best = duration(best_cd)
     step = 0.4
@@ -476,8 +530,7 @@ def plan_move(
             f"unknown path_shape {path_shape!r}", f"choose one of {', '.join(PATH_SHAPES)}"
         )
     model = resolve_arm(arm)
-    rigid = RigidBody(model, payload_kg=payload_kg)
-    act = ActuatorSet(model)
+    rigid, act = _arm_models(model, payload_kg)
     names = list(act.names)
     q0 = as_joint_vector(model, q_from, "from")
     q1 = as_joint_vector(model, q_to, "to")

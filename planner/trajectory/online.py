@@ -32,8 +32,14 @@ last time (the margin covers the change of M and g within that distance). The wh
 (closed forms and the limit formulas above) is one casadi SX graph, translated once per
 :class:`OnlineMotion` into straight-line Python on floats: a refresh costs a few µs instead of a
 casadi call and some forty numpy operations (≈ 200 µs), so it does not make the control loop's
-tail. The numpy form (:meth:`OnlineMotion.limits_reference`) stays as the reference the tests
-compare with, and gives the error message when a motor cannot move its load.
+tail. Where the closed forms are the seed's two structures the limits come from a compiled
+kernel on them instead (:mod:`planner.trajectory.online_kernel`, 2–5 µs with the call). When a
+followed plan's next set point (≈ q + q̇·T) would leave the region of the limits in use, the new
+limits are derived at the current set point and applied at the next step, where ruckig
+re-plans: the switch happens at the same step as deriving them there would make it, but the
+derivation and the re-plan fall on two steps, so neither makes the loop's tail. The numpy form
+(:meth:`OnlineMotion.limits_reference`) stays as the reference the tests compare with, and
+gives the error message when a motor cannot move its load.
 
 Feedback. A controller passes back either the returned set point (exact feedback) or the measured
 state. A measured state within ``resync_counts`` encoder counts (position) and ``resync_fraction``
@@ -57,10 +63,13 @@ import numpy as np
 from numpy.typing import NDArray
 from ruckig import ControlInterface, InputParameter, OutputParameter, Result, Ruckig, RuckigError
 
+from planner.dynamics import RigidBody
 from planner.dynamics.actuator import ActuatorSet
 from planner.dynamics.closed_form import casadi_dynamics, resolve_payload_kg
+from planner.dynamics.closed_form_kernel import closed_form_packed
 from planner.errors import InfeasibleError, InputError
 from planner.machines.schema import ArmModel
+from planner.trajectory import online_kernel as ok_
 from planner.trajectory.ocp import motor_voltage_V
 from planner.trajectory.result import JointTrajectory
 
@@ -74,6 +83,7 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 _AT_REST = 0.0  # the default target velocity/acceleration, recognised by identity (fast)
+_WORKING, _FINISHED = Result.Working, Result.Finished
 
 
 @dataclass(frozen=True)
@@ -317,6 +327,23 @@ class OnlineMotion:
             self._limits_fast = sx_to_python(limits)
         except NotImplementedError:  # an operation the translator lacks: casadi's own call
             self._limits_fast = _casadi_call(limits)
+        # The compiled limits (online_kernel) where the closed forms apply; the translation
+        # above otherwise.
+        packed, _why = closed_form_packed(
+            RigidBody(arm, payload_kg=self.payload_kg, with_armature=False)
+        )
+        self._rb_packed = packed
+        self._op = self._packed_parameters()
+        if packed is not None:
+            # Load (or compile) the kernel here, not inside the control loop's first step.
+            ok_.online_limits(
+                np.where(np.isfinite(self.lower), 0.5 * (self.lower + self.upper), 0.0),
+                packed,
+                self._op,
+                self.speed_fraction,
+                self.dt_s,
+                float(resync_fraction),
+            )
         # Tracking tolerances: position in encoder counts at the joint, the rest relative.
         count = 2.0 * math.pi / (self.act.counts_per_rev * self.act.n)
         self._tol_q: list[float] = (resync_counts * count).tolist()
@@ -333,6 +360,12 @@ class OnlineMotion:
         self._zeros: list[float] = [0.0] * n
         self._limits: MotionLimits | None = None
         self._previous: tuple[tuple[list[float], ...], list[float]] | None = None
+        # Limits derived one step ahead of leaving their predecessors' region: (lists, the
+        # configuration they were derived at, tolerances), applied at the next step.
+        self._pending: (
+            tuple[tuple[list[float], ...], list[float], tuple[list[float], list[float]] | None]
+            | None
+        ) = None
         self._lim_lists: tuple[list[float], ...] = ()
         self._q_ref: list[float] = []
         self._target: tuple[list[float], list[float], list[float]] | None = None
@@ -440,8 +473,40 @@ class OnlineMotion:
             q_ref=np.array(ql),
         )
 
+    def _packed_parameters(self) -> FloatArray:
+        """The per-joint parameters of :func:`planner.trajectory.online_kernel.online_limits`."""
+        a = self.act
+        op = np.zeros((ok_.OP_SIZE, self.dof))
+        op[ok_.OP_N], op[ok_.OP_NE] = a.n, a.n * a.efficiency
+        op[ok_.OP_K] = a.Ra / a.Km
+        op[ok_.OP_VB] = a.V_max_V * (1.0 - self.margin)
+        op[ok_.OP_TB] = a.Km * a.I_peak_A * (1.0 - self.margin)
+        op[ok_.OP_JM] = a.J_motor_kg_m2
+        op[ok_.OP_CP], op[ok_.OP_CN] = a.coulomb_pos_Nm, a.coulomb_neg_Nm
+        op[ok_.OP_BP], op[ok_.OP_BN] = a.viscous_pos, a.viscous_neg
+        op[ok_.OP_EMF] = a.Kb * a.n
+        op[ok_.OP_VNL] = a.no_load_speed_rad_per_s / a.n
+        op[ok_.OP_RA], op[ok_.OP_KM], op[ok_.OP_KB] = a.Ra, a.Km, a.Kb
+        op[ok_.OP_TAU_E] = np.where(a.Ra > 0.0, a.La / np.where(a.Ra > 0.0, a.Ra, 1.0), 0.0)
+        return op
+
     def _limit_lists(self, ql: list[float]) -> tuple[list[float], ...]:
         """(v_max, v_min, a_max, a_min, j_max) lists at ``ql``, fast; the reference raises."""
+        if self._rb_packed is not None:
+            res, ok_c = ok_.online_limits(
+                np.array(ql),
+                self._rb_packed,
+                self._op,
+                self.speed_fraction,
+                self.dt_s,
+                self._resync_fraction,
+            )
+            if ok_c > 0.0:  # not NaN
+                return tuple(res.tolist()[:5])
+            ref = self.limits_reference(np.array(ql))
+            return tuple(
+                x.tolist() for x in (ref.v_max, ref.v_min, ref.a_max, ref.a_min, ref.j_max)
+            )
         try:
             vp, vn, ap, an, jerk, ok = self._limits_fast(ql)
         except ArithmeticError:
@@ -542,11 +607,37 @@ class OnlineMotion:
             )
         return self._limits
 
+    def _limit_rows(
+        self, ql: list[float]
+    ) -> tuple[tuple[list[float], ...], tuple[list[float], list[float]] | None]:
+        """The limit lists at ``ql`` and, from the compiled kernel, the velocity and
+        acceleration tolerances (None: :meth:`_apply_lists` computes them)."""
+        if self._rb_packed is not None:
+            res, ok_c = ok_.online_limits(
+                np.array(ql),
+                self._rb_packed,
+                self._op,
+                self.speed_fraction,
+                self.dt_s,
+                self._resync_fraction,
+            )
+            if ok_c > 0.0:  # not NaN
+                rows = res.tolist()
+                return tuple(rows[:5]), (rows[5], rows[6])
+        return self._limit_lists(ql), None
+
     def _refresh_limits(self, ql: list[float]) -> None:
         self.refreshes += 1
-        self._apply_lists(self._limit_lists(ql), ql)
+        self._pending = None
+        lists, tols = self._limit_rows(ql)
+        self._apply_lists(lists, ql, tols)
 
-    def _apply_lists(self, lists: tuple[list[float], ...], q_ref: list[float]) -> None:
+    def _apply_lists(
+        self,
+        lists: tuple[list[float], ...],
+        q_ref: list[float],
+        tolerances: tuple[list[float], list[float]] | None = None,
+    ) -> None:
         inp = self._inp
         v_max, v_min, a_max, a_min, j_max = lists
         inp.max_velocity = v_max
@@ -559,10 +650,12 @@ class OnlineMotion:
         self._lim_lists = lists
         self._q_ref = q_ref
         self._limits = None  # built on demand by the property
-        f = self._resync_fraction
-        tol_v = [f * max(hi, -lo) for hi, lo in zip(v_max, v_min, strict=True)]
-        tol_a = [f * max(hi, -lo) for hi, lo in zip(a_max, a_min, strict=True)]
-        self._tol = self._tol_q + tol_v + tol_a
+        if tolerances is None:
+            f = self._resync_fraction
+            tol_v = [f * max(hi, -lo) for hi, lo in zip(v_max, v_min, strict=True)]
+            tol_a = [f * max(hi, -lo) for hi, lo in zip(a_max, a_min, strict=True)]
+            tolerances = (tol_v, tol_a)
+        self._tol = self._tol_q + tolerances[0] + tolerances[1]
 
     def _apply(self, lim: MotionLimits) -> None:
         lists = (lim.v_max, lim.v_min, lim.a_max, lim.a_min, lim.j_max)
@@ -614,7 +707,7 @@ class OnlineMotion:
         if sp is not None:
             cur = ql + vl + al
             follow = cur == sp  # exact feedback
-            if not follow:
+            if not follow and len(cur) == 3 * n:
                 # Within the tracking tolerance of the last set point (a NaN fails the test).
                 follow = True
                 tol = self._tol
@@ -634,6 +727,12 @@ class OnlineMotion:
             inp.current_position = ql
             inp.current_velocity = vl
             inp.current_acceleration = al
+        pending = self._pending
+        if pending is not None:
+            # derived at the last step, where the plan was about to leave the region of the
+            # limits in use: applied now (ruckig re-plans), so no step does both
+            self._pending = None
+            self._apply_lists(*pending)
         if not self._lim_lists:
             self._refresh_limits(ql)
         else:
@@ -643,19 +742,34 @@ class OnlineMotion:
                 if d > dist or -d > dist:
                     self._refresh_limits(ql)
                     break
+            else:
+                if follow and pending is None:
+                    # Will the next set point (≈ q + q̇·T) leave the region? Derive the limits
+                    # here (at the set point, the centre of their region) and apply them at
+                    # the next step: the same switch as deriving them there, in two halves.
+                    sp = self._set_point
+                    assert sp is not None  # follow
+                    dt = self.dt_s
+                    for i, dist in self._refresh_joints:
+                        d = ql[i] + sp[n + i] * dt - ref[i]
+                        if d > dist or -d > dist:
+                            self.refreshes += 1
+                            lists, tols = self._limit_rows(ql)
+                            self._pending = (lists, ql, tols)
+                            break
         try:
             res = self._ruckig.update(inp, out)
         except RuckigError:
             res = Result.Error
         recovery = ""
-        if res.value < 0:
+        if res != _WORKING and res != _FINISHED:  # an error (no enum .value: faster)
             res, recovery = self._recover(ql, vl, al)
         pos, vel, acc = out.new_position, out.new_velocity, out.new_acceleration
         self._set_point = pos + vel + acc
         self._set_q = pos
         if out.new_calculation:
             self._duration_s = out.trajectory.duration
-        if res.value == 1:  # Finished
+        if res == _FINISHED:
             return OnlineOutput(
                 np.array(pos), np.array(vel), np.array(acc), 0.0, True, not follow, recovery
             )
