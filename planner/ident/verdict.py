@@ -830,11 +830,18 @@ def _start_model(
     )
 
 
-def _stuck_bound(ls: LogSet, runs: tuple[LogRun, ...]) -> tuple[float, list[str]]:
+def _stuck_bound(
+    ls: LogSet, runs: tuple[LogRun, ...], offset: float = 0.0
+) -> tuple[float, list[str]]:
+    """The largest force the friction held in a run that never moved, and those runs' names.
+
+    What the friction holds is the drive force less the constant load (``offset``: gravity on a
+    vertical screw, a drive offset), not the drive force itself: a screw held up by a holding
+    voltage bears its weight on the drive, not on the friction."""
     bound, names = 0.0, []
     for r in runs:
         if not _moving(r, ls.position_quantum):
-            bound = max(bound, float(np.max(np.abs(r.force))))
+            bound = max(bound, float(np.max(np.abs(r.force - offset))))
             names.append(r.name)
     return bound, names
 
@@ -928,7 +935,7 @@ def identify_logset(ls: LogSet, *, refine: bool = True, max_nfev: int = 30) -> I
             + ", ".join(r.name for r in runs)
             + " (the runs with role test are left for planner discrepancy)"
         )
-    bound, stuck = _stuck_bound(ls, runs)
+    bound, stuck = _stuck_bound(ls, runs, sym.get("offset"))
     if stuck:
         notes.append(
             f"runs that never moved bound the break-away at ≥ {bound:.4g} {ls.force_unit}: "
@@ -1004,7 +1011,7 @@ def diagnose_logset(
     fit, sel, test = split_runs(ls)
     sym, asym, id_notes = _identify(ls, fit)
     notes += id_notes
-    bound, stuck = _stuck_bound(ls, fit)
+    bound, stuck = _stuck_bound(ls, fit, sym.get("offset"))
     if stuck:
         notes.append(
             f"fit runs that never moved bound the break-away at ≥ {bound:.4g} {ls.force_unit}: "
@@ -1121,7 +1128,7 @@ def diagnose_logset(
     def refit_nominal(runs: tuple[LogRun, ...]) -> PlantParams:
         # the nominal pipeline again (IDIM start, output-error refinement) on synthetic runs
         s_sym = idim(ls, tuple(r for r in runs if _moving(r, ls.position_quantum)), "symmetric")
-        s_bound, _ = _stuck_bound(ls, runs)
+        s_bound, _ = _stuck_bound(ls, runs, s_sym.get("offset"))
         s_nom = _nominal_idim(ls, runs, s_sym)
         s_start = _start_model(ls, s_nom, s_bound, s_sym.get("offset"))
         s_space = _Space(s_start, sc, s_bound)
