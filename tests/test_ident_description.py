@@ -289,3 +289,30 @@ def test_complete_model_gives_none_at_the_noise_floor(csv_set: Path, tmp_path: P
         doc["select_runs"]
     )
     assert "m at the joint" in doc["gap_metric"]
+
+
+@pytest.mark.parametrize(
+    ("doc", "prismatic"),
+    [
+        ({"inertia_kg_m2": 2.0, "coulomb_Nm": -3.0, "viscous_Nm_s_per_rad": 4.0}, False),
+        ({"mass_kg": 2.0, "coulomb_N": 3.0, "viscous_N_s_per_m": 4.0}, True),
+        ({"mass": 2.0, "coulomb": 3.0, "viscous": 4.0}, True),
+    ],
+)
+def test_model_values_with_one_value_for_both_senses(
+    doc: dict[str, object], prismatic: bool
+) -> None:
+    """A user writes a symmetric model with the SI names of its joint kind (a nominal_model or a
+    --score-model file): both senses get it, the Coulomb level as a magnitude."""
+    from planner.ident.models import params_from_mapping
+
+    p = params_from_mapping(doc, "model.yaml", 0.0)
+    assert (p.mass, p.coulomb_pos, p.coulomb_neg) == (2.0, 3.0, 3.0)
+    assert (p.viscous_pos, p.viscous_neg) == (4.0, 4.0)
+
+
+def test_model_values_reject_a_viscous_level_in_force_units() -> None:
+    from planner.ident.models import params_from_mapping
+
+    with pytest.raises(DatasetError, match="missing model values"):
+        params_from_mapping({"mass": 1.0, "coulomb": 1.0, "viscous_N": 1.0}, "m.yaml", 0.0)

@@ -301,12 +301,17 @@ _ALIASES = {
     "stiction": ("stiction", "stiction_N", "stiction_Nm"),
     "offset": ("offset", "offset_N", "offset_Nm"),
 }
-_SYMMETRIC = {"coulomb": ("coulomb_pos", "coulomb_neg"), "viscous": ("viscous_pos", "viscous_neg")}
+# one value for both senses: the generic name, the prismatic and the revolute SI names
+_SYMMETRIC = {
+    ("coulomb", "coulomb_N", "coulomb_Nm"): ("coulomb_pos", "coulomb_neg"),
+    ("viscous", "viscous_N_s_per_m", "viscous_Nm_s_per_rad"): ("viscous_pos", "viscous_neg"),
+}
 
 
 def params_from_mapping(doc: dict[str, object], file: str, back_emf_damping: float) -> PlantParams:
     """A :class:`PlantParams` from a mapping of joint-side SI values (names as in the module
-    docstring; ``coulomb``/``viscous`` set both senses; Coulomb levels are magnitudes)."""
+    docstring; ``coulomb``/``viscous``, with or without their SI suffixes ``_N``/``_Nm``,
+    ``_N_s_per_m``/``_Nm_s_per_rad``, set both senses; Coulomb levels are magnitudes)."""
     vals: dict[str, float] = {}
 
     def num(key: str, v: object) -> float:
@@ -316,8 +321,8 @@ def params_from_mapping(doc: dict[str, object], file: str, back_emf_damping: flo
             raise DatasetError(file, f"{key} must be a finite number, got {v!r}")
         return float(v)
 
-    for sym, (a, b) in _SYMMETRIC.items():
-        for k in (sym, f"{sym}_N", f"{sym}_N_s_per_m"):
+    for names, (a, b) in _SYMMETRIC.items():
+        for k in names:
             if k in doc:
                 vals[a] = vals[b] = abs(num(k, doc[k]))
     for name, keys in _ALIASES.items():
