@@ -63,6 +63,11 @@ class Scales:
         motor_rev: one motor revolution in joint units (2π/n: rad or m).
         ripple: (cycles per motor revolution, a, b) of the force residual's best periods against
             position (a·sin + b·cos, force units), best first, from the inverse-dynamics screen.
+        applied_peak: the largest force the measured motion shows the drive delivering (the
+            IDIM model's M·q̈ + friction, a high quantile over the fit runs), or None: a drive
+            that clips below its command shows it as a ceiling there.
+        mass_start: the mass the scales were made with (``mass`` is the model's own while it is
+            fitted), or None.
     """
 
     force: float
@@ -80,6 +85,8 @@ class Scales:
     back_emf: bool = False
     motor_rev: float = 2.0 * math.pi
     ripple: tuple[tuple[float, float, float], ...] = ()
+    applied_peak: float | None = None
+    mass_start: float | None = None
 
 
 @dataclass(frozen=True)
@@ -199,6 +206,24 @@ def _ripple_starts(s: Scales) -> list[FloatArray]:
     return out
 
 
+def _saturation_si(z: FloatArray, s: Scales) -> dict[str, float]:
+    # the limit in units of the model's own mass: what a clipped move shows is the acceleration
+    # the drive can give (limit/M), so the mass and the limit move together in z (a narrow
+    # valley across them otherwise)
+    ratio = s.mass / s.mass_start if s.mass_start else 1.0
+    return {"limit": float(z[0]) * s.force_peak * ratio}
+
+
+def _saturation_starts(s: Scales) -> list[FloatArray]:
+    # the cost is narrow about the true limit (a clipped move drifts away from the data), so
+    # the ceiling of the force the motion shows gets a close grid; the coarse grid stays
+    out = [np.array([f]) for f in (0.3, 0.5, 0.7, 0.9)]
+    if s.applied_peak is not None:
+        top = s.applied_peak / s.force_peak
+        out += [np.array([top * k]) for k in (0.94, 0.97, 1.0, 1.03, 1.06) if 0.05 < top * k < 1]
+    return out
+
+
 EFFECTS: dict[str, Effect] = {
     "input_offset": Effect(
         "input_offset",
@@ -237,8 +262,8 @@ EFFECTS: dict[str, Effect] = {
         "saturation",
         lambda s: (0.05,),
         lambda s: (1.0,),
-        lambda z, s: {"limit": float(z[0]) * s.force_peak},
-        lambda s: [np.array([f]) for f in (0.3, 0.5, 0.7, 0.9)],
+        _saturation_si,
+        _saturation_starts,
         "the drive clips its force (current limit, supply voltage)",
     ),
     "backlash": Effect(

@@ -750,7 +750,68 @@ def _scales(ls: LogSet, ident: IdimResult, runs: tuple[LogRun, ...], mass: float
         revolute=ls.kind == "revolute",
         back_emf=ls.back_emf_damping > 0.0,
         motor_mass=motor_mass,
+        mass_start=mass,
     )
+
+
+def _saturation_idim(
+    ls: LogSet, runs: tuple[LogRun, ...], sym: IdimResult
+) -> tuple[PlantParams, float] | None:
+    """IDIM of a drive that clips its force at a limit L: the logged force clipped at ±L is the
+    applied one. L is scanned (a geometric grid from a fifth of the largest logged force to it,
+    then a finer one about the best) and the L whose asymmetric fit leaves the least residual
+    is returned with that fit's model, or None when the largest force fits best (no clip)."""
+    moving = tuple(r for r in runs if _moving(r, ls.position_quantum))
+    if not moving:
+        return None
+    peak = max(float(np.max(np.abs(r.force))) for r in moving)
+    off = sym.get("offset")
+
+    def fit_at(lim: float) -> IdimResult:
+        clipped = tuple(dataclasses.replace(r, force=np.clip(r.force, -lim, lim)) for r in moving)
+        return idim(ls, clipped, "asymmetric", f_dyn_hz=sym.f_dyn_hz, offset=off)
+
+    try:
+        grid = peak * np.geomspace(0.2, 1.0, 17)
+        errs = [fit_at(float(x)).rms_error for x in grid]
+        k = int(np.argmin(errs))
+        if k == grid.size - 1:
+            return None
+        lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
+        fine = np.geomspace(lo, hi, 9)
+        fits = [fit_at(float(x)) for x in fine]
+    except DatasetError:
+        return None
+    j = int(np.argmin([f.rms_error for f in fits]))
+    best = fits[j]
+    return _start_model(ls, best, 0.0, off), float(fine[j])
+
+
+def _applied_peak(ls: LogSet, runs: tuple[LogRun, ...], a: IdimResult) -> float | None:
+    """The force the measured motion shows the drive delivering, at its 99.5th percentile
+    (|M·q̈ + Fv,s·q̇ + Fc,s·sign(q̇) + back-EMF + offset| on the IDIM's filtered states), or None
+    without runs long enough to filter."""
+    peaks = []
+    for r in runs:
+        if r.n < 200 or not _moving(r, ls.position_quantum):
+            continue
+        sg = derivatives(r.position, r.dt_s, a.cutoff_hz)
+        v = sg.dq
+        pos = v > 0
+        f = (
+            a.get("mass") * sg.ddq
+            + np.where(pos, a.get("viscous_pos") * v, a.get("viscous_neg") * v)
+            + np.where(pos, a.get("coulomb_pos"), -a.get("coulomb_neg"))
+            * (np.abs(v) > ls.position_quantum * a.cutoff_hz)
+            + ls.back_emf_damping * v
+            + a.get("offset")
+        )
+        border = max(20, round(1.0 / (a.cutoff_hz * r.dt_s)))
+        if r.n > 4 * border:
+            peaks.append(np.abs(f[border:-border]))
+    if not peaks:
+        return None
+    return float(np.percentile(np.concatenate(peaks), 99.5))
 
 
 def _ripple_screen(
@@ -1036,6 +1097,7 @@ def diagnose_logset(
         _scales(ls, asym, fit, start.mass),
         motor_rev=2.0 * math.pi / ls.motor_rad_per_joint_unit,
         ripple=_ripple_screen(ls, fit, asym),
+        applied_peak=_applied_peak(ls, fit, nom_idim),
     )
     space = _Space(start, sc, bound)
     z_start = space.z_of(start)
@@ -1058,6 +1120,10 @@ def diagnose_logset(
             nominal, z_nom, space = from_described, z_d, space_d
             notes.append("the fit from the description's nominal_model scored best on selection")
     at_nom = space.on_bound(z_nom)
+    # the candidates start from the nominal fit and from the IDIM start: the output-error fit
+    # bends its terms to mimic a missing effect (a clipped drive read as friction), the inverse
+    # model on measured states much less
+    z_bases = (z_nom, space.z_of(start))
     # candidates are judged on the fit and select runs together: an effect that only some runs
     # excite (a drive limit reached in the large steps) may miss the select runs altogether;
     # the per-parameter penalty and the confirmation on the test runs guard the in-sample part
@@ -1071,10 +1137,23 @@ def diagnose_logset(
             continue
         sp_e = _Space(nominal, sc, bound, eff)
         scored = []
+        if name == "saturation":
+            # the clipped drive's own inverse model: IDIM with the logged force clipped at
+            # each trial limit (the motion shows what the drive gave), the limit kept that
+            # leaves the least residual; its mass, friction and limit start the fit together
+            found = _saturation_idim(ls, fit, sym)
+            if found is not None:
+                m_sat, lim = found
+                z_b = sp_e.z_of(m_sat)
+                ratio = m_sat.mass / sc.mass
+                z = sp_e.clip(np.concatenate([z_b, [lim / (sc.force_peak * ratio)]]))
+                r = ev.residual(sp_e.params(z), p_fit)
+                scored.append((float(r @ r), z))
         for z_e in eff.starts(sc):
-            z = sp_e.clip(np.concatenate([z_nom, z_e]))
-            r = ev.residual(sp_e.params(z), p_fit)
-            scored.append((float(r @ r), z))
+            for z_b in z_bases:
+                z = sp_e.clip(np.concatenate([z_b, z_e]))
+                r = ev.residual(sp_e.params(z), p_fit)
+                scored.append((float(r @ r), z))
         scored.sort(key=lambda t: t[0])
         # an effect of several parameters (two bodies, a period) has a rough cost: the two best
         # starts are refitted and the better fit kept
