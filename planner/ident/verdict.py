@@ -438,27 +438,41 @@ def _synthetic(
     pr: _Prepared,
     rng: np.random.Generator,
     sigma_u: float,
+    sigma_drive: float = 0.0,
 ) -> LogRun:
     """A run as ``model`` would have logged it: the encoder at a random sub-count offset, the
-    logged input with its white noise (open loop) or the loop's own output (closed loop)."""
+    logged input with its white noise (open loop) or the loop's own output (closed loop; with
+    ``sigma_drive`` > 0 the drive acts on that output plus a white noise of this standard
+    deviation, logged input units, which the log does not hold)."""
     run = pr.run
     q = ls.position_quantum
     if ev.loop is not None:
         assert run.reference is not None
+        ext = pr.excitation if pr.excitation is not None else np.zeros(run.n)
+        noise = rng.normal(0.0, sigma_drive, run.n) if sigma_drive > 0 else np.zeros(run.n)
         sim = simulate_plant(
             model,
             run.dt_s,
             reference=run.reference,
-            excitation=pr.excitation,
+            excitation=ext + noise,
             loop=dataclasses.replace(ev.loop, quantum=q),
             q0=float(pr.q0s[0]) + rng.uniform(0, q),
             v0=float(pr.v0s[0]),
             sensor_on_motor=ev.sensor_on_motor,
         )
+        u = sim.force_cmd / ls.input_gain
+        if sigma_drive > 0:
+            # the log holds the controller's output without the drive's noise (where the
+            # output sits at its limit, the limit)
+            lim = ev.loop.output_limit
+            inside = np.abs(u) < lim if lim > 0 else np.ones(run.n, dtype=bool)
+            u = np.where(inside, u - noise, u)
+            if lim > 0:
+                u = np.clip(u, -lim, lim)
         return dataclasses.replace(
             run,
-            force=sim.force_cmd,
-            input_raw=sim.force_cmd / ls.input_gain,
+            force=u * ls.input_gain,
+            input_raw=u,
             position=np.floor(sim.position / q + 0.5) * q,
         )
     sim = simulate_plant(
@@ -477,6 +491,58 @@ def _synthetic(
         force=noisy_u * ls.input_gain,
         position=np.floor((sim.position + off) / q) * q,
     )
+
+
+def _drive_noise_std(
+    ls: LogSet,
+    ev: _Evaluator,
+    model: PlantParams,
+    preps: tuple[_Prepared, ...],
+    rng: np.random.Generator,
+    cutoff_hz: float,
+    resolution: float,
+) -> float:
+    """The white noise a closed loop's drive adds to the logged output (logged input units).
+
+    The log holds the controller's output, not what the drive did with it: a noise there moves
+    the joint, and the loop answers it in its output within its bandwidth, where any missing
+    effect shows too. The two differ in their spectra: the noise's answer is broad and flat
+    where the loop passes it, an effect's error concentrates where the motion and the effect
+    put it. So the metric's error spectrum (Welch, pooled over the runs) is compared band by
+    band with what the model alone gives under the encoder's quantisation and with what a known
+    drive noise adds to that; the noise level is the lower quartile of the bands' ratios (an
+    effect only adds power, in some bands), 0 when the data show no excess."""
+    from scipy.signal import welch
+
+    lim = ev.loop.output_limit if ev.loop is not None and ev.loop.output_limit > 0 else None
+    scale = lim if lim is not None else max(float(np.std(pr.run.input_raw)) for pr in preps)
+    sigma0 = 0.01 * scale
+    dt = preps[0].run.dt_s
+    nper = 256
+    acc: dict[str, FloatArray] = {}
+    weight = 0
+    for pr in preps:
+        if pr.run.n < 2 * nper or pr.run.dt_s != dt:
+            continue
+        e_real = ev.predict(model, pr) - pr.target
+        spectra = {"real": e_real}
+        for key, sd in (("quant", 0.0), ("unit", sigma0)):
+            synth = _synthetic(ls, ev, model, pr, rng, 0.0, sd)
+            sp = _prepare(ls, synth, cutoff_hz, resolution, 10**9)
+            spectra[key] = ev.predict(model, sp) - sp.target
+        for key, e in spectra.items():
+            f, p = welch(e, fs=1.0 / dt, nperseg=nper)
+            acc[key] = acc.get(key, 0.0) + pr.run.n * np.asarray(p, dtype=np.float64)
+        weight += pr.run.n
+    if not weight:
+        return 0.0
+    freq = np.asarray(f, dtype=np.float64)
+    unit = acc["unit"] - acc["quant"]
+    band = (freq > 0) & (freq <= cutoff_hz) & (unit > 0.1 * float(np.max(unit)))
+    if band.sum() < 4:
+        return 0.0
+    ratio = (acc["real"][band] - acc["quant"][band]) / unit[band]
+    return sigma0 * math.sqrt(max(float(np.percentile(ratio, 25)), 0.0))
 
 
 def noise_floor(
@@ -504,25 +570,38 @@ def noise_floor(
     rng = np.random.default_rng(seed)
     q = ls.position_quantum
     sigma_u = float(np.median([_white_noise_std(pr.run.input_raw) for pr in preps]))
+    sigma_d = 0.0
     if ev.loop is not None:
         sigma_u = 0.0  # the logged input is the controller's own output: computed, not measured
+        pool = preps + (refit[0] if refit is not None else ())
+        sigma_d = _drive_noise_std(ls, ev, model, pool, rng, cutoff_hz, resolution)
     gaps = []
     for _ in range(draws):
         per = []
         for pr in preps:
-            synth = _synthetic(ls, ev, model, pr, rng, sigma_u)
+            synth = _synthetic(ls, ev, model, pr, rng, sigma_u, sigma_d)
             sp = _prepare(ls, synth, cutoff_hz, resolution, 10**9)
             e = ev.error(model, sp)
             per.append(float(np.mean(e**2)))
         gaps.append(math.sqrt(float(np.mean(per))))
     mc = float(np.mean(gaps))
     parts = {"quantisation_and_input_noise": mc, "input_noise_std": sigma_u, "position_quantum": q}
+    if ev.loop is not None:
+        parts["drive_noise_std"] = sigma_d
     floor = mc
     if refit is not None:
         fit_preps, procedure = refit
-        synth_fit = tuple(_synthetic(ls, ev, model, pr, rng, sigma_u) for pr in fit_preps)
+        synth_fit = tuple(
+            _synthetic(ls, ev, model, pr, rng, sigma_u, sigma_d) for pr in fit_preps
+        )
         synth_test = tuple(
-            _prepare(ls, _synthetic(ls, ev, model, pr, rng, sigma_u), cutoff_hz, resolution, 10**9)
+            _prepare(
+                ls,
+                _synthetic(ls, ev, model, pr, rng, sigma_u, sigma_d),
+                cutoff_hz,
+                resolution,
+                10**9,
+            )
             for pr in preps
         )
         try:
