@@ -189,6 +189,29 @@ def _speed(run: LogRun, cutoff_hz: float) -> FloatArray:
     )
 
 
+def _away_from_jumps(
+    force: FloatArray, starts: NDArray[np.int64], guard: int
+) -> NDArray[np.int64]:
+    """Window starts moved to ``guard`` samples before any jump of the input near them.
+
+    The speed a restart takes from the data is a zero-phase filter's: at a jump of the input
+    the acceleration jumps, and the filtered speed is smeared over the filter's time scale
+    (``guard``) on both sides, so a restart there starts the coast-down after a step from a
+    wrong speed."""
+    if starts.size < 2 or force.size < 3:
+        return starts
+    du = np.abs(np.diff(force))
+    jumps = np.flatnonzero(du > 0.1 * max(float(np.ptp(force)), 1e-300)) + 1
+    if not jumps.size:
+        return starts
+    out = starts.copy()
+    for k in range(1, out.size):
+        near = jumps[np.abs(jumps - out[k]) <= guard]
+        if near.size:
+            out[k] = max(int(near.min()) - guard, int(out[k - 1]) + 1)
+    return np.unique(out)
+
+
 def _prepare(
     ls: LogSet, run: LogRun, cutoff_hz: float, resolution: float, points: int
 ) -> _Prepared:
@@ -216,6 +239,7 @@ def _prepare(
     starts = np.arange(0, n, step, dtype=np.int64)
     if starts.size > 1 and n - starts[-1] < step // 4:
         starts = starts[:-1]
+    starts = _away_from_jumps(run.force, starts, max(2, round(1.0 / (cutoff_hz * run.dt_s))))
     v = _speed(run, cutoff_hz)
     v0 = v[starts].copy()
     v0[np.abs(v0) < resolution] = 0.0
