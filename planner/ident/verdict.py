@@ -1252,11 +1252,18 @@ def diagnose_logset(
                 z = sp_e.clip(np.concatenate([z_b, [lim / (sc.force_peak * ratio)]]))
                 r = ev.residual(sp_e.params(z), p_fit)
                 scored.append((float(r @ r), z))
+        on_nominal = []
         for z_e in eff.starts(sc):
-            for z_b in z_bases:
-                z = sp_e.clip(np.concatenate([z_b, z_e]))
-                r = ev.residual(sp_e.params(z), p_fit)
-                scored.append((float(r @ r), z))
+            z = sp_e.clip(np.concatenate([z_nom, z_e]))
+            r = ev.residual(sp_e.params(z), p_fit)
+            on_nominal.append((float(r @ r), z))
+        on_nominal.sort(key=lambda t: t[0])
+        scored += on_nominal
+        # the best few effect starts again on the IDIM nominal (each start costs a simulation)
+        for _, z_n in on_nominal[:3]:
+            z = sp_e.clip(np.concatenate([z_bases[1], z_n[len(z_nom) :]]))
+            r = ev.residual(sp_e.params(z), p_fit)
+            scored.append((float(r @ r), z))
         scored.sort(key=lambda t: t[0])
         # an effect of several parameters (two bodies, a period) has a rough cost: the two best
         # starts are refitted and the better fit kept
