@@ -179,7 +179,7 @@ def _backlash_starts(s: Scales) -> list[FloatArray]:
         np.array([math.log(g), fr, share])
         for g in gaps
         for fr in _frac_starts(s)
-        for share in (0.1, 0.9)
+        for share in (0.1, 0.5, 0.9)
     ]
 
 
