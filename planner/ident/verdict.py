@@ -189,9 +189,7 @@ def _speed(run: LogRun, cutoff_hz: float) -> FloatArray:
     )
 
 
-def _away_from_jumps(
-    force: FloatArray, starts: NDArray[np.int64], guard: int
-) -> NDArray[np.int64]:
+def _away_from_jumps(force: FloatArray, starts: NDArray[np.int64], guard: int) -> NDArray[np.int64]:
     """Window starts moved to ``guard`` samples before any jump of the input near them.
 
     The speed a restart takes from the data is a zero-phase filter's: at a jump of the input
@@ -542,7 +540,12 @@ def _drive_noise_std(
     scale = lim if lim is not None else max(float(np.std(pr.run.input_raw)) for pr in preps)
     sigma0 = 0.01 * scale
     dt = preps[0].run.dt_s
-    nper = 256
+    # bands a sixteenth of the metric's band wide: an effect's error follows the motion and
+    # falls off with frequency inside the band, the noise's answer does not
+    nper = int(2 ** math.ceil(math.log2(max(16.0 / (cutoff_hz * dt), 64.0))))
+    longest = max(pr.run.n for pr in preps)
+    while nper > 64 and 2 * nper > longest:
+        nper //= 2
     acc: dict[str, FloatArray] = {}
     weight = 0
     for pr in preps:
@@ -579,8 +582,13 @@ def noise_floor(
     seed: int = 12,
     draws: int = 2,
     refit: tuple[tuple[_Prepared, ...], Callable[[tuple[LogRun, ...]], PlantParams]] | None = None,
+    noise_models: tuple[PlantParams, ...] = (),
 ) -> tuple[float, dict[str, float]]:
     """The gap a perfect model would score on these runs (see the module docstring).
+
+    Closed loop: the drive's unlogged noise (:func:`_drive_noise_std`) is estimated with
+    ``model`` and each of ``noise_models`` (the best candidates), the least kept, and the
+    synthetic runs carry it.
 
     With ``refit`` = (fit runs, fitting procedure) the floor also holds the estimation error of a
     structure that is complete: synthetic fit runs made by ``model`` are refitted by the same
@@ -588,7 +596,8 @@ def noise_floor(
     a correct structure fitted on this much data cannot do better.
 
     Returns (floor, parts): ``quantisation_and_input_noise`` (Monte Carlo, parameters known),
-    ``with_refit`` (the bootstrap), ``input_noise_std``, ``position_quantum``, and
+    ``with_refit`` (the bootstrap), ``input_noise_std``, ``drive_noise_std`` (closed loop),
+    ``position_quantum``, and
     ``repeat_spread`` when repeats exist.
     """
     rng = np.random.default_rng(seed)
@@ -598,7 +607,12 @@ def noise_floor(
     if ev.loop is not None:
         sigma_u = 0.0  # the logged input is the controller's own output: computed, not measured
         pool = preps + (refit[0] if refit is not None else ())
-        sigma_d = _drive_noise_std(ls, ev, model, pool, rng, cutoff_hz, resolution)
+        # each model's excess over its own noise-free answer is the drive noise plus what the
+        # model misses (only ever more power): the least of them bounds the noise best
+        sigma_d = min(
+            _drive_noise_std(ls, ev, m, pool, rng, cutoff_hz, resolution)
+            for m in (model, *noise_models)
+        )
     gaps = []
     for _ in range(draws):
         per = []
@@ -615,9 +629,7 @@ def noise_floor(
     floor = mc
     if refit is not None:
         fit_preps, procedure = refit
-        synth_fit = tuple(
-            _synthetic(ls, ev, model, pr, rng, sigma_u, sigma_d) for pr in fit_preps
-        )
+        synth_fit = tuple(_synthetic(ls, ev, model, pr, rng, sigma_u, sigma_d) for pr in fit_preps)
         synth_test = tuple(
             _prepare(
                 ls,
@@ -1327,7 +1339,14 @@ def diagnose_logset(
         return s_space.params(_fit(ev, s_space, s_space.z_of(s_start), s_preps, 2 * max_nfev))
 
     floor, parts = noise_floor(
-        ls, ev, nominal, p_test, cutoff, resolution, refit=(p_all, refit_nominal)
+        ls,
+        ev,
+        nominal,
+        p_test,
+        cutoff,
+        resolution,
+        refit=(p_all, refit_nominal),
+        noise_models=tuple(c.params for c in results[:2]),
     )
     chosen = results[0] if results else None
     verdict, corrected, gap1 = "unexplained", nominal, gap0
