@@ -606,7 +606,9 @@ def noise_floor(
     sigma_d = 0.0
     if ev.loop is not None:
         sigma_u = 0.0  # the logged input is the controller's own output: computed, not measured
-        pool = preps + (refit[0] if refit is not None else ())
+        # estimated on the fit and select runs: a property of the rig, measured apart from the
+        # runs the verdict is judged on
+        pool = refit[0] if refit is not None else preps
         # each model's excess over its own noise-free answer is the drive noise plus what the
         # model misses (only ever more power): the least of them bounds the noise best
         sigma_d = min(
