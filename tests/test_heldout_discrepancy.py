@@ -51,10 +51,10 @@ def test_ci_cases_are_the_ones_named() -> None:
 
 
 # Known misses of the tool, kept visible (reported as XFAIL, and as XPASS once fixed) rather than
-# skipped or tuned away: backlash seen by a motor encoder under a voltage drive is answered
-# `unexplained` at about 3x the noise floor (the two-inertia candidate's fit does not reach the
-# dead zone; benchmarks/discrepancy_heldout.py shows the whole sweep).
-KNOWN_MISSES = {"backlash": "two-inertia backlash candidate does not reach the dead zone"}
+# skipped or tuned away. None of the three CI cases is one today (seed 12: backlash is named with
+# the test gap cut to a third since the open-loop restarts moved off the input's steps; the
+# sweep, benchmarks/discrepancy_heldout.py, lists the misses of the other cases and seeds).
+KNOWN_MISSES: dict[str, str] = {}
 
 
 @pytest.mark.parametrize(

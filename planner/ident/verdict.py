@@ -12,13 +12,15 @@
    and scored like any other. A parameter left on a bound is reported.
 3. **Gap metric**: open loop — RMS position error of the simulation restarted from the measured
    position and speed every :data:`HORIZON_S` (the first window takes its speed from the data, so a
-   run recorded mid-motion starts moving); closed loop — RMS error of the drive force the
+   run recorded mid-motion starts moving; a restart next to a step of the input is moved before
+   it, where the filtered speed is not smeared); closed loop — RMS error of the drive force the
    simulated closed loop commands from the reference (the controller's output sees the plant;
    the position it tracks hardly does). Each run weighs the same.
 4. **Noise floor** (:func:`noise_floor`): the gap the nominal model itself scores on logs it
    generated under the measured noise — encoder quantisation at a random sub-count offset, the
-   logged input's white noise (estimated from its sample-to-sample differences) — and the spread
-   between repeated runs when the logs hold repeats.
+   logged input's white noise (estimated from its sample-to-sample differences), in closed loop
+   the drive's unlogged noise (:func:`_drive_noise_std`) — and the spread between repeated runs
+   when the logs hold repeats.
 5. **Candidates** (:data:`planner.ident.models.EFFECTS`): each added to the nominal fit, started at
    its starts, refitted (nominal part too) on the fit runs and scored on the fit and selection
    runs together (an effect only some runs excite may miss the selection runs):
