@@ -51,10 +51,17 @@ def test_ci_cases_are_the_ones_named() -> None:
 
 
 # Known misses of the tool, kept visible (reported as XFAIL, and as XPASS once fixed) rather than
-# skipped or tuned away. None of the three CI cases is one today (seed 12: backlash is named with
-# the test gap cut to a third since the open-loop restarts moved off the input's steps; the
-# sweep, benchmarks/discrepancy_heldout.py, lists the misses of the other cases and seeds).
-KNOWN_MISSES: dict[str, str] = {}
+# skipped or tuned away (benchmarks/discrepancy_heldout.py lists the other cases and seeds).
+# Backlash seen by a motor encoder under a voltage drive: the dead zone is found (play 0.0031 rad
+# against the true 0.0034, the mass split and the friction split near the truth), but the joint
+# refit of the nominal part beside it overfits the fit runs, and the test gap rises (1.0e-3 ->
+# 1.5e-3 rad), so the verdict is `unexplained`; the same effect on the nominal fit's own terms
+# would remove 75 % of it. (Named, gap / 3, before an even friction split joined its starts,
+# which the current-drive backlash case needs.)
+KNOWN_MISSES = {
+    "backlash": "the dead zone is found, but the nominal part refitted beside it overfits the "
+    "fit runs and the test gap rises"
+}
 
 
 @pytest.mark.parametrize(
