@@ -63,6 +63,11 @@ class Scales:
         motor_rev: one motor revolution in joint units (2π/n: rad or m).
         ripple: (cycles per motor revolution, a, b) of the force residual's best periods against
             position (a·sin + b·cos, force units), best first, from the inverse-dynamics screen.
+        applied_peak: the largest force the measured motion shows the drive delivering (the
+            IDIM model's M·q̈ + friction, a high quantile over the fit runs), or None: a drive
+            that clips below its command shows it as a ceiling there.
+        mass_start: the mass the scales were made with (``mass`` is the model's own while it is
+            fitted), or None.
     """
 
     force: float
@@ -80,6 +85,8 @@ class Scales:
     back_emf: bool = False
     motor_rev: float = 2.0 * math.pi
     ripple: tuple[tuple[float, float, float], ...] = ()
+    applied_peak: float | None = None
+    mass_start: float | None = None
 
 
 @dataclass(frozen=True)
@@ -172,7 +179,7 @@ def _backlash_starts(s: Scales) -> list[FloatArray]:
         np.array([math.log(g), fr, share])
         for g in gaps
         for fr in _frac_starts(s)
-        for share in (0.1, 0.9)
+        for share in (0.1, 0.5, 0.9)
     ]
 
 
@@ -196,6 +203,24 @@ def _ripple_starts(s: Scales) -> list[FloatArray]:
     for c, a, b in s.ripple[:3]:
         for k in (1.0, 1.6, 2.5):
             out.append(np.array([k * a / s.force, k * b / s.force, c]))
+    return out
+
+
+def _saturation_si(z: FloatArray, s: Scales) -> dict[str, float]:
+    # the limit in units of the model's own mass: what a clipped move shows is the acceleration
+    # the drive can give (limit/M), so the mass and the limit move together in z (a narrow
+    # valley across them otherwise)
+    ratio = s.mass / s.mass_start if s.mass_start else 1.0
+    return {"limit": float(z[0]) * s.force_peak * ratio}
+
+
+def _saturation_starts(s: Scales) -> list[FloatArray]:
+    # the cost is narrow about the true limit (a clipped move drifts away from the data), so
+    # the ceiling of the force the motion shows gets a close grid; the coarse grid stays
+    out = [np.array([f]) for f in (0.3, 0.5, 0.7, 0.9)]
+    if s.applied_peak is not None:
+        top = s.applied_peak / s.force_peak
+        out += [np.array([top * k]) for k in (0.94, 0.97, 1.0, 1.03, 1.06) if 0.05 < top * k < 1]
     return out
 
 
@@ -237,8 +262,8 @@ EFFECTS: dict[str, Effect] = {
         "saturation",
         lambda s: (0.05,),
         lambda s: (1.0,),
-        lambda z, s: {"limit": float(z[0]) * s.force_peak},
-        lambda s: [np.array([f]) for f in (0.3, 0.5, 0.7, 0.9)],
+        _saturation_si,
+        _saturation_starts,
         "the drive clips its force (current limit, supply voltage)",
     ),
     "backlash": Effect(
@@ -301,12 +326,17 @@ _ALIASES = {
     "stiction": ("stiction", "stiction_N", "stiction_Nm"),
     "offset": ("offset", "offset_N", "offset_Nm"),
 }
-_SYMMETRIC = {"coulomb": ("coulomb_pos", "coulomb_neg"), "viscous": ("viscous_pos", "viscous_neg")}
+# one value for both senses: the generic name, the prismatic and the revolute SI names
+_SYMMETRIC = {
+    ("coulomb", "coulomb_N", "coulomb_Nm"): ("coulomb_pos", "coulomb_neg"),
+    ("viscous", "viscous_N_s_per_m", "viscous_Nm_s_per_rad"): ("viscous_pos", "viscous_neg"),
+}
 
 
 def params_from_mapping(doc: dict[str, object], file: str, back_emf_damping: float) -> PlantParams:
     """A :class:`PlantParams` from a mapping of joint-side SI values (names as in the module
-    docstring; ``coulomb``/``viscous`` set both senses; Coulomb levels are magnitudes)."""
+    docstring; ``coulomb``/``viscous``, with or without their SI suffixes ``_N``/``_Nm``,
+    ``_N_s_per_m``/``_Nm_s_per_rad``, set both senses; Coulomb levels are magnitudes)."""
     vals: dict[str, float] = {}
 
     def num(key: str, v: object) -> float:
@@ -316,8 +346,8 @@ def params_from_mapping(doc: dict[str, object], file: str, back_emf_damping: flo
             raise DatasetError(file, f"{key} must be a finite number, got {v!r}")
         return float(v)
 
-    for sym, (a, b) in _SYMMETRIC.items():
-        for k in (sym, f"{sym}_N", f"{sym}_N_s_per_m"):
+    for names, (a, b) in _SYMMETRIC.items():
+        for k in names:
             if k in doc:
                 vals[a] = vals[b] = abs(num(k, doc[k]))
     for name, keys in _ALIASES.items():

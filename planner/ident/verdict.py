@@ -12,13 +12,15 @@
    and scored like any other. A parameter left on a bound is reported.
 3. **Gap metric**: open loop — RMS position error of the simulation restarted from the measured
    position and speed every :data:`HORIZON_S` (the first window takes its speed from the data, so a
-   run recorded mid-motion starts moving); closed loop — RMS error of the drive force the
+   run recorded mid-motion starts moving; a restart next to a step of the input is moved before
+   it, where the filtered speed is not smeared); closed loop — RMS error of the drive force the
    simulated closed loop commands from the reference (the controller's output sees the plant;
    the position it tracks hardly does). Each run weighs the same.
 4. **Noise floor** (:func:`noise_floor`): the gap the nominal model itself scores on logs it
    generated under the measured noise — encoder quantisation at a random sub-count offset, the
-   logged input's white noise (estimated from its sample-to-sample differences) — and the spread
-   between repeated runs when the logs hold repeats.
+   logged input's white noise (estimated from its sample-to-sample differences), in closed loop
+   the drive's unlogged noise (:func:`_drive_noise_std`) — and the spread between repeated runs
+   when the logs hold repeats.
 5. **Candidates** (:data:`planner.ident.models.EFFECTS`): each added to the nominal fit, started at
    its starts, refitted (nominal part too) on the fit runs and scored on the fit and selection
    runs together (an effect only some runs excite may miss the selection runs):
@@ -189,6 +191,27 @@ def _speed(run: LogRun, cutoff_hz: float) -> FloatArray:
     )
 
 
+def _away_from_jumps(force: FloatArray, starts: NDArray[np.int64], guard: int) -> NDArray[np.int64]:
+    """Window starts moved to ``guard`` samples before any jump of the input near them.
+
+    The speed a restart takes from the data is a zero-phase filter's: at a jump of the input
+    the acceleration jumps, and the filtered speed is smeared over the filter's time scale
+    (``guard``) on both sides, so a restart there starts the coast-down after a step from a
+    wrong speed."""
+    if starts.size < 2 or force.size < 3:
+        return starts
+    du = np.abs(np.diff(force))
+    jumps = np.flatnonzero(du > 0.1 * max(float(np.ptp(force)), 1e-300)) + 1
+    if not jumps.size:
+        return starts
+    out = starts.copy()
+    for k in range(1, out.size):
+        near = jumps[np.abs(jumps - out[k]) <= guard]
+        if near.size:
+            out[k] = max(int(near.min()) - guard, int(out[k - 1]) + 1)
+    return np.unique(out)
+
+
 def _prepare(
     ls: LogSet, run: LogRun, cutoff_hz: float, resolution: float, points: int
 ) -> _Prepared:
@@ -216,6 +239,7 @@ def _prepare(
     starts = np.arange(0, n, step, dtype=np.int64)
     if starts.size > 1 and n - starts[-1] < step // 4:
         starts = starts[:-1]
+    starts = _away_from_jumps(run.force, starts, max(2, round(1.0 / (cutoff_hz * run.dt_s))))
     v = _speed(run, cutoff_hz)
     v0 = v[starts].copy()
     v0[np.abs(v0) < resolution] = 0.0
@@ -438,27 +462,41 @@ def _synthetic(
     pr: _Prepared,
     rng: np.random.Generator,
     sigma_u: float,
+    sigma_drive: float = 0.0,
 ) -> LogRun:
     """A run as ``model`` would have logged it: the encoder at a random sub-count offset, the
-    logged input with its white noise (open loop) or the loop's own output (closed loop)."""
+    logged input with its white noise (open loop) or the loop's own output (closed loop; with
+    ``sigma_drive`` > 0 the drive acts on that output plus a white noise of this standard
+    deviation, logged input units, which the log does not hold)."""
     run = pr.run
     q = ls.position_quantum
     if ev.loop is not None:
         assert run.reference is not None
+        ext = pr.excitation if pr.excitation is not None else np.zeros(run.n)
+        noise = rng.normal(0.0, sigma_drive, run.n) if sigma_drive > 0 else np.zeros(run.n)
         sim = simulate_plant(
             model,
             run.dt_s,
             reference=run.reference,
-            excitation=pr.excitation,
+            excitation=ext + noise,
             loop=dataclasses.replace(ev.loop, quantum=q),
             q0=float(pr.q0s[0]) + rng.uniform(0, q),
             v0=float(pr.v0s[0]),
             sensor_on_motor=ev.sensor_on_motor,
         )
+        u = sim.force_cmd / ls.input_gain
+        if sigma_drive > 0:
+            # the log holds the controller's output without the drive's noise (where the
+            # output sits at its limit, the limit)
+            lim = ev.loop.output_limit
+            inside = np.abs(u) < lim if lim > 0 else np.ones(run.n, dtype=bool)
+            u = np.where(inside, u - noise, u)
+            if lim > 0:
+                u = np.clip(u, -lim, lim)
         return dataclasses.replace(
             run,
-            force=sim.force_cmd,
-            input_raw=sim.force_cmd / ls.input_gain,
+            force=u * ls.input_gain,
+            input_raw=u,
             position=np.floor(sim.position / q + 0.5) * q,
         )
     sim = simulate_plant(
@@ -479,6 +517,63 @@ def _synthetic(
     )
 
 
+def _drive_noise_std(
+    ls: LogSet,
+    ev: _Evaluator,
+    model: PlantParams,
+    preps: tuple[_Prepared, ...],
+    rng: np.random.Generator,
+    cutoff_hz: float,
+    resolution: float,
+) -> float:
+    """The white noise a closed loop's drive adds to the logged output (logged input units).
+
+    The log holds the controller's output, not what the drive did with it: a noise there moves
+    the joint, and the loop answers it in its output within its bandwidth, where any missing
+    effect shows too. The two differ in their spectra: the noise's answer is broad and flat
+    where the loop passes it, an effect's error concentrates where the motion and the effect
+    put it. So the metric's error spectrum (Welch, pooled over the runs) is compared band by
+    band with what the model alone gives under the encoder's quantisation and with what a known
+    drive noise adds to that; the noise level is the lower quartile of the bands' ratios (an
+    effect only adds power, in some bands), 0 when the data show no excess."""
+    from scipy.signal import welch
+
+    lim = ev.loop.output_limit if ev.loop is not None and ev.loop.output_limit > 0 else None
+    scale = lim if lim is not None else max(float(np.std(pr.run.input_raw)) for pr in preps)
+    sigma0 = 0.01 * scale
+    dt = preps[0].run.dt_s
+    # bands a sixteenth of the metric's band wide: an effect's error follows the motion and
+    # falls off with frequency inside the band, the noise's answer does not
+    nper = int(2 ** math.ceil(math.log2(max(16.0 / (cutoff_hz * dt), 64.0))))
+    longest = max(pr.run.n for pr in preps)
+    while nper > 64 and 2 * nper > longest:
+        nper //= 2
+    acc: dict[str, FloatArray] = {}
+    weight = 0
+    for pr in preps:
+        if pr.run.n < 2 * nper or pr.run.dt_s != dt:
+            continue
+        e_real = ev.predict(model, pr) - pr.target
+        spectra = {"real": e_real}
+        for key, sd in (("quant", 0.0), ("unit", sigma0)):
+            synth = _synthetic(ls, ev, model, pr, rng, 0.0, sd)
+            sp = _prepare(ls, synth, cutoff_hz, resolution, 10**9)
+            spectra[key] = ev.predict(model, sp) - sp.target
+        for key, e in spectra.items():
+            f, p = welch(e, fs=1.0 / dt, nperseg=nper)
+            acc[key] = acc.get(key, 0.0) + pr.run.n * np.asarray(p, dtype=np.float64)
+        weight += pr.run.n
+    if not weight:
+        return 0.0
+    freq = np.asarray(f, dtype=np.float64)
+    unit = acc["unit"] - acc["quant"]
+    band = (freq > 0) & (freq <= cutoff_hz) & (unit > 0.1 * float(np.max(unit)))
+    if band.sum() < 4:
+        return 0.0
+    ratio = (acc["real"][band] - acc["quant"][band]) / unit[band]
+    return sigma0 * math.sqrt(max(float(np.percentile(ratio, 25)), 0.0))
+
+
 def noise_floor(
     ls: LogSet,
     ev: _Evaluator,
@@ -489,8 +584,13 @@ def noise_floor(
     seed: int = 12,
     draws: int = 2,
     refit: tuple[tuple[_Prepared, ...], Callable[[tuple[LogRun, ...]], PlantParams]] | None = None,
+    noise_models: tuple[PlantParams, ...] = (),
 ) -> tuple[float, dict[str, float]]:
     """The gap a perfect model would score on these runs (see the module docstring).
+
+    Closed loop: the drive's unlogged noise (:func:`_drive_noise_std`) is estimated with
+    ``model`` and each of ``noise_models`` (the best candidates), the least kept, and the
+    synthetic runs carry it.
 
     With ``refit`` = (fit runs, fitting procedure) the floor also holds the estimation error of a
     structure that is complete: synthetic fit runs made by ``model`` are refitted by the same
@@ -498,31 +598,50 @@ def noise_floor(
     a correct structure fitted on this much data cannot do better.
 
     Returns (floor, parts): ``quantisation_and_input_noise`` (Monte Carlo, parameters known),
-    ``with_refit`` (the bootstrap), ``input_noise_std``, ``position_quantum``, and
+    ``with_refit`` (the bootstrap), ``input_noise_std``, ``drive_noise_std`` (closed loop),
+    ``position_quantum``, and
     ``repeat_spread`` when repeats exist.
     """
     rng = np.random.default_rng(seed)
     q = ls.position_quantum
     sigma_u = float(np.median([_white_noise_std(pr.run.input_raw) for pr in preps]))
+    sigma_d = 0.0
     if ev.loop is not None:
         sigma_u = 0.0  # the logged input is the controller's own output: computed, not measured
+        # estimated on the fit and select runs: a property of the rig, measured apart from the
+        # runs the verdict is judged on
+        pool = refit[0] if refit is not None else preps
+        # each model's excess over its own noise-free answer is the drive noise plus what the
+        # model misses (only ever more power): the least of them bounds the noise best
+        sigma_d = min(
+            _drive_noise_std(ls, ev, m, pool, rng, cutoff_hz, resolution)
+            for m in (model, *noise_models)
+        )
     gaps = []
     for _ in range(draws):
         per = []
         for pr in preps:
-            synth = _synthetic(ls, ev, model, pr, rng, sigma_u)
+            synth = _synthetic(ls, ev, model, pr, rng, sigma_u, sigma_d)
             sp = _prepare(ls, synth, cutoff_hz, resolution, 10**9)
             e = ev.error(model, sp)
             per.append(float(np.mean(e**2)))
         gaps.append(math.sqrt(float(np.mean(per))))
     mc = float(np.mean(gaps))
     parts = {"quantisation_and_input_noise": mc, "input_noise_std": sigma_u, "position_quantum": q}
+    if ev.loop is not None:
+        parts["drive_noise_std"] = sigma_d
     floor = mc
     if refit is not None:
         fit_preps, procedure = refit
-        synth_fit = tuple(_synthetic(ls, ev, model, pr, rng, sigma_u) for pr in fit_preps)
+        synth_fit = tuple(_synthetic(ls, ev, model, pr, rng, sigma_u, sigma_d) for pr in fit_preps)
         synth_test = tuple(
-            _prepare(ls, _synthetic(ls, ev, model, pr, rng, sigma_u), cutoff_hz, resolution, 10**9)
+            _prepare(
+                ls,
+                _synthetic(ls, ev, model, pr, rng, sigma_u, sigma_d),
+                cutoff_hz,
+                resolution,
+                10**9,
+            )
             for pr in preps
         )
         try:
@@ -750,7 +869,68 @@ def _scales(ls: LogSet, ident: IdimResult, runs: tuple[LogRun, ...], mass: float
         revolute=ls.kind == "revolute",
         back_emf=ls.back_emf_damping > 0.0,
         motor_mass=motor_mass,
+        mass_start=mass,
     )
+
+
+def _saturation_idim(
+    ls: LogSet, runs: tuple[LogRun, ...], sym: IdimResult
+) -> tuple[PlantParams, float] | None:
+    """IDIM of a drive that clips its force at a limit L: the logged force clipped at ±L is the
+    applied one. L is scanned (a geometric grid from a fifth of the largest logged force to it,
+    then a finer one about the best) and the L whose asymmetric fit leaves the least residual
+    is returned with that fit's model, or None when the largest force fits best (no clip)."""
+    moving = tuple(r for r in runs if _moving(r, ls.position_quantum))
+    if not moving:
+        return None
+    peak = max(float(np.max(np.abs(r.force))) for r in moving)
+    off = sym.get("offset")
+
+    def fit_at(lim: float) -> IdimResult:
+        clipped = tuple(dataclasses.replace(r, force=np.clip(r.force, -lim, lim)) for r in moving)
+        return idim(ls, clipped, "asymmetric", f_dyn_hz=sym.f_dyn_hz, offset=off)
+
+    try:
+        grid = peak * np.geomspace(0.2, 1.0, 17)
+        errs = [fit_at(float(x)).rms_error for x in grid]
+        k = int(np.argmin(errs))
+        if k == grid.size - 1:
+            return None
+        lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
+        fine = np.geomspace(lo, hi, 9)
+        fits = [fit_at(float(x)) for x in fine]
+    except DatasetError:
+        return None
+    j = int(np.argmin([f.rms_error for f in fits]))
+    best = fits[j]
+    return _start_model(ls, best, 0.0, off), float(fine[j])
+
+
+def _applied_peak(ls: LogSet, runs: tuple[LogRun, ...], a: IdimResult) -> float | None:
+    """The force the measured motion shows the drive delivering, at its 99.5th percentile
+    (|M·q̈ + Fv,s·q̇ + Fc,s·sign(q̇) + back-EMF + offset| on the IDIM's filtered states), or None
+    without runs long enough to filter."""
+    peaks = []
+    for r in runs:
+        if r.n < 200 or not _moving(r, ls.position_quantum):
+            continue
+        sg = derivatives(r.position, r.dt_s, a.cutoff_hz)
+        v = sg.dq
+        pos = v > 0
+        f = (
+            a.get("mass") * sg.ddq
+            + np.where(pos, a.get("viscous_pos") * v, a.get("viscous_neg") * v)
+            + np.where(pos, a.get("coulomb_pos"), -a.get("coulomb_neg"))
+            * (np.abs(v) > ls.position_quantum * a.cutoff_hz)
+            + ls.back_emf_damping * v
+            + a.get("offset")
+        )
+        border = max(20, round(1.0 / (a.cutoff_hz * r.dt_s)))
+        if r.n > 4 * border:
+            peaks.append(np.abs(f[border:-border]))
+    if not peaks:
+        return None
+    return float(np.percentile(np.concatenate(peaks), 99.5))
 
 
 def _ripple_screen(
@@ -830,11 +1010,18 @@ def _start_model(
     )
 
 
-def _stuck_bound(ls: LogSet, runs: tuple[LogRun, ...]) -> tuple[float, list[str]]:
+def _stuck_bound(
+    ls: LogSet, runs: tuple[LogRun, ...], offset: float = 0.0
+) -> tuple[float, list[str]]:
+    """The largest force the friction held in a run that never moved, and those runs' names.
+
+    What the friction holds is the drive force less the constant load (``offset``: gravity on a
+    vertical screw, a drive offset), not the drive force itself: a screw held up by a holding
+    voltage bears its weight on the drive, not on the friction."""
     bound, names = 0.0, []
     for r in runs:
         if not _moving(r, ls.position_quantum):
-            bound = max(bound, float(np.max(np.abs(r.force))))
+            bound = max(bound, float(np.max(np.abs(r.force - offset))))
             names.append(r.name)
     return bound, names
 
@@ -928,7 +1115,7 @@ def identify_logset(ls: LogSet, *, refine: bool = True, max_nfev: int = 30) -> I
             + ", ".join(r.name for r in runs)
             + " (the runs with role test are left for planner discrepancy)"
         )
-    bound, stuck = _stuck_bound(ls, runs)
+    bound, stuck = _stuck_bound(ls, runs, sym.get("offset"))
     if stuck:
         notes.append(
             f"runs that never moved bound the break-away at ≥ {bound:.4g} {ls.force_unit}: "
@@ -1004,7 +1191,7 @@ def diagnose_logset(
     fit, sel, test = split_runs(ls)
     sym, asym, id_notes = _identify(ls, fit)
     notes += id_notes
-    bound, stuck = _stuck_bound(ls, fit)
+    bound, stuck = _stuck_bound(ls, fit, sym.get("offset"))
     if stuck:
         notes.append(
             f"fit runs that never moved bound the break-away at ≥ {bound:.4g} {ls.force_unit}: "
@@ -1029,6 +1216,7 @@ def diagnose_logset(
         _scales(ls, asym, fit, start.mass),
         motor_rev=2.0 * math.pi / ls.motor_rad_per_joint_unit,
         ripple=_ripple_screen(ls, fit, asym),
+        applied_peak=_applied_peak(ls, fit, nom_idim),
     )
     space = _Space(start, sc, bound)
     z_start = space.z_of(start)
@@ -1051,6 +1239,10 @@ def diagnose_logset(
             nominal, z_nom, space = from_described, z_d, space_d
             notes.append("the fit from the description's nominal_model scored best on selection")
     at_nom = space.on_bound(z_nom)
+    # the candidates start from the nominal fit and from the IDIM start: the output-error fit
+    # bends its terms to mimic a missing effect (a clipped drive read as friction), the inverse
+    # model on measured states much less
+    z_bases = (z_nom, space.z_of(start))
     # candidates are judged on the fit and select runs together: an effect that only some runs
     # excite (a drive limit reached in the large steps) may miss the select runs altogether;
     # the per-parameter penalty and the confirmation on the test runs guard the in-sample part
@@ -1064,8 +1256,28 @@ def diagnose_logset(
             continue
         sp_e = _Space(nominal, sc, bound, eff)
         scored = []
+        if name == "saturation":
+            # the clipped drive's own inverse model: IDIM with the logged force clipped at
+            # each trial limit (the motion shows what the drive gave), the limit kept that
+            # leaves the least residual; its mass, friction and limit start the fit together
+            found = _saturation_idim(ls, fit, sym)
+            if found is not None:
+                m_sat, lim = found
+                z_b = sp_e.z_of(m_sat)
+                ratio = m_sat.mass / sc.mass
+                z = sp_e.clip(np.concatenate([z_b, [lim / (sc.force_peak * ratio)]]))
+                r = ev.residual(sp_e.params(z), p_fit)
+                scored.append((float(r @ r), z))
+        on_nominal = []
         for z_e in eff.starts(sc):
             z = sp_e.clip(np.concatenate([z_nom, z_e]))
+            r = ev.residual(sp_e.params(z), p_fit)
+            on_nominal.append((float(r @ r), z))
+        on_nominal.sort(key=lambda t: t[0])
+        scored += on_nominal
+        # the best few effect starts again on the IDIM nominal (each start costs a simulation)
+        for _, z_n in on_nominal[:3]:
+            z = sp_e.clip(np.concatenate([z_bases[1], z_n[len(z_nom) :]]))
             r = ev.residual(sp_e.params(z), p_fit)
             scored.append((float(r @ r), z))
         scored.sort(key=lambda t: t[0])
@@ -1121,7 +1333,7 @@ def diagnose_logset(
     def refit_nominal(runs: tuple[LogRun, ...]) -> PlantParams:
         # the nominal pipeline again (IDIM start, output-error refinement) on synthetic runs
         s_sym = idim(ls, tuple(r for r in runs if _moving(r, ls.position_quantum)), "symmetric")
-        s_bound, _ = _stuck_bound(ls, runs)
+        s_bound, _ = _stuck_bound(ls, runs, s_sym.get("offset"))
         s_nom = _nominal_idim(ls, runs, s_sym)
         s_start = _start_model(ls, s_nom, s_bound, s_sym.get("offset"))
         s_space = _Space(s_start, sc, s_bound)
@@ -1131,7 +1343,14 @@ def diagnose_logset(
         return s_space.params(_fit(ev, s_space, s_space.z_of(s_start), s_preps, 2 * max_nfev))
 
     floor, parts = noise_floor(
-        ls, ev, nominal, p_test, cutoff, resolution, refit=(p_all, refit_nominal)
+        ls,
+        ev,
+        nominal,
+        p_test,
+        cutoff,
+        resolution,
+        refit=(p_all, refit_nominal),
+        noise_models=tuple(c.params for c in results[:2]),
     )
     chosen = results[0] if results else None
     verdict, corrected, gap1 = "unexplained", nominal, gap0
