@@ -438,20 +438,27 @@ class MoveCache:
         requests: list[MoveRequest],
         pool: Executor | None = None,
         progress: Callable[[int, int], None] | None = None,
+        pending: PendingMoves | None = None,
     ) -> PendingMoves:
         """Start planning the distinct new moves of ``requests`` in ``pool`` and return at
         once (without a pool: plan them now, calling ``progress(done, total)`` as each one is
-        planned); :meth:`collect` waits for them."""
-        jobs = self._jobs(requests)
-        if pool is None or len(jobs) < 2:
+        planned); :meth:`collect` waits for them.
+
+        ``pending``: moves submitted earlier and not collected yet; the new ones are added to
+        it (those it holds already are not submitted again) and it is returned.
+        """
+        out = PendingMoves({}, {}) if pending is None else pending
+        jobs = [job for job in self._jobs(requests) if job.key not in out.jobs]
+        if pool is None or (len(jobs) < 2 and not out.futures):
             for k, job in enumerate(jobs):
                 self._put(job.key, _run_job(job))
                 if progress is not None:
                     progress(k + 1, len(jobs))
-            return PendingMoves({}, {})
-        return PendingMoves(
-            {job.key: pool.submit(_run_job, job) for job in jobs}, {job.key: job for job in jobs}
-        )
+            return out
+        for job in jobs:
+            out.futures[job.key] = pool.submit(_run_job, job)
+            out.jobs[job.key] = job
+        return out
 
     def collect(
         self, pending: PendingMoves, progress: Callable[[int, int], None] | None = None

@@ -35,7 +35,9 @@ from planner.mission.assembly import VERIFY_ONLY, Assembly, assemble_timeline, b
 from planner.mission.cycle import (
     CycleResult,
     MoveCache,
+    MoveRequest,
     MoveStore,
+    PendingMoves,
     PlannedMove,
     auger_geometry,
     plan_auger_cycle_moves,
@@ -472,9 +474,33 @@ def plan_mission(
     )
     service_s = _trip_service_s(mission)
     pool = mission_pool(workers, cache, len(mission.points) + len(sched.trips), prep, router)
+    early: list[PendingMoves] = []
+
+    def queue_moves() -> None:
+        # The arm moves of the first schedule go to the pool behind the first round's legs,
+        # so the workers plan them while this process re-schedules (a move depends on the
+        # point and its tool slot, not on the route); the final schedule's jobs, below, add
+        # the moves a re-scheduling changed and report the points that cannot be served.
+        reqs: list[MoveRequest] = []
+        for trip in sched.trips:
+            for slot, i in enumerate(trip):
+                try:
+                    reqs.extend(cycle_job(prep, cache, i, slot, chosen[i]).requests)
+                except (InfeasibleError, InputError):
+                    continue
+        early.append(cache.submit(reqs, pool))
+
     try:
         outcome = route_rounds(
-            prep, sched, chosen, est, router, service_s, pool, lambda k, n: say("routing", k, n)
+            prep,
+            sched,
+            chosen,
+            est,
+            router,
+            service_s,
+            pool,
+            lambda k, n: say("routing", k, n),
+            queued=queue_moves if pool is not None else None,
         )
         sched, legs = outcome.schedule, outcome.legs
         violations.extend(v for leg in legs if (v := leg.violation(mission.planning.verify)))
@@ -491,7 +517,9 @@ def plan_mission(
                 except (InfeasibleError, InputError) as exc:
                     violations.append(_job_violation(exc, ids[i]))
         requests = [r for job in jobs.values() for r in job.requests]
-        pending = cache.submit(requests, pool, lambda k, n: say("arm moves", k, n))
+        pending = cache.submit(
+            requests, pool, lambda k, n: say("arm moves", k, n), early[0] if early else None
+        )
         st.stop("arm_moves_submit", t_moves, cpu=False)
         t_wait = time.perf_counter()
         if pending.futures:

@@ -23,9 +23,11 @@ MAX_DEFAULT_WORKERS = 4
 """Default cap on the processes of one plan (assumed: beyond 4 the routing, done in this
 process, is the longer part of a plan of the bundled size)."""
 
-# Imported before the fork, so the workers inherit them loaded instead of importing again (the
-# simulator is what the trajectory stage's verification loads on first use).
-_PRELOAD = ("planner.trajectory",)  # loads planner.sim through trajectory.verify
+# Imported before the fork, so the workers inherit them loaded instead of each importing them
+# again on its first arm move (toppra, which pulls scipy.interpolate and matplotlib.pyplot,
+# CasADi, ruckig and the simulator through trajectory.verify: 1–2 s a process). This process
+# imports them anyway (the drilling check and the report).
+_PRELOAD = ("planner.trajectory.api",)
 
 # Below this many jobs (moves to plan, legs to route), starting workers costs more than it saves.
 _MIN_NEW_MOVES = 4

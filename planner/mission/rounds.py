@@ -93,6 +93,7 @@ def route_rounds(
     overhead_s: float,
     pool: Executor | None = None,
     progress: Callable[[int, int], None] | None = None,
+    queued: Callable[[], object] | None = None,
 ) -> RoutedSchedule:
     """Route ``sched`` and re-schedule on routed times (module docstring).
 
@@ -104,6 +105,9 @@ def route_rounds(
         pool: a pool from :func:`~planner.mission.pool.mission_pool` (its workers route with
             the router they inherited), or None to route here.
         progress: ``progress(done, total)`` as the legs of a round are routed.
+        queued: called once, when the first round's legs are queued in ``pool`` (the caller
+            queues other work behind them, so the workers never wait for this process), or
+            before the first round is routed here.
     """
     tell = progress or (lambda _done, _total: None)
     mission = prep.mission
@@ -121,10 +125,14 @@ def route_rounds(
             tell(0, len(need))
         if pool is not None and len(need) > 1:
             futures = [pool.submit(route_job, a, b, est(a, b)) for a, b in need]
+            if queued is not None and rounds == 1:
+                queued()
             for k, (key, fut) in enumerate(zip(need, futures, strict=True)):
                 routed[key] = fut.result()
                 tell(k + 1, len(need))
         else:
+            if queued is not None and rounds == 1:
+                queued()
             for k, (a, b) in enumerate(need):
                 routed[(a, b)] = route_leg(prep, 0, 0, (("", a), ("", b)), est(a, b), router)
                 tell(k + 1, len(need))

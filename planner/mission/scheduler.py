@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.routing.curves import dubins, reeds_shepp
+from planner.routing import kernels
 
 __all__ = [
     "Schedule",
@@ -387,11 +387,15 @@ class TravelEstimator:
         ):
             t = 0.0
         else:
-            fn = dubins if self.forward_only else reeds_shepp
-            path = fn(a, b, self.radius_m)
+            # the compiled shortest word (the same formulas as planner.routing.curves, which
+            # the routing tests compare with it): ~100× faster, which the n² matrix needs
+            kinds, out = np.empty(5, np.int64), np.empty(5)
+            n = kernels.shortest_word(*a, *b, self.radius_m, self.forward_only, kinds, out)
+            lens = out[:n].tolist()
+            cusps = sum(1 for u, v in itertools.pairwise(lens) if (u < 0.0) != (v < 0.0))
             t = (
-                path.length_m / self.cruise_m_per_s
-                + path.cusps * (2.0 * self.shift_s + self.start_stop_s)
+                sum(abs(v) for v in lens) / self.cruise_m_per_s
+                + cusps * (2.0 * self.shift_s + self.start_stop_s)
                 + self.start_stop_s
             )
         self._cache[key] = t
