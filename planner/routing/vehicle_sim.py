@@ -18,7 +18,9 @@ heading errors (κ = κ_ff − e/D² − 2·sin(e_θ)/D, critically damped over 
 reverse the same law acts on the rear axle driving backwards).
 
 The footprint check is independent of the planner's: exact rectangles (shapely) of the vehicle
-and the trailer at every simulated state against the obstacles and the boundary.
+and the trailer at every simulated state against the obstacles and the boundary. The tracker's
+loop and the cross-track distance (to the run's planned polyline) are compiled (numba): in
+Python they were most of a leg's verification time.
 """
 
 from __future__ import annotations
@@ -28,8 +30,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import shapely
+from numba import njit
 from numpy.typing import NDArray
-from shapely.geometry import LineString
 from shapely.ops import unary_union
 
 from planner.routing.ompl_planner import Footprint
@@ -201,7 +203,8 @@ def simulate_route(
         for i_stop, w in zip(stops, dwell_s, strict=True):
             t_ref[i_stop:] += w
     record(0.0)
-    run_of: list[tuple[int, LineString | None]] = []
+    # (first record, rows) of each run's driving states, with the run's planned polyline
+    runs: list[tuple[int, int, int, int]] = []  # (first, rows, i0, i1)
     diverged_at: float | None = None
     diverged_why = ""
     for k in range(len(stops) - 1):
@@ -222,11 +225,6 @@ def simulate_route(
         kff = kappa_ff[i0 : i1 + 1].copy()
         if len(kff) > 1:
             kff[0] = kff[1]  # at a cusp the stop sample carries the arriving run's curvature
-        seg = (
-            LineString(np.column_stack([x_ref[i0 : i1 + 1], y_ref[i0 : i1 + 1]]))
-            if i1 > i0
-            else None
-        )
         xs, ys, ths = _ramped_reference(
             float(x_ref[i0]),
             float(y_ref[i0]),
@@ -240,92 +238,42 @@ def simulate_route(
         tr = t_ref[i0 : i1 + 1] - t_ref[i0]
         tr[-1] = max(tr[-2] if len(tr) > 1 else 0.0, tr[-1] - dwell_s[k + 1])
         t_arrive = float(tr[-1])
-        j = 0
-        n = len(xs)
-        guard = 0
-        tau = 0.0
         max_steps = int((10.0 * t_arrive + 60.0) / dt_s)
-        while True:
-            guard += 1
-            # nearest reference sample, searching forward from the last one
-            lo, hi = j, min(n, j + 80)
-            dd = (xs[lo:hi] - x) ** 2 + (ys[lo:hi] - y) ** 2
-            jj = int(np.argmin(dd))
-            j = lo + jj
-            # arc length of the vehicle's projection on the reference near sample j
-            s_here = float(ss[j]) + d * (
-                (x - float(xs[j])) * math.cos(float(ths[j]))
-                + (y - float(ys[j])) * math.sin(float(ths[j]))
+        out = np.empty((max_steps + 2, 7))
+        state = np.array([t, x, y, th, th_t, delta])
+        m, status, off = _track_run(
+            xs, ys, ths, ss, vs, tr, kff, d, float(yaw_ref[i1]), t_arrive, max_steps, state,
+            out, dt_s, creep_m_per_s, gain_m, wheelbase_m, max_steer_rad, rate,
+            fp.trailer_length_m, fp.hitch_m, diverge_m,
+        )  # fmt: skip
+        t, x, y, th, th_t, delta = (float(v) for v in state)
+        first = len(rec)
+        rec.extend(tuple(row) for row in out[:m].tolist())
+        runs.append((first, m, i0, i1))
+        if status != 0:
+            diverged_at = t
+            diverged_why = (
+                f"{off:.2f} m off the path"
+                if status == 1
+                else f"not at the end of the run after {(m + 1) * dt_s:.0f} s"
             )
-            s_here = min(max(s_here, 0.0), float(ss[-1]))
-            ex, ey = x - float(xs[-1]), y - float(ys[-1])
-            along_end = ex * math.cos(yaw_ref[i1]) + ey * math.sin(yaw_ref[i1])
-            if j >= n - 3 and d * along_end >= 0.0:
-                break
-            if guard > max_steps or dd[jj] > diverge_m * diverge_m:
-                diverged_at = t
-                diverged_why = (
-                    f"{math.sqrt(float(dd[jj])):.2f} m off the path"
-                    if dd[jj] > diverge_m * diverge_m
-                    else f"not at the end of the run after {guard * dt_s:.0f} s"
-                )
-                break
-            # speed: the schedule (planned speed at the planned time + arc-length feedback),
-            # capped by the planned speed just ahead; a late run creeps to its end
-            s_des = float(np.interp(tau, tr, ss))
-            v = float(np.interp(tau, tr, vs)) + (s_des - s_here) / 2.0
-            v = min(
-                v, max(float(np.interp(s_here, ss, vs)), float(np.interp(s_here + 0.3, ss, vs)))
-            )
-            if tau >= t_arrive:
-                v = max(v, creep_m_per_s)
-            v = max(v, 0.0)
-            # feedforward of the ramped curvature + error feedback (critically damped over
-            # gain_m); in reverse the same law acts on the rear axle driving backwards
-            xr, yr, thr = float(xs[j]), float(ys[j]), float(ths[j])
-            e_lat = -(x - xr) * math.sin(thr) + (y - yr) * math.cos(thr)
-            e_head = math.remainder(th - thr, 2.0 * math.pi)
-            k_ff = float(kff[min(j + 1, n - 1)])
-            gain = gain_m + 2.0 * v  # slower correction at speed: the steering is slow
-            if d > 0:
-                kappa_cmd = k_ff - e_lat / gain**2 - 2.0 * math.sin(e_head) / gain
-            else:
-                kappa_cmd = k_ff - e_lat / gain**2 + 2.0 * math.sin(e_head) / gain
-            steer_toward(
-                max(-max_steer_rad, min(max_steer_rad, math.atan(wheelbase_m * kappa_cmd))), dt_s
-            )
-            vs_signed = d * v
-            kappa = math.tan(delta) / wheelbase_m
-            phi = th - th_t
-            th_t += (
-                dt_s
-                * vs_signed
-                / fp.trailer_length_m
-                * (math.sin(phi) - fp.hitch_m * kappa * math.cos(phi))
-            )
-            x += dt_s * vs_signed * math.cos(th)
-            y += dt_s * vs_signed * math.sin(th)
-            th += dt_s * vs_signed * kappa
-            t += dt_s
-            tau += dt_s
-            record(vs_signed)
-            run_of.append((len(rec) - 1, seg))
     # final standing time (brake)
     t += dwell_s[-1]
     record(0.0)
     arr = np.asarray(rec)
     # cross-track: distance of each driving state from its own run's planned path (vectorised)
     cross = np.zeros(len(rec))
-    by_run: dict[int, tuple[LineString, list[int]]] = {}
-    for idx, line in run_of:
-        if line is not None:
-            by_run.setdefault(id(line), (line, []))[1].append(idx)
-    for line, idxs in by_run.values():
-        ii = np.asarray(idxs)
-        cross[ii] = shapely.distance(line, shapely.points(arr[ii, 1], arr[ii, 2]))
-    # standing states keep the error of the state before them
     driving = np.zeros(len(rec), bool)
-    driving[[i for i, _ in run_of]] = True
+    for first, m, i0, i1 in runs:
+        driving[first : first + m] = True
+        if i1 > i0:  # exact distance to the run's polyline (as shapely's, compiled)
+            cross[first : first + m] = _polyline_distance(
+                arr[first : first + m, 1],
+                arr[first : first + m, 2],
+                np.ascontiguousarray(x_ref[i0 : i1 + 1], float),
+                np.ascontiguousarray(y_ref[i0 : i1 + 1], float),
+            )
+    # standing states keep the error of the state before them
     for i in np.nonzero(~driving)[0]:
         if i > 0:
             cross[i] = cross[i - 1]
@@ -341,3 +289,153 @@ def simulate_route(
         diverged_at_s=diverged_at,
         diverged_why=diverged_why,
     )
+
+
+@njit(cache=True)
+def _remainder(x: float, y: float) -> float:  # pragma: no cover - compiled
+    """IEEE remainder, as CPython's ``math.remainder`` computes it (numba has none)."""
+    absx, absy = abs(x), abs(y)
+    m = np.fmod(absx, absy)
+    c = absy - m
+    if m < c:
+        r = m
+    elif m > c:
+        r = -c
+    else:
+        r = m - 2.0 * np.fmod(0.5 * (absx - m), absy)
+    return math.copysign(1.0, x) * r
+
+
+@njit(cache=True)
+def _track_run(
+    xs: NDArray[np.float64],
+    ys: NDArray[np.float64],
+    ths: NDArray[np.float64],
+    ss: NDArray[np.float64],
+    vs: NDArray[np.float64],
+    tr: NDArray[np.float64],
+    kff: NDArray[np.float64],
+    d: float,
+    yaw_end: float,
+    t_arrive: float,
+    max_steps: int,
+    state: NDArray[np.float64],
+    out: NDArray[np.float64],
+    dt_s: float,
+    creep_m_per_s: float,
+    gain_m: float,
+    wheelbase_m: float,
+    max_steer_rad: float,
+    rate: float,
+    trailer_length_m: float,
+    hitch_m: float,
+    diverge_m: float,
+) -> tuple[int, int, float]:  # pragma: no cover - compiled
+    """Drive one run (stop to stop) of :func:`simulate_route` (the reference ``xs, ys, ths``
+    (M,), m | rad, ramped; arc length ``ss``, planned speed ``vs`` and time ``tr`` (M,)).
+
+    ``state`` (t_s, x_m, y_m, yaw_rad, trailer_yaw_rad, steer_rad) is updated in place; each
+    step's record (t, x, y, yaw, steer, signed speed, hitch) goes to a row of ``out``.
+    Returns (rows written, status: 0 arrived / 1 off the path / 2 too long, the distance off
+    the path at the stop, m)."""
+    t, x, y, th, th_t, delta = state[0], state[1], state[2], state[3], state[4], state[5]
+    n = len(xs)
+    j = 0
+    guard = 0
+    tau = 0.0
+    rows = 0
+    status = 0
+    off = 0.0
+    step = rate * dt_s
+    ce, se = math.cos(yaw_end), math.sin(yaw_end)
+    while True:
+        guard += 1
+        # nearest reference sample, searching forward from the last one
+        hi = min(n, j + 80)
+        best = math.inf
+        jbest = j
+        for q in range(j, hi):
+            dq = (xs[q] - x) ** 2 + (ys[q] - y) ** 2
+            if dq < best:
+                best, jbest = dq, q
+        j = jbest
+        # arc length of the vehicle's projection on the reference near sample j
+        s_here = ss[j] + d * ((x - xs[j]) * math.cos(ths[j]) + (y - ys[j]) * math.sin(ths[j]))
+        s_here = min(max(s_here, 0.0), ss[n - 1])
+        ex, ey = x - xs[n - 1], y - ys[n - 1]
+        along_end = ex * ce + ey * se
+        if j >= n - 3 and d * along_end >= 0.0:
+            break
+        if guard > max_steps or best > diverge_m * diverge_m:
+            status = 1 if best > diverge_m * diverge_m else 2
+            off = math.sqrt(best)
+            break
+        # speed: the schedule (planned speed at the planned time + arc-length feedback),
+        # capped by the planned speed just ahead; a late run creeps to its end
+        s_des = np.interp(tau, tr, ss)
+        v = np.interp(tau, tr, vs) + (s_des - s_here) / 2.0
+        v = min(v, max(np.interp(s_here, ss, vs), np.interp(s_here + 0.3, ss, vs)))
+        if tau >= t_arrive:
+            v = max(v, creep_m_per_s)
+        v = max(v, 0.0)
+        # feedforward of the ramped curvature + error feedback (critically damped over
+        # gain_m); in reverse the same law acts on the rear axle driving backwards
+        xr, yr, thr = xs[j], ys[j], ths[j]
+        e_lat = -(x - xr) * math.sin(thr) + (y - yr) * math.cos(thr)
+        e_head = _remainder(th - thr, 2.0 * math.pi)
+        k_ff = kff[min(j + 1, n - 1)]
+        gain = gain_m + 2.0 * v  # slower correction at speed: the steering is slow
+        if d > 0:
+            kappa_cmd = k_ff - e_lat / gain**2 - 2.0 * math.sin(e_head) / gain
+        else:
+            kappa_cmd = k_ff - e_lat / gain**2 + 2.0 * math.sin(e_head) / gain
+        target = max(-max_steer_rad, min(max_steer_rad, math.atan(wheelbase_m * kappa_cmd)))
+        delta += max(-step, min(step, target - delta))
+        vs_signed = d * v
+        kappa = math.tan(delta) / wheelbase_m
+        phi = th - th_t
+        th_t += (
+            dt_s * vs_signed / trailer_length_m * (math.sin(phi) - hitch_m * kappa * math.cos(phi))
+        )
+        x += dt_s * vs_signed * math.cos(th)
+        y += dt_s * vs_signed * math.sin(th)
+        th += dt_s * vs_signed * kappa
+        t += dt_s
+        tau += dt_s
+        out[rows, 0] = t
+        out[rows, 1] = x
+        out[rows, 2] = y
+        out[rows, 3] = th
+        out[rows, 4] = delta
+        out[rows, 5] = vs_signed
+        out[rows, 6] = th - th_t
+        rows += 1
+    state[0], state[1], state[2], state[3], state[4], state[5] = t, x, y, th, th_t, delta
+    return rows, status, off
+
+
+@njit(cache=True)
+def _polyline_distance(
+    px: NDArray[np.float64],
+    py: NDArray[np.float64],
+    lx: NDArray[np.float64],
+    ly: NDArray[np.float64],
+) -> NDArray[np.float64]:  # pragma: no cover - compiled
+    """Distance of each point (px, py) (P,) to the polyline (lx, ly) (V ≥ 2,), m: the least
+    over its segments of the distance to the segment (the projection clamped to its ends)."""
+    out = np.empty(len(px))
+    for k in range(len(px)):
+        x, y = px[k], py[k]
+        best = math.inf
+        for q in range(len(lx) - 1):
+            ax, ay = lx[q], ly[q]
+            dx, dy = lx[q + 1] - ax, ly[q + 1] - ay
+            den = dx * dx + dy * dy
+            u = 0.0 if den <= 0.0 else ((x - ax) * dx + (y - ay) * dy) / den
+            u = min(max(u, 0.0), 1.0)
+            ex, ey = x - (ax + u * dx), y - (ay + u * dy)
+            d2 = ex * ex + ey * ey
+            if d2 < best:
+                best = d2
+        out[k] = math.sqrt(best)
+    return out
