@@ -8,6 +8,10 @@ V1..Vn`` (:meth:`planner.trajectory.result.MoveResult.write_csv`)."""
 
 from __future__ import annotations
 
+import multiprocessing as mp
+import os
+import sys
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +23,7 @@ from planner.mission.geo import plan_geometry
 from planner.mission.legs import LegPlan
 from planner.mission.plan import MissionPlan
 from planner.outputs import publish_dir
+from planner.procs import die_with_parent
 from planner.routing.route import write_leg_csv
 
 __all__ = ["ROS_STRIDE", "write_outputs", "write_trajectories"]
@@ -30,10 +35,18 @@ quintic interpolation follows within the planned motion; the 1 kHz samples are i
 
 
 def write_outputs(
-    plan: MissionPlan, out_dir: Path, report: bool = True, force: bool = False
+    plan: MissionPlan,
+    out_dir: Path,
+    report: bool = True,
+    force: bool = False,
+    report_process: bool = False,
 ) -> Path:
     """Write ``plan.json``, ``plan.geojson``, ``trajectories/`` and (``report``)
     ``report.html`` to ``out_dir``.
+
+    ``report_process``: render the report in a forked process while this one writes the other
+    files (the command line does; a server's threads should not fork). The page is the same;
+    if that process fails, this one writes it.
 
     Through :func:`planner.outputs.publish_dir`: everything is written to a temporary folder
     beside ``out_dir`` first, then published; only files an earlier plan output wrote (its
@@ -46,10 +59,11 @@ def write_outputs(
     """
 
     def write(tmp: Path) -> None:
+        child = _start_report(plan, tmp / "report.html") if report and report_process else None
         write_trajectories(plan, tmp / "trajectories")
         write_json(plan.to_json(), tmp / "plan.json")
         write_plan_geojson(plan_geometry(plan), tmp / "plan.geojson")
-        if report:
+        if report and not _joined(child):
             # imported here: matplotlib loads only when a report is written
             from planner.mission.report import write_report
 
@@ -57,6 +71,46 @@ def write_outputs(
 
     publish_dir(Path(out_dir), "plan", write, force=force)
     return Path(out_dir)
+
+
+def _report_child(plan: MissionPlan, path: Path, parent_pid: int) -> None:
+    """In the forked process: write the report, print nothing (the parent owns the terminal:
+    its stream locks may have been held by another thread at the fork)."""
+    die_with_parent(parent_pid)
+    from planner.mission.report import write_report
+
+    with open(os.devnull, "w", encoding="utf-8") as null:
+        sys.stdout = sys.stderr = null
+        write_report(plan, path)
+
+
+def _start_report(plan: MissionPlan, path: Path) -> mp.process.BaseProcess | None:
+    """A forked process writing ``plan``'s report to ``path``, or None where one cannot be
+    forked (no fork, a daemon process, not the main thread)."""
+    if (
+        "fork" not in mp.get_all_start_methods()
+        or mp.current_process().daemon
+        or threading.current_thread() is not threading.main_thread()
+    ):
+        return None
+    proc = mp.get_context("fork").Process(
+        target=_report_child, args=(plan, path, os.getpid()), daemon=True
+    )
+    proc.start()
+    return proc
+
+
+def _joined(proc: mp.process.BaseProcess | None) -> bool:
+    """Wait for the report process; True if it wrote the report (exit 0)."""
+    if proc is None:
+        return False
+    try:
+        proc.join()
+    except BaseException:
+        proc.kill()
+        proc.join()
+        raise
+    return proc.exitcode == 0
 
 
 def write_trajectories(plan: MissionPlan, folder: Path) -> None:

@@ -62,17 +62,27 @@ class Schedule:
     method: str
 
 
-def trip_cost(T: FloatArray, order: Sequence[int], overhead_s: float) -> float:
+Matrix = FloatArray | Sequence[Sequence[float]]
+"""Travel times (n+1, n+1), s: an array, or its rows as lists (what the search loops index:
+a list of floats is several times faster to index than an array)."""
+
+
+def trip_cost(T: Matrix, order: Sequence[int], overhead_s: float) -> float:
     """Travel base → points (0-based indices, in order) → base, plus ``overhead_s``; s."""
     if not order:
         return 0.0
-    nodes = [0, *(i + 1 for i in order), 0]
-    return float(sum(T[a, b] for a, b in itertools.pairwise(nodes))) + overhead_s
+    if isinstance(T, np.ndarray):
+        nodes = [0, *(i + 1 for i in order), 0]
+        return float(sum(T[a, b] for a, b in itertools.pairwise(nodes))) + overhead_s
+    rows = T
+    t, prev = 0.0, 0
+    for i in order:  # summed in the path's order (the same sum as over its pairs)
+        t += rows[prev][i + 1]
+        prev = i + 1
+    return float(t + rows[prev][0]) + overhead_s
 
 
-def _best_order(
-    T: FloatArray, pts: Sequence[int], overhead_s: float
-) -> tuple[float, tuple[int, ...]]:
+def _best_order(T: Matrix, pts: Sequence[int], overhead_s: float) -> tuple[float, tuple[int, ...]]:
     best = (math.inf, tuple(pts))
     for perm in itertools.permutations(pts):
         c = trip_cost(T, perm, overhead_s)
@@ -118,11 +128,12 @@ def _held_karp(T: FloatArray, overhead_s: float) -> tuple[float, tuple[int, ...]
 
 def _exact(T: FloatArray, capacity: int, overhead_s: float) -> Schedule:
     n = T.shape[0] - 1
+    R = T.tolist()
     trip: dict[int, tuple[float, tuple[int, ...]]] = {}
     for size in range(1, min(capacity, n) + 1):
         for combo in itertools.combinations(range(n), size):
             mask = sum(1 << i for i in combo)
-            trip[mask] = _best_order(T, combo, overhead_s)
+            trip[mask] = _best_order(R, combo, overhead_s)
     full = (1 << n) - 1
     f = {0: 0.0}
     choice: dict[int, int] = {}
@@ -178,14 +189,14 @@ def _savings(T: FloatArray, capacity: int) -> list[list[int]]:
     return [routes[k] for k in sorted(routes)]
 
 
-def _reorder(T: FloatArray, pts: Sequence[int], overhead_s: float) -> tuple[float, list[int]]:
+def _reorder(T: Matrix, pts: Sequence[int], overhead_s: float) -> tuple[float, list[int]]:
     if len(pts) <= 6:
         c, o = _best_order(T, pts, overhead_s)
         return c, list(o)
     return _two_opt(T, list(pts), overhead_s)
 
 
-def _two_opt(T: FloatArray, order: list[int], overhead_s: float) -> tuple[float, list[int]]:
+def _two_opt(T: Matrix, order: list[int], overhead_s: float) -> tuple[float, list[int]]:
     best = trip_cost(T, order, overhead_s)
     improved = True
     while improved:
@@ -224,6 +235,7 @@ def _two_opt(T: FloatArray, order: list[int], overhead_s: float) -> tuple[float,
 def _local_search(
     T: FloatArray, trips: list[list[int]], capacity: int, overhead_s: float, neighbours: int = 8
 ) -> list[list[int]]:
+    R = T.tolist()
     # Moves are tried only towards the trips of each point's nearest neighbours (by travel
     # time), so that one pass costs O(n) rather than O(n²).
     n = T.shape[0] - 1
@@ -233,7 +245,7 @@ def _local_search(
     ]
     costs: list[float] = []
     for k, t in enumerate(trips):
-        c, trips[k] = _reorder(T, t, overhead_s)
+        c, trips[k] = _reorder(R, t, overhead_s)
         costs.append(c)
     where = {p: k for k, t in enumerate(trips) for p in t}
     improved, passes = True, 0
@@ -246,17 +258,17 @@ def _local_search(
                 if b == a:
                     continue
                 ta = [p for p in trips[a] if p != pi]
-                ca, oa = _reorder(T, ta, overhead_s) if ta else (0.0, [])
+                ca, oa = _reorder(R, ta, overhead_s) if ta else (0.0, [])
                 done = False
                 if len(trips[b]) < capacity:  # relocate pi into trip b
-                    cb, ob = _reorder(T, [*trips[b], pi], overhead_s)
+                    cb, ob = _reorder(R, [*trips[b], pi], overhead_s)
                     if ca + cb < costs[a] + costs[b] - 1e-9:
                         trips[a], trips[b], costs[a], costs[b] = oa, ob, ca, cb
                         done = True
                 if not done:
                     for pj in trips[b]:  # swap pi and pj
-                        ca2, oa2 = _reorder(T, [*ta, pj], overhead_s)
-                        cb2, ob2 = _reorder(T, [p if p != pj else pi for p in trips[b]], overhead_s)
+                        ca2, oa2 = _reorder(R, [*ta, pj], overhead_s)
+                        cb2, ob2 = _reorder(R, [p if p != pj else pi for p in trips[b]], overhead_s)
                         if ca2 + cb2 < costs[a] + costs[b] - 1e-9:
                             trips[a], trips[b], costs[a], costs[b] = oa2, ob2, ca2, cb2
                             done = True
@@ -304,7 +316,7 @@ def schedule_trips(
             return Schedule((order,), c, "exact")
         return _exact(T, cap, overhead_s)
     if cap >= n:
-        c2, tour = _two_opt(T, _nearest_neighbour(T), overhead_s)
+        c2, tour = _two_opt(T.tolist(), _nearest_neighbour(T), overhead_s)
         return Schedule((tuple(tour),), c2, "heuristic")
     trips = _local_search(T, _savings(T, cap), cap, overhead_s)
     cost = sum(trip_cost(T, t, overhead_s) for t in trips)
@@ -376,7 +388,7 @@ class TravelEstimator:
 
     def __call__(self, a: Pose, b: Pose) -> float:
         """Estimated travel time from pose ``a`` to pose ``b`` ((x_m, y_m, yaw_rad)), s."""
-        key = tuple(round(v, 4) for v in (*a, *b))
+        key = (*a, *b)
         hit = self._cache.get(key)
         if hit is not None:
             return hit
