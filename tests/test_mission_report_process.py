@@ -1,6 +1,6 @@
-"""``write_outputs(report_process=True)`` (what ``planner plan`` does): the report rendered in
-a forked process is the page this process renders, and a report process that fails leaves the
-report to this process."""
+"""``write_outputs(forked=True)`` (what ``planner plan`` does): the report and the trajectory
+files written in forked processes are those this process writes, and what a failed process
+did not write, this process writes."""
 
 from __future__ import annotations
 
@@ -30,10 +30,18 @@ def plan() -> MissionPlan:
     return plan_mission(m, router=route_straight, workers=1)
 
 
-def test_forked_report_is_the_same_page(plan: MissionPlan, tmp_path: Path) -> None:
-    write_outputs(plan, tmp_path / "o", report_process=True)
+def _files(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*.*"))}
+
+
+def test_forked_outputs_are_the_same_files(plan: MissionPlan, tmp_path: Path) -> None:
+    write_outputs(plan, tmp_path / "o", forked=True)
+    write_outputs(plan, tmp_path / "here")
     assert (tmp_path / "o" / "report.html").read_text(encoding="utf-8") == render_report(plan)
-    assert (tmp_path / "o" / "plan.json").is_file()
+    forked, here = _files(tmp_path / "o"), _files(tmp_path / "here")
+    forked.pop(".planner-output.json")
+    here.pop(".planner-output.json")
+    assert forked == here and any(k.startswith("trajectories/") for k in forked)
 
 
 def test_failed_report_process_falls_back(
@@ -42,6 +50,7 @@ def test_failed_report_process_falls_back(
     def broken(*_args: Any) -> None:
         raise RuntimeError("report process failed")
 
-    monkeypatch.setattr(outputs, "_report_child", broken)
-    write_outputs(plan, tmp_path / "o", report_process=True)
+    monkeypatch.setattr(outputs, "_child", broken)
+    write_outputs(plan, tmp_path / "o", forked=True)
     assert (tmp_path / "o" / "report.html").read_text(encoding="utf-8") == render_report(plan)
+    assert len(list((tmp_path / "o" / "trajectories").iterdir())) > 0

@@ -145,7 +145,7 @@ def register(app: typer.Typer) -> None:
                 with StageProgress(mission.name, enabled=show) as bar:
                     plan = plan_mission(mission, progress=bar, workers=workers)
                     bar("writing outputs")
-                    write_outputs(plan, out, report=not no_report, force=force, report_process=True)
+                    write_outputs(plan, out, report=not no_report, force=force, forked=True)
         except KeyboardInterrupt:  # Ctrl-C: the workers are stopped, nothing half written
             typer.echo(f"interrupted: {out} is as it was before", err=True)
             raise typer.Exit(130) from None

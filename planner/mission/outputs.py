@@ -12,6 +12,7 @@ import multiprocessing as mp
 import os
 import sys
 import threading
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -39,14 +40,14 @@ def write_outputs(
     out_dir: Path,
     report: bool = True,
     force: bool = False,
-    report_process: bool = False,
+    forked: bool = False,
 ) -> Path:
     """Write ``plan.json``, ``plan.geojson``, ``trajectories/`` and (``report``)
     ``report.html`` to ``out_dir``.
 
-    ``report_process``: render the report in a forked process while this one writes the other
-    files (the command line does; a server's threads should not fork). The page is the same;
-    if that process fails, this one writes it.
+    ``forked``: write ``trajectories/`` and the report in two forked processes while this one
+    writes the rest (the command line does; a server's threads should not fork). The files
+    are the same; what such a process fails to write, this one writes.
 
     Through :func:`planner.outputs.publish_dir`: everything is written to a temporary folder
     beside ``out_dir`` first, then published; only files an earlier plan output wrote (its
@@ -59,34 +60,45 @@ def write_outputs(
     """
 
     def write(tmp: Path) -> None:
-        child = _start_report(plan, tmp / "report.html") if report and report_process else None
-        write_trajectories(plan, tmp / "trajectories")
+        parts: list[tuple[Callable[[MissionPlan, Path], object], Path]] = [
+            (write_trajectories, tmp / "trajectories")
+        ]
+        if report:
+            parts.append((_write_report, tmp / "report.html"))
+        started = [(fn, path, _start(fn, plan, path) if forked else None) for fn, path in parts]
         write_json(plan.to_json(), tmp / "plan.json")
         write_plan_geojson(plan_geometry(plan), tmp / "plan.geojson")
-        if report and not _joined(child):
-            # imported here: matplotlib loads only when a report is written
-            from planner.mission.report import write_report
-
-            write_report(plan, tmp / "report.html")
+        for fn, path, proc in started:
+            if not _joined(proc):
+                fn(plan, path)
 
     publish_dir(Path(out_dir), "plan", write, force=force)
     return Path(out_dir)
 
 
-def _report_child(plan: MissionPlan, path: Path, parent_pid: int) -> None:
-    """In the forked process: write the report, print nothing (the parent owns the terminal:
-    its stream locks may have been held by another thread at the fork)."""
-    die_with_parent(parent_pid)
+def _write_report(plan: MissionPlan, path: Path) -> None:
+    # imported here: matplotlib loads only when a report is written
     from planner.mission.report import write_report
 
+    write_report(plan, path)
+
+
+def _child(
+    fn: Callable[[MissionPlan, Path], object], plan: MissionPlan, path: Path, parent_pid: int
+) -> None:
+    """In a forked process: ``fn(plan, path)``, printing nothing (the parent owns the terminal:
+    its stream locks may have been held by another thread at the fork)."""
+    die_with_parent(parent_pid)
     with open(os.devnull, "w", encoding="utf-8") as null:
         sys.stdout = sys.stderr = null
-        write_report(plan, path)
+        fn(plan, path)
 
 
-def _start_report(plan: MissionPlan, path: Path) -> mp.process.BaseProcess | None:
-    """A forked process writing ``plan``'s report to ``path``, or None where one cannot be
-    forked (no fork, a daemon process, not the main thread)."""
+def _start(
+    fn: Callable[[MissionPlan, Path], object], plan: MissionPlan, path: Path
+) -> mp.process.BaseProcess | None:
+    """A forked process running ``fn(plan, path)``, or None where one cannot be forked (no
+    fork, a daemon process, not the main thread)."""
     if (
         "fork" not in mp.get_all_start_methods()
         or mp.current_process().daemon
@@ -94,14 +106,14 @@ def _start_report(plan: MissionPlan, path: Path) -> mp.process.BaseProcess | Non
     ):
         return None
     proc = mp.get_context("fork").Process(
-        target=_report_child, args=(plan, path, os.getpid()), daemon=True
+        target=_child, args=(fn, plan, path, os.getpid()), daemon=True
     )
     proc.start()
     return proc
 
 
 def _joined(proc: mp.process.BaseProcess | None) -> bool:
-    """Wait for the report process; True if it wrote the report (exit 0)."""
+    """Wait for a process of :func:`_start`; True if it did its part (exit 0)."""
     if proc is None:
         return False
     try:
