@@ -13,20 +13,33 @@
    time to the 3-sample one and the fitted growth exponent (time ∝ samples^k).
 4. Scale: a 250-sample mission of such points, planned and verified (target ≤ 60 s).
 
+0. The command itself (``--cli``; with ``--cli-only`` nothing else): ``planner plan
+   missions/auger_3x3.yaml --out DIR`` in a fresh interpreter, as a user's shell runs it, with
+   warm caches (the numba kernels compiled by ``planner warmup``), median of ``--rounds``
+   interleaved with ``python -c pass`` (the interpreter's own start) and, with
+   ``--old-tree DIR`` (a checkout of the old code, warmed up once), the same command on the old
+   code: the ratio old / new is the speed-up of the command.
+
 Wall times on a shared machine are inflated by the other processes; the CPU times (this
 process and the workers' share for the arm moves) say what the planner itself spent.
 
 Run: ``python benchmarks/missions.py [--quick] [--no-growth] [--no-baseline] [--no-scale]
-[--rounds 3]`` (``--quick``: growth and scale parts without verification).
+[--rounds 3] [--cli | --cli-only] [--old-tree DIR]`` (``--quick``: growth and scale parts
+without verification).
 """
 
 from __future__ import annotations
 
 import math
 import os
+import resource
+import shutil
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -154,12 +167,65 @@ def _print_plan(label: str, wall: float, plan: Any) -> None:
     )
 
 
+def _timed(cmd: list[str], tree: Path, cwd: Path) -> tuple[float, float]:
+    """(wall s, CPU s of the command and its children) of one run of ``cmd`` with ``tree``
+    first on the path."""
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    res = subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, check=False)
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if res.returncode not in (0, 1):
+        raise SystemExit(f"{' '.join(cmd)} failed: {res.stderr.decode()[-800:]}")
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return wall, cpu
+
+
+def cli_times(rounds: int, old_tree: Path | None) -> None:
+    """Part 0 (module docstring): the command's wall time, interleaved with its baselines."""
+    py = sys.executable
+    new_tree = Path(__file__).resolve().parents[1]  # this checkout (repo_root() is its data)
+    out = Path(tempfile.mkdtemp(prefix="bench_cli_"))
+    trees = {"new": new_tree, **({"old": old_tree} if old_tree is not None else {})}
+    runs: dict[str, list[tuple[float, float]]] = {k: [] for k in ("python -c pass", *trees)}
+    loads = []
+    try:
+        for _ in range(rounds):
+            loads.append(os.getloadavg()[0])
+            runs["python -c pass"].append(_timed([py, "-c", "pass"], new_tree, new_tree))
+            for name, tree in trees.items():
+                shutil.rmtree(out / name, ignore_errors=True)
+                cmd = [py, "-m", "planner.cli.main", "plan", "missions/auger_3x3.yaml"]
+                cmd += ["--out", str(out / name), "--no-progress"]
+                runs[name].append(_timed(cmd, tree, tree))
+    finally:
+        shutil.rmtree(out, ignore_errors=True)
+    med = {k: statistics.median(w for w, _ in v) for k, v in runs.items()}
+    print(
+        f"planner plan missions/auger_3x3.yaml --out DIR, warm caches, median of {rounds} "
+        f"interleaved rounds (load average {min(loads):.1f}–{max(loads):.1f}):"
+    )
+    for k, v in runs.items():
+        walls = ", ".join(f"{w:.2f}" for w, _ in v)
+        cpu = statistics.median(c for _, c in v)
+        print(f"  {k:15s} {med[k]:6.2f} s wall (runs: {walls}), {cpu:.2f} s CPU in all processes")
+    print(f"  target <= 3 s wall: {'met' if med['new'] <= 3.0 else 'not met'}")
+    if "old" in med:
+        print(f"  speed-up old / new: {med['old'] / med['new']:.2f}x")
+
+
 def main() -> None:
     quick = "--quick" in sys.argv
     rounds = _arg("--rounds", 3)
     path = repo_root() / "missions" / "auger_3x3.yaml"
     mission = load_mission(path)
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
+    if "--cli" in sys.argv or "--cli-only" in sys.argv:
+        old = sys.argv[sys.argv.index("--old-tree") + 1] if "--old-tree" in sys.argv else None
+        cli_times(rounds, Path(old) if old else None)
+        if "--cli-only" in sys.argv:
+            return
     wall, cpu, plan = _run(mission)
     print(
         f"bundled 9-sample auger mission, fully verified: {wall:.2f} s wall "
