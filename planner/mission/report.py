@@ -109,21 +109,28 @@ def _yaw(plan: MissionPlan, stop: StopRecord) -> float:
 def _gantt_figure(plan: MissionPlan) -> str:
     fig, ax = plt.subplots(figsize=(11, 3.8))
     rows = {k: i for i, k in enumerate(KINDS)}
+    # one collection of bars per kind (a bar artist per activity took ~5 ms each: seconds
+    # for a mission of hundreds of samples)
+    by_kind: dict[str, list[tuple[float, float, bool]]] = {}
     for a in plan.timeline.activities:
-        ax.barh(
-            rows[a.kind],
-            max(a.duration_s, 1e-3) / 60.0,
-            left=a.start_s / 60.0,
-            color=_COLORS[a.kind],
-            edgecolor="red" if not a.verified else "none",
-            height=0.7,
+        by_kind.setdefault(a.kind, []).append(
+            (a.start_s / 60.0, max(a.duration_s, 1e-3) / 60.0, a.verified)
         )
+    for kind, bars in by_kind.items():
+        ax.broken_barh(
+            [(x, w) for x, w, _ in bars],
+            (rows[kind] - 0.35, 0.7),
+            facecolors=_COLORS[kind],
+            edgecolors=["none" if ok else "red" for _, _, ok in bars],
+            linewidths=[0.0 if ok else 1.0 for _, _, ok in bars],
+        )
+    ax.set_xlim(left=0.0)
+    ax.set_ylim(len(KINDS) - 0.5, -0.5)  # first kind on top (as barh's inverted axis had it)
     for t in plan.trips:
         ax.axvline(t.end_s / 60.0, color="k", lw=0.5, ls="--")
     ax.set_yticks(range(len(KINDS)), KINDS)
     ax.set_xlabel("mission time, min")
     ax.set_title("Timeline of the vehicle (dashed: end of a trip; red edge: not verified)")
-    ax.invert_yaxis()
     return _png(fig)
 
 
