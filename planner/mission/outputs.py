@@ -89,9 +89,9 @@ def _child(
     """In a forked process: ``fn(plan, path)``, printing nothing (the parent owns the terminal:
     its stream locks may have been held by another thread at the fork)."""
     die_with_parent(parent_pid)
-    with open(os.devnull, "w", encoding="utf-8") as null:
-        sys.stdout = sys.stderr = null
-        fn(plan, path)
+    # left open: a traceback on failure goes there too, and the process ends with os._exit
+    sys.stdout = sys.stderr = open(os.devnull, "w", encoding="utf-8")  # noqa: SIM115
+    fn(plan, path)
 
 
 def _start(
