@@ -73,9 +73,14 @@ def cycle_job(prep: Prepared, cache: MoveCache, i: int, slot: int, stop: StopPos
         torque, thrust = pt.soil_loads()
         where = f"point {pt.id}"
         check_auger_point(prep.auger, slot, pt.depth_m, where)
-        drill = check_auger_motor(
-            prep.arm, prep.auger, m.auger, torque, thrust, cache.headroom, where
-        )
+        geo = prep.auger
+        key: tuple[float, ...] = (m.auger.pitch_m_per_rev, cache.headroom, geo.drill_m)
+        key += (geo.surface_q2_m, geo.height_per_q2, torque, thrust)
+        drill = cache.drilling.get(key) if prep.arm is cache.arm else None
+        if drill is None:  # (a soil the motors cannot drill raises here, for every point)
+            drill = check_auger_motor(prep.arm, geo, m.auger, torque, thrust, cache.headroom, where)
+            if prep.arm is cache.arm:
+                cache.drilling[key] = drill
         reqs = auger_cycle_requests(prep.auger, slot, pt.depth_m, torque, thrust, m.auger)
         return CycleJob(reqs, drill=drill)
     geom = ablation_geometry(prep, i, stop)

@@ -319,6 +319,9 @@ class MoveCache:
         method: ``"toppra"`` or ``"ocp"``.
         verify: simulate each new move.
         headroom: fraction of V_max and I_peak kept free for the feedback controller.
+        drilling: the steady drilling of ``arm`` already computed, by its inputs (auger
+            pitch, headroom, drill and surface positions, soil torque and thrust), so a plan
+            computes it once per soil (:func:`~planner.mission.jobs.cycle_job`).
         store: the cache's content; pass the same dict to several caches (plans) to reuse
             moves across them (keys include the arm model and the settings).
     """
@@ -332,6 +335,7 @@ class MoveCache:
     plan_time_s: float = 0.0
     cpu_time_s: float = 0.0
     store: MoveStore = field(default_factory=dict)
+    drilling: dict[tuple[float, ...], DrillSteady] = field(default_factory=dict)
     _fingerprint: str = ""
     _free: list[str] = field(default_factory=list)
     _lower: FloatArray = field(default_factory=lambda: np.zeros(0))
