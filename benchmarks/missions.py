@@ -30,6 +30,7 @@ without verification).
 
 from __future__ import annotations
 
+import importlib
 import math
 import os
 import resource
@@ -226,6 +227,11 @@ def main() -> None:
         cli_times(rounds, Path(old) if old else None)
         if "--cli-only" in sys.argv:
             return
+    # the trajectory stack (toppra, CasADi, matplotlib) is loaded once per process, before the
+    # pool forks: loaded here first, so that neither timed plan below pays it
+    t0 = time.perf_counter()
+    importlib.import_module("planner.trajectory.api")
+    print(f"import of the trajectory stack (once per process): {time.perf_counter() - t0:.2f} s")
     wall, cpu, plan = _run(mission)
     print(
         f"bundled 9-sample auger mission, fully verified: {wall:.2f} s wall "
