@@ -8,6 +8,11 @@ V1..Vn`` (:meth:`planner.trajectory.result.MoveResult.write_csv`)."""
 
 from __future__ import annotations
 
+import multiprocessing as mp
+import os
+import sys
+import threading
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +24,7 @@ from planner.mission.geo import plan_geometry
 from planner.mission.legs import LegPlan
 from planner.mission.plan import MissionPlan
 from planner.outputs import publish_dir
+from planner.procs import die_with_parent
 from planner.routing.route import write_leg_csv
 
 __all__ = ["ROS_STRIDE", "write_outputs", "write_trajectories"]
@@ -30,10 +36,18 @@ quintic interpolation follows within the planned motion; the 1 kHz samples are i
 
 
 def write_outputs(
-    plan: MissionPlan, out_dir: Path, report: bool = True, force: bool = False
+    plan: MissionPlan,
+    out_dir: Path,
+    report: bool = True,
+    force: bool = False,
+    forked: bool = False,
 ) -> Path:
     """Write ``plan.json``, ``plan.geojson``, ``trajectories/`` and (``report``)
     ``report.html`` to ``out_dir``.
+
+    ``forked``: write ``trajectories/`` and the report in two forked processes while this one
+    writes the rest (the command line does; a server's threads should not fork). The files
+    are the same; what such a process fails to write, this one writes.
 
     Through :func:`planner.outputs.publish_dir`: everything is written to a temporary folder
     beside ``out_dir`` first, then published; only files an earlier plan output wrote (its
@@ -46,17 +60,69 @@ def write_outputs(
     """
 
     def write(tmp: Path) -> None:
-        write_trajectories(plan, tmp / "trajectories")
+        parts: list[tuple[Callable[[MissionPlan, Path], object], Path]] = [
+            (write_trajectories, tmp / "trajectories")
+        ]
+        if report:
+            parts.append((_write_report, tmp / "report.html"))
+        started = [(fn, path, _start(fn, plan, path) if forked else None) for fn, path in parts]
         write_json(plan.to_json(), tmp / "plan.json")
         write_plan_geojson(plan_geometry(plan), tmp / "plan.geojson")
-        if report:
-            # imported here: matplotlib loads only when a report is written
-            from planner.mission.report import write_report
-
-            write_report(plan, tmp / "report.html")
+        for fn, path, proc in started:
+            if not _joined(proc):
+                fn(plan, path)
 
     publish_dir(Path(out_dir), "plan", write, force=force)
     return Path(out_dir)
+
+
+def _write_report(plan: MissionPlan, path: Path) -> None:
+    # imported here: matplotlib loads only when a report is written
+    from planner.mission.report import write_report
+
+    write_report(plan, path)
+
+
+def _child(
+    fn: Callable[[MissionPlan, Path], object], plan: MissionPlan, path: Path, parent_pid: int
+) -> None:
+    """In a forked process: ``fn(plan, path)``, printing nothing (the parent owns the terminal:
+    its stream locks may have been held by another thread at the fork)."""
+    die_with_parent(parent_pid)
+    # left open: a traceback on failure goes there too, and the process ends with os._exit
+    sys.stdout = sys.stderr = open(os.devnull, "w", encoding="utf-8")  # noqa: SIM115
+    fn(plan, path)
+
+
+def _start(
+    fn: Callable[[MissionPlan, Path], object], plan: MissionPlan, path: Path
+) -> mp.process.BaseProcess | None:
+    """A forked process running ``fn(plan, path)``, or None where one cannot be forked (no
+    fork, a daemon process, not the main thread)."""
+    if (
+        "fork" not in mp.get_all_start_methods()
+        or mp.current_process().daemon
+        or threading.current_thread() is not threading.main_thread()
+    ):
+        return None
+    proc = mp.get_context("fork").Process(
+        target=_child, args=(fn, plan, path, os.getpid()), daemon=True
+    )
+    proc.start()
+    return proc
+
+
+def _joined(proc: mp.process.BaseProcess | None) -> bool:
+    """Wait for a process of :func:`_start`; True if it did its part (exit 0)."""
+    if proc is None:
+        return False
+    try:
+        proc.join()
+    except BaseException:
+        proc.kill()
+        proc.join()
+        raise
+    return proc.exitcode == 0
 
 
 def write_trajectories(plan: MissionPlan, folder: Path) -> None:
