@@ -11,7 +11,7 @@ import yaml
 from rich.console import Console
 from rich.table import Table
 
-from planner.cli.common import cli_errors, write_json
+from planner.cli.common import JsonOption, cli_errors, emit_json, is_stdout
 from planner.errors import DatasetError, InputError, ModelFileError
 from planner.ident.bridge import as_discrepancy_result
 from planner.ident.chapter7 import Chapter7Result, identify_chapter7, table_rows
@@ -163,19 +163,9 @@ def _write_model(res: DiscrepancyResult, ds: JointDataset, arm: str, out: Path) 
         raise
 
 
-def _emit_json(doc: dict[str, object], json_out: Path | None) -> None:
-    """``--json FILE`` writes the file; ``--json -`` prints the document on stdout."""
-    if json_out is None:
-        return
-    if str(json_out) == "-":
-        typer.echo(write_json(doc, None))
-    else:
-        write_json(doc, json_out)
-
-
 def _console(json_out: Path | None) -> Console:
     # with --json - the JSON owns stdout: the human summary goes to stderr
-    return Console(width=120, stderr=json_out is not None and str(json_out) == "-")
+    return Console(width=120, stderr=is_stdout(json_out))
 
 
 def _print_identification(ident: Identification, console: Console) -> None:
@@ -255,9 +245,7 @@ def register(app: typer.Typer) -> None:
         dataset: Annotated[
             Path, typer.Argument(help="dataset description (YAML) or old-format data-set folder")
         ],
-        json_out: Annotated[
-            Path | None, typer.Option("--json", help="write the result here ('-': stdout)")
-        ] = None,
+        json_out: JsonOption = None,
     ) -> None:
         """Identify a joint from logs: IDIM (bounded QP) on a description; the seed's chapter-7
         table (and IDIM) on an old-format folder."""
@@ -279,11 +267,11 @@ def register(app: typer.Typer) -> None:
             ident = identify_logset(ls, refine=False)
             _print_identification(ident, console)
             doc["idim"] = ident.to_json()
-            _emit_json(doc, json_out)
+            emit_json(doc, json_out)
             return
         ident = identify_logset(ls)
         _print_identification(ident, console)
-        _emit_json(ident.to_json(), json_out)
+        emit_json(ident.to_json(), json_out)
 
     @app.command("discrepancy")
     @cli_errors
@@ -291,9 +279,7 @@ def register(app: typer.Typer) -> None:
         dataset: Annotated[
             Path, typer.Argument(help="dataset description (YAML) or old-format data-set folder")
         ],
-        json_out: Annotated[
-            Path, typer.Option("--json", help="write the result here ('-': stdout)")
-        ],
+        json_out: JsonOption = None,
         plot: Annotated[Path | None, typer.Option("--plot", help="PNG of the responses")] = None,
         write_model: Annotated[
             Path | None, typer.Option("--write-model", help="new arm-model YAML to write")
@@ -378,7 +364,7 @@ def register(app: typer.Typer) -> None:
         for w in warnings:
             console.print(f"[bold yellow]warning:[/bold yellow] {w}")
         doc["warnings"] = warnings
-        _emit_json(doc, json_out)
+        emit_json(doc, json_out)
 
 
 def _plot_verdict(v: Verdict, ls: LogSet, out: Path) -> None:
