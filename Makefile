@@ -30,8 +30,9 @@ unit: $(STAMP)
 
 test: lint typecheck unit
 
+# missions.py --cli: the `planner plan` command itself, in fresh interpreters, beside the in-process plan
 bench: $(STAMP)
-	for b in benchmarks/*.py; do $(BIN)/python $$b || exit 1; done
+	for b in benchmarks/*.py; do a=; [ $$b = benchmarks/missions.py ] && a=--cli; $(BIN)/python $$b $$a || exit 1; done
 
 clean:
 	rm -rf $(VENV) build *.egg-info
