@@ -492,31 +492,7 @@ class OnlineMotion:
 
     def _limit_lists(self, ql: list[float]) -> tuple[list[float], ...]:
         """(v_max, v_min, a_max, a_min, j_max) lists at ``ql``, fast; the reference raises."""
-        if self._rb_packed is not None:
-            res, ok_c = ok_.online_limits(
-                np.array(ql),
-                self._rb_packed,
-                self._op,
-                self.speed_fraction,
-                self.dt_s,
-                self._resync_fraction,
-            )
-            if ok_c > 0.0:  # not NaN
-                return tuple(res.tolist()[:5])
-            ref = self.limits_reference(np.array(ql))
-            return tuple(
-                x.tolist() for x in (ref.v_max, ref.v_min, ref.a_max, ref.a_min, ref.j_max)
-            )
-        try:
-            vp, vn, ap, an, jerk, ok = self._limits_fast(ql)
-        except ArithmeticError:
-            ok = [-1.0]
-        if not ok[0] > 0.0:  # also NaN
-            ref = self.limits_reference(np.array(ql))
-            return tuple(
-                x.tolist() for x in (ref.v_max, ref.v_min, ref.a_max, ref.a_min, ref.j_max)
-            )
-        return vp, [-v for v in vn], ap, [-x for x in an], jerk
+        return self._limit_rows(ql)[0]
 
     def limits_reference(self, q: FloatArray) -> MotionLimits:
         """:meth:`limits_at` in numpy, step by step (the reference; slower, ≈ 200 µs).
@@ -607,6 +583,11 @@ class OnlineMotion:
             )
         return self._limits
 
+    def _reference_lists(self, ql: list[float]) -> tuple[list[float], ...]:
+        """The limit lists from :meth:`limits_reference` (where a fast form gives NaN)."""
+        ref = self.limits_reference(np.array(ql))
+        return tuple(x.tolist() for x in (ref.v_max, ref.v_min, ref.a_max, ref.a_min, ref.j_max))
+
     def _limit_rows(
         self, ql: list[float]
     ) -> tuple[tuple[list[float], ...], tuple[list[float], list[float]] | None]:
@@ -624,7 +605,14 @@ class OnlineMotion:
             if ok_c > 0.0:  # not NaN
                 rows = res.tolist()
                 return tuple(rows[:5]), (rows[5], rows[6])
-        return self._limit_lists(ql), None
+            return self._reference_lists(ql), None
+        try:
+            vp, vn, ap, an, jerk, ok = self._limits_fast(ql)
+        except ArithmeticError:
+            ok = [-1.0]
+        if not ok[0] > 0.0:  # also NaN
+            return self._reference_lists(ql), None
+        return (vp, [-v for v in vn], ap, [-x for x in an], jerk), None
 
     def _refresh_limits(self, ql: list[float]) -> None:
         self.refreshes += 1

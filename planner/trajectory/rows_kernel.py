@@ -21,12 +21,23 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["JP_SIZE", "linearisation_gap", "motor_rows"]
+__all__ = ["JP_SIZE", "friction_levels", "linearisation_gap", "motor_rows"]
 
 (JP_RA, JP_KM, JP_CP, JP_CN, JP_BRKP, JP_BRKN, JP_BP, JP_BN, JP_SX_A, JP_RIP_A, JP_I, JP_V) = range(
     12
 )
 JP_SIZE = 12
+
+
+@njit(cache=True, error_model="numpy")
+def friction_levels(jp: np.ndarray, j: int, d: float, stick: bool) -> tuple[float, float]:
+    """(Coulomb, viscous) friction of joint ``j`` moving in sense ``d`` (0: none): break-away
+    instead of Coulomb where the path is at rest (``stick``)."""
+    if d > 0:
+        return (jp[JP_BRKP, j] if stick else jp[JP_CP, j]), jp[JP_BP, j]
+    if d < 0:
+        return (jp[JP_BRKN, j] if stick else jp[JP_CN, j]), jp[JP_BN, j]
+    return 0.0, 0.0
 
 
 @njit(cache=True, error_model="numpy")
@@ -88,15 +99,7 @@ def motor_rows(
             for j in range(n):
                 d = senses[sidx, i, j]
                 Ra, Km = jp[JP_RA, j], jp[JP_KM, j]
-                if d > 0:
-                    coul = jp[JP_BRKP, j] if stick else jp[JP_CP, j]
-                    vcoef = jp[JP_BP, j]
-                elif d < 0:
-                    coul = jp[JP_BRKN, j] if stick else jp[JP_CN, j]
-                    vcoef = jp[JP_BN, j]
-                else:
-                    coul = 0.0
-                    vcoef = 0.0
+                coul, vcoef = friction_levels(jp, j, d, stick)
                 if d != direction[i, j]:
                     vcoef = 0.0
                 gi = Ig[i, j] + load_A[i, j] + coul / Km

@@ -28,16 +28,7 @@ from numba import njit
 
 from planner.dynamics.closed_form_kernel import bias_into, mass_into
 from planner.trajectory.reachability_kernel import reachability
-from planner.trajectory.rows_kernel import (
-    JP_BN,
-    JP_BP,
-    JP_BRKN,
-    JP_BRKP,
-    JP_CN,
-    JP_CP,
-    JP_V,
-    motor_rows,
-)
+from planner.trajectory.rows_kernel import JP_V, friction_levels, motor_rows
 
 __all__ = ["KP_SIZE", "shaped_screening"]
 
@@ -145,15 +136,7 @@ def shaped_screening(
         best = np.inf
         for j in range(n):
             d = direction[i, j]
-            if d > 0:
-                coul = jp[JP_BRKP, j] if stick else jp[JP_CP, j]
-                vcoef = jp[JP_BP, j]
-            elif d < 0:
-                coul = jp[JP_BRKN, j] if stick else jp[JP_CN, j]
-                vcoef = jp[JP_BN, j]
-            else:
-                coul = 0.0
-                vcoef = 0.0
+            coul, vcoef = friction_levels(jp, j, d, stick)
             Ra, Km = kp[KP_RA, j], kp[KP_KM, j]
             gv = Ra * (Ig[i, j] + coul / Km)
             dv = Ra * (vcoef * visc[i, j]) + emf[i, j]
