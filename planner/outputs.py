@@ -36,6 +36,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from planner.errors import InputError
+from planner.procs import signals_deferred
 
 __all__ = [
     "MARKER",
@@ -211,6 +212,20 @@ be written (``--out .`` in a folder whose parent is read-only)."""
 
 @contextlib.contextmanager
 def _temp_dir(target: Path) -> Iterator[Path]:
+    cleanup = contextlib.ExitStack()
+    with cleanup:
+        # an interrupt between making the folder and arming its removal would leave it behind
+        with signals_deferred():
+            tmp = _make_temp(target)
+            cleanup.callback(_remove, tmp)
+        fd = os.open(tmp / _LOCK, os.O_RDWR | os.O_CREAT, 0o644)
+        cleanup.callback(os.close, fd)  # (callbacks run last first: closed, then removed)
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        os.write(fd, json.dumps({"pid": os.getpid()}).encode())
+        yield tmp
+
+
+def _make_temp(target: Path) -> Path:
     stamp = f"{os.getpid()}-{time.time_ns()}"
     tmp = target.parent / f".{target.name}.tmp-{stamp}"
     try:
@@ -227,15 +242,12 @@ def _temp_dir(target: Path) -> Iterator[Path]:
             raise OutputFolderError(
                 target, f"cannot be written: {exc2.strerror or exc2}", "check the permissions"
             ) from exc2
-    fd = os.open(tmp / _LOCK, os.O_RDWR | os.O_CREAT, 0o644)
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        os.write(fd, json.dumps({"pid": os.getpid()}).encode())
-        yield tmp
-    finally:
-        os.close(fd)
-        if tmp.is_dir():  # created above by this run: the tool's own, safe to remove whole
-            shutil.rmtree(tmp, ignore_errors=True)
+    return tmp
+
+
+def _remove(tmp: Path) -> None:
+    if tmp.is_dir():  # created by this run: the tool's own, safe to remove whole
+        shutil.rmtree(tmp, ignore_errors=True)
 
 
 def _tree(root: Path) -> tuple[list[str], list[str]]:

@@ -36,7 +36,9 @@ from types import FrameType
 
 __all__ = [
     "die_with_parent",
+    "received_signal",
     "set_parent_death_signal",
+    "signals_deferred",
     "stop_workers_on_signals",
     "terminate_pool",
     "track_pool",
@@ -167,10 +169,49 @@ def _terminate_all() -> None:
         terminate_pool(pool)
 
 
+_DEFERRING = [0]
+"""Depth of :func:`signals_deferred` blocks the main thread is in."""
+_PENDING: list[int] = []
+"""A signal received inside :func:`signals_deferred`, raised when the outermost block ends."""
+_RECEIVED: list[int] = []
+"""Signals :func:`stop_workers_on_signals` has handled in this process, in order."""
+
+
+def received_signal() -> int | None:
+    """The last SIGTERM / SIGINT :func:`stop_workers_on_signals` handled in this process, or
+    None: so that an error raised *because of* the interrupt is reported as the interrupt
+    (some libraries turn the exception into their own, without a cause: pydantic's serialiser)."""
+    return _RECEIVED[-1] if _RECEIVED else None
+
+
+def _interrupt(signum: int) -> BaseException:
+    return KeyboardInterrupt() if signum == signal.SIGINT else SystemExit(128 + signum)
+
+
+@contextlib.contextmanager
+def signals_deferred() -> Iterator[None]:
+    """Inside, the interrupt of :func:`stop_workers_on_signals` waits until the block ends
+    (the workers are still stopped at once): for the few statements between making something
+    that must be cleaned up and arming its cleanup (a temporary folder and its ``finally``).
+    Main thread only; elsewhere, and outside :func:`stop_workers_on_signals`, it changes nothing.
+    """
+    _DEFERRING[0] += 1
+    try:
+        yield
+    finally:
+        _DEFERRING[0] -= 1
+    if _DEFERRING[0] == 0 and _PENDING:
+        raise _interrupt(_PENDING.pop())
+
+
 @contextlib.contextmanager
 def stop_workers_on_signals() -> Iterator[None]:
     """While inside: SIGTERM and SIGINT end every tracked pool's workers, then raise
     ``SystemExit(143)`` (SIGTERM) or ``KeyboardInterrupt`` (SIGINT) here.
+
+    The exception is raised where the main thread is when the signal arrives; where Python
+    swallows it there (an ``Exception ignored in ...`` context: a fork hook, a finaliser), it is
+    raised again when the block ends, so an interrupt is never lost.
 
     Only in the main thread (elsewhere Python cannot install handlers: a no-op).
     """
@@ -188,14 +229,18 @@ def stop_workers_on_signals() -> Iterator[None]:
         # own locks (inside submit or shutdown): it takes none, it only signals the workers.
         # The pools are shut down below, once the exception has unwound the planning code.
         received.append(signum)
+        _RECEIVED.append(signum)
         _signal_workers()
-        if signum == signal.SIGINT:
-            raise KeyboardInterrupt
-        raise SystemExit(128 + signum)
+        if _DEFERRING[0] > 0 and threading.current_thread() is threading.main_thread():
+            _PENDING.append(signum)
+            return
+        raise _interrupt(signum)
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
     try:
         yield
+        if received:  # the exception was swallowed where it was raised
+            raise _interrupt(received[-1])
     finally:
         for s, h in old.items():
             signal.signal(s, h)

@@ -25,7 +25,7 @@ ALLOWED: dict[str, set[str]] = {
     "data": {"errors"},
     "jsonio": set(),
     "yamlio": {"errors"},
-    "outputs": {"errors"},
+    "outputs": {"errors", "procs"},
     "procs": set(),
     "lazy": set(),
     "gis": {"errors"},

@@ -254,3 +254,32 @@ def test_a_worker_ends_on_sigterm_even_with_the_parents_handler_inherited() -> N
 
 def _handlers() -> tuple[object, object]:
     return signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)
+
+
+def test_an_interrupt_inside_a_deferred_block_is_raised_when_it_ends() -> None:
+    """SIGINT between making a temporary folder and arming its removal waits for the block's
+    end (planner.outputs), then is raised: never lost, never in the window."""
+    from planner.procs import received_signal, signals_deferred, stop_workers_on_signals
+
+    reached = []
+    with pytest.raises(KeyboardInterrupt), stop_workers_on_signals():
+        with signals_deferred():
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.05)  # the handler runs here, between two bytecodes
+            reached.append("end of block")
+        reached.append("after the block")
+    assert reached == ["end of block"]
+    assert received_signal() == signal.SIGINT
+
+
+def test_an_interrupt_swallowed_where_it_was_raised_is_raised_again() -> None:
+    """Python drops an exception raised in some contexts (a fork hook, a finaliser: "Exception
+    ignored in ..."); the interrupt is raised again when the protected block ends."""
+    from planner.procs import stop_workers_on_signals
+
+    with pytest.raises(KeyboardInterrupt), stop_workers_on_signals():
+        try:
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.05)
+        except KeyboardInterrupt:
+            pass  # swallowed, as such a context does

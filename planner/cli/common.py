@@ -14,6 +14,7 @@ from __future__ import annotations
 import functools
 import logging
 import os
+import signal
 import sys
 import traceback
 from collections.abc import Callable
@@ -163,10 +164,14 @@ def cli_errors(func: Callable[P, R]) -> Callable[P, R]:
         except (typer.Exit, typer.Abort, KeyboardInterrupt):
             raise
         except Exception as exc:  # a bug, not a user error: say so without a traceback
-            stop = _interruption(exc)
-            if isinstance(stop, SystemExit):  # SIGTERM, re-raised as another error
-                raise typer.Exit(stop.code if isinstance(stop.code, int) else 1) from None
-            if stop is not None:
+            from planner.procs import received_signal  # (ctypes: not for --help)
+
+            stop, signum = _interruption(exc), received_signal()
+            if isinstance(stop, SystemExit) or (stop is None and signum == signal.SIGTERM):
+                # SIGTERM, re-raised as another error
+                code = stop.code if isinstance(stop, SystemExit) else 128 + signal.SIGTERM
+                raise typer.Exit(code if isinstance(code, int) else 1) from None
+            if stop is not None or signum is not None:
                 typer.echo("interrupted", err=True)
                 raise typer.Exit(130) from None
             if os.environ.get("PLANNER_DEBUG"):

@@ -156,7 +156,7 @@ def register(app: typer.Typer) -> None:
                     bar("writing outputs")
                     write_outputs(plan, out, report=not no_report, force=force, forked=True)
         except KeyboardInterrupt:  # Ctrl-C: the workers are stopped, nothing half written
-            typer.echo(f"interrupted: {out} is as it was before", err=True)
+            typer.echo(f"interrupted: nothing half written in {out}", err=True)
             raise typer.Exit(130) from None
         emit_json(summary_json(plan, out), json_out)
         say(_summary(plan, out), json_out)

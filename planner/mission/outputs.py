@@ -65,12 +65,23 @@ def write_outputs(
         ]
         if report:
             parts.append((_write_report, tmp / "report.html"))
-        started = [(fn, path, _start(fn, plan, path) if forked else None) for fn, path in parts]
-        write_json(plan.to_json(), tmp / "plan.json")
-        write_plan_geojson(plan_geometry(plan), tmp / "plan.geojson")
-        for fn, path, proc in started:
-            if not _joined(proc):
-                fn(plan, path)
+        started: list[
+            tuple[Callable[[MissionPlan, Path], object], Path, mp.process.BaseProcess | None]
+        ] = []
+        try:
+            for fn, path in parts:
+                started.append((fn, path, _start(fn, plan, path) if forked else None))
+            write_json(plan.to_json(), tmp / "plan.json")
+            write_plan_geojson(plan_geometry(plan), tmp / "plan.geojson")
+            for fn, path, proc in started:
+                if not _joined(proc):
+                    fn(plan, path)
+        except BaseException:
+            # interrupted or failed: the writers end before the temporary folder is removed
+            # (one still writing there would leave it behind)
+            for _fn, _path, proc in started:
+                _stop(proc)
+            raise
 
     publish_dir(Path(out_dir), "plan", write, force=force)
     return Path(out_dir)
@@ -112,16 +123,18 @@ def _start(
     return proc
 
 
+def _stop(proc: mp.process.BaseProcess | None) -> None:
+    """Kill a process of :func:`_start` and wait for it."""
+    if proc is not None and proc.pid is not None:
+        proc.kill()
+        proc.join()
+
+
 def _joined(proc: mp.process.BaseProcess | None) -> bool:
     """Wait for a process of :func:`_start`; True if it did its part (exit 0)."""
     if proc is None:
         return False
-    try:
-        proc.join()
-    except BaseException:
-        proc.kill()
-        proc.join()
-        raise
+    proc.join()  # on an interrupt, write() stops it
     return proc.exitcode == 0
 
 
