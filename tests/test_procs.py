@@ -8,7 +8,7 @@ import os
 import signal
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, wait
 from pathlib import Path
 
 import pytest
@@ -97,6 +97,8 @@ def test_sigterm_stops_the_tracked_pool_and_unwinds() -> None:
     assert e.value.code == 143
     assert time.monotonic() - t0 < 4.0
     assert all(_wait_dead(p) for p in pids)
+    # the pool's manager thread marks the future broken once it sees the workers gone
+    wait([fut], timeout=10.0)
     assert fut.cancelled() or fut.done()
     assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # restored
 
