@@ -30,6 +30,7 @@ without verification).
 
 from __future__ import annotations
 
+import argparse
 import importlib
 import math
 import os
@@ -154,8 +155,17 @@ def _same(a: Any, b: Any) -> bool:
     )
 
 
-def _arg(name: str, default: int) -> int:
-    return int(sys.argv[sys.argv.index(name) + 1]) if name in sys.argv else default
+def _options() -> argparse.Namespace:
+    ap = argparse.ArgumentParser(description=(__doc__ or "").split("\n\n")[0])
+    ap.add_argument("--quick", action="store_true", help="growth and scale without verification")
+    ap.add_argument("--rounds", type=int, default=3, help="interleaved rounds (default 3)")
+    ap.add_argument("--cli", action="store_true", help="also time the planner plan command")
+    ap.add_argument("--cli-only", action="store_true", help="only time the command")
+    ap.add_argument("--old-tree", metavar="DIR", help="a checkout of the old code, for --cli")
+    ap.add_argument("--no-baseline", action="store_true", help="skip the one-process baseline")
+    ap.add_argument("--no-growth", action="store_true", help="skip the growth part")
+    ap.add_argument("--no-scale", action="store_true", help="skip the 250-sample part")
+    return ap.parse_args()
 
 
 def _print_plan(label: str, wall: float, plan: Any) -> None:
@@ -217,15 +227,16 @@ def cli_times(rounds: int, old_tree: Path | None) -> None:
 
 
 def main() -> None:
-    quick = "--quick" in sys.argv
-    rounds = _arg("--rounds", 3)
+    opts = _options()
+    quick = opts.quick
+    rounds = opts.rounds
     path = repo_root() / "missions" / "auger_3x3.yaml"
     mission = load_mission(path)
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
-    if "--cli" in sys.argv or "--cli-only" in sys.argv:
-        old = sys.argv[sys.argv.index("--old-tree") + 1] if "--old-tree" in sys.argv else None
+    if opts.cli or opts.cli_only:
+        old = opts.old_tree
         cli_times(rounds, Path(old) if old else None)
-        if "--cli-only" in sys.argv:
+        if opts.cli_only:
             return
     # the trajectory stack (toppra, CasADi, matplotlib) is loaded once per process, before the
     # pool forks: loaded here first, so that neither timed plan below pays it
@@ -244,7 +255,7 @@ def main() -> None:
         f"mission time {plan.total_duration_s:.1f} s, cache {plan.cache}"
     )
     _stage_table(plan)
-    if "--no-baseline" not in sys.argv:
+    if not opts.no_baseline:
         wall1, cpu1, plan1 = _run(mission, workers=1)
         print(
             f"  baseline, one process: {wall1:.2f} s wall, {cpu1:.2f} s CPU (arm moves "
@@ -269,7 +280,7 @@ def main() -> None:
     growth = mission
     if quick:
         growth = load_mission(path, {"planning.verify": False})
-    if "--no-growth" not in sys.argv:
+    if not opts.no_growth:
         times = {}
         for n in (3, 9, 27, 81):
             wall_n, _, plan_n = _run(spread_points(growth, n, seed=n))
@@ -280,7 +291,7 @@ def main() -> None:
         ns = np.log(np.array(list(times)))
         k = float(np.polyfit(ns, np.log(np.array(list(times.values()))), 1)[0])
         print(f"  growth exponent: time ∝ samples^{k:.2f} (fit over 3–81 samples)")
-    if "--no-scale" not in sys.argv:
+    if not opts.no_scale:
         wall_250, _, plan_250 = _run(spread_points(growth, 250, seed=250))
         _print_plan("250 distinct random samples (target <= 60 s)", wall_250, plan_250)
 
