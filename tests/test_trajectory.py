@@ -442,7 +442,12 @@ def test_reused_toppra_equals_stock_toppra(arms: dict[str, ArmModel]) -> None:
     from toppra.algorithm import TOPPRA
 
     from planner.trajectory.constraints import MotorLimitConstraint, PathDynamics
-    from planner.trajectory.toppra_backend import _ReusedTOPPRA, path_grid
+    from planner.trajectory.toppra_backend import (
+        _ReusedToppra,
+        path_grid,
+        reused_toppra,
+        toppra_constraint,
+    )
 
     arm = arms["trailer_arm"]
     rb, act = RigidBody(arm), ActuatorSet(arm)
@@ -451,15 +456,15 @@ def test_reused_toppra_equals_stock_toppra(arms: dict[str, ArmModel]) -> None:
         path = joint_path(arm, q0, q1, None, limits.speed)
         s = path_grid(path.length_s, 100)
         con = MotorLimitConstraint(PathDynamics(rb, act, path, s, limits.speed), limits)
-        reused: _ReusedTOPPRA | None = None
+        reused: _ReusedToppra | None = None
         for x_ref in (np.full(s.size, 1.0), np.full(s.size, 4.0)):
             con.set_reference(x_ref)
             if reused is None:
-                reused = _ReusedTOPPRA(con, path, s)
+                reused = reused_toppra(con, path, s)
             else:
                 reused.refresh()
             _, sd, _ = reused.compute_parameterization(0.0, 0.0)
-            stock = TOPPRA([con], path, gridpoints=s, solver_wrapper="seidel")
+            stock = TOPPRA([toppra_constraint(con)], path, gridpoints=s, solver_wrapper="seidel")
             _, sd_ref, _ = stock.compute_parameterization(0.0, 0.0)
             assert sd is not None and sd_ref is not None
             np.testing.assert_allclose(sd, sd_ref, rtol=0.0, atol=1e-12)
@@ -528,3 +533,27 @@ def test_cli_tool_tip_goal_and_via_by_ik(tmp_path: Path) -> None:
         )  # fmt: skip
         assert r.exit_code == 2, r.output
         assert needle in r.output and "Traceback" not in r.output
+
+
+def test_the_default_engine_loads_no_toppra_and_no_matplotlib() -> None:
+    """toppra (≈ 0.7 s to import: matplotlib.pyplot, scipy.interpolate) loads only for the
+    reference engine; a planned move with the default compiled engine needs neither."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    code = (
+        "import sys\n"
+        "from planner.machines import load_arm\n"
+        "from planner.trajectory.api import plan_move\n"
+        "arm = load_arm('trailer_arm')\n"
+        "q0 = [0.4 * j.lower.v + 0.6 * j.upper.v for j in arm.joints]\n"
+        "q1 = [0.7 * j.lower.v + 0.3 * j.upper.v for j in arm.joints]\n"
+        "plan_move(arm, q0, q1)\n"
+        "print(sorted(m for m in sys.modules if m.split('.')[0] in ('toppra', 'matplotlib')))\n"
+    )
+    root = Path(__file__).resolve().parents[1]
+    res = subprocess.run(
+        [sys.executable, "-c", code], cwd=root, capture_output=True, text=True, check=True
+    )
+    assert res.stdout.strip() == "[]", res.stdout

@@ -73,8 +73,6 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
-from toppra.constraint import DiscretizationType, LinearConstraint
-from toppra.constraint.linear_constraint import canlinear_colloc_to_interpolate
 
 from planner.dynamics import ActuatorSet, RigidBody
 from planner.dynamics.closed_form_kernel import bias_batch, closed_form_packed, mass_batch
@@ -376,8 +374,10 @@ def packed_joint_rows(act: ActuatorSet, effects: ArmEffects, limits: PlanningLim
     return jp
 
 
-class MotorLimitConstraint(LinearConstraint):
-    """Voltage, current and no-load-speed limits of every joint as one toppra constraint.
+class MotorLimitConstraint:
+    """Voltage, current and no-load-speed limits of every joint as the rows of one toppra
+    constraint (:func:`planner.trajectory.toppra_backend.toppra_constraint` hands it to toppra's
+    own classes; the default, compiled engine reads :meth:`packed_rows` and needs no toppra).
 
     The rows are linear in (u, x) after the √x convexification described in the module
     docstring, around the reference ``x_ref`` set with :meth:`set_reference`. Rows have the form
@@ -398,12 +398,9 @@ class MotorLimitConstraint(LinearConstraint):
     def __init__(
         self, dyn: PathDynamics, limits: PlanningLimits, voltage_rows: bool = True
     ) -> None:
-        super().__init__()
         self.dyn = dyn
         self.limits = limits
         self.voltage_rows = voltage_rows
-        self.set_discretization_type(DiscretizationType.Interpolation)
-        self.identical = True
         P, n = dyn.q.shape
         # Friction senses to cover at each grid point: the senses of q' here and at the
         # neighbours (a joint that reverses between grid points meets both).
@@ -590,6 +587,8 @@ class MotorLimitConstraint(LinearConstraint):
         self, path: JointPath, gridpoints: FloatArray, *args: object, **kwargs: object
     ) -> tuple[object, ...]:
         """toppra's hook: the rows at the grid points (interpolation scheme) and the speed bound."""
+        from toppra.constraint.linear_constraint import canlinear_colloc_to_interpolate
+
         a, b, c = self.rows()
         m = a.shape[1]
         F = np.eye(m)

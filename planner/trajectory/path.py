@@ -6,7 +6,9 @@ would take at its limit (``max_j |Δq_j| / scale_j``). toppra then works with �
 keeps its numbers well conditioned for any mix of prismatic (m) and revolute (rad) joints.
 
 Paths implement toppra's ``AbstractGeometricPath`` interface (``__call__(s, order)``, ``dof``,
-``path_interval``, ``waypoints``), so they can be handed to toppra directly.
+``path_interval``, ``waypoints``), so they can be handed to toppra directly; they do not derive
+from it, because importing toppra costs ≈ 0.7 s (it loads matplotlib.pyplot and
+scipy.interpolate's whole tree) and the default engine does not need it.
 """
 
 from __future__ import annotations
@@ -16,7 +18,6 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 from scipy.interpolate import CubicSpline
-from toppra.interpolator import AbstractGeometricPath
 
 from planner.errors import InputError
 from planner.machines.schema import ArmModel
@@ -73,7 +74,7 @@ def check_joint_limits(arm: ArmModel, q: FloatArray, name: str) -> None:
             )
 
 
-class JointPath(AbstractGeometricPath):
+class JointPath:
     """A joint-space path through waypoints: a straight line (two waypoints) or a natural cubic
     spline (three or more), parametrised by s ∈ [0, S].
 

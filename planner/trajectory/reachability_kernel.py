@@ -12,7 +12,7 @@ a plan's time. :func:`reachability` runs the same algorithm on the same rows in 
   stage its own rows twice), the speed bound 0 ≤ x ≤ x_max, u within ±1e8 (toppra's
   ``VAR_MIN``/``VAR_MAX``);
 - the backward pass of controllable sets K (toppra's ``compute_controllable_sets`` with the
-  objective (±1e-9, ∓1) of :class:`planner.trajectory.toppra_backend._ReusedTOPPRA`), from
+  objective (±1e-9, ∓1) of :func:`planner.trajectory.toppra_backend.reused_toppra`), from
   K[N] = [0, 0] (rest at the end);
 - toppra's forward pass (``compute_parameterization``: greedy largest x_{i+1} in K[i+1] from
   rest, x_{i+1} = max(x − 1e-8, 0.9999·x) clamped into K[i+1], up to 10 retries with x_i

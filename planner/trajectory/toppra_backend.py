@@ -18,17 +18,16 @@ against).
 
 from __future__ import annotations
 
+import functools
 import logging
 import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
-import toppra.solverwrapper
 from numpy.typing import NDArray
-from toppra.algorithm import TOPPRA
-from toppra.solverwrapper.cy_seidel_solverwrapper import seidelWrapper
 
 from planner.dynamics import ActuatorSet, RigidBody
 from planner.dynamics.loads import ExternalLoad, ToolForce
@@ -106,77 +105,118 @@ class ToppraSolution:
     midpoint_voltage_ratio: FloatArray
 
 
-_SOLVERS: list[tuple[tuple[str, bool], ...]] = []
-_PROBE = toppra.solverwrapper.available_solvers
+def toppra_constraint(con: MotorLimitConstraint) -> object:
+    """``con`` as a toppra ``LinearConstraint`` (interpolation scheme, identical rows), for
+    toppra's own classes (the reference engine, tests, benchmarks). toppra is imported here, not
+    at module load: it costs ≈ 0.7 s (matplotlib.pyplot, scipy.interpolate) that the default
+    compiled engine does not need."""
+    return _toppra_classes()[0](con)
 
 
-def _solvers_once(output_msg: bool = False) -> tuple[tuple[str, bool], ...]:
-    """toppra's ``available_solvers`` (which installed solvers it can use), probed once."""
-    if not _SOLVERS:
-        _SOLVERS.append(tuple(_PROBE(output_msg=False)))
-    return _SOLVERS[0]
-
-
-class _ReusedTOPPRA(TOPPRA):
-    """toppra's TOPPRA with its seidel solver, built once per path and re-solved after the
-    constraint's reference moves (:meth:`refresh`), with lean driver loops.
+def reused_toppra(con: MotorLimitConstraint, path: JointPath, s: FloatArray) -> _ReusedToppra:
+    """toppra's TOPPRA on ``con`` with its seidel solver, built once per path and re-solved after
+    the constraint's reference moves (:meth:`_ReusedToppra.refresh`), with lean driver loops.
 
     Why: a toppra solve of 100 stages costs about 0.1 ms in its Cython LP solver and 4–5 ms in
     the Python around it (an array allocated and NaN-checked per stage, the solver-availability
-    probe on every construction). The overrides below make the same calls to the same solver
-    in the same order, so the result is toppra's to the last bit (tested against the stock
-    class); ``compute_parameterization`` (the forward pass with its retries) is toppra's own.
+    probe on every construction). The overrides make the same calls to the same solver in the
+    same order, so the result is toppra's to the last bit (tested against the stock class);
+    ``compute_parameterization`` (the forward pass with its retries) is toppra's own.
     """
+    return _toppra_classes()[1](con, path, s)
 
-    def __init__(self, constraint: MotorLimitConstraint, path: JointPath, s: FloatArray) -> None:
-        # toppra's constructor probes the installed solvers (importlib lookups, ≈ 0.3 ms, a
-        # sixth of a coarse solve) although we name ours: answer from the first probe.
-        toppra.solverwrapper.available_solvers = _solvers_once
-        try:
-            super().__init__([constraint], path, gridpoints=s, solver_wrapper="seidel")
-        finally:
-            toppra.solverwrapper.available_solvers = _PROBE
-        deltas = np.diff(np.asarray(s, dtype=float))
-        self._g_forward = np.zeros((deltas.size, 2))
-        self._g_forward[:, 0] = -2.0 * deltas
-        self._g_forward[:, 1] = -1.0
-        self._g_up = np.array([1e-9, -1.0])
-        self._g_down = -self._g_up
 
-    def refresh(self) -> None:
-        """Take the constraint's current rows (after ``set_reference``)."""
-        self.solver_wrapper = seidelWrapper(
-            self.constraints, self.path, self.gridpoints, solve_lp1d=True
-        )
+class _ReusedToppra(Protocol):
+    def refresh(self) -> None: ...
 
-    def compute_controllable_sets(self, sdmin: float, sdmax: float) -> FloatArray:
-        """toppra's backward pass: K (N+1, 2) of controllable ṡ² (NaN rows once it fails)."""
-        N = self._N
-        K = np.zeros((N + 1, 2))
-        lo, hi = sdmin**2, sdmax**2
-        K[N] = lo, hi
-        solver = self.solver_wrapper
-        solve = solver.solve_stagewise_optim
-        g_up, g_down, nan = self._g_up, self._g_down, np.nan
-        solver.setup_solver()
-        for i in range(N - 1, -1, -1):
-            hi = solve(i, None, g_up, nan, nan, lo, hi)[1]
-            lo = solve(i, None, g_down, nan, nan, K[i + 1, 0], K[i + 1, 1])[1]
-            lo = max(lo, 0.0) if lo == lo else lo
-            K[i] = lo, hi
-            if lo != lo or hi != hi:
-                return K
-        solver.close_solver()
-        return K
+    def compute_parameterization(
+        self, sd_start: float, sd_end: float
+    ) -> tuple[FloatArray | None, FloatArray | None, FloatArray | None]: ...
 
-    def _forward_step(self, i: int, x: float, K_next: FloatArray) -> FloatArray:
-        if x != x:
-            return np.array([np.nan, np.nan])
-        return np.asarray(
-            self.solver_wrapper.solve_stagewise_optim(
-                i, None, self._g_forward[i], x, x, K_next[0], K_next[1]
+    def compute_controllable_sets(self, sdmin: float, sdmax: float) -> FloatArray: ...
+
+
+@functools.cache
+def _toppra_classes() -> tuple[type, type]:
+    """The toppra adapter classes, defined on first use (toppra imported then)."""
+    import toppra.solverwrapper
+    from toppra.algorithm import TOPPRA
+    from toppra.constraint import DiscretizationType, LinearConstraint
+    from toppra.solverwrapper.cy_seidel_solverwrapper import seidelWrapper
+
+    probe = toppra.solverwrapper.available_solvers
+    solvers: list[tuple[tuple[str, bool], ...]] = []
+
+    def solvers_once(output_msg: bool = False) -> tuple[tuple[str, bool], ...]:
+        """toppra's ``available_solvers`` (which installed solvers it can use), probed once."""
+        if not solvers:
+            solvers.append(tuple(probe(output_msg=False)))
+        return solvers[0]
+
+    class Constraint(LinearConstraint):
+        def __init__(self, con: MotorLimitConstraint) -> None:
+            super().__init__()
+            self.con = con
+            self.set_discretization_type(DiscretizationType.Interpolation)
+            self.identical = True
+
+        def compute_constraint_params(
+            self, path: JointPath, gridpoints: FloatArray, *args: object, **kwargs: object
+        ) -> tuple[object, ...]:
+            return self.con.compute_constraint_params(path, gridpoints)
+
+    class Reused(TOPPRA):
+        def __init__(self, con: MotorLimitConstraint, path: JointPath, s: FloatArray) -> None:
+            # toppra's constructor probes the installed solvers (importlib lookups, ≈ 0.3 ms, a
+            # sixth of a coarse solve) although we name ours: answer from the first probe.
+            toppra.solverwrapper.available_solvers = solvers_once
+            try:
+                super().__init__([Constraint(con)], path, gridpoints=s, solver_wrapper="seidel")
+            finally:
+                toppra.solverwrapper.available_solvers = probe
+            deltas = np.diff(np.asarray(s, dtype=float))
+            self._g_forward = np.zeros((deltas.size, 2))
+            self._g_forward[:, 0] = -2.0 * deltas
+            self._g_forward[:, 1] = -1.0
+            self._g_up = np.array([1e-9, -1.0])
+            self._g_down = -self._g_up
+
+        def refresh(self) -> None:
+            """Take the constraint's current rows (after ``set_reference``)."""
+            self.solver_wrapper = seidelWrapper(
+                self.constraints, self.path, self.gridpoints, solve_lp1d=True
             )
-        )
+
+        def compute_controllable_sets(self, sdmin: float, sdmax: float) -> FloatArray:
+            """toppra's backward pass: K (N+1, 2) of controllable ṡ² (NaN rows once it fails)."""
+            N = self._N
+            K = np.zeros((N + 1, 2))
+            lo, hi = sdmin**2, sdmax**2
+            K[N] = lo, hi
+            solver = self.solver_wrapper
+            solve = solver.solve_stagewise_optim
+            g_up, g_down, nan = self._g_up, self._g_down, np.nan
+            solver.setup_solver()
+            for i in range(N - 1, -1, -1):
+                hi = solve(i, None, g_up, nan, nan, lo, hi)[1]
+                lo = solve(i, None, g_down, nan, nan, K[i + 1, 0], K[i + 1, 1])[1]
+                lo = max(lo, 0.0) if lo == lo else lo
+                K[i] = lo, hi
+                if lo != lo or hi != hi:
+                    return K
+            solver.close_solver()
+            return K
+
+        def _forward_step(self, i: int, x: float, K_next: FloatArray) -> FloatArray:
+            if x != x:
+                return np.array([np.nan, np.nan])
+            return np.asarray(
+                self.solver_wrapper.solve_stagewise_optim(
+                    i, None, self._g_forward[i], x, x, K_next[0], K_next[1]
+                )
+            )
+
+    return Constraint, Reused
 
 
 def _times(s: FloatArray, x: FloatArray) -> FloatArray:
@@ -359,7 +399,7 @@ def solve_toppra(
     x = x_ref
     iterations = 0
     mid_ratio_V = np.zeros(len(names))
-    algo: _ReusedTOPPRA | None = None
+    algo: _ReusedToppra | None = None
     for _round in range(max_tighten + 1):
         prev = np.inf
         for _ in range(max_iter):
@@ -370,7 +410,7 @@ def solve_toppra(
                 sd = np.sqrt(xs) if ok else None
             else:
                 if algo is None:
-                    algo = _ReusedTOPPRA(con, path, s)
+                    algo = reused_toppra(con, path, s)
                 else:
                     algo.refresh()
                 with _toppra_quiet():
