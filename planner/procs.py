@@ -21,6 +21,7 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import ctypes.util
+import importlib
 import os
 import select
 import signal
@@ -36,13 +37,57 @@ from types import FrameType
 
 __all__ = [
     "die_with_parent",
+    "import_when_forked",
+    "join_background_imports",
     "received_signal",
     "set_parent_death_signal",
     "signals_deferred",
+    "start_background_imports",
     "stop_workers_on_signals",
     "terminate_pool",
     "track_pool",
 ]
+
+_WANTED: list[str] = []
+_IMPORTER: list[threading.Thread] = []
+
+
+def import_when_forked(*modules: str) -> None:
+    """Import ``modules`` in a background thread once this process's worker processes are
+    forked (:func:`start_background_imports`), rather than when they are first used.
+
+    Why: ``planner plan`` writes its report with matplotlib (≈ 0.6 s to import) after the
+    plan; while the workers route and plan moves this process mostly waits on them, so the
+    import is done then, off the path the user waits for. Not before the fork: the workers
+    would inherit nothing they need, and a fork while another thread holds an import lock can
+    deadlock the child (every fork of ours calls :func:`join_background_imports` first).
+    """
+    _WANTED.extend(m for m in modules if m not in _WANTED)
+
+
+def start_background_imports() -> None:
+    """Start importing what :func:`import_when_forked` asked for (once; a failed import is
+    left to the code that needs the module, which then raises it)."""
+    if not _WANTED or _IMPORTER:
+        return
+    names = list(_WANTED)
+    _WANTED.clear()
+
+    def run() -> None:
+        for name in names:
+            with contextlib.suppress(Exception):
+                importlib.import_module(name)
+
+    t = threading.Thread(target=run, name="planner-background-import", daemon=True)
+    _IMPORTER.append(t)
+    t.start()
+
+
+def join_background_imports() -> None:
+    """Wait for the imports of :func:`start_background_imports`: call before forking."""
+    while _IMPORTER:
+        _IMPORTER.pop().join()
+
 
 _PR_SET_PDEATHSIG = 1  # linux/prctl.h
 _POLL_S = 0.5

@@ -108,3 +108,25 @@ def test_terminate_pool_is_idempotent() -> None:
     assert pool.submit(_sleep, 0.0).result(timeout=30) > 0
     terminate_pool(pool)
     terminate_pool(pool)
+
+
+def test_background_imports_start_on_request_and_join_before_a_fork() -> None:
+    """import_when_forked only registers; start_background_imports imports in a thread;
+    join_background_imports waits for it (every fork of ours calls it first); a module that
+    cannot be imported is left to the code that needs it."""
+    import sys
+
+    from planner import procs
+
+    name = "planner.mission.report"
+    procs.import_when_forked(name, "planner._no_such_module")
+    procs.import_when_forked(name)
+    assert [name, "planner._no_such_module"] == procs._WANTED
+    procs.start_background_imports()
+    assert procs._WANTED == []
+    procs.join_background_imports()
+    assert procs._IMPORTER == []
+    assert name in sys.modules
+    assert "planner._no_such_module" not in sys.modules
+    procs.start_background_imports()  # nothing asked for: no thread
+    assert procs._IMPORTER == []

@@ -16,7 +16,7 @@ from planner.mission.messages import naming_mission_file
 from planner.mission.prepare import prepare_mission
 from planner.mission.reach import comms_unreachable
 from planner.outputs import check_output_dir
-from planner.procs import stop_workers_on_signals
+from planner.procs import import_when_forked, stop_workers_on_signals
 
 if TYPE_CHECKING:  # planning is imported where a command plans: `planner check` plans nothing
     from planner.mission.plan import MissionPlan
@@ -147,6 +147,8 @@ def register(app: typer.Typer) -> None:
 
         overrides = {"planning.seed": seed} if seed is not None else None
         check_output_dir(out, "plan", force)  # refused before planning, not after
+        if not no_report:  # matplotlib, imported while the workers plan
+            import_when_forked("planner.mission.report")
         show = not no_progress and not is_stdout(json_out)
         try:
             with naming_mission_file(mission_file), stop_workers_on_signals():

@@ -24,7 +24,7 @@ from planner.mission.geo import plan_geometry
 from planner.mission.legs import LegPlan
 from planner.mission.plan import MissionPlan
 from planner.outputs import publish_dir
-from planner.procs import die_with_parent
+from planner.procs import die_with_parent, join_background_imports
 from planner.routing.route import write_leg_csv
 
 __all__ = ["ROS_STRIDE", "write_outputs", "write_trajectories"]
@@ -116,6 +116,7 @@ def _start(
         or threading.current_thread() is not threading.main_thread()
     ):
         return None
+    join_background_imports()  # no fork while another thread imports
     proc = mp.get_context("fork").Process(
         target=_child, args=(fn, plan, path, os.getpid()), daemon=True
     )

@@ -15,7 +15,12 @@ from concurrent.futures import ProcessPoolExecutor
 from planner.mission.cycle import MoveCache, MoveRequest
 from planner.mission.legs import LegPlan, Router, route_leg
 from planner.mission.prepare import Pose, Prepared
-from planner.procs import die_with_parent, track_pool
+from planner.procs import (
+    die_with_parent,
+    join_background_imports,
+    start_background_imports,
+    track_pool,
+)
 
 __all__ = ["MAX_DEFAULT_WORKERS", "default_workers", "mission_pool", "move_pool", "route_job"]
 
@@ -102,6 +107,7 @@ def mission_pool(
     with _FORK_LOCK:
         _FORKED = (prep, router)
         try:
+            join_background_imports()  # no fork while another thread imports
             pool = move_pool(workers, cache, [], legs)
             if pool is not None:  # a fork pool starts all its processes on its first job
                 try:
@@ -111,6 +117,8 @@ def mission_pool(
                     raise
         finally:
             _FORKED = None
+    if pool is not None:
+        start_background_imports()  # while this process waits on the workers
     return pool
 
 
