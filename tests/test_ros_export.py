@@ -143,3 +143,42 @@ def test_sqlite_bag_and_rewrite_rules(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="increase"):
         RosTrajectory(("a",), np.array([0.0, 0.0]), np.zeros((2, 1)), np.zeros((2, 1)),
                       np.zeros((2, 1)))  # fmt: skip
+
+
+def test_yaml_reads_back_as_the_message_dict_for_any_floats(tmp_path: Path) -> None:
+    """The directly formatted YAML reads back (PyYAML, YAML 1.1) as joint_trajectory_dict, for
+    values whose repr has no dot (1e-05, 5e-324, -3e+20), non-finite efforts and any stride."""
+    import math
+
+    import numpy as np
+
+    from planner.export.ros import RosTrajectory, joint_trajectory_dict, write_joint_trajectory
+
+    rng = np.random.default_rng(11)
+    for trial in range(12):
+        T, n = int(rng.integers(1, 60)), int(rng.integers(1, 4))
+        t = np.concatenate([[0.0], np.cumsum(rng.random(T - 1) * 1e-3 + 1e-7)])
+
+        def values(T: int = T, n: int = n) -> np.ndarray:
+            a = rng.normal(size=(T, n)) * 10.0 ** rng.integers(-9, 9, size=(T, n))
+            a.flat[: min(a.size, 4)] = [1e-05, 5e-324, -3e20, 2.0][: min(a.size, 4)]
+            return a
+
+        effort = None if trial % 3 == 0 else values()
+        if effort is not None and effort.size > 2:
+            effort.flat[1:3] = [math.nan, -math.inf]
+        traj = RosTrajectory(
+            tuple(f"j{i}" for i in range(n)), t, values(), values(), values(), effort, "base"
+        )
+        for stride in (1, 4):
+            path = write_joint_trajectory(traj, tmp_path / f"m{trial}_{stride}.yaml", stride)
+            got = yaml.safe_load(path.read_text())
+            want = joint_trajectory_dict(traj, stride)
+            assert got["joint_names"] == want["joint_names"]
+            assert got["header"] == want["header"]
+            assert len(got["points"]) == len(want["points"])
+            for g, w in zip(got["points"], want["points"], strict=True):
+                assert g["time_from_start"] == w["time_from_start"]
+                for key in ("positions", "velocities", "accelerations", "effort"):
+                    assert all(isinstance(v, float) for v in g[key]), key
+                    np.testing.assert_array_equal(g[key], w[key])  # NaN equals NaN here

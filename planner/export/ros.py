@@ -21,11 +21,10 @@ The bag holds, on ``/<arm>/joint_trajectory``, one JointTrajectory message (stam
 from __future__ import annotations
 
 import json
-import math
-from collections.abc import Mapping, Sequence
+import re
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -143,52 +142,65 @@ def joint_trajectory_dict(traj: RosTrajectory, stride: int = 1) -> dict[str, Jso
     }
 
 
-def _yaml_float(v: float) -> str:
-    # YAML 1.1 (PyYAML, ROS's launch tools) reads a float only with a dot: 1e-05 -> 1.0e-05
-    if not math.isfinite(v):
-        return ".nan" if math.isnan(v) else (".inf" if v > 0 else "-.inf")
-    text = repr(v)
-    if "." not in text:
-        text = text.replace("e", ".0e") if "e" in text else text + ".0"
-    return text
+# a value (after "[" or ", ") whose repr has no dot: 1e-05; field names and the integer
+# stamps never match
+_BARE_EXPONENT = re.compile(r"([\[ ]-?\d+)(e[-+]\d+)")
+_NAN = re.compile(r"(?<![\w.])nan(?!\w)")
+_INF = re.compile(r"(?<![\w.])(-?)inf(?!\w)")
 
 
-def _yaml_text(doc: Mapping[str, Any]) -> str:  # the fixed shape joint_trajectory_dict builds
-    """:func:`joint_trajectory_dict`'s document as block YAML with flow lists, written directly:
-    ``yaml.safe_dump`` takes minutes on a mission's 1 kHz moves; this reads back equal."""
+def _yaml_text(traj: RosTrajectory, stride: int) -> str:
+    """:func:`joint_trajectory_dict`'s document as block YAML with flow lists, formatted
+    directly from the arrays (one %-format per point; ``yaml.safe_dump`` takes minutes on a
+    mission's moves, a dict per point a tenth of a second); it reads back equal.
 
-    def flow(values: Sequence[float]) -> str:
-        return "[" + ", ".join(_yaml_float(v) for v in values) + "]"
-
-    head = doc["header"]
-    lines = [
+    Floats are Python's shortest round-trip ``repr``, made YAML 1.1 floats (PyYAML and ROS's
+    launch tools read a float only with a dot): ``1e-05`` → ``1.0e-05``, ``nan`` → ``.nan``,
+    ``inf`` → ``.inf``.
+    """
+    n = len(traj.joint_names)
+    idx = _every(traj, stride)
+    values = "[" + ", ".join(["%r"] * n) + "]" if n else "[]"
+    effort = "[]" if traj.effort is None else values
+    point = (
+        f"- positions: {values}\n  velocities: {values}\n  accelerations: {values}\n"
+        f"  effort: {effort}\n  time_from_start: {{sec: %d, nanosec: %d}}\n"
+    )
+    cols = [traj.positions[idx], traj.velocities[idx], traj.accelerations[idx]]
+    if traj.effort is not None:
+        cols.append(traj.effort[idx])
+    ns = [round(t * 1e9) for t in np.asarray(traj.time_s, float)[idx].tolist()]
+    stamps = np.array([divmod(v, 1_000_000_000) for v in ns], dtype=np.int64).reshape(-1, 2)
+    data = np.column_stack([np.asarray(c, float) for c in cols])
+    rows = data.tolist() if n else []
+    body = "".join(
+        [point % (*row, *st) for row, st in zip(rows, stamps.tolist(), strict=True)]
+        if n
+        else [point % tuple(st) for st in stamps.tolist()]
+    )
+    body = _BARE_EXPONENT.sub(r"\1.0\2", body)
+    if not np.isfinite(data).all():
+        body = _INF.sub(r"\1.inf", _NAN.sub(".nan", body))
+    head = [
         "header:",
-        f"  stamp: {{sec: {head['stamp']['sec']}, nanosec: {head['stamp']['nanosec']}}}",
-        f"  frame_id: {json.dumps(head['frame_id'])}",
-        "joint_names: [" + ", ".join(json.dumps(n) for n in doc["joint_names"]) + "]",
-        "points:" if doc["points"] else "points: []",
+        "  stamp: {sec: 0, nanosec: 0}",
+        f"  frame_id: {json.dumps(traj.frame_id)}",
+        "joint_names: [" + ", ".join(json.dumps(name) for name in traj.joint_names) + "]",
+        "points:" if idx.size else "points: []",
     ]
-    for pt in doc["points"]:
-        t = pt["time_from_start"]
-        lines += [
-            f"- positions: {flow(pt['positions'])}",
-            f"  velocities: {flow(pt['velocities'])}",
-            f"  accelerations: {flow(pt['accelerations'])}",
-            f"  effort: {flow(pt['effort'])}",
-            f"  time_from_start: {{sec: {t['sec']}, nanosec: {t['nanosec']}}}",
-        ]
-    return "\n".join(lines) + "\n"
+    return "\n".join(head) + "\n" + body
 
 
 def write_joint_trajectory(traj: RosTrajectory, path: str | Path, stride: int = 1) -> Path:
     """Write :func:`joint_trajectory_dict` as YAML (``.yaml``/``.yml``, loadable by
     ``ros2 topic pub --yaml`` style tools) or JSON (any other suffix), atomically."""
     p = Path(path)
-    doc = joint_trajectory_dict(traj, stride)
+    if stride < 1:
+        raise InputError(f"stride {stride} must be ≥ 1")
     if p.suffix.lower() in (".yaml", ".yml"):
-        text = _yaml_text(doc)
+        text = _yaml_text(traj, stride)
     else:
-        text = json.dumps(doc, indent=1) + "\n"
+        text = json.dumps(joint_trajectory_dict(traj, stride), indent=1) + "\n"
     p.parent.mkdir(parents=True, exist_ok=True)
     tmp = p.with_name(p.name + ".tmp")
     tmp.write_text(text, encoding="utf-8")
