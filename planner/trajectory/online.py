@@ -57,6 +57,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import cast
 
 import casadi as ca
 import numpy as np
@@ -243,6 +244,65 @@ def _as_floats(x: FloatArray | Sequence[float], n: int, name: str) -> list[float
     return out
 
 
+def _follow_test(n: int, joints: Sequence[tuple[int, float]], dt_s: float) -> Callable[..., int]:
+    """``track(ql, vl, al, sp, tol, ref)``, straight-line Python for an n-joint arm: what a
+    step does with the measured state lists (n,) given the last set point ``sp = (q, q̇, q̈)``
+    (lists (n,)), the tolerances ``tol`` (3n,: position, velocity, acceleration) and the
+    configuration ``ref`` (n,) the limits in use were derived at.
+
+    0: the state is not within ``|x − s| ≤ t`` of the set point on every value (a NaN fails),
+    re-plan from it; otherwise the plan is followed and 1: the set point is in the limits'
+    region, 2: it is not (some joint of ``joints`` (index, refresh distance) has ``|q − ref| >
+    distance``), 3: the next set point ``q + q̇·dt_s`` will not be. State lists of another
+    length raise ``ValueError`` (the unpacking). Why generated: the indexed loops cost
+    ≈ 0.5 µs more, a sixth of the 1 kHz step's budget."""
+    names = [[f"{p}{i}" for i in range(n)] for p in ("q", "v", "a")]
+    tols = [f"t{k}" for k in range(3 * n)]
+    near = [
+        f"abs({names[r][i]} - {s}[{i}]) <= {tols[r * n + i]}"
+        for r, s in enumerate(("sq", "sv", "sa"))
+        for i in range(n)
+    ]
+    lines = [
+        "def _track(ql, vl, al, sp, tol, ref):",
+        "    sq, sv, sa = sp",
+        "    if not (ql == sq and vl == sv and al == sa):",
+        *(f"        {', '.join(names[r])}, = {x}" for r, x in enumerate(("ql", "vl", "al"))),
+        f"        {', '.join(tols)}, = tol",
+        f"        if not ({' and '.join(near)}):",
+        "            return 0",
+    ]
+    if joints:
+        now = [f"abs(sq[{i}] - ref[{i}]) > {d!r}" for i, d in joints]
+        nxt = [f"abs(sq[{i}] + sv[{i}] * {dt_s!r} - ref[{i}]) > {d!r}" for i, d in joints]
+        lines += [
+            f"    if {' or '.join(now)}:",
+            "        return 2",
+            f"    if {' or '.join(nxt)}:",
+            "        return 3",
+        ]
+    lines.append("    return 1")
+    return cast(Callable[..., int], _compiled("_track", lines))
+
+
+def _region_test(joints: Sequence[tuple[int, float]]) -> Callable[..., bool]:
+    """``leaves(q, ref)`` for lists (n,): some joint of ``joints`` (index, refresh distance)
+    has ``|q − ref| > distance`` (straight-line, the distances as literals)."""
+    now = [f"abs(q[{i}] - ref[{i}]) > {d!r}" for i, d in joints] or ["False"]
+    return cast(
+        Callable[..., bool],
+        _compiled("_leaves", ["def _leaves(q, ref):", f"    return {' or '.join(now)}"]),
+    )
+
+
+def _compiled(name: str, lines: list[str]) -> Callable[..., object]:
+    namespace: dict[str, object] = {}
+    exec(compile("\n".join(lines), f"<online {name}>", "exec"), namespace)
+    fn = namespace[name]
+    assert callable(fn)  # our own generated code, not user input
+    return fn
+
+
 class OnlineMotion:
     """Jerk-limited, motor-aware online motion for a control loop (ruckig underneath).
 
@@ -349,7 +409,8 @@ class OnlineMotion:
         self._tol_q: list[float] = (resync_counts * count).tolist()
         self._resync_fraction = float(resync_fraction)
         self._tol: list[float] = []  # (3n,): position, velocity, acceleration tolerances
-        self._range3n = range(3 * n)
+        self._track = _follow_test(n, self._refresh_joints, self.dt_s)
+        self._leaves = _region_test(self._refresh_joints)
         self._ruckig = Ruckig(n, self.dt_s)
         self._inp = InputParameter(n)
         self._out = OutputParameter(n)
@@ -369,9 +430,9 @@ class OnlineMotion:
         self._lim_lists: tuple[list[float], ...] = ()
         self._q_ref: list[float] = []
         self._target: tuple[list[float], list[float], list[float]] | None = None
-        # The last set point (position, velocity, acceleration lists) and its plan's duration.
-        self._set_point: list[float] | None = None  # (3n,): position, velocity, acceleration
-        self._set_q: list[float] = []  # (n,): the position part
+        # The last set point (position, velocity, acceleration lists, each (n,)) and its plan's
+        # duration.
+        self._sp: tuple[list[float], list[float], list[float]] | None = None
         self._duration_s = 0.0
         self.recoveries = 0
         self.resyncs = 0
@@ -690,22 +751,32 @@ class OnlineMotion:
             self._set_target((qt, vt, at))
         inp = self._inp
         out = self._out
-        sp = self._set_point
-        follow = False
-        if sp is not None:
-            cur = ql + vl + al
-            follow = cur == sp  # exact feedback
-            if not follow and len(cur) == 3 * n:
-                # Within the tracking tolerance of the last set point (a NaN fails the test).
-                follow = True
-                tol = self._tol
-                for i in self._range3n:
-                    if not abs(cur[i] - sp[i]) <= tol[i]:
-                        follow = False
-                        break
+        sp = self._sp
+        where = 0  # re-plan from the state given
+        if sp is not None and self._lim_lists:
+            # Exact feedback, or within the tracking tolerance of the last set point: follow
+            # the plan (and where its set point is against the limits' region); a list of
+            # another length raises ValueError: not followed (checked below).
+            try:
+                where = self._track(ql, vl, al, sp, self._tol, self._q_ref)
+            except ValueError:
+                where = 0
+        follow = where != 0
+        pending = self._pending
         if follow:
+            assert sp is not None  # follow
             out.pass_to_input(inp)
-            ql = self._set_q
+            ql = sp[0]
+            if pending is None and where != 1:
+                # Will the next set point (≈ q + q̇·T) leave the region? Derive the limits
+                # here (at the set point, the centre of their region) and apply them at the
+                # next step: the same switch as deriving them there, in two halves.
+                if where == 2:
+                    self._refresh_limits(ql)
+                else:
+                    self.refreshes += 1
+                    lists, tols = self._limit_rows(ql)
+                    self._pending = (lists, ql, tols)
         else:
             if len(ql) != n or len(vl) != n or len(al) != n:
                 raise InputError(f"q, qd and qdd must have {n} values each")
@@ -715,36 +786,14 @@ class OnlineMotion:
             inp.current_position = ql
             inp.current_velocity = vl
             inp.current_acceleration = al
-        pending = self._pending
-        if pending is not None:
-            # derived at the last step, where the plan was about to leave the region of the
-            # limits in use: applied now (ruckig re-plans), so no step does both
-            self._pending = None
-            self._apply_lists(*pending)
-        if not self._lim_lists:
-            self._refresh_limits(ql)
-        else:
-            ref = self._q_ref
-            for i, dist in self._refresh_joints:
-                d = ql[i] - ref[i]
-                if d > dist or -d > dist:
-                    self._refresh_limits(ql)
-                    break
-            else:
-                if follow and pending is None:
-                    # Will the next set point (≈ q + q̇·T) leave the region? Derive the limits
-                    # here (at the set point, the centre of their region) and apply them at
-                    # the next step: the same switch as deriving them there, in two halves.
-                    sp = self._set_point
-                    assert sp is not None  # follow
-                    dt = self.dt_s
-                    for i, dist in self._refresh_joints:
-                        d = ql[i] + sp[n + i] * dt - ref[i]
-                        if d > dist or -d > dist:
-                            self.refreshes += 1
-                            lists, tols = self._limit_rows(ql)
-                            self._pending = (lists, ql, tols)
-                            break
+        if pending is not None or not follow:
+            if pending is not None:
+                # derived at the last step, where the plan was about to leave the region of
+                # the limits in use: applied now (ruckig re-plans), so no step does both
+                self._pending = None
+                self._apply_lists(*pending)
+            if not self._lim_lists or self._leaves(ql, self._q_ref):
+                self._refresh_limits(ql)
         try:
             res = self._ruckig.update(inp, out)
         except RuckigError:
@@ -753,8 +802,7 @@ class OnlineMotion:
         if res != _WORKING and res != _FINISHED:  # an error (no enum .value: faster)
             res, recovery = self._recover(ql, vl, al)
         pos, vel, acc = out.new_position, out.new_velocity, out.new_acceleration
-        self._set_point = pos + vel + acc
-        self._set_q = pos
+        self._sp = (pos, vel, acc)
         if out.new_calculation:
             self._duration_s = out.trajectory.duration
         if res == _FINISHED:
@@ -817,12 +865,9 @@ class OnlineMotion:
             r = attempt()
             if r is not None:
                 return r, "previous_limits"
-            sp = self._set_point
+            sp = self._sp
             if sp is not None:
-                n = self.dof
-                inp.current_position = sp[:n]
-                inp.current_velocity = sp[n : 2 * n]
-                inp.current_acceleration = sp[2 * n :]
+                inp.current_position, inp.current_velocity, inp.current_acceleration = sp
                 r = attempt()
                 if r is not None:
                     return r, "previous_plan"
