@@ -85,6 +85,7 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 _AT_REST = 0.0  # the default target velocity/acceleration, recognised by identity (fast)
 _WORKING, _FINISHED = Result.Working, Result.Finished
+_ND, _ARRAY = np.ndarray, np.array  # module-level names: the 1 kHz step looks them up each call
 
 
 @dataclass(frozen=True)
@@ -734,14 +735,13 @@ class OnlineMotion:
             InfeasibleError: the motors cannot move the load at all (see :meth:`limits_at`).
         """
         n = self.dof
-        nd = np.ndarray
         # The common case inline (1-D float arrays); _as_floats converts and checks the rest.
-        ql = q.tolist() if type(q) is nd and q.ndim == 1 else _as_floats(q, n, "q")
-        vl = qd.tolist() if type(qd) is nd and qd.ndim == 1 else _as_floats(qd, n, "qd")
-        al = qdd.tolist() if type(qdd) is nd and qdd.ndim == 1 else _as_floats(qdd, n, "qdd")
+        ql = q.tolist() if type(q) is _ND and q.ndim == 1 else _as_floats(q, n, "q")
+        vl = qd.tolist() if type(qd) is _ND and qd.ndim == 1 else _as_floats(qd, n, "qd")
+        al = qdd.tolist() if type(qdd) is _ND and qdd.ndim == 1 else _as_floats(qdd, n, "qdd")
         qt = (
             q_target.tolist()
-            if type(q_target) is nd and q_target.ndim == 1
+            if type(q_target) is _ND and q_target.ndim == 1
             else _as_floats(q_target, n, "q_target")
         )
         vt = self._zeros if qd_target is _AT_REST else self._as_target(qd_target, "qd_target")
@@ -807,13 +807,13 @@ class OnlineMotion:
             self._duration_s = out.trajectory.duration
         if res == _FINISHED:
             return OnlineOutput(
-                np.array(pos), np.array(vel), np.array(acc), 0.0, True, not follow, recovery
+                _ARRAY(pos), _ARRAY(vel), _ARRAY(acc), 0.0, True, not follow, recovery
             )
         left = self._duration_s - out.time
         return OnlineOutput(
-            np.array(pos),
-            np.array(vel),
-            np.array(acc),
+            _ARRAY(pos),
+            _ARRAY(vel),
+            _ARRAY(acc),
             left if left > 0.0 else 0.0,
             False,
             not follow,
