@@ -15,17 +15,28 @@ of interleaved rounds in this process:
   re-planning from each (what a loop that calls ruckig directly with its measurements does), and
   the continuing raw call (ruckig sampling its plan, the floor of any wrapper).
 
-Usage: ``python benchmarks/online.py [--rounds 5] [--moves 6]``.
+With ``--against REV`` (a git revision), the measured-feedback loop also runs, interleaved in
+each round, on ``OnlineMotion`` as it was at REV (its ``online.py``, loaded from git beside the
+current one): same seeds, so the same states when the set points agree, which is printed (the
+largest difference between the two runs' states).
+
+Usage: ``python benchmarks/online.py [--rounds 5] [--moves 6] [--against REV]``.
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import gc
+import importlib.util
 import os
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 from ruckig import InputParameter, OutputParameter, Ruckig
@@ -48,10 +59,20 @@ class Run:
     qd: list[np.ndarray]
     qdd: list[np.ndarray]
     goal: list[np.ndarray]
+    # What each step did (one of CATEGORIES), classified after the timed call from the output
+    # and the public counters.
+    kind: list[str] = field(default_factory=list)
     resyncs: int = 0
     recoveries: int = 0
     refreshes: int = 0
     steps: int = 0
+    gc_collections: int = 0  # collections (any generation) during the run
+
+
+# The steps of a run, by what they did: following the plan (the common case), re-planning
+# from the measured state, deriving the next region's limits, applying them (ruckig
+# re-plans), and the first step of a move (new target, limits, plan).
+CATEGORIES = ("follow", "re-plan", "derive limits", "apply limits", "first of a move")
 
 
 def _moves(arm: ArmModel, count: int, seed: int) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -61,21 +82,53 @@ def _moves(arm: ArmModel, count: int, seed: int) -> list[tuple[np.ndarray, np.nd
     return [(rng.uniform(lo, hi), rng.uniform(lo, hi)) for _ in range(count)]
 
 
+def online_at(rev: str) -> type[OnlineMotion]:
+    """``OnlineMotion`` as it was at git revision ``rev``, imported beside the current one (its
+    ``online_kernel.py`` too when that differs)."""
+    root = Path(__file__).resolve().parent.parent
+
+    def show(path: str) -> str:
+        return subprocess.run(
+            ["git", "show", f"{rev}:{path}"], cwd=root, check=True, capture_output=True, text=True
+        ).stdout
+
+    src = show("planner/trajectory/online.py")
+    kernel = show("planner/trajectory/online_kernel.py")
+    tmp = Path(tempfile.mkdtemp(prefix="online_at_"))
+    if kernel != (root / "planner/trajectory/online_kernel.py").read_text():
+        (tmp / "_online_kernel_at_rev.py").write_text(kernel)
+        sys.path.insert(0, str(tmp))
+        src = src.replace(
+            "from planner.trajectory import online_kernel as ok_",
+            "import _online_kernel_at_rev as ok_",
+        )
+    (tmp / "_online_at_rev.py").write_text(src)
+    spec = importlib.util.spec_from_file_location("_online_at_rev", tmp / "_online_at_rev.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["_online_at_rev"] = module  # dataclasses look their module up
+    spec.loader.exec_module(module)
+    cls: type[OnlineMotion] = module.OnlineMotion
+    return cls
+
+
 def run_loop(
     arm: ArmModel,
     moves: list[tuple[np.ndarray, np.ndarray]],
     feedback: str,
     seed: int,
     max_steps: int = 20_000,
+    motion: type[OnlineMotion] = OnlineMotion,
     **kw: float,
 ) -> Run:
     """Every move to its target (at most ``max_steps`` steps each); ``feedback`` is "measured"
-    or "exact"."""
-    om = OnlineMotion(arm, **kw)
+    or "exact"; ``motion`` the class to run (the current one, or :func:`online_at`'s)."""
+    om = motion(arm, **kw)
     count = 2.0 * np.pi / (ActuatorSet(arm).counts_per_rev * ActuatorSet(arm).n)
     rng = np.random.default_rng(seed)
     run = Run([], [], [], [], [])
     clock = time.perf_counter
+    gc0 = sum(st["collections"] for st in gc.get_stats())
     for q0, goal in moves:
         lim = om.limits_at(q0)
         v_span = np.maximum(lim.v_max, -lim.v_min)
@@ -83,7 +136,8 @@ def run_loop(
         q = q0.copy()
         qd = rng.uniform(0.3 * lim.v_min, 0.3 * lim.v_max)
         qdd = np.zeros(arm.dof)
-        for _ in range(max_steps):
+        derived = False
+        for k in range(max_steps):
             if feedback == "measured":
                 kick = rng.random() < 0.002
                 q_m = np.round((q + rng.normal(0.0, count) + kick * 20 * count) / count) * count
@@ -92,9 +146,22 @@ def run_loop(
                 qdd_m = qdd + rng.normal(0.0, 0.005 * a_span)
             else:
                 q_m, qd_m, qdd_m = q, qd, qdd
+            refreshes = om.refreshes
             t0 = clock()
             o = om.step(q_m, qd_m, qdd_m, goal)
             run.times_us.append(1e6 * (clock() - t0))
+            if k == 0:
+                kind = "first of a move"
+            elif o.resynced:
+                kind = "re-plan"
+            elif derived:  # limits derived at the last step are applied at this one
+                kind = "apply limits"
+            elif om.refreshes != refreshes:
+                kind = "derive limits"
+            else:
+                kind = "follow"
+            derived = kind == "derive limits"
+            run.kind.append(kind)
             run.q.append(q_m)
             run.qd.append(qd_m)
             run.qdd.append(qdd_m)
@@ -104,6 +171,7 @@ def run_loop(
             if o.finished:
                 break
     run.resyncs, run.recoveries, run.refreshes = om.resyncs, om.recoveries, om.refreshes
+    run.gc_collections = sum(st["collections"] for st in gc.get_stats()) - gc0
     return run
 
 
@@ -142,13 +210,32 @@ def _p(xs: list[float], q: float) -> float:
     return float(np.percentile(xs, q))
 
 
-def bench_arm(name: str, rounds: int, n_moves: int) -> None:
+def _state_gap(a: Run, b: Run) -> float:
+    """Largest difference between two runs' states (inf when they took different numbers of
+    steps)."""
+    if a.steps != b.steps:
+        return float("inf")
+    return max(
+        float(np.max(np.abs(np.asarray(x) - np.asarray(y))))
+        for x, y in ((a.q, b.q), (a.qd, b.qd), (a.qdd, b.qdd))
+    )
+
+
+def bench_arm(
+    name: str, rounds: int, n_moves: int, before: tuple[str, type[OnlineMotion]] | None = None
+) -> None:
     arm = load_arm(name)
     moves = _moves(arm, n_moves, 7)
     rows: dict[str, list[tuple[float, float]]] = {}
     info: dict[str, Run] = {}
+    gap = 0.0
     for r in range(rounds):  # interleaved: every configuration once per round
-        runs = {
+        runs: dict[str, Run] = {}
+        if before is not None:
+            runs[f"measured feedback, code at {before[0]}"] = run_loop(
+                arm, moves, "measured", r, motion=before[1]
+            )
+        runs |= {
             "measured feedback": run_loop(arm, moves, "measured", r),
             "exact feedback": run_loop(arm, moves, "exact", r),
             "measured, re-plan every step": run_loop(
@@ -156,6 +243,13 @@ def bench_arm(name: str, rounds: int, n_moves: int) -> None:
             ),
         }
         replan, cont = raw_ruckig_us(arm, runs["measured feedback"])
+        if before is not None:
+            gap = max(
+                gap,
+                _state_gap(
+                    runs[f"measured feedback, code at {before[0]}"], runs["measured feedback"]
+                ),
+            )
         for k, run in runs.items():
             rows.setdefault(k, []).append((statistics.median(run.times_us), _p(run.times_us, 99)))
             info[k] = run
@@ -166,6 +260,11 @@ def bench_arm(name: str, rounds: int, n_moves: int) -> None:
             (statistics.median(cont), _p(cont, 99))
         )
     print(f"\n== {name}: {n_moves} moves, {rounds} interleaved rounds ==")
+    if before is not None:
+        print(
+            f"  states of the measured loop, code at {before[0]} against the current code: "
+            f"largest difference {gap:.3g}"
+        )
     base = statistics.median(m for m, _ in rows["raw ruckig, re-planning from each state"])
     for k, vals in rows.items():
         med = statistics.median(m for m, _ in vals)
@@ -183,16 +282,37 @@ def bench_arm(name: str, rounds: int, n_moves: int) -> None:
             f"  {k:42s} median {med:5.2f} µs, p99 {p99:6.2f} µs, "
             f"{med / base:4.2f}× raw re-planning{target}{extra}"
         )
+    run = info["measured feedback"]
+    times = np.asarray(run.times_us)
+    kinds = np.asarray(run.kind)
+    p99_all = _p(run.times_us, 99)
+    print(
+        f"  measured feedback, last round, by step kind (GC ran {run.gc_collections}× in the "
+        f"run; steps above the p99 {p99_all:.1f} µs: {int(np.sum(times > p99_all))}):"
+    )
+    for kind in CATEGORIES:
+        t = times[kinds == kind]
+        if t.size:
+            print(
+                f"    {kind:16s} {100 * t.size / times.size:6.2f} % of steps, median "
+                f"{np.median(t):6.2f} µs, p90 {np.percentile(t, 90):6.1f} µs, above the p99 "
+                f"{int(np.sum(t > p99_all))}"
+            )
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--moves", type=int, default=6)
+    ap.add_argument(
+        "--against", metavar="REV", help="also time OnlineMotion as it was at this git revision"
+    )
     args = ap.parse_args()
+    before = (args.against, online_at(args.against)) if args.against else None
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
     for name in ("trailer_arm", "auger_arm"):
-        bench_arm(name, args.rounds, args.moves)
+        bench_arm(name, args.rounds, args.moves, before)
+    print(f"load average {os.getloadavg()[0]:.1f} at the end")
 
 
 if __name__ == "__main__":
