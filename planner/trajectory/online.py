@@ -744,16 +744,21 @@ class OnlineMotion:
             if type(q_target) is _ND and q_target.ndim == 1
             else _as_floats(q_target, n, "q_target")
         )
-        vt = self._zeros if qd_target is _AT_REST else self._as_target(qd_target, "qd_target")
-        at = self._zeros if qdd_target is _AT_REST else self._as_target(qdd_target, "qdd_target")
-        tgt = self._target
-        if tgt is None or qt != tgt[0] or vt != tgt[1] or at != tgt[2]:
-            self._set_target((qt, vt, at))
+        if qd_target is _AT_REST and qdd_target is _AT_REST:
+            vt = at = self._zeros
+        else:
+            vt = self._zeros if qd_target is _AT_REST else self._as_target(qd_target, "qd_target")
+            at = (
+                self._zeros if qdd_target is _AT_REST else self._as_target(qdd_target, "qdd_target")
+            )
+        target = (qt, vt, at)
+        if target != self._target:  # (None before the first step)
+            self._set_target(target)
         inp = self._inp
         out = self._out
         sp = self._sp
         where = 0  # re-plan from the state given
-        if sp is not None and self._lim_lists:
+        if sp is not None:  # (then limits are in use)
             # Exact feedback, or within the tracking tolerance of the last set point: follow
             # the plan (and where its set point is against the limits' region); a list of
             # another length raises ValueError: not followed (checked below).
