@@ -105,3 +105,38 @@ def test_a_state_of_another_length_is_a_value_error() -> None:
         track([0.0] * 4, [0.0] * 3, [0.0] * 3, sp, [1.0] * 9, [0.0] * 3)
     with pytest.raises(ValueError):
         track([0.0] * 3, [0.0] * 2, [0.0] * 3, sp, [1.0] * 9, [0.0] * 3)
+
+
+def test_states_of_other_shapes_are_flattened_or_refused_as_before() -> None:
+    """An (n, 1) or (1, n) array or a list is taken as its n values (the same set points as 1-D
+    arrays), an array of another size or a 0-d one is an InputError, on the first step and
+    later."""
+    from planner.errors import InputError
+    from planner.machines.loader import load_arm
+    from planner.trajectory.online import OnlineMotion
+
+    arm = load_arm("trailer_arm")
+    flat, shaped = OnlineMotion(arm), OnlineMotion(arm)
+    lo = np.maximum([j.lower.v for j in arm.joints], -6.0)
+    hi = np.minimum([j.upper.v for j in arm.joints], 6.0)
+    q, goal = lo + 0.3 * (hi - lo), lo + 0.7 * (hi - lo)
+    z = np.zeros(arm.dof)
+    a = flat.step(q, z, z, goal)
+    b = shaped.step(q[:, None], z[None, :], z.tolist(), goal[:, None])  # type: ignore[arg-type]
+    rng = np.random.default_rng(5)
+    for k in range(300):
+        noise = rng.normal(0.0, 1e-5, (3, arm.dof)) * (k % 3 != 0)
+        a = flat.step(a.q + noise[0], a.qd + noise[1], a.qdd + noise[2], goal)
+        b = shaped.step(
+            (b.q + noise[0])[:, None],
+            list(b.qd + noise[1]),  # type: ignore[arg-type]
+            (b.qdd + noise[2])[None, :],
+            goal[None, :],
+        )
+        assert np.array_equal(a.q, b.q) and np.array_equal(a.qd, b.qd)
+        assert a.resynced == b.resynced
+    for bad in (np.zeros(arm.dof + 1), np.zeros((2, arm.dof)), np.array(0.0)):
+        with pytest.raises(InputError):
+            shaped.step(bad, b.qd, b.qdd, goal)
+        with pytest.raises(InputError):
+            OnlineMotion(arm).step(bad, z, z, goal)

@@ -304,6 +304,11 @@ def _compiled(name: str, lines: list[str]) -> Callable[..., object]:
     return fn
 
 
+def _is_flat(x: object) -> bool:
+    """Not an array of another dimension than 1 (whose ``tolist`` is not a list of numbers)."""
+    return type(x) is not _ND or x.ndim == 1
+
+
 class OnlineMotion:
     """Jerk-limited, motor-aware online motion for a control loop (ruckig underneath).
 
@@ -735,15 +740,13 @@ class OnlineMotion:
             InfeasibleError: the motors cannot move the load at all (see :meth:`limits_at`).
         """
         n = self.dof
-        # The common case inline (1-D float arrays); _as_floats converts and checks the rest.
-        ql = q.tolist() if type(q) is _ND and q.ndim == 1 else _as_floats(q, n, "q")
-        vl = qd.tolist() if type(qd) is _ND and qd.ndim == 1 else _as_floats(qd, n, "qd")
-        al = qdd.tolist() if type(qdd) is _ND and qdd.ndim == 1 else _as_floats(qdd, n, "qdd")
-        qt = (
-            q_target.tolist()
-            if type(q_target) is _ND and q_target.ndim == 1
-            else _as_floats(q_target, n, "q_target")
-        )
+        # The common case inline: arrays, taken as 1-D (a list of lists otherwise, which the
+        # target comparison and the tracking test reject, and the slow paths below convert
+        # with _as_floats, the checks included).
+        ql = q.tolist() if type(q) is _ND else _as_floats(q, n, "q")
+        vl = qd.tolist() if type(qd) is _ND else _as_floats(qd, n, "qd")
+        al = qdd.tolist() if type(qdd) is _ND else _as_floats(qdd, n, "qdd")
+        qt = q_target.tolist() if type(q_target) is _ND else _as_floats(q_target, n, "q_target")
         if qd_target is _AT_REST and qdd_target is _AT_REST:
             vt = at = self._zeros
         else:
@@ -753,19 +756,27 @@ class OnlineMotion:
             )
         target = (qt, vt, at)
         if target != self._target:  # (None before the first step)
-            self._set_target(target)
+            target = (_as_floats(q_target, n, "q_target"), vt, at)
+            if target != self._target:
+                self._set_target(target)
         inp = self._inp
         out = self._out
         sp = self._sp
         where = 0  # re-plan from the state given
         if sp is not None:  # (then limits are in use)
             # Exact feedback, or within the tracking tolerance of the last set point: follow
-            # the plan (and where its set point is against the limits' region); a list of
-            # another length raises ValueError: not followed (checked below).
+            # the plan (and where its set point is against the limits' region). A state not
+            # of n numbers raises ValueError or TypeError there: converted and checked, and
+            # tested again.
             try:
                 where = self._track(ql, vl, al, sp, self._tol, self._q_ref)
-            except ValueError:
-                where = 0
+            except (ValueError, TypeError):
+                ql, vl, al = (
+                    _as_floats(q, n, "q"),
+                    _as_floats(qd, n, "qd"),
+                    _as_floats(qdd, n, "qdd"),
+                )
+                where = self._track(ql, vl, al, sp, self._tol, self._q_ref)
         follow = where != 0
         pending = self._pending
         if follow:
@@ -783,6 +794,12 @@ class OnlineMotion:
                     lists, tols = self._limit_rows(ql)
                     self._pending = (lists, ql, tols)
         else:
+            if not (_is_flat(q) and _is_flat(qd) and _is_flat(qdd)):
+                ql, vl, al = (
+                    _as_floats(q, n, "q"),
+                    _as_floats(qd, n, "qd"),
+                    _as_floats(qdd, n, "qdd"),
+                )
             if len(ql) != n or len(vl) != n or len(al) != n:
                 raise InputError(f"q, qd and qdd must have {n} values each")
             if not math.isfinite(sum(ql) + sum(vl) + sum(al)):
