@@ -180,3 +180,25 @@ def test_limits_in_use_are_always_those_of_the_region_the_arm_is_in(name: str) -
         steps += 1
     assert o.finished
     assert om.refreshes > 0 or name == "auger_arm"  # (the auger's limits hardly vary)
+
+
+@pytest.mark.parametrize("name", ARMS)
+def test_hostile_finite_states_never_raise(name: str) -> None:
+    """Finite states far outside every limit (up to 1e308, several at once, so that sums
+    overflow) are re-planned from or recovered, never an error, and the set points stay
+    finite (ruckig 0.19 reports some of these with result codes its Python enum lacks)."""
+    arm = load_arm(name)
+    om = OnlineMotion(arm)
+    rng = np.random.default_rng(11)
+    lo, hi = _box(arm)
+    goal = lo + 0.6 * (hi - lo)
+    z = np.zeros(arm.dof)
+    o = om.step(lo + 0.4 * (hi - lo), z, z, goal)
+    for _ in range(1500):
+        state = np.array([o.q, o.qd, o.qdd])
+        hits = rng.integers(1, 4)
+        rows, cols = rng.integers(0, 3, hits), rng.integers(0, arm.dof, hits)
+        state[rows, cols] = rng.choice([-1.0, 1.0], hits) * 10.0 ** rng.uniform(-3, 308, hits)
+        o = om.step(state[0], state[1], state[2], goal)
+        assert np.all(np.isfinite(o.q)) and np.all(np.isfinite(o.qd))
+    assert om.recoveries > 0

@@ -86,6 +86,10 @@ FloatArray = NDArray[np.float64]
 _AT_REST = 0.0  # the default target velocity/acceleration, recognised by identity (fast)
 _WORKING, _FINISHED = Result.Working, Result.Finished
 _ND, _ARRAY = np.ndarray, np.array  # module-level names: the 1 kHz step looks them up each call
+# What Ruckig.update raises when it cannot plan: RuckigError, or ValueError for the result
+# codes the binding's Result enum lacks (ruckig 0.19: -101 ErrorTrajectoryDuration, -104
+# ErrorZeroLimits; e.g. a finite state of 1e300), which it cannot convert.
+_RUCKIG_FAILED = (RuckigError, ValueError)
 
 
 @dataclass(frozen=True)
@@ -802,7 +806,9 @@ class OnlineMotion:
                 )
             if len(ql) != n or len(vl) != n or len(al) != n:
                 raise InputError(f"q, qd and qdd must have {n} values each")
-            if not math.isfinite(sum(ql) + sum(vl) + sum(al)):
+            if not math.isfinite(sum(ql) + sum(vl) + sum(al)) and not all(
+                map(math.isfinite, ql + vl + al)  # (finite values whose sum overflows)
+            ):
                 raise InputError(f"the state must be finite, got q={ql}, qd={vl}, qdd={al}")
             self.resyncs += 1
             inp.current_position = ql
@@ -818,7 +824,7 @@ class OnlineMotion:
                 self._refresh_limits(ql)
         try:
             res = self._ruckig.update(inp, out)
-        except RuckigError:
+        except _RUCKIG_FAILED:
             res = Result.Error
         recovery = ""
         if res != _WORKING and res != _FINISHED:  # an error (no enum .value: faster)
@@ -862,7 +868,7 @@ class OnlineMotion:
         def attempt() -> Result | None:
             try:
                 r = rk.update(inp, out)
-            except RuckigError:
+            except _RUCKIG_FAILED:
                 return None
             return r if r in (Result.Working, Result.Finished) else None
 
