@@ -26,10 +26,12 @@ Usage: ``python benchmarks/online.py [--rounds 5] [--moves 6] [--against REV]``.
 from __future__ import annotations
 
 import argparse
+import atexit
 import contextlib
 import gc
 import importlib.util
 import os
+import shutil
 import statistics
 import subprocess
 import sys
@@ -95,6 +97,7 @@ def online_at(rev: str) -> type[OnlineMotion]:
     src = show("planner/trajectory/online.py")
     kernel = show("planner/trajectory/online_kernel.py")
     tmp = Path(tempfile.mkdtemp(prefix="online_at_"))
+    atexit.register(shutil.rmtree, tmp, True)  # our own copies, removed at exit
     if kernel != (root / "planner/trajectory/online_kernel.py").read_text():
         (tmp / "_online_kernel_at_rev.py").write_text(kernel)
         sys.path.insert(0, str(tmp))
@@ -156,7 +159,7 @@ def run_loop(
                 kind = "re-plan"
             elif derived:  # limits derived at the last step are applied at this one
                 kind = "apply limits"
-            elif om.refreshes != refreshes:
+            elif om.refreshes != refreshes:  # (a rare refresh applied at once counts here)
                 kind = "derive limits"
             else:
                 kind = "follow"
