@@ -21,7 +21,7 @@ from planner.errors import Violation
 from planner.mission.poses import StopSearch
 from planner.mission.prepare import Pose, Prepared
 from planner.mission.scheduler import TravelEstimator
-from planner.routing import LocalPose, SiteContext, plan_route, speed_limits
+from planner.routing import LocalPose, SiteContext, plan_route, site_roadmap, speed_limits
 from planner.routing.curves import dubins, reeds_shepp, sample_segments
 from planner.routing.ompl_planner import OmplCarPlanner
 from planner.routing.speed import speed_profile
@@ -283,14 +283,24 @@ def routable_stops(prep: Prepared, ctx: SiteContext) -> list[StopSearch]:
 
 
 def default_router(prep: Prepared, ctx: SiteContext) -> Router:
-    """``planner.routing.plan_route`` over ``ctx`` with the mission's settings, and the retry
-    policy below."""
+    """``planner.routing.plan_route`` over ``ctx`` with the mission's settings on the site's
+    roadmap (built here, once, so that forked workers inherit it), and the retry policy below."""
     m = prep.mission
     budget = m.planning.route_time_budget_s  # None: no wall-clock cap
+    towing = m.mode == "trailer_ablation"
+    roadmap = site_roadmap(
+        ctx,
+        prep.vehicle,
+        towing=towing,
+        comms=m.comms.kind,
+        payload_kg=m.machines.vehicle_payload_kg,
+        margin_m=m.safety.obstacle_margin_m,
+    )
 
     def route(p: Prepared, a: Pose, b: Pose) -> Route:
-        # A leg that finds no route, or whose tracking simulation fails, is planned again with
-        # another seed and twice the search (twice at most): RRT* is randomised, and a second
+        # First the roadmap shared by all legs (RRT* when its graph joins no path). A leg that
+        # finds no route, or whose tracking simulation fails, is planned again by RRT* with
+        # another seed and twice the search (twice at most): RRT* is randomised, and another
         # draw often finds a path that a pure-pursuit tracker follows better. The first route
         # that is feasible and verified wins; else the first feasible one; else the last.
         tries = []
@@ -300,7 +310,7 @@ def default_router(prep: Prepared, ctx: SiteContext) -> Router:
                 LocalPose(*a),
                 LocalPose(*b),
                 p.vehicle,
-                towing=m.mode == "trailer_ablation",
+                towing=towing,
                 comms=m.comms.kind,
                 payload_kg=m.machines.vehicle_payload_kg,
                 margin_m=m.safety.obstacle_margin_m,
@@ -309,6 +319,7 @@ def default_router(prep: Prepared, ctx: SiteContext) -> Router:
                 max_iterations=m.planning.route_max_iterations * 2**attempt,
                 seed=m.planning.seed + 1 + 1000 * attempt,
                 simulate=m.planning.verify,
+                roadmap=roadmap if attempt == 0 else None,
             )
             tries.append(res)
             if res.feasible and (res.verified or not m.planning.verify):

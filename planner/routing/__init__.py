@@ -17,6 +17,7 @@ from planner.lazy import lazy_attributes
 
 if TYPE_CHECKING:
     from planner.routing.curves import CurvePath, dubins, reeds_shepp
+    from planner.routing.roadmap import Roadmap
     from planner.routing.route import (
         Comms,
         GeoPose,
@@ -26,6 +27,7 @@ if TYPE_CHECKING:
         Violation,
         plan_route,
         prepare_site,
+        site_roadmap,
     )
     from planner.routing.site import Site, SiteError, load_site, site_from_geojson
     from planner.routing.speed import calibrate_drivetrain, speed_limits, steady_speed_m_per_s
@@ -43,6 +45,8 @@ _WHERE = {
     "Violation": "route",
     "plan_route": "route",
     "prepare_site": "route",
+    "site_roadmap": "route",
+    "Roadmap": "roadmap",
     "Site": "site",
     "SiteError": "site",
     "load_site": "site",
@@ -65,6 +69,7 @@ __all__ = [
     "CurvePath",
     "GeoPose",
     "LocalPose",
+    "Roadmap",
     "RouteResult",
     "Site",
     "SiteContext",
@@ -81,6 +86,7 @@ __all__ = [
     "prepare_site",
     "reeds_shepp",
     "site_from_geojson",
+    "site_roadmap",
     "speed_limits",
     "steady_speed_m_per_s",
 ]

@@ -38,8 +38,15 @@ from planner.routing.ompl_planner import (
     Pose,
     footprint_for,
 )
+from planner.routing.roadmap import Roadmap
 from planner.routing.site import Site
-from planner.routing.speed import SpeedProfile, ramped_curvature, speed_limits, speed_profile
+from planner.routing.speed import (
+    SpeedLimits,
+    SpeedProfile,
+    ramped_curvature,
+    speed_limits,
+    speed_profile,
+)
 from planner.routing.terrain import Terrain, flat_terrain, load_terrain
 from planner.routing.vehicle_sim import (
     SimTrace,
@@ -58,6 +65,7 @@ __all__ = [
     "Violation",
     "plan_route",
     "prepare_site",
+    "site_roadmap",
     "write_leg_csv",
 ]
 
@@ -271,7 +279,7 @@ class RouteResult:
             "first_solution_s": self.first_solution_s,
             "iterations": self.iterations,
             "stopped_by": self.stopped_by,
-            "deterministic": self.stopped_by in ("iterations", "direct"),
+            "deterministic": self.stopped_by in ("iterations", "direct", "roadmap"),
             "seed": self.seed,
             "towing": self.towing,
             "comms": self.comms,
@@ -323,6 +331,68 @@ def _to_local(ctx: SiteContext, pose: GeoPose | LocalPose) -> tuple[LocalPose, G
     return pose, GeoPose(float(lon), float(lat), hdg)
 
 
+def _leg_planner(
+    ctx: SiteContext,
+    vehicle: VehicleModel,
+    towing: bool,
+    comms: Comms,
+    payload_kg: float,
+    margin_m: float,
+    tracking_allowance_m: float,
+) -> tuple[OmplCarPlanner, SpeedLimits]:
+    """The planner of a leg on ``ctx`` with these settings (checked: :func:`plan_route`)."""
+    if margin_m < 0 or tracking_allowance_m < 0 or payload_kg < 0:
+        raise InputError("margin_m, tracking_allowance_m and payload_kg must be ≥ 0")
+    if payload_kg > vehicle.mass.payload_capacity_kg.v + 1e-9:
+        raise InputError(
+            f"payload {payload_kg:.1f} kg exceeds the vehicle's capacity "
+            f"{vehicle.mass.payload_capacity_kg.v:.1f} kg"
+        )
+    station = ctx.site.station_xy_m
+    if comms == "none":
+        station, comms_range = None, math.inf
+    elif comms in ("radio", "tether"):
+        if station is None:
+            raise InputError(
+                f"comms {comms!r} needs the site's 'base' feature (the operator station)",
+                "add a base polygon to the map, or use comms='none'",
+            )
+        comms_range = (
+            vehicle.comms.radio_range_m.v if comms == "radio" else vehicle.comms.tether_length_m.v
+        )
+    else:
+        raise InputError(f"comms {comms!r}", "use 'radio', 'tether' or 'none'")
+    lim = speed_limits(vehicle, payload_kg, towing, tracking_allowance_m)
+    planner = OmplCarPlanner(
+        ctx.site, ctx.terrain, vehicle, lim, towing, ctx.clearance, margin_m, station, comms_range
+    )
+    return planner, lim
+
+
+def site_roadmap(
+    ctx: SiteContext,
+    vehicle: VehicleModel,
+    *,
+    towing: bool = False,
+    comms: Comms = "radio",
+    payload_kg: float = 0.0,
+    margin_m: float = 0.5,
+    tracking_allowance_m: float = 0.25,
+) -> Roadmap:
+    """The roadmap of ``ctx`` for legs planned with these settings (the keywords of
+    :func:`plan_route`); pass it to every :func:`plan_route` of the site. Building it samples
+    and checks the lattice (milliseconds); its edges are priced and checked as the legs' searches
+    reach them, once per process (:mod:`planner.routing.roadmap`).
+
+    Raises:
+        InputError: the settings are bad (as :func:`plan_route`).
+    """
+    planner, _ = _leg_planner(
+        ctx, vehicle, towing, comms, payload_kg, margin_m, tracking_allowance_m
+    )
+    return Roadmap.build(planner)
+
+
 def plan_route(
     site: Site | SiteContext,
     start: GeoPose | LocalPose,
@@ -340,6 +410,7 @@ def plan_route(
     seed: int = 1,
     sample_step_m: float = 0.25,
     simulate: bool = True,
+    roadmap: Roadmap | None = None,
 ) -> RouteResult:
     """Plan, time and verify one drive leg.
 
@@ -362,46 +433,33 @@ def plan_route(
         seed: OMPL's random seed (≥ 1).
         sample_step_m: spacing of the output path samples, m (≤ 0.5).
         simulate: run the forward simulation (``verified`` stays False without it).
+        roadmap: a roadmap of the site from :func:`site_roadmap` with the same settings (for
+            many legs on one site): the leg is searched on it first
+            (:meth:`planner.routing.roadmap.Roadmap.query`, ``stopped_by = "roadmap"``), and
+            with RRT* only when its graph joins no path. None: RRT* alone.
 
     Raises:
         InputError: bad values (non-finite poses, step > 0.5 m, negative margin or payload,
-            comms needing a base the site does not have).
+            comms needing a base the site does not have, a roadmap built for other settings).
     """
     t0 = time.perf_counter()
     ctx = site if isinstance(site, SiteContext) else prepare_site(site, terrain)
     if not 0 < sample_step_m <= 0.5:
         raise InputError(f"sample_step_m = {sample_step_m}", "use a value in (0, 0.5] m")
-    if margin_m < 0 or tracking_allowance_m < 0 or payload_kg < 0:
-        raise InputError("margin_m, tracking_allowance_m and payload_kg must be ≥ 0")
     if time_budget_s is None:
         time_budget_s = math.inf
     if not time_budget_s > 0 or max_iterations < 1:
         raise InputError("time_budget_s must be > 0 and max_iterations ≥ 1")
-    if payload_kg > vehicle.mass.payload_capacity_kg.v + 1e-9:
+    planner, lim = _leg_planner(
+        ctx, vehicle, towing, comms, payload_kg, margin_m, tracking_allowance_m
+    )
+    if roadmap is not None and not roadmap.matches(planner):
         raise InputError(
-            f"payload {payload_kg:.1f} kg exceeds the vehicle's capacity "
-            f"{vehicle.mass.payload_capacity_kg.v:.1f} kg"
+            "the roadmap was built for another site, vehicle, towing, comms, payload or margin",
+            "build it with site_roadmap() from the same SiteContext and settings as the route",
         )
-    station = ctx.site.station_xy_m
-    if comms == "none":
-        station, comms_range = None, math.inf
-    elif comms in ("radio", "tether"):
-        if station is None:
-            raise InputError(
-                f"comms {comms!r} needs the site's 'base' feature (the operator station)",
-                "add a base polygon to the map, or use comms='none'",
-            )
-        comms_range = (
-            vehicle.comms.radio_range_m.v if comms == "radio" else vehicle.comms.tether_length_m.v
-        )
-    else:
-        raise InputError(f"comms {comms!r}", "use 'radio', 'tether' or 'none'")
     a_loc, a_geo = _to_local(ctx, start)
     b_loc, b_geo = _to_local(ctx, goal)
-    lim = speed_limits(vehicle, payload_kg, towing, tracking_allowance_m)
-    planner = OmplCarPlanner(
-        ctx.site, ctx.terrain, vehicle, lim, towing, ctx.clearance, margin_m, station, comms_range
-    )
     a: Pose = (a_loc.x_m, a_loc.y_m, a_loc.yaw_rad)
     b: Pose = (b_loc.x_m, b_loc.y_m, b_loc.yaw_rad)
 
@@ -458,7 +516,9 @@ def plan_route(
                 )
             ]
         )
-    out = planner.plan(a, b, time_budget_s, max_iterations, seed)
+    out = roadmap.query(planner, a, b) if roadmap is not None else None
+    if out is None:  # no roadmap, or its graph joins no path: RRT*
+        out = planner.plan(a, b, time_budget_s, max_iterations, seed)
     if out is None:
         return fail(
             [

@@ -1,0 +1,721 @@
+"""A roadmap shared by every leg of a site: a pose lattice built once, searched per leg.
+
+One RRT* search per leg (:meth:`OmplCarPlanner.plan`) spends most of its time in OMPL's
+nearest-neighbour search; a mission routes hundreds of legs on one site with one vehicle and one
+set of limits, so the motions between nearby poses are the same for every leg. The roadmap
+prices them once:
+
+- nodes: a square grid of positions ``spacing_m`` apart over the site's bounds, times
+  ``headings`` yaws evenly spaced from 0, each kept where the planner's footprint / slope / comms
+  check accepts the pose (:func:`planner.routing.kernels.state_valid`);
+- edges: from every node to the nodes up to :data:`CONNECT_CELLS` grid steps away whose yaw
+  differs by at most one heading step, driving forward (and, Reeds–Shepp only, in reverse) along
+  the bearing within :data:`CONE_RAD`; each is the exact shortest Reeds–Shepp (Dubins when
+  towing) motion, kept when the whole motion is valid (:func:`~planner.routing.kernels
+  .motion_valid`) and priced with RRT*'s edge cost (:func:`~planner.routing.kernels.edge_cost`:
+  the exact objective plus the steering time at each interior end, so a chain's sum bounds its
+  exact cost from above). Directed, so towing stays forward-only.
+
+A query connects the start (from rest) and the goal to the valid nodes within
+:data:`CONNECT_CELLS` + 1 grid steps with every motion that is valid, runs Dijkstra over the
+graph (compiled, ties broken by node number), and hands the node chain to the planner's own
+deterministic shortcutting and smoothing (:meth:`OmplCarPlanner.simplify`), priced with the
+exact cost; the direct curve stays a candidate, and the direct-curve rule of
+:meth:`OmplCarPlanner.plan` is kept. The query returns None when the graph joins no path (a
+passage narrower than the lattice resolves, an end boxed in): the caller falls back to RRT*.
+
+Deterministic: the lattice, the edges and the search depend only on the inputs.
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+from planner.routing import kernels as K
+from planner.routing.ompl_planner import DIRECT_TOLERANCE, OmplCarPlanner, PlannerOutput, Pose
+
+__all__ = [
+    "CONE_RAD",
+    "CONNECT_CELLS",
+    "DEFAULT_HEADINGS",
+    "Roadmap",
+]
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+CONNECT_CELLS = 2.3
+"""Edges join grid positions up to this many grid steps apart (the 20 nearest offsets)
+(assumed: two steps reach past a neighbour's turn; more multiplies the edges for little)."""
+CONE_RAD = math.radians(50.0)
+"""An edge leaves along the node's yaw (or against it, reversing) within this angle (assumed:
+just over one 45° heading step, so diagonal offsets are reachable from both neighbouring
+yaws)."""
+DEFAULT_HEADINGS = 8
+"""Yaws per grid position (assumed: 45° steps; the smoothing afterwards turns the lattice's
+headings into the path's own)."""
+
+
+def default_spacing_m(radius_m: float) -> float:
+    """The grid step: the minimum turning radius (assumed: a lattice of one radius resolves
+    the turns the vehicle can make, and keeps a 400 m × 300 m site to ~10⁴ nodes)."""
+    return radius_m
+
+
+@dataclass(frozen=True)
+class Roadmap:
+    """The lattice of one planner's site, vehicle and settings, with its edges' memo.
+
+    Attributes:
+        nodes: shape (n, 3), valid lattice poses x_m, y_m, yaw_rad.
+        cell: shape (n, 3), each node's grid row, column and heading index.
+        grid: shape (ny, nx, headings), node number of each lattice pose, −1 where invalid.
+        x0_m, y0_m, spacing_m: position of grid cell [0, 0] (row = y, column = x) and the
+            grid step, m.
+        offsets: shape (m, 2), the (row, column) steps an edge may take.
+        allowed: shape (headings, m), the steps each heading takes (along or against its yaw).
+        lower_s: shape (headings, m, 3), lower bound of each edge's cost (yaw change −1, 0,
+            +1 heading step), s.
+        memo_cost_s, memo_valid: per edge slot ``(node·m + step)·3 + yaw change``: its exact
+            cost (NaN until needed), s, and its validity (0 unknown, 1 valid, 2 not); filled
+            by the queries (an edge is priced and checked only when a search reaches it), so a
+            forked worker fills its own copy.
+        counts: nodes expanded, lattice edges checked, lattice edges priced by the queries
+            in this process so far.
+        fingerprint, site_arrays: the planner settings and the site's grids the roadmap was
+            built for (:meth:`matches`).
+        build_s: wall time of the build, s.
+    """
+
+    nodes: FloatArray
+    cell: IntArray
+    grid: IntArray
+    x0_m: float
+    y0_m: float
+    spacing_m: float
+    offsets: IntArray
+    allowed: NDArray[np.bool_]
+    lower_s: FloatArray
+    memo_cost_s: FloatArray
+    memo_valid: NDArray[np.int8]
+    counts: IntArray
+    fingerprint: tuple[object, ...]
+    site_arrays: tuple[FloatArray, ...]
+    build_s: float
+
+    @property
+    def edges_checked(self) -> int:
+        """Edges whose validity the queries have checked so far (in this process)."""
+        return int(np.count_nonzero(self.memo_valid))
+
+    @staticmethod
+    def build(
+        planner: OmplCarPlanner,
+        spacing_m: float | None = None,
+        headings: int = DEFAULT_HEADINGS,
+        phase: float = 0.0,
+    ) -> Roadmap:
+        """Sample and check the lattice of ``planner``'s site (module docstring)."""
+        t0 = time.perf_counter()
+        step = default_spacing_m(planner.radius_m) if spacing_m is None else float(spacing_m)
+        if not (step > 0.0 and headings >= 4):
+            raise ValueError(f"spacing_m = {step}, headings = {headings}: need > 0 and ≥ 4")
+        minx, miny, maxx, maxy = planner.site.boundary.bounds
+        nx = max(1, int((maxx - minx) // step))
+        ny = max(1, int((maxy - miny) // step))
+        # centre the grid in the bounds
+        x0 = minx + 0.5 * ((maxx - minx) - (nx - 1) * step) + phase * step
+        y0 = miny + 0.5 * ((maxy - miny) - (ny - 1) * step) + phase * step
+        yaw0 = phase * 2.0 * math.pi / headings
+        offs = _offsets(CONNECT_CELLS)
+        nodes, cell, grid = _nodes(x0, y0, step, nx, ny, headings, yaw0, *planner._valid_args)
+        cp_flat = planner._cp_time.copy()
+        cp_flat[K.C_TERRAIN] = 0.0
+        allowed, lb = _primitives(
+            headings,
+            yaw0,
+            step,
+            offs,
+            math.cos(CONE_RAD),
+            not planner.towing,
+            planner.towing,
+            cp_flat,
+            planner.clearance.hazard_s_per_m,
+            planner.terrain.dzdx,
+            planner.terrain.dzdy,
+        )
+        # rounding: the exact cost of a lattice edge is computed away from the origin
+        lb = lb * (1.0 - 1e-9)
+        slots = nodes.shape[0] * offs.shape[0] * 3
+        return Roadmap(
+            nodes=nodes,
+            cell=cell,
+            grid=grid,
+            x0_m=x0,
+            y0_m=y0,
+            spacing_m=step,
+            offsets=offs,
+            allowed=allowed,
+            lower_s=lb,
+            memo_cost_s=np.full(slots, np.nan),
+            memo_valid=np.zeros(slots, np.int8),
+            counts=np.zeros(3, np.int64),
+            fingerprint=_fingerprint(planner),
+            site_arrays=_site_arrays(planner),
+            build_s=time.perf_counter() - t0,
+        )
+
+    def matches(self, planner: OmplCarPlanner) -> bool:
+        """Whether ``planner`` has the site, vehicle and settings this roadmap was built for
+        (the same distance field, hazard and slope grids, and equal packed settings)."""
+        return _fingerprint(planner) == self.fingerprint and all(
+            a is b for a, b in zip(_site_arrays(planner), self.site_arrays, strict=True)
+        )
+
+    def query(self, planner: OmplCarPlanner, start: Pose, goal: Pose) -> PlannerOutput | None:
+        """The cheapest route start → goal through the roadmap, shortcut and smoothed and
+        priced exactly (module docstring); None when the graph joins no path or an end is
+        invalid. ``stopped_by`` is ``"direct"`` when the direct-curve rule applies, else
+        ``"roadmap"``.
+
+        Raises:
+            ValueError: ``planner`` is not the one the roadmap was built for (:meth:`matches`).
+        """
+        if not self.matches(planner):
+            raise ValueError("the roadmap was built for another site, vehicle or settings")
+        t0 = time.perf_counter()
+        if not (planner.state_valid(*start) and planner.state_valid(*goal)):
+            return None
+        best: list[Pose] | None = None
+        best_cost = math.inf
+        if planner.motion_valid(start, goal):
+            best, best_cost = [start, goal], planner.path_cost([start, goal])
+            bound = planner.curve(start, goal).length_m / planner.limits.v_max_m_per_s
+            if best_cost <= bound * (1.0 + DIRECT_TOLERANCE) + 1e-9:
+                return _output(planner, best, best_cost, best_cost, "direct", t0)
+        site = (planner.towing, planner._cp, planner.clearance.hazard_s_per_m)
+        grids = (planner.terrain.dzdx, planner.terrain.dzdy, *planner._valid_args)
+        ends = []
+        for pose, outward in ((start, True), (goal, False)):
+            ends.append(
+                _connect(
+                    *pose,
+                    outward,
+                    self.nodes,
+                    self.grid,
+                    self.x0_m,
+                    self.y0_m,
+                    self.spacing_m,
+                    _NEAR,
+                    *site,
+                    planner.terrain.dzdx,
+                    planner.terrain.dzdy,
+                )
+            )
+        (s_nodes, s_cost), (g_nodes, g_cost) = ends
+        chain = _search(
+            self.nodes,
+            self.cell,
+            self.grid,
+            self.offsets,
+            self.allowed,
+            self.lower_s,
+            self.memo_cost_s,
+            self.memo_valid,
+            self.counts,
+            s_nodes,
+            s_cost,
+            g_nodes,
+            g_cost,
+            *start,
+            *goal,
+            *site,
+            *grids,
+        )
+        raw_cost = best_cost
+        if len(chain):
+            wps: list[Pose] = [start]
+            wps.extend((float(p[0]), float(p[1]), float(p[2])) for p in self.nodes[chain])
+            wps.append(goal)
+            raw_cost = planner.path_cost(wps)
+            improved = _refine(planner, planner.simplify(_prune(planner, wps)))
+            c = planner.path_cost(improved)
+            if c < best_cost - 1e-9:
+                best, best_cost = improved, c
+        if best is None:
+            return None
+        return _output(planner, best, best_cost, raw_cost, "roadmap", t0)
+
+
+def _site_arrays(planner: OmplCarPlanner) -> tuple[FloatArray, ...]:
+    return (
+        planner.clearance.clear_m,
+        planner.clearance.hazard_s_per_m,
+        planner.terrain.dzdx,
+        planner.terrain.dzdy,
+    )
+
+
+def _fingerprint(planner: OmplCarPlanner) -> tuple[object, ...]:
+    # the packed settings every kernel reads, by value (the site's grids: by identity)
+    return (
+        planner.towing,
+        planner._cp.tobytes(),
+        planner._vp.tobytes(),
+        planner._circ.tobytes(),
+        planner._tdist.tobytes(),
+        planner._tneed.tobytes(),
+        planner._hitch.tobytes(),
+    )
+
+
+def _prune(planner: OmplCarPlanner, wps: list[Pose]) -> list[Pose]:
+    """One greedy forward pass: from each kept waypoint jump to the farthest one whose direct
+    motion is valid and does not raise the exact cost (a lattice chain has many waypoints; this
+    brings the O(n²) shortcutting to a few)."""
+    out = [wps[0]]
+    i = 0
+    n = len(wps)
+    while i < n - 1:
+        nxt = i + 1
+        for j in range(n - 1, i + 1, -1):
+            if planner.motion_valid(wps[i], wps[j]):
+                trial = [*out, *wps[j:]]
+                if planner.path_cost(trial) <= planner.path_cost([*out, *wps[i + 1 :]]) + 1e-9:
+                    nxt = j
+                    break
+        out.append(wps[nxt])
+        i = nxt
+    return out
+
+
+_SCALES = ((8.0, 0.4), (4.0, 0.2), (2.0, 0.1), (1.0, 0.05), (0.5, 0.025))
+"""(position step m, yaw step rad) of :func:`_refine`'s pattern search, coarse to fine (assumed:
+from a lattice step's worth down to the size of :meth:`OmplCarPlanner.simplify`'s nudges)."""
+_SWEEPS = 8
+"""Most sweeps over the waypoints at one scale (each sweep must lower the cost to go on)."""
+
+
+def _refine(planner: OmplCarPlanner, wps: list[Pose]) -> list[Pose]:
+    """Pattern search on the interior waypoints, coarse to fine (:data:`_SCALES`): a move of
+    one waypoint along x, y or yaw is kept when it lowers the exact cost of the whole leg and
+    both its motions stay valid. The lattice fixes headings to its steps and positions to its
+    grid; this frees them (the smoothing's nudges are too small to leave a lattice detour)."""
+    out = list(wps)
+    cost = planner.path_cost(out)
+    for dxy, dth in _SCALES:
+        for _ in range(_SWEEPS):
+            improved = False
+            for k in range(1, len(out) - 1):
+                for dx, dy, dt in (
+                    (dxy, 0.0, 0.0),
+                    (-dxy, 0.0, 0.0),
+                    (0.0, dxy, 0.0),
+                    (0.0, -dxy, 0.0),
+                    (0.0, 0.0, dth),
+                    (0.0, 0.0, -dth),
+                ):
+                    p = out[k]
+                    q = (p[0] + dx, p[1] + dy, math.remainder(p[2] + dt, 2.0 * math.pi))
+                    trial = [*out[:k], q, *out[k + 1 :]]
+                    c = planner.path_cost(trial)
+                    if (
+                        c < cost - 1e-6
+                        and planner.state_valid(*q)
+                        and planner.motion_valid(out[k - 1], q)
+                        and planner.motion_valid(q, out[k + 1])
+                    ):
+                        out, cost, improved = trial, c, True
+            if not improved:
+                break
+    return out
+
+
+def _output(
+    planner: OmplCarPlanner, wps: list[Pose], cost: float, raw_cost: float, stop: str, t0: float
+) -> PlannerOutput:
+    paths = tuple(planner.curve(a, b) for a, b in itertools.pairwise(wps))
+    return PlannerOutput(
+        waypoints=tuple(wps),
+        paths=paths,
+        cost=cost,
+        raw_cost=raw_cost,
+        first_solution_s=0.0,
+        iterations=0,
+        stopped_by=stop,
+        compute_time_s=time.perf_counter() - t0,
+    )
+
+
+def _offsets(radius_cells: float) -> IntArray:
+    """Grid offsets (di, dj) with 0 < di² + dj² ≤ radius², shape (m, 2), in a fixed order."""
+    r = math.floor(radius_cells)
+    out = [
+        (di, dj)
+        for di in range(-r, r + 1)
+        for dj in range(-r, r + 1)
+        if 0 < di * di + dj * dj <= radius_cells * radius_cells
+    ]
+    return np.asarray(out, np.int64).reshape(-1, 2)
+
+
+_NEAR = _offsets(CONNECT_CELLS + 1.0)
+"""The grid steps around a leg's start or goal to the nodes it connects to."""
+
+
+@njit(cache=True)
+def _yaw(h: int, headings: int, yaw0: float) -> float:  # pragma: no cover - compiled
+    """Yaw of heading index ``h``, in (−π, π], rad."""
+    yaw = yaw0 + 2.0 * math.pi * h / headings
+    while yaw > math.pi:
+        yaw -= 2.0 * math.pi
+    while yaw <= -math.pi:
+        yaw += 2.0 * math.pi
+    return yaw
+
+
+@njit(cache=True)
+def _nodes(
+    x0: float,
+    y0: float,
+    step: float,
+    nx: int,
+    ny: int,
+    headings: int,
+    yaw0: float,
+    vp: FloatArray,
+    clear: FloatArray,
+    dzdx: FloatArray,
+    dzdy: FloatArray,
+    circ: FloatArray,
+    tdist: FloatArray,
+    tneed: FloatArray,
+    hitch: FloatArray,
+) -> tuple[FloatArray, IntArray, IntArray]:  # pragma: no cover - compiled
+    grid = -np.ones((ny, nx, headings), np.int64)
+    buf = np.empty((ny * nx * headings, 3))
+    cell = np.empty((ny * nx * headings, 3), np.int64)
+    n = 0
+    for i in range(ny):
+        y = y0 + i * step
+        for j in range(nx):
+            x = x0 + j * step
+            for h in range(headings):
+                yaw = _yaw(h, headings, yaw0)
+                if K.state_valid(x, y, yaw, vp, clear, dzdx, dzdy, circ, tdist, tneed, hitch):
+                    grid[i, j, h] = n
+                    buf[n, 0], buf[n, 1], buf[n, 2] = x, y, yaw
+                    cell[n, 0], cell[n, 1], cell[n, 2] = i, j, h
+                    n += 1
+    return buf[:n].copy(), cell[:n].copy(), grid
+
+
+@njit(cache=True)
+def _primitives(
+    headings: int,
+    yaw0: float,
+    step: float,
+    offs: IntArray,
+    cos_cone: float,
+    reverse: bool,
+    towing: bool,
+    cp_flat: FloatArray,
+    hazard: FloatArray,
+    dzdx: FloatArray,
+    dzdy: FloatArray,
+) -> tuple[NDArray[np.bool_], FloatArray]:  # pragma: no cover - compiled
+    """Which offsets each heading connects to, shape (headings, m), and the lower bound of
+    each edge's cost, shape (headings, m, 3) (yaw change −1, 0, +1 step), s: RRT*'s edge cost
+    on level ground without hazards (``cp_flat``), which no slope or hazard lowers."""
+    nq = offs.shape[0]
+    allowed = np.zeros((headings, nq), np.bool_)
+    lb = np.full((headings, nq, 3), np.inf)
+    for h in range(headings):
+        ath = _yaw(h, headings, yaw0)
+        ca, sa = math.cos(ath), math.sin(ath)
+        for q in range(nq):
+            di, dj = offs[q, 0], offs[q, 1]
+            along = (dj * ca + di * sa) / math.sqrt(di * di + dj * dj)
+            if not (along >= cos_cone or (reverse and -along >= cos_cone)):
+                continue
+            allowed[h, q] = True
+            for dh in range(3):
+                hb = (h + dh - 1 + headings) % headings
+                bth = _yaw(hb, headings, yaw0)
+                lb[h, q, dh] = K.edge_cost(
+                    0.0,
+                    0.0,
+                    ath,
+                    dj * step,
+                    di * step,
+                    bth,
+                    towing,
+                    False,
+                    False,
+                    cp_flat,
+                    hazard,
+                    dzdx,
+                    dzdy,
+                )
+    return allowed, lb
+
+
+@njit(cache=True)
+def _connect(
+    px: float,
+    py: float,
+    pth: float,
+    outward: bool,
+    nodes: FloatArray,
+    grid: IntArray,
+    x0: float,
+    y0: float,
+    step: float,
+    offs: IntArray,
+    towing: bool,
+    cp: FloatArray,
+    hazard: FloatArray,
+    dzdx: FloatArray,
+    dzdy: FloatArray,
+) -> tuple[IntArray, FloatArray]:  # pragma: no cover - compiled
+    """The motions from the pose (``outward``: it is the start, from rest) to the nodes near
+    it, or from them to it (the goal): node numbers and exact edge costs, in grid order. Their
+    validity is checked when the search needs them."""
+    ny, nx, nh = grid.shape
+    ci = round((py - y0) / step)
+    cj = round((px - x0) / step)
+    cap = (offs.shape[0] + 1) * nh
+    out_n = np.empty(cap, np.int64)
+    out_c = np.empty(cap)
+    m = 0
+    for q in range(-1, offs.shape[0]):
+        ii = ci if q < 0 else ci + offs[q, 0]
+        jj = cj if q < 0 else cj + offs[q, 1]
+        if ii < 0 or ii >= ny or jj < 0 or jj >= nx:
+            continue
+        for h in range(nh):
+            v = grid[ii, jj, h]
+            if v < 0:
+                continue
+            bx, by, bth = nodes[v, 0], nodes[v, 1], nodes[v, 2]
+            out_n[m] = v
+            if outward:
+                out_c[m] = K.edge_cost(
+                    px, py, pth, bx, by, bth, towing, True, False, cp, hazard, dzdx, dzdy
+                )
+            else:
+                out_c[m] = K.edge_cost(
+                    bx, by, bth, px, py, pth, towing, False, True, cp, hazard, dzdx, dzdy
+                )
+            m += 1
+    return out_n[:m].copy(), out_c[:m].copy()
+
+
+@njit(cache=True)
+def _h(
+    v: int | np.int64,
+    nodes: FloatArray,
+    hcache: FloatArray,
+    gx: float,
+    gy: float,
+    gth: float,
+    radius: float,
+    towing: bool,
+    kinds: IntArray,
+    lens: FloatArray,
+) -> float:  # pragma: no cover - compiled
+    """Length of the shortest Reeds–Shepp (Dubins) motion node v → goal, m (memoised per
+    query): no path is shorter, so at top speed it bounds the cost to go from below."""
+    d = hcache[v]
+    if math.isnan(d):
+        m = K.shortest_word(
+            nodes[v, 0], nodes[v, 1], nodes[v, 2], gx, gy, gth, radius, towing, kinds, lens
+        )
+        d = 0.0
+        for q in range(m):
+            d += abs(lens[q])
+        hcache[v] = d
+    return d
+
+
+@njit(cache=True)
+def _search(
+    nodes: FloatArray,
+    cell: IntArray,
+    grid: IntArray,
+    offs: IntArray,
+    allowed: NDArray[np.bool_],
+    lb: FloatArray,
+    memo_cost: FloatArray,
+    memo_ok: NDArray[np.int8],
+    counts: IntArray,
+    s_nodes: IntArray,
+    s_cost: FloatArray,
+    g_nodes: IntArray,
+    g_cost: FloatArray,
+    sx: float,
+    sy: float,
+    sth: float,
+    gx: float,
+    gy: float,
+    gth: float,
+    towing: bool,
+    cp: FloatArray,
+    hazard: FloatArray,
+    dzdx: FloatArray,
+    dzdy: FloatArray,
+    vp: FloatArray,
+    clear: FloatArray,
+    tdx: FloatArray,
+    tdy: FloatArray,
+    circ: FloatArray,
+    tdist: FloatArray,
+    tneed: FloatArray,
+    hitch: FloatArray,
+) -> IntArray:  # pragma: no cover - compiled
+    """Lazy A* (Cohen et al.'s lazy weighted A*, weight 1): the node chain of the cheapest path
+    start → s_nodes[k] (exact cost s_cost[k]) → lattice edges → g_nodes[k] → goal (g_cost[k]);
+    empty if none.
+
+    An edge enters the queue at its lower bound (``lb``); when it comes out, its exact cost is
+    looked up or computed (``memo_cost``, NaN: not yet) and, if higher, it goes back in at that
+    cost; when it comes out at its exact cost, its validity is looked up or checked
+    (``memo_ok``: 0 not yet, 1 valid, 2 not). What enters the queue never depends on the memo,
+    so the path found does not depend on which legs were searched before. Heuristic: the
+    length of the shortest Reeds–Shepp (Dubins) motion to the goal at top speed (consistent: the
+    shortest motion obeys the triangle inequality, and no motion is faster).
+    """
+    n = nodes.shape[0]
+    ny, nx, nh = grid.shape
+    nq = offs.shape[0]
+    inv_v = 1.0 / cp[K.C_VMAX]
+    radius = cp[K.C_RADIUS]
+    hcache = np.full(n, np.nan)
+    kinds = np.empty(5, np.int64)
+    lens = np.empty(5)
+    closed = np.zeros(n, np.bool_)
+    dist = np.full(n, np.inf)
+    prev = -np.ones(n, np.int64)
+    # entries (f, g, node, parent, slot): node n is the goal; slot ≥ 0 a lattice edge, −1 an
+    # edge found valid, −2 − k the k-th start (node ≥ 0) or goal (node n) connection
+    heap = [(0.0, 0.0, np.int64(0), np.int64(0), np.int64(0))]
+    heap.pop()
+    for k in range(s_nodes.shape[0]):
+        v = s_nodes[k]
+        hv = _h(v, nodes, hcache, gx, gy, gth, radius, towing, kinds, lens) * inv_v
+        heapq.heappush(heap, (s_cost[k] + hv, s_cost[k], v, np.int64(-1), np.int64(-2 - k)))
+    goal_of = -np.ones(n, np.int64)  # first goal connection of each node (they are unique)
+    for k in range(g_nodes.shape[0]):
+        if goal_of[g_nodes[k]] < 0:
+            goal_of[g_nodes[k]] = k
+    while heap:
+        _f, g, v, u, slot = heapq.heappop(heap)
+        if v == n:  # the goal, from node u
+            b = nodes[u]
+            if not K.motion_valid(
+                b[0], b[1], b[2], gx, gy, gth, vp, clear, tdx, tdy, circ, tdist, tneed, hitch
+            ):
+                continue
+            chain = []
+            w = u
+            while w >= 0:
+                chain.append(w)
+                w = prev[w]
+            out = np.empty(len(chain), np.int64)
+            for k in range(len(chain)):
+                out[k] = chain[len(chain) - 1 - k]
+            return out
+        if closed[v]:
+            continue
+        if slot <= -2:
+            b = nodes[v]
+            if not K.motion_valid(
+                sx, sy, sth, b[0], b[1], b[2], vp, clear, tdx, tdy, circ, tdist, tneed, hitch
+            ):
+                continue
+        elif slot >= 0:
+            c = memo_cost[slot]
+            if math.isnan(c):
+                c = K.edge_cost(
+                    nodes[u, 0],
+                    nodes[u, 1],
+                    nodes[u, 2],
+                    nodes[v, 0],
+                    nodes[v, 1],
+                    nodes[v, 2],
+                    towing,
+                    False,
+                    False,
+                    cp,
+                    hazard,
+                    dzdx,
+                    dzdy,
+                )
+                memo_cost[slot] = c
+                counts[2] += 1
+            gt = dist[u] + c
+            if gt > g:
+                # back in at its exact cost, as it would have gone in had that been known
+                hv = _h(v, nodes, hcache, gx, gy, gth, radius, towing, kinds, lens) * inv_v
+                heapq.heappush(heap, (gt + hv, gt, v, u, slot))
+                continue
+            g = gt
+            if memo_ok[slot] == 0:
+                ok = K.motion_valid(
+                    nodes[u, 0],
+                    nodes[u, 1],
+                    nodes[u, 2],
+                    nodes[v, 0],
+                    nodes[v, 1],
+                    nodes[v, 2],
+                    vp,
+                    clear,
+                    tdx,
+                    tdy,
+                    circ,
+                    tdist,
+                    tneed,
+                    hitch,
+                )
+                memo_ok[slot] = 1 if ok else 2
+                counts[1] += 1
+            if memo_ok[slot] == 2:
+                continue
+        closed[v] = True
+        counts[0] += 1
+        dist[v] = g
+        prev[v] = u
+        k = goal_of[v]
+        if k >= 0:
+            t = g + g_cost[k]
+            heapq.heappush(heap, (t, t, np.int64(n), v, np.int64(-2 - k)))
+        i, j, h = cell[v, 0], cell[v, 1], cell[v, 2]
+        for q in range(nq):
+            if not allowed[h, q]:
+                continue
+            ii, jj = i + offs[q, 0], j + offs[q, 1]
+            if ii < 0 or ii >= ny or jj < 0 or jj >= nx:
+                continue
+            for dh in range(3):
+                w = grid[ii, jj, (h + dh - 1 + nh) % nh]
+                if w < 0 or closed[w]:
+                    continue
+                sl = (v * nq + q) * 3 + dh
+                # what the memo knows changes only the work, not the result: an edge known
+                # invalid would be dropped when it came out, one known exactly would come
+                # back in at that cost (the same entry) after coming out at its bound
+                if memo_ok[sl] == 2:
+                    continue
+                c = memo_cost[sl]
+                gw = g + (lb[h, q, dh] if math.isnan(c) else c)
+                hw = _h(w, nodes, hcache, gx, gy, gth, radius, towing, kinds, lens) * inv_v
+                heapq.heappush(heap, (gw + hw, gw, w, v, np.int64(sl)))
+    return np.zeros(0, np.int64)
