@@ -1,7 +1,9 @@
-"""Routing benchmark: exactness, time to a first route, cost within 2 s vs a long run, 1 km².
+"""Routing benchmark: exactness, time to a first route, cost within 2 s vs a long run, 1 km²,
+and the site roadmap against RRT* on sampled legs.
 
-Run: ``python benchmarks/routing.py [--quick]`` (``--quick``: a 10 s reference run instead of
-60 s). Prints figures and ratios against baselines measured in this process.
+Run: ``python benchmarks/routing.py [--quick] [--roadmap-only] [--legs N]`` (``--quick``: a
+10 s reference run instead of 60 s; ``--roadmap-only``: only the roadmap part, ``--legs`` legs
+per mode, default 40). Prints figures and ratios against baselines measured in this process.
 """
 
 from __future__ import annotations
@@ -17,7 +19,84 @@ from planner.machines import load_vehicle
 from planner.machines.loader import repo_root
 from planner.routing import LocalPose, load_site, plan_route, prepare_site, site_from_geojson
 from planner.routing.ompl_planner import OmplCarPlanner
+from planner.routing.roadmap import Roadmap
+from planner.routing.route import SiteContext
 from planner.routing.speed import speed_limits
+
+
+def sampled_legs(
+    planner: OmplCarPlanner, n: int, seed: int
+) -> list[tuple[tuple[float, float, float], tuple[float, float, float]]]:
+    """``n`` legs between seeded random valid poses of ``planner``'s site: a third short hops
+    (≤ 30 m, as between the samples of one place), the rest anywhere on the site."""
+    rng = np.random.default_rng(seed)
+    minx, miny, maxx, maxy = planner.site.boundary.bounds
+
+    def pose(near: tuple[float, float] | None) -> tuple[float, float, float]:
+        while True:
+            if near is None:
+                x, y = rng.uniform(minx, maxx), rng.uniform(miny, maxy)
+            else:
+                r, t = rng.uniform(5.0, 30.0), rng.uniform(-math.pi, math.pi)
+                x, y = near[0] + r * math.cos(t), near[1] + r * math.sin(t)
+            p = (float(x), float(y), float(rng.uniform(-math.pi, math.pi)))
+            if planner.state_valid(*p):
+                return p
+
+    out = []
+    for k in range(n):
+        a = pose(None)
+        out.append((a, pose((a[0], a[1]) if k % 3 == 0 else None)))
+    return out
+
+
+def roadmap_vs_rrt(ctx: SiteContext, n_legs: int) -> None:
+    """Routed cost and time per leg: the site roadmap (lazy A* + smoothing) against the
+    mission's RRT* (600 iterations, seed 1), both priced with the planner's exact cost."""
+    vehicle = load_vehicle("guide_vehicle")
+    for towing in (False, True):
+        planner = OmplCarPlanner(
+            ctx.site,
+            ctx.terrain,
+            vehicle,
+            speed_limits(vehicle, 0.0, towing),
+            towing,
+            ctx.clearance,
+            0.5,
+            ctx.site.station_xy_m,
+            vehicle.comms.radio_range_m.v,
+        )
+        rm = Roadmap.build(planner)
+        ratios, t_rm, t_rrt, s_rm, s_rrt, fallback, neither, rm_only = [], [], [], 0.0, 0.0, 0, 0, 0
+        for a, b in sampled_legs(planner, n_legs, 11 + int(towing)):
+            t0 = time.perf_counter()
+            q = rm.query(planner, a, b)
+            t_rm.append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            o = planner.plan(a, b, math.inf, 600, 1)
+            t_rrt.append(time.perf_counter() - t0)
+            if q is None:
+                fallback += 1  # the mission would route it with this very RRT*
+            if o is None:
+                neither += int(q is None)
+                rm_only += int(q is not None)
+                continue
+            c = o.cost if q is None else q.cost
+            ratios.append(c / o.cost)
+            s_rm += c
+            s_rrt += o.cost
+        r = np.asarray(ratios)
+        name = "Dubins (towing)" if towing else "Reeds–Shepp"
+        print(
+            f"roadmap vs RRT*, {name}, {len(r)} legs both routed ({n_legs} sampled; roadmap "
+            f"fell back to RRT* on {fallback}, routed {rm_only} RRT* did not, neither {neither}):"
+            f" cost ratio median {np.median(r):.3f}, p10 {np.percentile(r, 10):.3f}, p90 "
+            f"{np.percentile(r, 90):.3f}, max {r.max():.3f}; {np.mean(r < 1 - 1e-6):.0%} cheaper, "
+            f"{np.mean(r > 1 + 1e-6):.0%} dearer; summed cost {s_rm:.0f} s vs {s_rrt:.0f} s "
+            f"({s_rm / s_rrt:.3f}); time per leg median {1e3 * np.median(t_rm):.0f} ms vs "
+            f"{1e3 * np.median(t_rrt):.0f} ms ({sum(t_rrt) / sum(t_rm):.1f}× in total; the "
+            f"roadmap's first queries price its edges)"
+        )
 
 
 def _square_site(half_deg_lon: float, half_deg_lat: float, n_obstacles: int, seed: int) -> object:
@@ -76,7 +155,19 @@ def _square_site(half_deg_lon: float, half_deg_lat: float, n_obstacles: int, see
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--quick", action="store_true", help="10 s reference instead of 60 s")
+    ap.add_argument("--roadmap-only", action="store_true", help="only roadmap vs RRT*")
+    ap.add_argument("--legs", type=int, default=40, help="sampled legs per mode (roadmap part)")
     args = ap.parse_args()
+    if args.roadmap_only:
+        sites = repo_root() / "missions" / "sites"
+        roadmap_vs_rrt(
+            prepare_site(
+                load_site(sites / "hanford_200w.geojson"),
+                terrain_path=sites / "hanford_200w_dem.asc",
+            ),
+            args.legs,
+        )
+        return
     ref_s = 10.0 if args.quick else 60.0
     vehicle = load_vehicle("guide_vehicle")
     radius = vehicle.steering.min_turn_radius_m.v
@@ -190,6 +281,9 @@ def main() -> None:
         f"determinism: seed 7 twice identical={same} (stopped by {r1.stopped_by}); "
         f"seed 8 cost/seed 7 cost = {r3.cost / r1.cost:.3f}"
     )
+
+    # 5. the site roadmap against RRT* on sampled legs
+    roadmap_vs_rrt(ctx, args.legs)
 
 
 if __name__ == "__main__":

@@ -7,12 +7,14 @@ import json
 from pathlib import Path
 from typing import Any
 
+import pytest
 import yaml
 from typer.testing import CliRunner
 
 from planner.cli.main import app
 from planner.data import example_mission, missions_dir
 from planner.mission.schema import PlanningSpec
+from planner.routing.roadmap import Roadmap
 
 RUNNER = CliRunner()
 SITE = missions_dir() / "sites" / "hanford_200w.geojson"
@@ -44,14 +46,19 @@ def test_default_plan_is_stopped_by_iterations_only_and_repeatable(tmp_path: Pat
     res1, a = _plan(tmp_path, m, "a")
     _, b = _plan(tmp_path, m, "b")
     stops = {leg["search_stopped_by"] for leg in a["legs"]}
-    assert "time_budget" not in stops and stops & {"iterations", "direct"}
+    assert "time_budget" not in stops and stops & {"iterations", "direct", "roadmap"}
     assert "wall-clock cap" not in res1.stdout
     for la, lb in zip(a["legs"], b["legs"], strict=True):
         assert la["duration_s"] == lb["duration_s"] and la["length_m"] == lb["length_m"]
     assert a["total_duration_s"] == b["total_duration_s"]
 
 
-def test_a_user_cap_that_stops_a_search_is_said(tmp_path: Path) -> None:
+def test_a_user_cap_that_stops_a_search_is_said(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # the cap bounds RRT*, which routes the legs the site's roadmap joins no path for: here
+    # every leg, as if the roadmap found none
+    monkeypatch.setattr(Roadmap, "query", lambda *_a: None)
     m = _mission(tmp_path, {"route_max_iterations": 1_000_000, "route_time_budget_s": 0.05})
     res, plan = _plan(tmp_path, m, "capped")
     capped = [leg["index"] for leg in plan["legs"] if leg["search_stopped_by"] == "time_budget"]
