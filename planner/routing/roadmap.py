@@ -11,17 +11,21 @@ prices them once:
 - edges: from every node to the nodes up to :data:`CONNECT_CELLS` grid steps away whose yaw
   differs by at most one heading step, driving forward (and, Reeds–Shepp only, in reverse) along
   the bearing within :data:`CONE_RAD`; each is the exact shortest Reeds–Shepp (Dubins when
-  towing) motion, kept when the whole motion is valid (:func:`~planner.routing.kernels
-  .motion_valid`) and priced with RRT*'s edge cost (:func:`~planner.routing.kernels.edge_cost`:
-  the exact objective plus the steering time at each interior end, so a chain's sum bounds its
-  exact cost from above). Directed, so towing stays forward-only.
+  towing) motion, valid when the whole motion is (:func:`~planner.routing.kernels
+  .motion_valid`), priced with the exact objective (:func:`~planner.routing.kernels
+  .chain_cost`, already moving); the search's states carry the steering and direction the
+  vehicle arrives with, so the cost of each join (a cusp, a steering step) is charged exactly
+  and a chain's cost is the exact objective of the leg through its nodes. Directed, so towing
+  stays forward-only. An edge is priced and checked only when a search reaches it (lazy A*),
+  once per process.
 
-A query connects the start (from rest) and the goal to the valid nodes within
-:data:`CONNECT_CELLS` + 1 grid steps with every motion that is valid, runs Dijkstra over the
-graph (compiled, ties broken by node number), and hands the node chain to the planner's own
-deterministic shortcutting and smoothing (:meth:`OmplCarPlanner.simplify`), priced with the
-exact cost; the direct curve stays a candidate, and the direct-curve rule of
-:meth:`OmplCarPlanner.plan` is kept. The query returns None when the graph joins no path (a
+A query connects the start (from rest) and the goal to the lattice nodes within
+:data:`CONNECT_CELLS` + 1 grid steps, runs a lazy weighted A* over the lattice (compiled,
+:data:`HEURISTIC_WEIGHT`; ties broken by state number), and hands the node chain to a greedy
+pruning, the planner's own deterministic shortcutting and smoothing
+(:meth:`OmplCarPlanner.simplify`) and a coarse-to-fine pattern search on the waypoints, every
+step priced with the exact cost; the direct curve stays a candidate, and the direct-curve rule
+of :meth:`OmplCarPlanner.plan` is kept. The query returns None when the graph joins no path (a
 passage narrower than the lattice resolves, an end boxed in): the caller falls back to RRT*.
 
 Deterministic: the lattice, the edges and the search depend only on the inputs.
@@ -46,6 +50,7 @@ __all__ = [
     "CONE_RAD",
     "CONNECT_CELLS",
     "DEFAULT_HEADINGS",
+    "HEURISTIC_WEIGHT",
     "Roadmap",
 ]
 
@@ -59,6 +64,11 @@ CONE_RAD = math.radians(50.0)
 """An edge leaves along the node's yaw (or against it, reversing) within this angle (assumed:
 just over one 45° heading step, so diagonal offsets are reachable from both neighbouring
 yaws)."""
+HEURISTIC_WEIGHT = 2.0
+"""Weighted A*: the heuristic counts this many times, so a search finds a chain within this
+factor of the lattice's cheapest (assumed: the chain is only the smoothing's starting point;
+on the bundled mission's 23 legs and 60 sampled legs it changed the summed routed cost by
++0.9 % and −0.6 %, for 2.2× less search time)."""
 DEFAULT_HEADINGS = 8
 """Yaws per grid position (assumed: 45° steps; the smoothing afterwards turns the lattice's
 headings into the path's own)."""
@@ -82,8 +92,10 @@ class Roadmap:
             grid step, m.
         offsets: shape (m, 2), the (row, column) steps an edge may take.
         allowed: shape (headings, m), the steps each heading takes (along or against its yaw).
-        lower_s: shape (headings, m, 3), lower bound of each edge's cost (yaw change −1, 0,
-            +1 heading step), s.
+        lower_s: shape (headings, m, 3), lower bound of each edge's objective already moving
+            (yaw change −1, 0, +1 heading step), s.
+        ends: shape (headings, m, 3, 2), the codes of each edge's first and last segments
+            (steering and direction; the search charges the joins from them).
         memo_cost_s, memo_valid: per edge slot ``(node·m + step)·3 + yaw change``: its exact
             cost (NaN until needed), s, and its validity (0 unknown, 1 valid, 2 not); filled
             by the queries (an edge is priced and checked only when a search reaches it), so a
@@ -104,6 +116,7 @@ class Roadmap:
     offsets: IntArray
     allowed: NDArray[np.bool_]
     lower_s: FloatArray
+    ends: IntArray
     memo_cost_s: FloatArray
     memo_valid: NDArray[np.int8]
     counts: IntArray
@@ -137,9 +150,9 @@ class Roadmap:
         yaw0 = phase * 2.0 * math.pi / headings
         offs = _offsets(CONNECT_CELLS)
         nodes, cell, grid = _nodes(x0, y0, step, nx, ny, headings, yaw0, *planner._valid_args)
-        cp_flat = planner._cp_time.copy()
+        cp_flat = planner._cp_time.copy()  # no hazard
         cp_flat[K.C_TERRAIN] = 0.0
-        allowed, lb = _primitives(
+        allowed, lb, ends = _primitives(
             headings,
             yaw0,
             step,
@@ -165,6 +178,7 @@ class Roadmap:
             offsets=offs,
             allowed=allowed,
             lower_s=lb,
+            ends=ends,
             memo_cost_s=np.full(slots, np.nan),
             memo_valid=np.zeros(slots, np.int8),
             counts=np.zeros(3, np.int64),
@@ -203,9 +217,9 @@ class Roadmap:
                 return _output(planner, best, best_cost, best_cost, "direct", t0)
         site = (planner.towing, planner._cp, planner.clearance.hazard_s_per_m)
         grids = (planner.terrain.dzdx, planner.terrain.dzdy, *planner._valid_args)
-        ends = []
+        conn = []
         for pose, outward in ((start, True), (goal, False)):
-            ends.append(
+            conn.append(
                 _connect(
                     *pose,
                     outward,
@@ -220,7 +234,7 @@ class Roadmap:
                     planner.terrain.dzdy,
                 )
             )
-        (s_nodes, s_cost), (g_nodes, g_cost) = ends
+        (s_nodes, s_cost, s_code), (g_nodes, g_cost, g_code) = conn
         chain = _search(
             self.nodes,
             self.cell,
@@ -228,17 +242,21 @@ class Roadmap:
             self.offsets,
             self.allowed,
             self.lower_s,
+            self.ends,
             self.memo_cost_s,
             self.memo_valid,
             self.counts,
             s_nodes,
             s_cost,
+            s_code,
             g_nodes,
             g_cost,
+            g_code,
             *start,
             *goal,
             *site,
             *grids,
+            HEURISTIC_WEIGHT,
         )
         raw_cost = best_cost
         if len(chain):
@@ -419,6 +437,40 @@ def _nodes(
 
 
 @njit(cache=True)
+def _code(kind: int | np.int64, length: float) -> int:  # pragma: no cover - compiled
+    """Steering and direction of a segment as one number 0..5: (kind + 1)·2 + forward (as
+    :func:`~planner.routing.kernels.chain_cost` reads them: a zero length is forward)."""
+    return int((kind + 1) * 2 + (1 if length >= 0 else 0))
+
+
+@njit(cache=True)
+def _join(
+    c_in: int | np.int64, c_out: int | np.int64, cp: FloatArray
+) -> float:  # pragma: no cover - compiled
+    """The time :func:`~planner.routing.kernels.chain_cost` charges where a segment of code
+    ``c_in`` is followed by one of ``c_out``: a cusp, or the steering time its ramp does not
+    cover, s."""
+    radius = cp[K.C_RADIUS]
+    k_in, k_out = (c_in // 2 - 1) / radius, (c_out // 2 - 1) / radius
+    d_in, d_out = c_in % 2, c_out % 2
+    v_nom = cp[K.C_VMAX] if d_out == 1 else cp[K.C_VREV]
+    if k_out != 0.0:
+        v_nom = min(v_nom, math.sqrt(cp[K.C_ALAT] * radius))
+    dk = abs(k_out - k_in)
+    if d_out != d_in:
+        return (
+            max(2.0 * cp[K.C_SHIFT], dk / cp[K.C_KRATE])
+            + cp[K.C_BRAKE]
+            + 0.5 * v_nom / cp[K.C_ATHR]
+            + 0.5 * v_nom / cp[K.C_ADEC]
+        )
+    if dk > 1e-12:
+        ell = math.sqrt(24.0 * cp[K.C_ALLOW] / dk)
+        return max(0.0, dk / cp[K.C_KRATE] - ell / v_nom)
+    return 0.0
+
+
+@njit(cache=True)
 def _primitives(
     headings: int,
     yaw0: float,
@@ -431,13 +483,19 @@ def _primitives(
     hazard: FloatArray,
     dzdx: FloatArray,
     dzdy: FloatArray,
-) -> tuple[NDArray[np.bool_], FloatArray]:  # pragma: no cover - compiled
-    """Which offsets each heading connects to, shape (headings, m), and the lower bound of
-    each edge's cost, shape (headings, m, 3) (yaw change −1, 0, +1 step), s: RRT*'s edge cost
-    on level ground without hazards (``cp_flat``), which no slope or hazard lowers."""
+) -> tuple[NDArray[np.bool_], FloatArray, IntArray]:  # pragma: no cover - compiled
+    """Which offsets each heading connects to, shape (headings, m); each edge's lower bound,
+    shape (headings, m, 3) (yaw change −1, 0, +1 step), s: the objective of its motion already
+    moving (:func:`~planner.routing.kernels.chain_cost`) on level ground without hazards
+    (``cp_flat``), which no slope or hazard lowers; and the codes (:func:`_code`) of its first
+    and last segments, shape (headings, m, 3, 2). A motion's word does not depend on where it
+    starts, only on the relative pose."""
     nq = offs.shape[0]
     allowed = np.zeros((headings, nq), np.bool_)
     lb = np.full((headings, nq, 3), np.inf)
+    ends = np.zeros((headings, nq, 3, 2), np.int64)
+    kinds = np.empty(5, np.int64)
+    lens = np.empty(5)
     for h in range(headings):
         ath = _yaw(h, headings, yaw0)
         ca, sa = math.cos(ath), math.sin(ath)
@@ -448,24 +506,17 @@ def _primitives(
                 continue
             allowed[h, q] = True
             for dh in range(3):
-                hb = (h + dh - 1 + headings) % headings
-                bth = _yaw(hb, headings, yaw0)
-                lb[h, q, dh] = K.edge_cost(
-                    0.0,
-                    0.0,
-                    ath,
-                    dj * step,
-                    di * step,
-                    bth,
-                    towing,
-                    False,
-                    False,
-                    cp_flat,
-                    hazard,
-                    dzdx,
-                    dzdy,
+                bth = _yaw((h + dh - 1 + headings) % headings, headings, yaw0)
+                bx, by = dj * step, di * step
+                m = K.shortest_word(
+                    0.0, 0.0, ath, bx, by, bth, cp_flat[K.C_RADIUS], towing, kinds, lens
                 )
-    return allowed, lb
+                lb[h, q, dh] = K.chain_cost(
+                    0.0, 0.0, ath, kinds, lens, m, cp_flat, hazard, dzdx, dzdy, False
+                )
+                ends[h, q, dh, 0] = _code(kinds[0], lens[0])
+                ends[h, q, dh, 1] = _code(kinds[m - 1], lens[m - 1])
+    return allowed, lb, ends
 
 
 @njit(cache=True)
@@ -485,16 +536,21 @@ def _connect(
     hazard: FloatArray,
     dzdx: FloatArray,
     dzdy: FloatArray,
-) -> tuple[IntArray, FloatArray]:  # pragma: no cover - compiled
-    """The motions from the pose (``outward``: it is the start, from rest) to the nodes near
-    it, or from them to it (the goal): node numbers and exact edge costs, in grid order. Their
-    validity is checked when the search needs them."""
+) -> tuple[IntArray, FloatArray, IntArray]:  # pragma: no cover - compiled
+    """The motions from the pose (``outward``: the start, from rest) to the nodes near it, or
+    from them to it (the goal, its motion already moving): node numbers, exact objective of
+    each motion, and the code (:func:`_code`) of its segment at the node (last, outward;
+    first, inward), in grid order. Their validity is checked when the search needs them."""
     ny, nx, nh = grid.shape
     ci = round((py - y0) / step)
     cj = round((px - x0) / step)
     cap = (offs.shape[0] + 1) * nh
     out_n = np.empty(cap, np.int64)
     out_c = np.empty(cap)
+    out_k = np.empty(cap, np.int64)
+    kinds = np.empty(5, np.int64)
+    lens = np.empty(5)
+    radius = cp[K.C_RADIUS]
     m = 0
     for q in range(-1, offs.shape[0]):
         ii = ci if q < 0 else ci + offs[q, 0]
@@ -508,15 +564,15 @@ def _connect(
             bx, by, bth = nodes[v, 0], nodes[v, 1], nodes[v, 2]
             out_n[m] = v
             if outward:
-                out_c[m] = K.edge_cost(
-                    px, py, pth, bx, by, bth, towing, True, False, cp, hazard, dzdx, dzdy
-                )
+                w = K.shortest_word(px, py, pth, bx, by, bth, radius, towing, kinds, lens)
+                out_c[m] = K.chain_cost(px, py, pth, kinds, lens, w, cp, hazard, dzdx, dzdy, True)
+                out_k[m] = _code(kinds[w - 1], lens[w - 1])
             else:
-                out_c[m] = K.edge_cost(
-                    bx, by, bth, px, py, pth, towing, False, True, cp, hazard, dzdx, dzdy
-                )
+                w = K.shortest_word(bx, by, bth, px, py, pth, radius, towing, kinds, lens)
+                out_c[m] = K.chain_cost(bx, by, bth, kinds, lens, w, cp, hazard, dzdx, dzdy, False)
+                out_k[m] = _code(kinds[0], lens[0])
             m += 1
-    return out_n[:m].copy(), out_c[:m].copy()
+    return out_n[:m].copy(), out_c[:m].copy(), out_k[:m].copy()
 
 
 @njit(cache=True)
@@ -554,13 +610,16 @@ def _search(
     offs: IntArray,
     allowed: NDArray[np.bool_],
     lb: FloatArray,
+    ends: IntArray,
     memo_cost: FloatArray,
     memo_ok: NDArray[np.int8],
     counts: IntArray,
     s_nodes: IntArray,
     s_cost: FloatArray,
+    s_code: IntArray,
     g_nodes: IntArray,
     g_cost: FloatArray,
+    g_code: IntArray,
     sx: float,
     sy: float,
     sth: float,
@@ -580,92 +639,114 @@ def _search(
     tdist: FloatArray,
     tneed: FloatArray,
     hitch: FloatArray,
+    weight: float,
 ) -> IntArray:  # pragma: no cover - compiled
-    """Lazy A* (Cohen et al.'s lazy weighted A*, weight 1): the node chain of the cheapest path
-    start → s_nodes[k] (exact cost s_cost[k]) → lattice edges → g_nodes[k] → goal (g_cost[k]);
-    empty if none.
+    """Lazy weighted A* (Cohen et al.'s LWA*, heuristic × ``weight``) over states (node, code of the
+    segment the vehicle arrives on): the node chain of the cheapest path start → s_nodes[k]
+    → lattice edges → g_nodes[k] → goal; empty if none. A path's cost is its exact objective
+    (:func:`~planner.routing.kernels.waypoints_cost`): each motion's own objective already
+    moving, plus what each join between two motions costs (:func:`_join`: a cusp, a steering
+    step), which the state carries.
 
-    An edge enters the queue at its lower bound (``lb``); when it comes out, its exact cost is
-    looked up or computed (``memo_cost``, NaN: not yet) and, if higher, it goes back in at that
-    cost; when it comes out at its exact cost, its validity is looked up or checked
-    (``memo_ok``: 0 not yet, 1 valid, 2 not). What enters the queue never depends on the memo,
-    so the path found does not depend on which legs were searched before. Heuristic: the
-    length of the shortest Reeds–Shepp (Dubins) motion to the goal at top speed (consistent: the
-    shortest motion obeys the triangle inequality, and no motion is faster).
+    An edge enters the queue at its lower bound (``lb`` + its join); when it comes out, its
+    exact objective is looked up or computed (``memo_cost``, NaN: not yet) and, if higher, it
+    goes back in at that cost; when it comes out at its exact cost, its validity is looked up
+    or checked (``memo_ok``: 0 not yet, 1 valid, 2 not). What the memo knows changes only the
+    work, never the order in which entries come out, so the path found does not depend on which
+    legs were searched before. Heuristic: the length of the shortest Reeds–Shepp (Dubins)
+    motion to the goal at top speed (consistent: the shortest motion obeys the triangle
+    inequality, and no motion is faster), times ``weight`` (≥ 1: the chain found costs at most
+    ``weight`` × the lattice's cheapest).
     """
     n = nodes.shape[0]
     ny, nx, nh = grid.shape
     nq = offs.shape[0]
-    inv_v = 1.0 / cp[K.C_VMAX]
+    ns = 6 * n  # states: node · 6 + code
+    inv_v = weight / cp[K.C_VMAX]
     radius = cp[K.C_RADIUS]
     hcache = np.full(n, np.nan)
     kinds = np.empty(5, np.int64)
     lens = np.empty(5)
-    closed = np.zeros(n, np.bool_)
-    dist = np.full(n, np.inf)
-    prev = -np.ones(n, np.int64)
-    # entries (f, g, node, parent, slot): node n is the goal; slot ≥ 0 a lattice edge, −1 an
-    # edge found valid, −2 − k the k-th start (node ≥ 0) or goal (node n) connection
+    closed = np.zeros(ns, np.bool_)
+    dist = np.full(ns, np.inf)
+    prev = -np.ones(ns, np.int64)
+    # entries (f, g, state, parent state, slot): state ns is the goal; slot ≥ 0 a lattice
+    # edge, −2 − k the k-th start (state ≥ 0) or goal (state ns) connection
     heap = [(0.0, 0.0, np.int64(0), np.int64(0), np.int64(0))]
     heap.pop()
     for k in range(s_nodes.shape[0]):
         v = s_nodes[k]
         hv = _h(v, nodes, hcache, gx, gy, gth, radius, towing, kinds, lens) * inv_v
-        heapq.heappush(heap, (s_cost[k] + hv, s_cost[k], v, np.int64(-1), np.int64(-2 - k)))
-    goal_of = -np.ones(n, np.int64)  # first goal connection of each node (they are unique)
+        st = np.int64(6 * v + s_code[k])
+        heapq.heappush(heap, (s_cost[k] + hv, s_cost[k], st, np.int64(-1), np.int64(-2 - k)))
+    goal_of = -np.ones(n, np.int64)  # the goal connection of each node (nodes are unique)
     for k in range(g_nodes.shape[0]):
         if goal_of[g_nodes[k]] < 0:
             goal_of[g_nodes[k]] = k
     while heap:
-        _f, g, v, u, slot = heapq.heappop(heap)
-        if v == n:  # the goal, from node u
-            b = nodes[u]
+        _f, g, st, ust, slot = heapq.heappop(heap)
+        if st == ns:  # the goal, from state ust
+            b = nodes[ust // 6]
             if not K.motion_valid(
                 b[0], b[1], b[2], gx, gy, gth, vp, clear, tdx, tdy, circ, tdist, tneed, hitch
             ):
                 continue
             chain = []
-            w = u
-            while w >= 0:
-                chain.append(w)
-                w = prev[w]
+            back = ust
+            while back >= 0:
+                chain.append(back // 6)
+                back = prev[back]
             out = np.empty(len(chain), np.int64)
             for k in range(len(chain)):
                 out[k] = chain[len(chain) - 1 - k]
             return out
-        if closed[v]:
+        if closed[st]:
             continue
+        v = st // 6
         if slot <= -2:
             b = nodes[v]
             if not K.motion_valid(
                 sx, sy, sth, b[0], b[1], b[2], vp, clear, tdx, tdy, circ, tdist, tneed, hitch
             ):
                 continue
-        elif slot >= 0:
+        else:
+            u = ust // 6
             c = memo_cost[slot]
             if math.isnan(c):
-                c = K.edge_cost(
+                nw = K.shortest_word(
                     nodes[u, 0],
                     nodes[u, 1],
                     nodes[u, 2],
                     nodes[v, 0],
                     nodes[v, 1],
                     nodes[v, 2],
+                    radius,
                     towing,
-                    False,
-                    False,
+                    kinds,
+                    lens,
+                )
+                c = K.chain_cost(
+                    nodes[u, 0],
+                    nodes[u, 1],
+                    nodes[u, 2],
+                    kinds,
+                    lens,
+                    nw,
                     cp,
                     hazard,
                     dzdx,
                     dzdy,
+                    False,
                 )
                 memo_cost[slot] = c
                 counts[2] += 1
-            gt = dist[u] + c
+            r = slot // 3
+            hu, qq, dq = cell[u, 2], r % nq, slot % 3
+            gt = dist[ust] + _join(ust % 6, ends[hu, qq, dq, 0], cp) + c
             if gt > g:
                 # back in at its exact cost, as it would have gone in had that been known
                 hv = _h(v, nodes, hcache, gx, gy, gth, radius, towing, kinds, lens) * inv_v
-                heapq.heappush(heap, (gt + hv, gt, v, u, slot))
+                heapq.heappush(heap, (gt + hv, gt, st, ust, slot))
                 continue
             g = gt
             if memo_ok[slot] == 0:
@@ -689,14 +770,15 @@ def _search(
                 counts[1] += 1
             if memo_ok[slot] == 2:
                 continue
-        closed[v] = True
+        closed[st] = True
         counts[0] += 1
-        dist[v] = g
-        prev[v] = u
+        dist[st] = g
+        prev[st] = ust
+        code = st % 6
         k = goal_of[v]
         if k >= 0:
-            t = g + g_cost[k]
-            heapq.heappush(heap, (t, t, np.int64(n), v, np.int64(-2 - k)))
+            t = g + _join(code, g_code[k], cp) + g_cost[k]
+            heapq.heappush(heap, (t, t, np.int64(ns), st, np.int64(-2 - k)))
         i, j, h = cell[v, 0], cell[v, 1], cell[v, 2]
         for q in range(nq):
             if not allowed[h, q]:
@@ -706,7 +788,10 @@ def _search(
                 continue
             for dh in range(3):
                 w = grid[ii, jj, (h + dh - 1 + nh) % nh]
-                if w < 0 or closed[w]:
+                if w < 0:
+                    continue
+                sw = np.int64(6 * w + ends[h, q, dh, 1])
+                if closed[sw]:
                     continue
                 sl = (v * nq + q) * 3 + dh
                 # what the memo knows changes only the work, not the result: an edge known
@@ -715,7 +800,8 @@ def _search(
                 if memo_ok[sl] == 2:
                     continue
                 c = memo_cost[sl]
-                gw = g + (lb[h, q, dh] if math.isnan(c) else c)
+                edge = lb[h, q, dh] if math.isnan(c) else c
+                gw = g + _join(code, ends[h, q, dh, 0], cp) + edge
                 hw = _h(w, nodes, hcache, gx, gy, gth, radius, towing, kinds, lens) * inv_v
-                heapq.heappush(heap, (gw + hw, gw, w, v, np.int64(sl)))
+                heapq.heappush(heap, (gw + hw, gw, sw, st, np.int64(sl)))
     return np.zeros(0, np.int64)
