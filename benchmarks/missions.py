@@ -20,12 +20,18 @@
    ``--old-tree DIR`` (a checkout of the old code, warmed up once), the same command on the old
    code: the ratio old / new is the speed-up of the command.
 
+With ``--old-tree DIR`` (without ``--cli-only``) parts 1, 2 and 4 are also run on the old code,
+each plan in a fresh interpreter (``--child``, the tree first on the path), interleaved new /
+old, ``--rounds`` times (part 4 once: ``--scale-rounds``): wall time, CPU time of all its
+processes, the mission time, the driven length and the legs routed, side by side.
+
 Wall times on a shared machine are inflated by the other processes; the CPU times (this
 process and the workers' share for the arm moves) say what the planner itself spent.
 
 Run: ``python benchmarks/missions.py [--quick] [--no-growth] [--no-baseline] [--no-scale]
-[--rounds 3] [--cli | --cli-only] [--old-tree DIR]`` (``--quick``: growth and scale parts
-without verification).
+[--rounds 3] [--cli | --cli-only] [--old-tree DIR] [--compare-only] [--scale-rounds 1]``
+(``--quick``: growth and scale parts without verification; ``--compare-only``: only the
+old / new comparison).
 """
 
 from __future__ import annotations
@@ -161,11 +167,88 @@ def _options() -> argparse.Namespace:
     ap.add_argument("--rounds", type=int, default=3, help="interleaved rounds (default 3)")
     ap.add_argument("--cli", action="store_true", help="also time the planner plan command")
     ap.add_argument("--cli-only", action="store_true", help="only time the command")
-    ap.add_argument("--old-tree", metavar="DIR", help="a checkout of the old code, for --cli")
+    ap.add_argument("--old-tree", metavar="DIR", help="a checkout of the old code (interleaved comparison)")
     ap.add_argument("--no-baseline", action="store_true", help="skip the one-process baseline")
     ap.add_argument("--no-growth", action="store_true", help="skip the growth part")
     ap.add_argument("--no-scale", action="store_true", help="skip the 250-sample part")
+    ap.add_argument("--compare-only", action="store_true", help="only old / new (--old-tree)")
+    ap.add_argument("--scale-rounds", type=int, default=1, help="old / new rounds, 250 points")
+    ap.add_argument("--child", metavar="N,SEED,WORKERS", help=argparse.SUPPRESS)
     return ap.parse_args()
+
+
+def child(spec: str) -> None:
+    """Plan one mission in this process and print its figures as one JSON line (``--child``:
+    N = 0 is the bundled mission, else N distinct random points drawn with SEED; WORKERS = 0
+    the default number)."""
+    import json
+
+    n, seed, workers = (int(v) for v in spec.split(","))
+    mission = load_mission(repo_root() / "missions" / "auger_3x3.yaml")
+    if n:
+        mission = spread_points(mission, n, seed=seed)
+    importlib.import_module("planner.trajectory.api")  # as part 1: not in the timed plan
+    wall, _cpu, plan = _run(mission, workers=workers or None)  # 0: the default
+    usage = [resource.getrusage(w) for w in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN)]
+    routed = [leg for leg in plan.legs if leg.route is not None]
+    print(
+        json.dumps(
+            {
+                "wall_s": wall,
+                "cpu_all_s": sum(u.ru_utime + u.ru_stime for u in usage),
+                "routing_s": plan.stage_time_s.get("routing", math.nan),
+                "feasible": plan.feasible,
+                "verified": plan.verified,
+                "mission_s": plan.total_duration_s,
+                "driven_m": sum(leg.length_m for leg in routed if leg.feasible),
+                "legs": len(plan.legs),
+                "trips": len(plan.trips),
+            }
+        )
+    )
+
+
+def compare_old(old_tree: Path, rounds: int, scale_rounds: int, scale: bool) -> None:
+    """Parts 1, 2 and 4 on this code and on ``old_tree``, interleaved (module docstring)."""
+    import json
+
+    new_tree = Path(__file__).resolve().parents[1]
+    here = Path(__file__).resolve()
+    specs = [("bundled 9 samples, default workers", "0,0,0", rounds)]
+    specs += [(f"27 distinct random points, {w} worker(s)", f"27,27,{w}", rounds) for w in (1, 2)]
+    if scale:
+        specs.append(("250 distinct random points, default workers", "250,250,0", scale_rounds))
+    for label, spec, n_rounds in specs:
+        runs: dict[str, list[dict[str, Any]]] = {"new": [], "old": []}
+        loads = []
+        for _ in range(n_rounds):
+            for name, tree in (("new", new_tree), ("old", old_tree)):
+                loads.append(os.getloadavg()[0])
+                env = {**os.environ, "PYTHONPATH": str(tree)}
+                res = subprocess.run(
+                    [sys.executable, str(here), "--child", spec],
+                    cwd=tree,
+                    env=env,
+                    capture_output=True,
+                    check=False,
+                )
+                if res.returncode != 0:
+                    raise SystemExit(f"{name} {spec}: {res.stderr.decode()[-800:]}")
+                runs[name].append(json.loads(res.stdout.decode().strip().splitlines()[-1]))
+        print(f"{label} (load average {min(loads):.1f}–{max(loads):.1f}, {n_rounds} round(s)):")
+        for name, rs in runs.items():
+            med = {k: statistics.median(r[k] for r in rs) for k in ("wall_s", "cpu_all_s")}
+            r0 = rs[0]
+            walls = ", ".join(f"{r['wall_s']:.2f}" for r in rs)
+            print(
+                f"  {name}: {med['wall_s']:7.2f} s wall, {med['cpu_all_s']:7.2f} s CPU in all "
+                f"processes (walls {walls}); mission "
+                f"{r0['mission_s']:.1f} s, driven {r0['driven_m']:.0f} m, {r0['legs']} legs, "
+                f"{r0['trips']} trips, feasible={r0['feasible']} verified={r0['verified']}"
+            )
+        w_new = statistics.median(r["wall_s"] for r in runs["new"])
+        w_old = statistics.median(r["wall_s"] for r in runs["old"])
+        print(f"  speed-up old / new: {w_old / w_new:.2f}x")
 
 
 def _print_plan(label: str, wall: float, plan: Any) -> None:
@@ -228,6 +311,9 @@ def cli_times(rounds: int, old_tree: Path | None) -> None:
 
 def main() -> None:
     opts = _options()
+    if opts.child:
+        child(opts.child)
+        return
     quick = opts.quick
     rounds = opts.rounds
     path = repo_root() / "missions" / "auger_3x3.yaml"
@@ -237,6 +323,10 @@ def main() -> None:
         old = opts.old_tree
         cli_times(rounds, Path(old) if old else None)
         if opts.cli_only:
+            return
+    if opts.old_tree:
+        compare_old(Path(opts.old_tree), rounds, opts.scale_rounds, not opts.no_scale)
+        if opts.compare_only:
             return
     # the trajectory stack (toppra, CasADi, matplotlib) is loaded once per process, before the
     # pool forks: loaded here first, so that neither timed plan below pays it
