@@ -22,16 +22,20 @@ iteration cap** (``max_iterations``); it stops on the wall-clock budget only as 
 
 from __future__ import annotations
 
+import hashlib
 import itertools
 import math
+import os
+import tempfile
 import time
+import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.ndimage import distance_transform_edt
 
 from planner.machines.schema import VehicleModel
 from planner.routing import kernels as K
@@ -41,11 +45,14 @@ from planner.routing.speed import G, SpeedLimits
 from planner.routing.terrain import Terrain
 
 __all__ = [
+    "CLEARANCE_CACHE_KEEP",
+    "CLEARANCE_CACHE_VERSION",
     "ClearanceMap",
     "Footprint",
     "OmplCarPlanner",
     "PlannerOutput",
     "Pose",
+    "clearance_cache_dir",
     "footprint_for",
     "steady_hitch_angle_rad",
 ]
@@ -155,10 +162,59 @@ class ClearanceMap:
     hazard_s_per_m: NDArray[np.float64]
 
     @staticmethod
+    def cached(
+        site: Site, max_cells: int = 4_000_000, cache_dir: Path | None = None
+    ) -> ClearanceMap:
+        """:meth:`build`, kept on disk under ``cache_dir`` (default
+        :func:`clearance_cache_dir`; None there: no cache) by content address
+        (:func:`_clearance_key`): the same site and settings load the same arrays. A file that
+        cannot be read is built again; one that cannot be written is only not kept."""
+        root = clearance_cache_dir() if cache_dir is None else cache_dir
+        if root is None:
+            return ClearanceMap.build(site, max_cells)
+        path = root / "clearance" / f"{_clearance_key(site, max_cells)}.npz"
+        try:
+            with np.load(path, allow_pickle=False) as f:
+                head = f["head"]
+                cm = ClearanceMap(
+                    float(head[0]),
+                    float(head[1]),
+                    float(head[2]),
+                    np.array(f["clear_m"], float),
+                    np.array(f["hazard_s_per_m"], float),
+                )
+            os.utime(path)  # recently used
+            return cm
+        except (OSError, KeyError, ValueError, IndexError, EOFError, zipfile.BadZipFile):
+            pass  # not there yet, or unreadable: build it
+        cm = ClearanceMap.build(site, max_cells)
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            # written beside, then renamed: a reader never sees half a file
+            fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=".npz")
+            try:
+                with os.fdopen(fd, "wb") as fh:
+                    np.savez(
+                        fh,
+                        head=np.array([cm.x0_m, cm.y0_m, cm.cell_m]),
+                        clear_m=cm.clear_m,
+                        hazard_s_per_m=cm.hazard_s_per_m,
+                    )
+                os.replace(tmp, path)
+            finally:
+                if os.path.exists(tmp):
+                    os.unlink(tmp)
+            _evict(path.parent, CLEARANCE_CACHE_KEEP)
+        except OSError:
+            pass  # a read-only or full cache: planning goes on without it
+        return cm
+
+    @staticmethod
     def build(site: Site, max_cells: int = 4_000_000) -> ClearanceMap:
         """Rasterise the site (rasterio) and compute the distance field (scipy EDT)."""
         from rasterio.features import rasterize
         from rasterio.transform import from_origin
+        from scipy.ndimage import distance_transform_edt
 
         minx, miny, maxx, maxy = site.boundary.bounds
         area = (maxx - minx + 4) * (maxy - miny + 4)
@@ -188,6 +244,56 @@ class ClearanceMap:
                 )
                 hazard += z.cost_per_m * h[::-1]
         return ClearanceMap(x0, y0, cell, np.asarray(clear, float), hazard)
+
+
+CLEARANCE_CACHE_VERSION = "clearance-1"
+"""Part of every cache key of :meth:`ClearanceMap.cached`: raise it whenever
+:meth:`ClearanceMap.build` would compute another field from the same site."""
+
+
+CLEARANCE_CACHE_KEEP = 16
+"""Distance fields kept in the cache; writing one more removes the least recently used
+(assumed: a user plans on a handful of sites; a field is ~16 bytes a cell, 32 MB for the
+bundled 400 m × 300 m site at 0.25 m)."""
+
+
+def clearance_cache_dir() -> Path | None:
+    """Where :meth:`ClearanceMap.cached` keeps distance fields: ``$PLANNER_CACHE_DIR`` (empty or
+    ``off``: no cache), else ``$XDG_CACHE_HOME/planner``, else ``~/.cache/planner``; the fields
+    go in its ``clearance/`` folder, one ``.npz`` per site and setting (~16 bytes a cell)."""
+    env = os.environ.get("PLANNER_CACHE_DIR")
+    if env is not None:
+        return None if env.strip().lower() in ("", "off") else Path(env)
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    return (Path(xdg) if xdg else Path.home() / ".cache") / "planner"
+
+
+def _clearance_key(site: Site, max_cells: int) -> str:
+    """Content address of the field of ``site``: the geometry it is rasterised from (WKB), the
+    hazard costs, the cell budget, the code's version and the versions of the libraries that
+    compute it (rasterio, scipy, numpy)."""
+    import rasterio
+    import scipy
+
+    h = hashlib.sha256()
+    for part in (CLEARANCE_CACHE_VERSION, rasterio.__version__, scipy.__version__, np.__version__):
+        h.update(part.encode() + b"\0")
+    h.update(repr(int(max_cells)).encode() + b"\0")
+    h.update(site.boundary.wkb)
+    for z in site.obstacles:
+        h.update(b"O" + z.polygon.wkb)
+    for z in site.hazards:
+        h.update(b"H" + repr(float(z.cost_per_m)).encode() + z.polygon.wkb)
+    return h.hexdigest()
+
+
+def _evict(folder: Path, keep: int) -> None:
+    """Remove all but the ``keep`` most recently used ``.npz`` files of ``folder`` (only files
+    this cache wrote: named by a 64-digit content address)."""
+    files = [p for p in folder.glob("*.npz") if len(p.stem) == 64 and not p.name.startswith(".")]
+    files.sort(key=lambda p: p.stat().st_mtime, reverse=True)
+    for p in files[keep:]:
+        p.unlink(missing_ok=True)
 
 
 class _SE2State(Protocol):

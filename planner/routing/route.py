@@ -174,6 +174,10 @@ def prepare_site(
 ) -> SiteContext:
     """Build the distance field of ``site`` and load its terrain (flat if none given).
 
+    The distance field is kept in the user's cache folder by content address
+    (:meth:`ClearanceMap.cached`, :func:`~planner.routing.ompl_planner.clearance_cache_dir`:
+    ``$PLANNER_CACHE_DIR``, ``off`` for none), so the next plan on the same site loads it.
+
     Raises:
         TerrainError: the DEM cannot be read or does not cover the site.
     """
@@ -181,7 +185,7 @@ def prepare_site(
         terrain = (
             load_terrain(terrain_path, site) if terrain_path is not None else flat_terrain(site)
         )
-    return SiteContext(site, terrain, ClearanceMap.build(site))
+    return SiteContext(site, terrain, ClearanceMap.cached(site))
 
 
 @dataclass(frozen=True)
