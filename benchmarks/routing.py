@@ -67,7 +67,8 @@ def roadmap_vs_rrt(ctx: SiteContext, n_legs: int) -> None:
             vehicle.comms.radio_range_m.v,
         )
         rm = Roadmap.build(planner)
-        ratios, t_rm, t_rrt, s_rm, s_rrt, fallback, neither, rm_only = [], [], [], 0.0, 0.0, 0, 0, 0
+        ratios, t_rm, t_rrt, t_fail = [], [], [], []
+        s_rm, s_rrt, fallback, neither, rm_only = 0.0, 0.0, 0, 0, 0
         for a, b in sampled_legs(planner, n_legs, 11 + int(towing)):
             t0 = time.perf_counter()
             q = rm.query(planner, a, b)
@@ -77,6 +78,7 @@ def roadmap_vs_rrt(ctx: SiteContext, n_legs: int) -> None:
             t_rrt.append(time.perf_counter() - t0)
             if q is None:
                 fallback += 1  # the mission would route it with this very RRT*
+                t_fail.append(t_rm[-1])
             if o is None:
                 neither += int(q is None)
                 rm_only += int(q is not None)
@@ -94,8 +96,9 @@ def roadmap_vs_rrt(ctx: SiteContext, n_legs: int) -> None:
             f"{np.percentile(r, 90):.3f}, max {r.max():.3f}; {np.mean(r < 1 - 1e-6):.0%} cheaper, "
             f"{np.mean(r > 1 + 1e-6):.0%} dearer; summed cost {s_rm:.0f} s vs {s_rrt:.0f} s "
             f"({s_rm / s_rrt:.3f}); time per leg median {1e3 * np.median(t_rm):.0f} ms vs "
-            f"{1e3 * np.median(t_rrt):.0f} ms ({sum(t_rrt) / sum(t_rm):.1f}× in total; the "
-            f"roadmap's first queries price its edges)"
+            f"{1e3 * np.median(t_rrt):.0f} ms, in total {sum(t_rm):.1f} s vs {sum(t_rrt):.1f} s "
+            f"(the roadmap's first queries price its edges; its searches that joined no path "
+            f"took {sum(t_fail):.1f} s)"
         )
 
 
