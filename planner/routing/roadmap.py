@@ -679,6 +679,24 @@ def _search(
         hv = _h(v, nodes, hcache, gx, gy, gth, radius, towing, kinds, lens) * inv_v
         st = np.int64(6 * v + s_code[k])
         heapq.heappush(heap, (s_cost[k] + hv, s_cost[k], st, np.int64(-1), np.int64(-2 - k)))
+    # an end with no valid connection joins nothing: say so before searching the whole lattice
+    # (the first valid one ends each check; the search checks its connections again, lazily)
+    for k in range(g_nodes.shape[0] + 1):
+        if k == g_nodes.shape[0]:
+            return np.zeros(0, np.int64)
+        b = nodes[g_nodes[k]]
+        if K.motion_valid(
+            b[0], b[1], b[2], gx, gy, gth, vp, clear, tdx, tdy, circ, tdist, tneed, hitch
+        ):
+            break
+    for k in range(s_nodes.shape[0] + 1):
+        if k == s_nodes.shape[0]:
+            return np.zeros(0, np.int64)
+        b = nodes[s_nodes[k]]
+        if K.motion_valid(
+            sx, sy, sth, b[0], b[1], b[2], vp, clear, tdx, tdy, circ, tdist, tneed, hitch
+        ):
+            break
     goal_of = -np.ones(n, np.int64)  # the goal connection of each node (nodes are unique)
     for k in range(g_nodes.shape[0]):
         if goal_of[g_nodes[k]] < 0:
