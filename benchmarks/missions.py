@@ -167,7 +167,9 @@ def _options() -> argparse.Namespace:
     ap.add_argument("--rounds", type=int, default=3, help="interleaved rounds (default 3)")
     ap.add_argument("--cli", action="store_true", help="also time the planner plan command")
     ap.add_argument("--cli-only", action="store_true", help="only time the command")
-    ap.add_argument("--old-tree", metavar="DIR", help="a checkout of the old code (interleaved comparison)")
+    ap.add_argument(
+        "--old-tree", metavar="DIR", help="a checkout of the old code (interleaved comparison)"
+    )
     ap.add_argument("--no-baseline", action="store_true", help="skip the one-process baseline")
     ap.add_argument("--no-growth", action="store_true", help="skip the growth part")
     ap.add_argument("--no-scale", action="store_true", help="skip the 250-sample part")
