@@ -80,7 +80,7 @@ def default_spacing_m(radius_m: float) -> float:
     return radius_m
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # arrays: compared by identity
 class Roadmap:
     """The lattice of one planner's site, vehicle and settings, with its edges' memo.
 
