@@ -202,3 +202,12 @@ def test_a_roadmap_of_other_settings_is_refused(ctx: SiteContext, vehicle: Vehic
         plan_route(other, a, b, vehicle, towing=True, roadmap=towed)
     r = plan_route(ctx, a, b, vehicle, towing=True, roadmap=towed)
     assert r.feasible and r.stopped_by in ("roadmap", "direct")
+
+
+def test_the_lattice_stays_bounded_on_a_large_site() -> None:
+    from planner.routing.roadmap import DEFAULT_HEADINGS, MAX_NODES, default_spacing_m
+
+    assert default_spacing_m(9.75, 400.0, 300.0, DEFAULT_HEADINGS) == 9.75  # the bundled site
+    for w, h in ((3000.0, 3000.0), (10_000.0, 500.0)):
+        step = default_spacing_m(9.75, w, h, DEFAULT_HEADINGS)
+        assert (w // step) * (h // step) * DEFAULT_HEADINGS <= MAX_NODES

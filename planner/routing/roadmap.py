@@ -51,6 +51,7 @@ __all__ = [
     "CONNECT_CELLS",
     "DEFAULT_HEADINGS",
     "HEURISTIC_WEIGHT",
+    "MAX_NODES",
     "Roadmap",
 ]
 
@@ -74,10 +75,16 @@ DEFAULT_HEADINGS = 8
 headings into the path's own)."""
 
 
-def default_spacing_m(radius_m: float) -> float:
+MAX_NODES = 150_000
+"""Most lattice poses (assumed: the edge memo takes ~540 bytes a node, so at most ~80 MB; a
+site larger than ~1.7 km² at 8 yaws gets a coarser grid)."""
+
+
+def default_spacing_m(radius_m: float, width_m: float, height_m: float, headings: int) -> float:
     """The grid step: the minimum turning radius (assumed: a lattice of one radius resolves
-    the turns the vehicle can make, and keeps a 400 m × 300 m site to ~10⁴ nodes)."""
-    return radius_m
+    the turns the vehicle can make, and keeps a 400 m × 300 m site to ~10⁴ nodes), coarser
+    where the site would need more than :data:`MAX_NODES` poses."""
+    return max(radius_m, math.sqrt(width_m * height_m * headings / MAX_NODES))
 
 
 @dataclass(frozen=True, eq=False)  # arrays: compared by identity
@@ -138,10 +145,14 @@ class Roadmap:
     ) -> Roadmap:
         """Sample and check the lattice of ``planner``'s site (module docstring)."""
         t0 = time.perf_counter()
-        step = default_spacing_m(planner.radius_m) if spacing_m is None else float(spacing_m)
+        minx, miny, maxx, maxy = planner.site.boundary.bounds
+        step = (
+            default_spacing_m(planner.radius_m, maxx - minx, maxy - miny, headings)
+            if spacing_m is None
+            else float(spacing_m)
+        )
         if not (step > 0.0 and headings >= 4):
             raise ValueError(f"spacing_m = {step}, headings = {headings}: need > 0 and ≥ 4")
-        minx, miny, maxx, maxy = planner.site.boundary.bounds
         nx = max(1, int((maxx - minx) // step))
         ny = max(1, int((maxy - miny) // step))
         # centre the grid in the bounds
