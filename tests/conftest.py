@@ -20,6 +20,29 @@ sys.path.insert(0, str(TESTS))
 
 from doubles import route_straight  # noqa: E402  (tests/ is on the path from here on)
 
+_OWN_CACHE: list[Path] = []
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """The tests keep the planner's disk cache (the sites' distance fields) in a folder of
+    their own, removed at the end, not in the user's cache folder; a ``PLANNER_CACHE_DIR``
+    set by the caller is used as it is."""
+    import os
+    import tempfile
+
+    if "PLANNER_CACHE_DIR" not in os.environ:
+        folder = Path(tempfile.mkdtemp(prefix="planner-test-cache-"))
+        _OWN_CACHE.append(folder)
+        os.environ["PLANNER_CACHE_DIR"] = str(folder)
+
+
+def pytest_unconfigure(config: pytest.Config) -> None:
+    import shutil
+
+    for folder in _OWN_CACHE:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
 SITE_MAP = missions_dir() / "sites" / "hanford_200w.geojson"
 """The bundled example site (level ground when used without its DEM)."""
 

@@ -388,7 +388,8 @@ class PlanningSpec(_Strict):
     route_max_iterations: int = Field(
         default=600,
         ge=1,
-        description="RRT* iteration cap per leg; a search that stops on it is deterministic",
+        description="RRT* iteration cap per leg, for the legs the site roadmap does not join and "
+        "for the retries (each with another seed); a search that stops on it is deterministic",
     )
     seed: int = Field(default=0, ge=0, description="seed of every random generator")
     exact_max_points: int = Field(

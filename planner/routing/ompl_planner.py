@@ -23,6 +23,7 @@ iteration cap** (``max_iterations``); it stops on the wall-clock budget only as 
 from __future__ import annotations
 
 import hashlib
+import inspect
 import itertools
 import math
 import os
@@ -271,13 +272,16 @@ def clearance_cache_dir() -> Path | None:
 def _clearance_key(site: Site, max_cells: int) -> str:
     """Content address of the field of ``site``: the geometry it is rasterised from (WKB), the
     hazard costs, the cell budget, the code's version and the versions of the libraries that
-    compute it (rasterio, scipy, numpy)."""
+    compute it (rasterio, scipy, numpy), and the source of :class:`ClearanceMap`."""
     import rasterio
     import scipy
 
     h = hashlib.sha256()
     for part in (CLEARANCE_CACHE_VERSION, rasterio.__version__, scipy.__version__, np.__version__):
         h.update(part.encode() + b"\0")
+    # the code that computes the field, as it is: an edit of it can never be served a stale
+    # field, whether or not CLEARANCE_CACHE_VERSION was raised
+    h.update(inspect.getsource(ClearanceMap).encode() + b"\0")
     h.update(repr(int(max_cells)).encode() + b"\0")
     h.update(site.boundary.wkb)
     for z in site.obstacles:
