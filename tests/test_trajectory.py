@@ -557,3 +557,25 @@ def test_the_default_engine_loads_no_toppra_and_no_matplotlib() -> None:
         [sys.executable, "-c", code], cwd=root, capture_output=True, text=True, check=True
     )
     assert res.stdout.strip() == "[]", res.stdout
+
+
+def test_inverse_model_takes_a_tabulated_load_whole() -> None:
+    """A TabulatedLoad is evaluated along the whole series (its vectorised form): the same
+    voltages and currents as the per-sample call of any other external load."""
+    from planner.mission.drilling import LoadSpec
+    from planner.trajectory.api import inverse_model
+
+    arm = load_arm("auger_arm")
+    rb, act = RigidBody(arm), ActuatorSet(arm)
+    load = LoadSpec(torque_Nm=1.7, thrust_N=44.5, surface_q=0.295).external_load(3)
+    rng = np.random.default_rng(5)
+    T = 300
+    t = np.arange(T) * 1e-3
+    q = np.column_stack([np.full(T, 0.1), np.linspace(0.30, 0.28, T), np.linspace(0, 3, T)])
+    qd = rng.normal(scale=[0.0, 1e-2, 5.0], size=(T, 3))
+    qdd = rng.normal(size=(T, 3))
+    V, current = inverse_model(rb, act, t, q, qd, qdd, load)
+    V_ref, current_ref = inverse_model(rb, act, t, q, qd, qdd, lambda s, x, v: load(s, x, v))
+    assert np.abs(current - inverse_model(rb, act, t, q, qd, qdd)[1]).max() > 0.1  # it loads
+    np.testing.assert_allclose(V, V_ref, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(current, current_ref, rtol=1e-12, atol=1e-12)

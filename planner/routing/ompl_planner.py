@@ -23,7 +23,6 @@ iteration cap** (``max_iterations``); it stops on the wall-clock budget only as 
 from __future__ import annotations
 
 import hashlib
-import inspect
 import itertools
 import math
 import os
@@ -272,16 +271,17 @@ def clearance_cache_dir() -> Path | None:
 def _clearance_key(site: Site, max_cells: int) -> str:
     """Content address of the field of ``site``: the geometry it is rasterised from (WKB), the
     hazard costs, the cell budget, the code's version and the versions of the libraries that
-    compute it (rasterio, scipy, numpy), and the source of :class:`ClearanceMap`."""
+    compute it (rasterio, scipy, numpy), and the source of this module."""
     import rasterio
     import scipy
 
     h = hashlib.sha256()
     for part in (CLEARANCE_CACHE_VERSION, rasterio.__version__, scipy.__version__, np.__version__):
         h.update(part.encode() + b"\0")
-    # the code that computes the field, as it is: an edit of it can never be served a stale
-    # field, whether or not CLEARANCE_CACHE_VERSION was raised
-    h.update(inspect.getsource(ClearanceMap).encode() + b"\0")
+    # the code that computes the field, as it is (this module's source: hashing the bytes
+    # costs 0.1 ms, inspect.getsource of the class 80 ms): an edit of it is never served a
+    # stale field, whether or not CLEARANCE_CACHE_VERSION was raised
+    h.update(Path(__file__).read_bytes() + b"\0")
     h.update(repr(int(max_cells)).encode() + b"\0")
     h.update(site.boundary.wkb)
     for z in site.obstacles:

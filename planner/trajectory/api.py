@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 from planner.dynamics import ActuatorSet, RigidBody
 from planner.dynamics.closed_form_kernel import bias_batch, closed_form_packed, mass_batch
 from planner.dynamics.effects import ArmEffects
-from planner.dynamics.loads import ExternalLoad, ToolForce
+from planner.dynamics.loads import ExternalLoad, TabulatedLoad, ToolForce
 from planner.errors import InfeasibleError, InputError
 from planner.machines.loader import load_arm
 from planner.machines.schema import ArmModel
@@ -142,9 +142,12 @@ def inverse_model(
         tau = np.empty_like(q)
         for k in range(q.shape[0]):
             tau[k] = np.array(pin.rnea(model, data, q[k], qd[k], qdd[k]))
-    for k in range(q.shape[0] if external_load is not None or tool_force is not None else 0):
-        if external_load is not None:
-            tau[k] -= np.asarray(external_load(float(time_s[k]), q[k], qd[k]), dtype=float)
+    if isinstance(external_load, TabulatedLoad):  # its own vectorised form, same formulas
+        tau -= external_load.evaluate(np.asarray(time_s, dtype=float), q, qd)
+    per_sample = None if isinstance(external_load, TabulatedLoad) else external_load
+    for k in range(q.shape[0] if per_sample is not None or tool_force is not None else 0):
+        if per_sample is not None:
+            tau[k] -= np.asarray(per_sample(float(time_s[k]), q[k], qd[k]), dtype=float)
         if tool_force is not None:
             J = rigid.tool_jacobian(q[k])
             f = tool_force(float(time_s[k]), rigid.p_tool_in_base_m(q[k]), J @ qd[k])
