@@ -32,11 +32,16 @@ COUNTS = 2000  # per motor rev
 DT = 0.002
 
 
-def _simulate(force: np.ndarray, v0: float = 0.0, fs: float = 9.0) -> np.ndarray:
-    """M·a = F − Fc,s − Fv,s·v with stiction fs; 10 explicit substeps per sample."""
+def _simulate(
+    force: np.ndarray, v0: float = 0.0, fs: float = 9.0, limit_N: float | None = None
+) -> np.ndarray:
+    """M·a = F − Fc,s − Fv,s·v with stiction fs; 10 explicit substeps per sample. With
+    ``limit_N`` the drive delivers the commanded force clipped at ±limit_N (a hidden effect)."""
     m, h = TRUE["mass"], DT / 10
     q, v = 0.0, v0
     out = np.empty(force.size)
+    if limit_N is not None:
+        force = np.clip(force, -limit_N, limit_N)
     for k, f in enumerate(force):
         out[k] = q
         for _ in range(10):
@@ -54,7 +59,7 @@ def _simulate(force: np.ndarray, v0: float = 0.0, fs: float = 9.0) -> np.ndarray
     return out
 
 
-def _write_set(folder: Path, mat: bool = False) -> Path:
+def _write_set(folder: Path, mat: bool = False, limit_N: float | None = None) -> Path:
     rng = np.random.default_rng(3)
     n_tr = 2 * math.pi / LEAD
     data = folder / "data"
@@ -70,7 +75,7 @@ def _write_set(folder: Path, mat: bool = False) -> Path:
         "stuck_0005": 5.0 * np.sin(2 * math.pi * 1.0 * t),  # below break-away: never moves
     }
     for k, (name, f) in enumerate(forces.items()):
-        q = _simulate(f, v0=0.08 if k == 2 else 0.0)  # op_B_0003 starts mid-motion
+        q = _simulate(f, v0=0.08 if k == 2 else 0.0, limit_N=limit_N)  # op_B_0003: mid-motion
         counts = np.floor(q * n_tr / (2 * math.pi) * COUNTS)
         current = f / (KT * n_tr) + rng.normal(0, 0.002, f.size)
         if mat:
@@ -285,19 +290,51 @@ def complete_model_doc(csv_set: Path, tmp_path_factory: pytest.TempPathFactory) 
     return doc
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason="known miss, from the floor's variance: with the gap metric restarted before the "
-    "input's steps, this set's complete model scores 1.57x the floor estimate (rule: 1.5x) and is "
-    "answered unexplained; the same set with other noise draws (seeds 4, 5, 6) gives none at "
-    "0.65-1.14x. The floor is a mean of 2 draws and 1 refit, compared without its spread.",
-)
 def test_complete_model_gives_none_at_the_noise_floor(complete_model_doc: dict[str, Any]) -> None:
     # the set's joint is exactly the nominal structure (asymmetric friction, stiction): the
-    # verdict is none, and only because the test gap is at the floor the data themselves set
+    # verdict is none, and only because the test gap is within the floor's 95 % prediction bound
+    # (bootstrap replicates, each its own noise draw and refit, simulated finer than the
+    # evaluator's step: a continuous rig) — the data themselves set it
     doc = complete_model_doc
     assert doc["verdict"] == "none", (doc["gap_before"], doc["noise_floor"], doc["candidates"])
-    assert doc["gap_before"] <= 1.5 * doc["noise_floor"]
+    assert doc["gap_before"] <= doc["noise_floor_bound"]
+    reps = doc["noise_floor_replicates"]
+    assert len(reps) == 8 and doc["noise_floor_level"] == 0.95
+    assert doc["noise_floor"] == pytest.approx(float(np.median(reps)))
+    # the bound is the replicates' own spread, not a loose factor
+    assert doc["noise_floor_bound"] <= max(reps) * 1.5
+
+
+def test_clear_hidden_effect_is_never_none(tmp_path: Path) -> None:
+    # the same axis behind a drive that delivers at most 25 N of the commanded 40: a gap far
+    # above the floor's bound, whatever its spread; never ``none``, and the effect is named
+    path = _write_set(tmp_path, limit_N=25.0)
+    out = tmp_path / "d.json"
+    result = CliRunner().invoke(app, ["discrepancy", str(path), "--json", str(out)])
+    assert result.exit_code == 0, result.output
+    doc = json.loads(out.read_text())
+    assert doc["gap_before"] > 3.0 * doc["noise_floor_bound"], (
+        doc["gap_before"],
+        doc["noise_floor"],
+    )
+    assert doc["verdict"] == "saturation", doc["candidates"]
+    assert doc["gap_after"] <= 0.5 * doc["gap_before"]
+
+
+def test_floor_bound_covers_one_more_replicate_at_its_level() -> None:
+    # the bound is a prediction bound: a new draw from the replicates' distribution falls under
+    # it with the stated probability, whatever the spread (log-normal draws, 8 replicates)
+    from planner.ident.verdict import FLOOR_LEVEL, _prediction_bound
+
+    rng = np.random.default_rng(5)
+    for sd in (0.1, 0.4):
+        hits = 0
+        trials = 4000
+        for _ in range(trials):
+            g = np.exp(rng.normal(-10.0, sd, 9))
+            _, bound, _ = _prediction_bound(list(g[:8]), FLOOR_LEVEL)
+            hits += bool(g[8] <= bound)
+        assert abs(hits / trials - FLOOR_LEVEL) < 0.012, (sd, hits / trials)
 
 
 def test_complete_model_is_never_given_a_missing_effect(complete_model_doc: dict[str, Any]) -> None:

@@ -20,13 +20,15 @@
    generated under the measured noise — encoder quantisation at a random sub-count offset, the
    logged input's white noise (estimated from its sample-to-sample differences), in closed loop
    the drive's unlogged noise (:func:`_drive_noise_std`) — and the spread between repeated runs
-   when the logs hold repeats.
+   when the logs hold repeats. It is a distribution: :data:`FLOOR_REPLICATES` parametric-bootstrap
+   replicates (new noise on the fit runs, the nominal refitted, new noise on the test runs).
 5. **Candidates** (:data:`planner.ident.models.EFFECTS`): each added to the nominal fit, started at
    its starts, refitted (nominal part too) on the fit runs and scored on the fit and selection
    runs together (an effect only some runs excite may miss the selection runs):
    ln(gap/gap_nominal) + 0.05 per parameter. The selection done, the nominal model and the best
    candidate are refitted on the fit and select runs together, and judged on the test runs.
-6. **Verdict**: ``none`` when the nominal test gap is within :data:`FLOOR_FACTOR` of the floor;
+6. **Verdict**: ``none`` when the nominal test gap is at most the floor's :data:`FLOOR_LEVEL`
+   prediction bound (:class:`NoiseFloor`: the floor is a distribution of bootstrap replicates);
    the effect when the selected candidate has a negative score, removes at least a quarter of the
    gap on the fit and selection runs, and the test gap falls too; otherwise ``unexplained``,
    with the regimes where the residual lives and what was tried.
@@ -51,9 +53,11 @@ from planner.ident.models import EFFECTS, Effect, Scales, model_document, params
 from planner.ident.plant import LoopParams, PlantParams, simulate_plant, simulate_windows
 
 __all__ = [
-    "FLOOR_FACTOR",
+    "FLOOR_LEVEL",
+    "FLOOR_REPLICATES",
     "HORIZON_S",
     "Identification",
+    "NoiseFloor",
     "Verdict",
     "diagnose_logset",
     "identify_logset",
@@ -64,9 +68,20 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 
 HORIZON_S = 0.5
-FLOOR_FACTOR = 1.5
-"""``none`` only when the nominal test gap is at most this multiple of the noise floor (the
-floor is itself an estimate from a few noise draws)."""
+FLOOR_LEVEL = 0.95
+"""``none`` only when the nominal test gap is at most the one-sided prediction bound at this level
+of the noise floor's distribution: a complete model is called ``unexplained`` by chance in one
+data set of twenty, while a gap above the bound is, at that confidence, not noise (the
+conventional 5 % test level; ``unexplained`` sends the user looking further, a wrong ``none``
+would hide a missing effect, so the level is not raised further)."""
+FLOOR_REPLICATES = 8
+"""Parametric-bootstrap replicates of the floor, each a noise draw and a refit (a refit costs one
+nominal output-error fit; eight keep a data set within its time budget and, with the Student t
+quantile, bound the floor's spread honestly)."""
+_RIG_SUBSTEPS = 4
+"""A synthetic run stands for a continuous-time rig: it is simulated with this many times the
+substeps the evaluator uses, so that the floor holds the kernel's own discretisation error (at
+stops and stick-slip transitions), which no model simulated at the evaluator's step can beat."""
 _PENALTY = 0.05
 _MIN_GAIN = 0.75
 _RESIDUAL_POINTS = 6000
@@ -483,6 +498,7 @@ def _synthetic(
             q0=float(pr.q0s[0]) + rng.uniform(0, q),
             v0=float(pr.v0s[0]),
             sensor_on_motor=ev.sensor_on_motor,
+            substeps=_RIG_SUBSTEPS * model.substeps(run.dt_s),
         )
         u = sim.force_cmd / ls.input_gain
         if sigma_drive > 0:
@@ -506,6 +522,7 @@ def _synthetic(
         q0=float(pr.q0s[0]),
         v0=float(pr.v0s[0]),
         sensor_on_motor=ev.sensor_on_motor,
+        substeps=_RIG_SUBSTEPS * model.substeps(run.dt_s),
     )
     off = rng.uniform(0.0, q)
     noisy_u = run.input_raw + rng.normal(0.0, sigma_u, run.n) if sigma_u > 0 else run.input_raw
@@ -574,6 +591,49 @@ def _drive_noise_std(
     return sigma0 * math.sqrt(max(float(np.percentile(ratio, 25)), 0.0))
 
 
+@dataclass(frozen=True)
+class NoiseFloor:
+    """The noise floor as a distribution, and the bound the verdict compares the gap with.
+
+    Attributes:
+        floor: the median of ``replicates`` (the gap a complete model typically scores here).
+        bound: the one-sided :data:`FLOOR_LEVEL` prediction bound of one more replicate (log-normal,
+            Student t on the replicates' log spread); ``none`` only when the test gap is ≤ it.
+        level: :data:`FLOOR_LEVEL`.
+        log_sd: sample standard deviation of ln(replicate gap).
+        replicates: the parametric-bootstrap gaps, each from its own noise draw and refit.
+        parts: the floor's parts (see :func:`noise_floor`).
+    """
+
+    floor: float
+    bound: float
+    level: float
+    log_sd: float
+    replicates: tuple[float, ...]
+    parts: dict[str, float]
+
+
+def _prediction_bound(gaps: list[float], level: float) -> tuple[float, float, float]:
+    """(median, upper prediction bound at ``level``, log sd) of positive replicate gaps.
+
+    The nominal test gap of the real logs is one more draw of the same distribution when the
+    model is complete; a gap is a root mean square, near log-normal, so the bound is
+    exp(mean ln g + t(level, n−1)·sd ln g·√(1 + 1/n)), which holds the uncertainty of the spread
+    estimated from few replicates."""
+    from scipy.stats import t as student_t
+
+    g = np.asarray([x for x in gaps if x > 0], dtype=np.float64)
+    if g.size == 0:
+        return 0.0, 0.0, 0.0
+    med = float(np.median(g))
+    if g.size < 2:
+        return med, med, 0.0
+    lg = np.log(g)
+    sd = float(np.std(lg, ddof=1))
+    tq = float(student_t.ppf(level, g.size - 1))
+    return med, float(np.exp(np.mean(lg) + tq * sd * math.sqrt(1.0 + 1.0 / g.size))), sd
+
+
 def noise_floor(
     ls: LogSet,
     ev: _Evaluator,
@@ -585,22 +645,26 @@ def noise_floor(
     draws: int = 2,
     refit: tuple[tuple[_Prepared, ...], Callable[[tuple[LogRun, ...]], PlantParams]] | None = None,
     noise_models: tuple[PlantParams, ...] = (),
-) -> tuple[float, dict[str, float]]:
-    """The gap a perfect model would score on these runs (see the module docstring).
+    replicates: int = FLOOR_REPLICATES,
+    level: float = FLOOR_LEVEL,
+) -> NoiseFloor:
+    """The gap a complete model would score on these runs, as a distribution (module docstring).
 
     Closed loop: the drive's unlogged noise (:func:`_drive_noise_std`) is estimated with
     ``model`` and each of ``noise_models`` (the best candidates), the least kept, and the
     synthetic runs carry it.
 
-    With ``refit`` = (fit runs, fitting procedure) the floor also holds the estimation error of a
-    structure that is complete: synthetic fit runs made by ``model`` are refitted by the same
-    procedure and the refitted model is scored on synthetic test runs (a parametric bootstrap):
-    a correct structure fitted on this much data cannot do better.
+    With ``refit`` = (fit runs, fitting procedure), each of ``replicates`` parametric-bootstrap
+    replicates draws new synthetic fit runs made by ``model``, refits them by the same procedure
+    and scores the refitted model on new synthetic test runs: what a complete structure fitted
+    on this much data scores, estimation error and test noise both drawn again. Without it the
+    replicates are Monte Carlo draws with the parameters known. The floor is their median, the
+    bound their ``level`` prediction bound (:func:`_prediction_bound`); a spread between
+    repeated runs, when the logs hold repeats, raises both (the bound by the same ratio).
 
-    Returns (floor, parts): ``quantisation_and_input_noise`` (Monte Carlo, parameters known),
-    ``with_refit`` (the bootstrap), ``input_noise_std``, ``drive_noise_std`` (closed loop),
-    ``position_quantum``, and
-    ``repeat_spread`` when repeats exist.
+    ``parts``: ``quantisation_and_input_noise`` (the mean of ``draws`` Monte Carlo draws,
+    parameters known), ``with_refit`` (the replicates' median), ``input_noise_std``,
+    ``drive_noise_std`` (closed loop), ``position_quantum``, ``repeat_spread`` when repeats exist.
     """
     rng = np.random.default_rng(seed)
     q = ls.position_quantum
@@ -617,24 +681,9 @@ def noise_floor(
             _drive_noise_std(ls, ev, m, pool, rng, cutoff_hz, resolution)
             for m in (model, *noise_models)
         )
-    gaps = []
-    for _ in range(draws):
-        per = []
-        for pr in preps:
-            synth = _synthetic(ls, ev, model, pr, rng, sigma_u, sigma_d)
-            sp = _prepare(ls, synth, cutoff_hz, resolution, 10**9)
-            e = ev.error(model, sp)
-            per.append(float(np.mean(e**2)))
-        gaps.append(math.sqrt(float(np.mean(per))))
-    mc = float(np.mean(gaps))
-    parts = {"quantisation_and_input_noise": mc, "input_noise_std": sigma_u, "position_quantum": q}
-    if ev.loop is not None:
-        parts["drive_noise_std"] = sigma_d
-    floor = mc
-    if refit is not None:
-        fit_preps, procedure = refit
-        synth_fit = tuple(_synthetic(ls, ev, model, pr, rng, sigma_u, sigma_d) for pr in fit_preps)
-        synth_test = tuple(
+
+    def synth_test() -> tuple[_Prepared, ...]:
+        return tuple(
             _prepare(
                 ls,
                 _synthetic(ls, ev, model, pr, rng, sigma_u, sigma_d),
@@ -644,18 +693,36 @@ def noise_floor(
             )
             for pr in preps
         )
-        try:
-            again = procedure(synth_fit)
-        except DatasetError:
-            again = model
-        boot = ev.gap(again, synth_test)
-        parts["with_refit"] = boot
-        floor = max(floor, boot)
+
+    mc_gaps = [ev.gap(model, synth_test()) for _ in range(max(draws, 1 if refit else replicates))]
+    mc = float(np.mean(mc_gaps))
+    parts = {"quantisation_and_input_noise": mc, "input_noise_std": sigma_u, "position_quantum": q}
+    if ev.loop is not None:
+        parts["drive_noise_std"] = sigma_d
+    reps = mc_gaps
+    if refit is not None:
+        fit_preps, procedure = refit
+        reps = []
+        for _ in range(replicates):
+            synth_fit = tuple(
+                _synthetic(ls, ev, model, pr, rng, sigma_u, sigma_d) for pr in fit_preps
+            )
+            test = synth_test()
+            try:
+                again = procedure(synth_fit)
+            except DatasetError:
+                again = model
+            reps.append(ev.gap(again, test))
+    floor, bound, log_sd = _prediction_bound(reps, level)
+    if refit is not None:
+        parts["with_refit"] = floor
     spread = _repeat_spread(ls, ev, preps)
     if spread is not None:
         parts["repeat_spread"] = spread
-        floor = max(floor, spread)
-    return floor, parts
+        if spread > floor:
+            bound *= spread / max(floor, 1e-300)
+            floor = spread
+    return NoiseFloor(floor, bound, level, log_sd, tuple(reps), parts)
 
 
 # --------------------------------------------------------------------------- results
@@ -750,6 +817,7 @@ class Verdict:
     gap_after: float
     noise_floor: float
     noise_parts: dict[str, float]
+    noise: NoiseFloor
     nominal: PlantParams
     corrected: PlantParams
     candidates: tuple[CandidateFit, ...]
@@ -781,6 +849,10 @@ class Verdict:
             "gap_ratio": self.gap_after / self.gap_before if self.gap_before > 0 else None,
             "noise_floor": self.noise_floor,
             "noise_floor_parts": self.noise_parts,
+            "noise_floor_bound": self.noise.bound,
+            "noise_floor_level": self.noise.level,
+            "noise_floor_log_sd": self.noise.log_sd,
+            "noise_floor_replicates": list(self.noise.replicates),
             "parameters": model_document(self.corrected, prismatic),
             "nominal_parameters": model_document(self.nominal, prismatic),
             "candidates": [
@@ -812,8 +884,9 @@ class Verdict:
                 f"score = ln(gap / nominal gap on the fit and select runs) + {_PENALTY} per "
                 "parameter; an effect "
                 f"is named if its score < 0, its gap there ≤ {_MIN_GAIN} × the nominal's and its "
-                f"test gap falls too; 'none' only when the nominal test gap ≤ {FLOOR_FACTOR} × the "
-                "noise floor"
+                "test gap falls too; 'none' only when the nominal test gap ≤ noise_floor_bound, "
+                f"the one-sided {self.noise.level:.0%} prediction bound of the floor's "
+                f"{len(self.noise.replicates)} bootstrap replicates (log-normal, Student t)"
             ),
             "elapsed_s": self.elapsed_s,
             "notes": list(self.notes),
@@ -1342,7 +1415,7 @@ def diagnose_logset(
         )
         return s_space.params(_fit(ev, s_space, s_space.z_of(s_start), s_preps, 2 * max_nfev))
 
-    floor, parts = noise_floor(
+    nf = noise_floor(
         ls,
         ev,
         nominal,
@@ -1354,7 +1427,8 @@ def diagnose_logset(
     )
     chosen = results[0] if results else None
     verdict, corrected, gap1 = "unexplained", nominal, gap0
-    if gap0 <= FLOOR_FACTOR * floor:
+    floor = nf.floor
+    if gap0 <= nf.bound:
         verdict = "none"
     elif (
         chosen is not None
@@ -1372,7 +1446,8 @@ def diagnose_logset(
         tried = ", ".join(f"{c.name} ({c.score:+.2f})" for c in results) or "no candidate"
         notes.append(
             f"unexplained: the nominal test gap {gap0:.4g} {_metric(ls)[1]} is "
-            f"{gap0 / max(floor, 1e-300):.1f}× the noise floor; the residual is densest in "
+            f"{gap0 / max(floor, 1e-300):.1f}× the noise floor (its {nf.level:.0%} bound: "
+            f"{nf.bound / max(floor, 1e-300):.2f}×); the residual is densest in "
             f"{where['regime']} ({100 * float(where['share_of_residual']):.0f} % of it in "
             f"{100 * float(where['share_of_samples']):.0f} % of the samples); tried: {tried}"
         )
@@ -1415,7 +1490,8 @@ def diagnose_logset(
         gap_before=gap0,
         gap_after=gap1,
         noise_floor=floor,
-        noise_parts=parts,
+        noise_parts=nf.parts,
+        noise=nf,
         nominal=nominal,
         corrected=corrected,
         candidates=tuple(results),
