@@ -542,8 +542,11 @@ def _drive_noise_std(
     rng: np.random.Generator,
     cutoff_hz: float,
     resolution: float,
-) -> float:
-    """The white noise a closed loop's drive adds to the logged output (logged input units).
+    resamples: int = 0,
+) -> tuple[float, tuple[float, ...]]:
+    """The white noise a closed loop's drive adds to the logged output (logged input units),
+    and ``resamples`` estimates of it from the bands resampled with replacement (a bootstrap of
+    the estimator: its spread is the floor's largest uncertainty in closed loop).
 
     The log holds the controller's output, not what the drive did with it: a noise there moves
     the joint, and the loop answers it in its output within its bandwidth, where any missing
@@ -581,14 +584,19 @@ def _drive_noise_std(
             acc[key] = acc.get(key, 0.0) + pr.run.n * np.asarray(p, dtype=np.float64)
         weight += pr.run.n
     if not weight:
-        return 0.0
+        return 0.0, (0.0,) * resamples
     freq = np.asarray(f, dtype=np.float64)
     unit = acc["unit"] - acc["quant"]
     band = (freq > 0) & (freq <= cutoff_hz) & (unit > 0.1 * float(np.max(unit)))
     if band.sum() < 4:
-        return 0.0
+        return 0.0, (0.0,) * resamples
     ratio = (acc["real"][band] - acc["quant"][band]) / unit[band]
-    return sigma0 * math.sqrt(max(float(np.percentile(ratio, 25)), 0.0))
+
+    def level(r: FloatArray) -> float:
+        return sigma0 * math.sqrt(max(float(np.percentile(r, 25)), 0.0))
+
+    again = tuple(level(ratio[rng.integers(0, ratio.size, ratio.size)]) for _ in range(resamples))
+    return level(ratio), again
 
 
 @dataclass(frozen=True)
@@ -652,7 +660,8 @@ def noise_floor(
 
     Closed loop: the drive's unlogged noise (:func:`_drive_noise_std`) is estimated with
     ``model`` and each of ``noise_models`` (the best candidates), the least kept, and the
-    synthetic runs carry it.
+    synthetic runs carry it; each bootstrap replicate carries its own draw of that level (the
+    estimator's band bootstrap), so that the bound holds the estimate's uncertainty.
 
     With ``refit`` = (fit runs, fitting procedure), each of ``replicates`` parametric-bootstrap
     replicates draws new synthetic fit runs made by ``model``, refits them by the same procedure
@@ -670,6 +679,7 @@ def noise_floor(
     q = ls.position_quantum
     sigma_u = float(np.median([_white_noise_std(pr.run.input_raw) for pr in preps]))
     sigma_d = 0.0
+    sigma_reps: tuple[float, ...] = (0.0,) * replicates
     if ev.loop is not None:
         sigma_u = 0.0  # the logged input is the controller's own output: computed, not measured
         # estimated on the fit and select runs: a property of the rig, measured apart from the
@@ -677,16 +687,19 @@ def noise_floor(
         pool = refit[0] if refit is not None else preps
         # each model's excess over its own noise-free answer is the drive noise plus what the
         # model misses (only ever more power): the least of them bounds the noise best
-        sigma_d = min(
-            _drive_noise_std(ls, ev, m, pool, rng, cutoff_hz, resolution)
-            for m in (model, *noise_models)
+        sigma_d, sigma_reps = min(
+            (
+                _drive_noise_std(ls, ev, m, pool, rng, cutoff_hz, resolution, replicates)
+                for m in (model, *noise_models)
+            ),
+            key=lambda t: t[0],
         )
 
-    def synth_test() -> tuple[_Prepared, ...]:
+    def synth_test(sd: float = sigma_d) -> tuple[_Prepared, ...]:
         return tuple(
             _prepare(
                 ls,
-                _synthetic(ls, ev, model, pr, rng, sigma_u, sigma_d),
+                _synthetic(ls, ev, model, pr, rng, sigma_u, sd),
                 cutoff_hz,
                 resolution,
                 10**9,
@@ -703,11 +716,10 @@ def noise_floor(
     if refit is not None:
         fit_preps, procedure = refit
         reps = []
-        for _ in range(replicates):
-            synth_fit = tuple(
-                _synthetic(ls, ev, model, pr, rng, sigma_u, sigma_d) for pr in fit_preps
-            )
-            test = synth_test()
+        # each replicate draws the drive noise's level from its estimator's bootstrap too
+        for sd in sigma_reps:
+            synth_fit = tuple(_synthetic(ls, ev, model, pr, rng, sigma_u, sd) for pr in fit_preps)
+            test = synth_test(sd)
             try:
                 again = procedure(synth_fit)
             except DatasetError:
@@ -1322,6 +1334,7 @@ def diagnose_logset(
     p_judge = p_fit + p_sel
     gap_judge0 = ev.gap(nominal, p_judge)
     results: list[CandidateFit] = []
+    judged: dict[str, float] = {}
     fitted_z: dict[str, tuple[_Space, FloatArray]] = {}
     for name in names:
         eff = EFFECTS[name]
@@ -1357,14 +1370,17 @@ def diagnose_logset(
         # an effect of several parameters (two bodies, a period) has a rough cost: the two best
         # starts are refitted and the better fit kept
         tries = scored[: 2 if eff.n_params(sc) >= 3 else 1]
+        # the fit kept is the one the select runs prefer: in-sample, the fit with more room
+        # to bend (a dead zone and a refitted nominal part) always looks better
         z_fit = min(
             (_fit(ev, sp_e, z0, p_fit, max_nfev) for _, z0 in tries),
-            key=lambda z1: float(np.sum(ev.residual(sp_e.params(z1), p_fit) ** 2)),
+            key=lambda z1: ev.gap(sp_e.params(z1), p_sel),
         )
         fitted_z[name] = (sp_e, z_fit)
         p_c = sp_e.params(z_fit)
         g_sel = ev.gap(p_c, p_sel)
         g_judge = ev.gap(p_c, p_judge)
+        judged[name] = g_judge
         k = eff.n_params(sc)
         results.append(
             CandidateFit(
@@ -1380,6 +1396,39 @@ def diagnose_logset(
             )
         )
     results.sort(key=lambda c: c.score)
+    # Nested models: each candidate holds the nominal structure (its effect at zero). When the
+    # nominal part of a leading candidate (the candidate without its effect), refitted as a
+    # nominal model, fits the fit runs and the select runs better than the nominal fit, that
+    # fit stopped short of its optimum and the effect would be credited with what the nominal
+    # structure does alone: the better nominal is kept and every candidate is scored against
+    # it. Better on the select runs too: in-sample alone, a refit always finds something.
+    better = False
+    g_fit0, g_sel0 = ev.gap(nominal, p_fit), ev.gap(nominal, p_sel)
+    for c in [c for c in results if c.score < 0.0][:2]:
+        z0 = space.clip(space.z_of(c.params.replace(effects={})))
+        z1 = _fit(ev, space, z0, p_fit, 2 * max_nfev)
+        p1 = space.params(z1)
+        g1_fit, g1_sel = ev.gap(p1, p_fit), ev.gap(p1, p_sel)
+        if g1_fit < g_fit0 and g1_sel < g_sel0:
+            nominal, z_nom, better = p1, z1, True
+            g_fit0, g_sel0, gap_judge0 = g1_fit, g1_sel, ev.gap(p1, p_judge)
+    if better:
+        notes.append(
+            "a candidate's nominal part, refitted alone, fitted better than the nominal fit: "
+            "the nominal was refitted from it and the candidates scored against it"
+        )
+        results = sorted(
+            (
+                dataclasses.replace(
+                    c,
+                    score=math.log(max(judged[c.name], 1e-300) / max(gap_judge0, 1e-300))
+                    + _PENALTY * c.n_params,
+                )
+                for c in results
+            ),
+            key=lambda c: c.score,
+        )
+        at_nom = space.on_bound(z_nom)
     # The selection done, the nominal model and the selected candidate are refitted on the fit
     # and select runs together (all the data not kept for the test), from their fits.
     p_all = p_fit + p_sel
