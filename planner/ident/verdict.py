@@ -54,6 +54,7 @@ from planner.ident.plant import LoopParams, PlantParams, simulate_plant, simulat
 
 __all__ = [
     "FLOOR_LEVEL",
+    "FLOOR_MARGIN",
     "FLOOR_REPLICATES",
     "HORIZON_S",
     "Identification",
@@ -74,6 +75,12 @@ of the noise floor's distribution: a complete model is called ``unexplained`` by
 data set of twenty, while a gap above the bound is, at that confidence, not noise (the
 conventional 5 % test level; ``unexplained`` sends the user looking further, a wrong ``none``
 would hide a missing effect, so the level is not raised further)."""
+FLOOR_MARGIN = 1.5
+"""The bound is at least this multiple of the floor's median (assumed, the rule before the floor
+had replicates): the replicates redraw the noise the floor models, not the bias of that model
+(a drive noise read from the lower quartile of a spectrum, noise sources a log does not show),
+which in closed loop, where eight replicates of long runs barely differ, would otherwise decide
+alone."""
 FLOOR_REPLICATES = 8
 """Parametric-bootstrap replicates of the floor, each a noise draw and a refit (a refit costs one
 nominal output-error fit; eight keep a data set within its time budget and, with the Student t
@@ -478,11 +485,14 @@ def _synthetic(
     rng: np.random.Generator,
     sigma_u: float,
     sigma_drive: float = 0.0,
+    rig_substeps: int = 1,
 ) -> LogRun:
     """A run as ``model`` would have logged it: the encoder at a random sub-count offset, the
     logged input with its white noise (open loop) or the loop's own output (closed loop; with
     ``sigma_drive`` > 0 the drive acts on that output plus a white noise of this standard
-    deviation, logged input units, which the log does not hold)."""
+    deviation, logged input units, which the log does not hold). The run is simulated with
+    ``rig_substeps`` times the model's own substeps (a continuous rig: the floor's replicates
+    hold the kernel's discretisation error)."""
     run = pr.run
     q = ls.position_quantum
     if ev.loop is not None:
@@ -498,7 +508,7 @@ def _synthetic(
             q0=float(pr.q0s[0]) + rng.uniform(0, q),
             v0=float(pr.v0s[0]),
             sensor_on_motor=ev.sensor_on_motor,
-            substeps=_RIG_SUBSTEPS * model.substeps(run.dt_s),
+            substeps=rig_substeps * model.substeps(run.dt_s),
         )
         u = sim.force_cmd / ls.input_gain
         if sigma_drive > 0:
@@ -522,7 +532,7 @@ def _synthetic(
         q0=float(pr.q0s[0]),
         v0=float(pr.v0s[0]),
         sensor_on_motor=ev.sensor_on_motor,
-        substeps=_RIG_SUBSTEPS * model.substeps(run.dt_s),
+        substeps=rig_substeps * model.substeps(run.dt_s),
     )
     off = rng.uniform(0.0, q)
     noisy_u = run.input_raw + rng.normal(0.0, sigma_u, run.n) if sigma_u > 0 else run.input_raw
@@ -606,7 +616,8 @@ class NoiseFloor:
     Attributes:
         floor: the median of ``replicates`` (the gap a complete model typically scores here).
         bound: the one-sided :data:`FLOOR_LEVEL` prediction bound of one more replicate (log-normal,
-            Student t on the replicates' log spread); ``none`` only when the test gap is ≤ it.
+            Student t on the replicates' log spread), at least :data:`FLOOR_MARGIN` × ``floor``;
+            ``none`` only when the test gap is ≤ it.
         level: :data:`FLOOR_LEVEL`.
         log_sd: sample standard deviation of ln(replicate gap).
         replicates: the parametric-bootstrap gaps, each from its own noise draw and refit.
@@ -699,7 +710,7 @@ def noise_floor(
         return tuple(
             _prepare(
                 ls,
-                _synthetic(ls, ev, model, pr, rng, sigma_u, sd),
+                _synthetic(ls, ev, model, pr, rng, sigma_u, sd, _RIG_SUBSTEPS),
                 cutoff_hz,
                 resolution,
                 10**9,
@@ -718,7 +729,9 @@ def noise_floor(
         reps = []
         # each replicate draws the drive noise's level from its estimator's bootstrap too
         for sd in sigma_reps:
-            synth_fit = tuple(_synthetic(ls, ev, model, pr, rng, sigma_u, sd) for pr in fit_preps)
+            synth_fit = tuple(
+                _synthetic(ls, ev, model, pr, rng, sigma_u, sd, _RIG_SUBSTEPS) for pr in fit_preps
+            )
             test = synth_test(sd)
             try:
                 again = procedure(synth_fit)
@@ -726,6 +739,7 @@ def noise_floor(
                 again = model
             reps.append(ev.gap(again, test))
     floor, bound, log_sd = _prediction_bound(reps, level)
+    bound = max(bound, FLOOR_MARGIN * floor)
     if refit is not None:
         parts["with_refit"] = floor
     spread = _repeat_spread(ls, ev, preps)
@@ -1453,16 +1467,18 @@ def diagnose_logset(
     gap0 = float(math.sqrt(np.mean(np.square(gap0_runs))))
 
     def refit_nominal(runs: tuple[LogRun, ...]) -> PlantParams:
-        # the nominal pipeline again (IDIM start, output-error refinement) on synthetic runs
+        # the output-error refinement again on synthetic runs, started from the model that made
+        # them: the replicate holds the estimate's spread under the noise, not the failures of
+        # a start (those the real fit shows as a gap above the floor, and the nested-model
+        # check and the candidates answer them)
         s_sym = idim(ls, tuple(r for r in runs if _moving(r, ls.position_quantum)), "symmetric")
         s_bound, _ = _stuck_bound(ls, runs, s_sym.get("offset"))
-        s_nom = _nominal_idim(ls, runs, s_sym)
-        s_start = _start_model(ls, s_nom, s_bound, s_sym.get("offset"))
-        s_space = _Space(s_start, sc, s_bound)
+        s_space = _Space(nominal, sc, s_bound)
         s_preps = tuple(
             _prepare(ls, r, cutoff, resolution, _RESIDUAL_POINTS // max(len(runs), 1)) for r in runs
         )
-        return s_space.params(_fit(ev, s_space, s_space.z_of(s_start), s_preps, 2 * max_nfev))
+        z0 = s_space.clip(s_space.z_of(nominal))
+        return s_space.params(_fit(ev, s_space, z0, s_preps, 2 * max_nfev))
 
     nf = noise_floor(
         ls,
