@@ -21,14 +21,19 @@
    logged input's white noise (estimated from its sample-to-sample differences), in closed loop
    the drive's unlogged noise (:func:`_drive_noise_std`) — and the spread between repeated runs
    when the logs hold repeats. It is a distribution: :data:`FLOOR_REPLICATES` parametric-bootstrap
-   replicates (new noise on the fit runs, the nominal refitted, new noise on the test runs).
+   replicates (new noise on the fit runs, the nominal refitted from itself, new noise on the
+   test runs, simulated finer than the evaluator: a continuous rig).
 5. **Candidates** (:data:`planner.ident.models.EFFECTS`): each added to the nominal fit, started at
    its starts, refitted (nominal part too) on the fit runs and scored on the fit and selection
    runs together (an effect only some runs excite may miss the selection runs):
-   ln(gap/gap_nominal) + 0.05 per parameter. The selection done, the nominal model and the best
-   candidate are refitted on the fit and select runs together, and judged on the test runs.
+   ln(gap/gap_nominal) + 0.05 per parameter (among a candidate's fits the select runs choose).
+   Nested models: when a leading candidate's nominal part, refitted alone, fits the fit and the
+   select runs better than the nominal fit, it becomes the nominal and the candidates are
+   rescored. The selection done, the nominal model and the best candidate are refitted on the
+   fit and select runs together, and judged on the test runs.
 6. **Verdict**: ``none`` when the nominal test gap is at most the floor's :data:`FLOOR_LEVEL`
-   prediction bound (:class:`NoiseFloor`: the floor is a distribution of bootstrap replicates);
+   prediction bound (:class:`NoiseFloor`: the floor is a distribution of bootstrap replicates;
+   the bound at least :data:`FLOOR_MARGIN` × its median);
    the effect when the selected candidate has a negative score, removes at least a quarter of the
    gap on the fit and selection runs, and the test gap falls too; otherwise ``unexplained``,
    with the regimes where the residual lives and what was tried.
@@ -912,7 +917,8 @@ class Verdict:
                 f"is named if its score < 0, its gap there ≤ {_MIN_GAIN} × the nominal's and its "
                 "test gap falls too; 'none' only when the nominal test gap ≤ noise_floor_bound, "
                 f"the one-sided {self.noise.level:.0%} prediction bound of the floor's "
-                f"{len(self.noise.replicates)} bootstrap replicates (log-normal, Student t)"
+                f"{len(self.noise.replicates)} bootstrap replicates (log-normal, Student t), "
+                f"at least {FLOOR_MARGIN} × noise_floor (their median)"
             ),
             "elapsed_s": self.elapsed_s,
             "notes": list(self.notes),
