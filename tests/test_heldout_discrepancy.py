@@ -58,10 +58,9 @@ def test_ci_cases_are_the_ones_named() -> None:
 # 1.5e-3 rad), so the verdict is `unexplained`; the same effect on the nominal fit's own terms
 # would remove 75 % of it. (Named, gap / 3, before an even friction split joined its starts,
 # which the current-drive backlash case needs.)
-KNOWN_MISSES = {
-    "backlash": "the dead zone is found, but the nominal part refitted beside it overfits the "
-    "fit runs and the test gap rises"
-}
+# (backlash, case 13, was one until the select runs chose among a candidate's fits: in-sample,
+# the fit whose refitted nominal part overfits the fit runs always looked better)
+KNOWN_MISSES: dict[str, str] = {}
 
 
 @pytest.mark.parametrize(
