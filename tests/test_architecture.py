@@ -206,12 +206,12 @@ def test_checking_a_mission_loads_no_planning_library() -> None:
 
     heavy = ["pinocchio", "casadi", "numba", "ompl", "toppra", "ruckig", "matplotlib",
              "scipy.ndimage", "planner.trajectory.api", "planner.sim"]  # fmt: skip
-    code = (
-        "import sys\n"
+    code = (  # the entry ends the process (os._exit) after the exit handlers: look there
+        "import atexit, sys\n"
+        f"atexit.register(lambda: print([m for m in {heavy!r} if m in sys.modules]))\n"
         "from planner.cli.main import main\n"
         "sys.argv = ['planner', 'check', 'missions/auger_3x3.yaml']\n"
-        "try:\n    main()\nexcept SystemExit:\n    pass\n"
-        f"print([m for m in {heavy!r} if m in sys.modules])"
+        "main()\n"
     )
     out = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=PKG.parent

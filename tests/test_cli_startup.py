@@ -33,12 +33,12 @@ HEAVY = (
 
 
 def _modules_after(args: list[str]) -> set[str]:
-    code = (
-        "import sys\n"
+    code = (  # the entry ends the process (os._exit) after the exit handlers: list them there
+        "import atexit, sys\n"
+        "atexit.register(lambda: print('\\n'.join(sorted(sys.modules)), file=sys.stderr))\n"
         "from planner.cli.main import main\n"
         f"sys.argv = ['planner', *{args!r}]\n"
-        "try:\n    main()\nexcept SystemExit:\n    pass\n"
-        "print('\\n'.join(sorted(sys.modules)), file=sys.stderr)\n"
+        "main()\n"
     )
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     res = subprocess.run(
@@ -169,3 +169,36 @@ def test_toppra_logger_is_left_alone() -> None:
         assert tl.level == logging.DEBUG  # quieted during our calls only, then restored
     finally:
         tl.setLevel(logging.NOTSET)
+
+
+def test_console_entry_ends_fast_with_the_status_and_flushed_output(tmp_path: Path) -> None:
+    """``planner`` ends with os._exit after the exit handlers: the exit status is the
+    command's, everything printed is there, and a handler registered with atexit still runs."""
+    code = (
+        "import atexit, sys\n"
+        "atexit.register(lambda: print('handler ran', file=sys.stderr))\n"
+        "from planner.cli.main import main\n"
+        "sys.argv = ['planner'] + sys.argv[1:]\n"
+        "main()\n"
+    )
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    missing = tmp_path / "nope.yaml"
+    res = subprocess.run(
+        [sys.executable, "-c", code, "check", str(missing)],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+    )
+    assert res.returncode == 2
+    assert f"{missing}" in res.stderr and "handler ran" in res.stderr
+    res = subprocess.run(
+        [sys.executable, "-c", code, "check", "missions/auger_3x3.yaml", "--json", "-"],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+    )
+    assert res.returncode == 0, res.stderr
+    assert json.loads(res.stdout)["valid"] is True
+    assert "handler ran" in res.stderr

@@ -11,8 +11,10 @@ commands work the same, they are just imported at start-up.
 
 from __future__ import annotations
 
+import contextlib
 import difflib
 import importlib
+import os
 import sys
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Annotated, Any
@@ -190,8 +192,42 @@ def _root(
 
 
 def main() -> None:
-    """Console-script entry point."""
-    app()
+    """Console-script entry point.
+
+    The process ends with ``os._exit`` once the command is done, after the exit handlers
+    (``atexit``: logging's flush, multiprocessing's and concurrent.futures' joins, temporary
+    files' finalizers) and a flush of the standard streams. Why: the interpreter's own
+    teardown of a planned mission (freeing every module and the plan's arrays) took 0.4 s,
+    a tenth of ``planner plan``. Only when no child process or other thread would be cut
+    short; else the interpreter ends normally.
+    """
+    code: int | str | None = 0
+    try:
+        app()
+    except SystemExit as exc:
+        code = exc.code
+    _fast_exit(code)
+
+
+def _fast_exit(code: int | str | None) -> None:
+    import atexit
+    import multiprocessing
+    import threading
+
+    if isinstance(code, str):  # SystemExit("message"): printed, exit status 1
+        print(code, file=sys.stderr)
+        code = 1
+    status = 0 if code is None else int(code)
+    others = [
+        t for t in threading.enumerate() if t is not threading.current_thread() and not t.daemon
+    ]
+    if others or multiprocessing.active_children():
+        sys.exit(status)
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):
+            stream.flush()
+    os._exit(status)
 
 
 if __name__ == "__main__":
