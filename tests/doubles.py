@@ -66,3 +66,38 @@ def route_straight(prep: Prepared, a: Pose, b: Pose) -> Route:
         xs, ys, np.full(n, a[2]), length / 2.0, length, lon_deg=lon, lat_deg=lat,
         heading_deg=heading,
     )  # fmt: skip
+
+
+def walled_site_geojson() -> dict[str, object]:
+    """A 330 m × 330 m site whose centre (0, 0 in local metres) is closed in by a ring of walls
+    ~90 m across: a goal there is reachable by no leg from outside."""
+    lon0, lat0 = -119.6, 46.5
+
+    def box(x0: float, y0: float, x1: float, y1: float) -> list[list[list[float]]]:
+        return [[[x0, y0], [x1, y0], [x1, y1], [x0, y1], [x0, y0]]]
+
+    d, w = 0.0004, 0.00005
+    feats: list[dict[str, object]] = [
+        {
+            "type": "Feature",
+            "properties": {"kind": "boundary"},
+            "geometry": {
+                "type": "Polygon",
+                "coordinates": box(lon0 - 0.002, lat0 - 0.0015, lon0 + 0.002, lat0 + 0.0015),
+            },
+        }
+    ]
+    for b in (
+        box(lon0 - d, lat0 - d, lon0 + d, lat0 - d + w),
+        box(lon0 - d, lat0 + d - w, lon0 + d, lat0 + d),
+        box(lon0 - d, lat0 - d, lon0 - d + w, lat0 + d),
+        box(lon0 + d - w, lat0 - d, lon0 + d, lat0 + d),
+    ):
+        feats.append(
+            {
+                "type": "Feature",
+                "properties": {"kind": "obstacle", "name": "wall"},
+                "geometry": {"type": "Polygon", "coordinates": b},
+            }
+        )
+    return {"type": "FeatureCollection", "features": feats}

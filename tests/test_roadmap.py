@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 import pytest
+from doubles import walled_site_geojson
 
 from planner.errors import InputError
 from planner.machines import load_vehicle
@@ -139,36 +140,7 @@ def test_no_graph_path_falls_back_to_rrt_star_and_says_unreachable(
     vehicle: VehicleModel,
 ) -> None:
     # a goal inside a closed ring of walls: the roadmap joins nothing, RRT* finds nothing
-    lon0, lat0 = -119.6, 46.5
-
-    def box(x0: float, y0: float, x1: float, y1: float) -> list[list[list[float]]]:
-        return [[[x0, y0], [x1, y0], [x1, y1], [x0, y1], [x0, y0]]]
-
-    d, w = 0.0004, 0.00005
-    feats = [
-        {
-            "type": "Feature",
-            "properties": {"kind": "boundary"},
-            "geometry": {
-                "type": "Polygon",
-                "coordinates": box(lon0 - 0.002, lat0 - 0.0015, lon0 + 0.002, lat0 + 0.0015),
-            },
-        }
-    ]
-    for b in (
-        box(lon0 - d, lat0 - d, lon0 + d, lat0 - d + w),
-        box(lon0 - d, lat0 + d - w, lon0 + d, lat0 + d),
-        box(lon0 - d, lat0 - d, lon0 - d + w, lat0 + d),
-        box(lon0 + d - w, lat0 - d, lon0 + d, lat0 + d),
-    ):
-        feats.append(
-            {
-                "type": "Feature",
-                "properties": {"kind": "obstacle", "name": "wall"},
-                "geometry": {"type": "Polygon", "coordinates": b},
-            }
-        )
-    ring = prepare_site(site_from_geojson({"type": "FeatureCollection", "features": feats}))
+    ring = prepare_site(site_from_geojson(walled_site_geojson()))
     rm = site_roadmap(ring, vehicle, comms="none")
     a, b = LocalPose(-120.0, -100.0, 0.0), LocalPose(0.0, 0.0, 0.0)
     planner = OmplCarPlanner(

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import shapely
+from doubles import walled_site_geojson
 from shapely.geometry import LineString
 from typer.testing import CliRunner
 
@@ -315,37 +316,7 @@ def test_bad_poses_are_infeasible_and_say_why(
 
 def test_unreachable_goal(vehicle: VehicleModel) -> None:
     # a goal inside a closed ring of obstacles
-    lon0, lat0 = -119.6, 46.5
-
-    def box(x0: float, y0: float, x1: float, y1: float) -> list[list[list[float]]]:
-        return [[[x0, y0], [x1, y0], [x1, y1], [x0, y1], [x0, y0]]]
-
-    d, w = 0.0004, 0.00005
-    feats = [
-        {
-            "type": "Feature",
-            "properties": {"kind": "boundary"},
-            "geometry": {
-                "type": "Polygon",
-                "coordinates": box(lon0 - 0.002, lat0 - 0.0015, lon0 + 0.002, lat0 + 0.0015),
-            },
-        }
-    ]
-    for b in (
-        box(lon0 - d, lat0 - d, lon0 + d, lat0 - d + w),
-        box(lon0 - d, lat0 + d - w, lon0 + d, lat0 + d),
-        box(lon0 - d, lat0 - d, lon0 - d + w, lat0 + d),
-        box(lon0 + d - w, lat0 - d, lon0 + d, lat0 + d),
-    ):
-        feats.append(
-            {
-                "type": "Feature",
-                "properties": {"kind": "obstacle", "name": "wall"},
-                "geometry": {"type": "Polygon", "coordinates": b},
-            }
-        )
-    site = site_from_geojson({"type": "FeatureCollection", "features": feats})
-    ctx = prepare_site(site)
+    ctx = prepare_site(site_from_geojson(walled_site_geojson()))
     r = plan_route(
         ctx,
         LocalPose(-120.0, -100.0, 0.0),
