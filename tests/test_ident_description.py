@@ -195,6 +195,7 @@ def _bad(csv_set: Path, tmp_path: Path, edit: object) -> tuple[int, str]:
         ("missing column", "columns.position"),
         ("wrong unit", "units.input"),
         ("unreadable file", "missing file"),
+        ("a folder as the file", "a folder, not a log file (runs[0].file)"),
         ("missing role", "columns"),
     ],
 )
@@ -209,6 +210,8 @@ def test_errors_name_the_file_and_field(
             run["units"]["input"] = "m"
         elif case == "unreadable file":
             run["file"] = "../data/nothing.csv"
+        elif case == "a folder as the file":
+            run["file"] = "."
         else:
             del run["columns"]["time"]
 

@@ -392,6 +392,10 @@ def _si(value: float, unit: str, dimension: str, file: str, where: str) -> float
 def _read_table(path: Path, names: list[str], run_field: str) -> dict[str, FloatArray]:
     """Columns of a CSV (header row, comma/semicolon/tab separated) or variables of a .mat."""
     file = str(path)
+    if path.is_dir():
+        raise DatasetError(
+            file, f"a folder, not a log file ({run_field})", "name a CSV or .mat file"
+        )
     if not path.is_file():
         raise DatasetError(
             file, f"missing file ({run_field})", "paths are relative to the description"
