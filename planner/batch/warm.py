@@ -29,8 +29,8 @@ _log = logging.getLogger(__name__)
 
 def warm_up() -> None:
     """Load the compiled kernels a mission case calls: a short verified arm move (the arm
-    simulator's compiled engine and the toppra path dynamics) and a route over the bundled
-    example site (the routing kernels)."""
+    simulator's compiled engine and the toppra path dynamics) and a leg over the bundled
+    example site on its roadmap (the routing kernels)."""
     from planner.data import missions_dir
     from planner.machines.loader import load_arm, load_vehicle
 
@@ -43,11 +43,17 @@ def warm_up() -> None:
         planner.routing.load_site(sites / "hanford_200w.geojson"),
         terrain_path=sites / "hanford_200w_dem.asc",
     )
-    start = planner.routing.LocalPose(-60.0, -20.0, 0.2)
-    goal = planner.routing.LocalPose(-40.0, -20.0, 0.2)
-    planner.routing.plan_route(
-        ctx, start, goal, load_vehicle("guide_vehicle"), max_iterations=20, time_budget_s=1.0
+    # a leg across the site, routed on its roadmap (the lattice search, the smoothing and the
+    # tracking simulation's kernels: what a mission case's legs call)
+    vehicle = load_vehicle("guide_vehicle")
+    start = planner.routing.LocalPose(-150.0, -100.0, 0.0)
+    goal = planner.routing.LocalPose(120.0, 90.0, 1.57)
+    roadmap = planner.routing.site_roadmap(ctx, vehicle)
+    leg = planner.routing.plan_route(
+        ctx, start, goal, vehicle, max_iterations=20, time_budget_s=1.0, roadmap=roadmap
     )
+    if not (leg.feasible and leg.stopped_by == "roadmap"):  # else its kernels stayed cold
+        raise RuntimeError(f"the warm-up leg was not routed on the roadmap: {leg.reason}")
 
 
 # glibc's mallopt parameters (malloc.h): M_TRIM_THRESHOLD, M_MMAP_THRESHOLD
