@@ -18,36 +18,11 @@ from ompl import base as ob
 from planner.machines import load_vehicle
 from planner.machines.loader import repo_root
 from planner.routing import LocalPose, load_site, plan_route, prepare_site, site_from_geojson
+from planner.routing.examples import sampled_legs
 from planner.routing.ompl_planner import OmplCarPlanner
 from planner.routing.roadmap import Roadmap
 from planner.routing.route import SiteContext
 from planner.routing.speed import speed_limits
-
-
-def sampled_legs(
-    planner: OmplCarPlanner, n: int, seed: int
-) -> list[tuple[tuple[float, float, float], tuple[float, float, float]]]:
-    """``n`` legs between seeded random valid poses of ``planner``'s site: a third short hops
-    (≤ 30 m, as between the samples of one place), the rest anywhere on the site."""
-    rng = np.random.default_rng(seed)
-    minx, miny, maxx, maxy = planner.site.boundary.bounds
-
-    def pose(near: tuple[float, float] | None) -> tuple[float, float, float]:
-        while True:
-            if near is None:
-                x, y = rng.uniform(minx, maxx), rng.uniform(miny, maxy)
-            else:
-                r, t = rng.uniform(5.0, 30.0), rng.uniform(-math.pi, math.pi)
-                x, y = near[0] + r * math.cos(t), near[1] + r * math.sin(t)
-            p = (float(x), float(y), float(rng.uniform(-math.pi, math.pi)))
-            if planner.state_valid(*p):
-                return p
-
-    out = []
-    for k in range(n):
-        a = pose(None)
-        out.append((a, pose((a[0], a[1]) if k % 3 == 0 else None)))
-    return out
 
 
 def roadmap_vs_rrt(ctx: SiteContext, n_legs: int) -> None:

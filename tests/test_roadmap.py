@@ -23,6 +23,7 @@ from planner.routing import (
     site_from_geojson,
     site_roadmap,
 )
+from planner.routing.examples import sampled_legs
 from planner.routing.ompl_planner import OmplCarPlanner
 from planner.routing.roadmap import Roadmap
 from planner.routing.speed import speed_limits
@@ -57,34 +58,11 @@ def _planner(ctx: SiteContext, vehicle: VehicleModel, towing: bool) -> OmplCarPl
     )
 
 
-def _legs(planner: OmplCarPlanner, n: int, seed: int) -> list[tuple[Pose, Pose]]:
-    """Seeded random valid poses: every third leg a short hop (≤ 30 m), the others anywhere."""
-    rng = np.random.default_rng(seed)
-    minx, miny, maxx, maxy = planner.site.boundary.bounds
-
-    def pose(near: Pose | None) -> Pose:
-        while True:
-            if near is None:
-                x, y = rng.uniform(minx, maxx), rng.uniform(miny, maxy)
-            else:
-                r, t = rng.uniform(5.0, 30.0), rng.uniform(-math.pi, math.pi)
-                x, y = near[0] + r * math.cos(t), near[1] + r * math.sin(t)
-            p = (float(x), float(y), float(rng.uniform(-math.pi, math.pi)))
-            if planner.state_valid(*p):
-                return p
-
-    out = []
-    for k in range(n):
-        a = pose(None)
-        out.append((a, pose(a if k % 3 == 0 else None)))
-    return out
-
-
 def test_same_leg_same_route_whatever_was_searched_before(
     ctx: SiteContext, vehicle: VehicleModel
 ) -> None:
     planner = _planner(ctx, vehicle, False)
-    legs = _legs(planner, 6, 3)
+    legs = sampled_legs(planner, 6, 3)
     fresh = [Roadmap.build(planner).query(planner, a, b) for a, b in legs]  # empty memo each
     shared = Roadmap.build(planner)
     again = [shared.query(planner, a, b) for a, b in reversed(legs)][::-1]  # other order
@@ -106,7 +84,7 @@ def test_cost_equals_or_beats_rrt_star_on_the_whole(
     planner = _planner(ctx, vehicle, towing)
     rm = Roadmap.build(planner)
     ratios, s_rm, s_rrt = [], 0.0, 0.0
-    for a, b in _legs(planner, 12, 5 + int(towing)):
+    for a, b in sampled_legs(planner, 12, 5 + int(towing)):
         o = planner.plan(a, b, math.inf, 600, 1)
         q = rm.query(planner, a, b)
         if o is None or q is None:
@@ -125,7 +103,7 @@ def test_towing_routes_drive_forward_only(ctx: SiteContext, vehicle: VehicleMode
     rm = Roadmap.build(planner)
     assert not rm.allowed[:, :].all()  # the cone behind each heading is not connected
     n = 0
-    for a, b in _legs(planner, 6, 9):
+    for a, b in sampled_legs(planner, 6, 9):
         q = rm.query(planner, a, b)
         if q is None:
             continue

@@ -20,9 +20,10 @@ import numpy as np
 from numpy.typing import NDArray
 from pyproj import CRS, Transformer
 
+from planner.routing.ompl_planner import OmplCarPlanner
 from planner.routing.site import LocalFrame
 
-__all__ = ["EXAMPLE_SITE", "example_dem_elevation_m", "write_example_site"]
+__all__ = ["EXAMPLE_SITE", "example_dem_elevation_m", "sampled_legs", "write_example_site"]
 
 EXAMPLE_SITE = "hanford_200w"
 _LON0, _LAT0 = -119.625, 46.555
@@ -150,3 +151,30 @@ if __name__ == "__main__":  # pragma: no cover - a generator script
 
     for written in write_example_site(missions_dir() / "sites"):
         print(written)
+
+
+def sampled_legs(
+    planner: OmplCarPlanner, n: int, seed: int
+) -> list[tuple[tuple[float, float, float], tuple[float, float, float]]]:
+    """``n`` legs (start, goal) between seeded random valid poses (x_m, y_m, yaw_rad) of
+    ``planner``'s site, for benchmarks and tests: every third a short hop (5–30 m, as between
+    the samples of one place), the others anywhere on the site."""
+    rng = np.random.default_rng(seed)
+    minx, miny, maxx, maxy = planner.site.boundary.bounds
+
+    def pose(near: tuple[float, float] | None) -> tuple[float, float, float]:
+        while True:
+            if near is None:
+                x, y = rng.uniform(minx, maxx), rng.uniform(miny, maxy)
+            else:
+                r, t = rng.uniform(5.0, 30.0), rng.uniform(-math.pi, math.pi)
+                x, y = near[0] + r * math.cos(t), near[1] + r * math.sin(t)
+            p = (float(x), float(y), float(rng.uniform(-math.pi, math.pi)))
+            if planner.state_valid(*p):
+                return p
+
+    out = []
+    for k in range(n):
+        a = pose(None)
+        out.append((a, pose((a[0], a[1]) if k % 3 == 0 else None)))
+    return out
