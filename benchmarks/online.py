@@ -147,8 +147,10 @@ def run_loop(
                 q_m = np.clip(q_m, om.lower, om.upper)
                 qd_m = qd + rng.normal(0.0, 0.005 * v_span) + kick * 0.1 * v_span
                 qdd_m = qdd + rng.normal(0.0, 0.005 * a_span)
-            else:
+            else:  # the returned set point itself (the arrays the step overwrites in place)
                 q_m, qd_m, qdd_m = q, qd, qdd
+            # the states as given, kept (copies: the step may overwrite what it returned)
+            rec = (q_m.copy(), qd_m.copy(), qdd_m.copy()) if feedback == "exact" else None
             refreshes = om.refreshes
             t0 = clock()
             o = om.step(q_m, qd_m, qdd_m, goal)
@@ -165,6 +167,8 @@ def run_loop(
                 kind = "follow"
             derived = kind == "derive limits"
             run.kind.append(kind)
+            if rec is not None:
+                q_m, qd_m, qdd_m = rec
             run.q.append(q_m)
             run.qd.append(qd_m)
             run.qdd.append(qdd_m)

@@ -56,7 +56,7 @@ def test_from_moving_states_reaches_target_within_derived_feasible_limits(
         qdd = rng.uniform(0.3 * lim.a_min, 0.3 * lim.a_max)
         qs, vs, accs = [q], [qd], [qdd]
         for _step in range(20_000):
-            o = om.step(q, qd, qdd, goal)
+            o = om.step(q, qd, qdd, goal).copy()  # (kept past the next step)
             used: MotionLimits | None = om.limits
             assert used is not None
             # Within the limits in use. When a refresh has just tightened them below the
@@ -86,7 +86,7 @@ def test_duration_counts_down(arm: ArmModel) -> None:
     om = OnlineMotion(arm)
     q0, goal = lo + 0.3 * (hi - lo), lo + 0.6 * (hi - lo)
     z = np.zeros(arm.dof)
-    first = om.step(q0, z, z, goal)
+    first = om.step(q0, z, z, goal).copy()
     second = om.step(first.q, first.qd, first.qdd, goal)
     assert first.duration_s > 0.0
     assert second.duration_s == pytest.approx(first.duration_s - om.dt_s, abs=1e-9)

@@ -55,6 +55,7 @@ says so in ``OnlineOutput.recovery`` (and counts it in ``OnlineMotion.recoveries
 from __future__ import annotations
 
 import math
+import struct
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import cast
@@ -85,7 +86,7 @@ __all__ = [
 FloatArray = NDArray[np.float64]
 _AT_REST = 0.0  # the default target velocity/acceleration, recognised by identity (fast)
 _WORKING, _FINISHED = Result.Working, Result.Finished
-_ND, _ARRAY = np.ndarray, np.array  # module-level names: the 1 kHz step looks them up each call
+_ND = np.ndarray  # a module-level name: the 1 kHz step looks it up each call
 # What Ruckig.update raises when it cannot plan: RuckigError, or ValueError for the result
 # codes the binding's Result enum lacks (ruckig 0.19: -101 ErrorTrajectoryDuration, -104
 # ErrorZeroLimits; e.g. a finite state of 1e300), which it cannot convert.
@@ -117,18 +118,22 @@ class MotionLimits:
 class OnlineOutput:
     """The next set point, each (n,) in joint units, and what is left of the motion.
 
-    A plain (not frozen) record: a frozen dataclass costs about 1 µs more to build, a third of
-    the 1 kHz step's budget.
+    Reused: :meth:`OnlineMotion.step` returns the same record every step, its arrays read-only
+    views of one buffer of the motion, overwritten in place by the next step (as ruckig's own
+    ``OutputParameter``). Read it in the tick it is returned, or keep :meth:`copy`. Why:
+    three new arrays and a record per step cost ≈ 1 µs (measured), a third of the 1 kHz step's
+    budget, and a controller reads the set point once per tick.
 
     Attributes:
-        q: position, m|rad. qd: velocity. qdd: acceleration.
+        q: position, m|rad. qd: velocity, m/s|rad/s. qdd: acceleration, m/s²|rad/s².
         duration_s: time left until the target is reached (0 when there), s.
         finished: the target state is reached.
         resynced: this step re-planned from the state passed in (it was farther from the last
             set point than the tracking tolerance, or there was no last set point).
         recovery: empty when ruckig planned from the state as given; otherwise what the step
             did instead (``"clamped"``: the state clamped into the limits; ``"previous_limits"``;
-            ``"previous_plan"``: continued the last plan; ``"brake"``: braking to rest).
+            ``"previous_plan"``: continued the last plan; ``"brake"``: braking to rest;
+            ``"held_plan"``: the state was not finite, the plan went on from the last set point).
     """
 
     q: FloatArray
@@ -138,6 +143,18 @@ class OnlineOutput:
     finished: bool
     resynced: bool = False
     recovery: str = ""
+
+    def copy(self) -> OnlineOutput:
+        """An independent record (new writable arrays) that later steps do not change."""
+        return OnlineOutput(
+            self.q.copy(),
+            self.qd.copy(),
+            self.qdd.copy(),
+            self.duration_s,
+            self.finished,
+            self.resynced,
+            self.recovery,
+        )
 
 
 _SX_BINARY = {
@@ -444,6 +461,16 @@ class OnlineMotion:
         # duration.
         self._sp: tuple[list[float], list[float], list[float]] | None = None
         self._duration_s = 0.0
+        # The output record step returns, reused: its arrays are read-only row views of one
+        # (3, n) buffer, written through a flat memoryview in one ``pack_into`` (≈ 0.3 µs
+        # against ≈ 0.9 µs for three new arrays, measured).
+        buf = np.zeros((3, n))
+        self._fill = buf.reshape(-1).data
+        self._pack = struct.Struct(f"={3 * n}d").pack_into
+        rows = [buf[0], buf[1], buf[2]]
+        for r in rows:
+            r.flags.writeable = False
+        self._output = OnlineOutput(rows[0], rows[1], rows[2], 0.0, False)
         self.recoveries = 0
         self.resyncs = 0
         self.refreshes = 0
@@ -831,22 +858,20 @@ class OnlineMotion:
             res, recovery = self._recover(ql, vl, al)
         pos, vel, acc = out.new_position, out.new_velocity, out.new_acceleration
         self._sp = (pos, vel, acc)
+        self._pack(self._fill, 0, *pos, *vel, *acc)
+        o = self._output
         if out.new_calculation:
             self._duration_s = out.trajectory.duration
         if res == _FINISHED:
-            return OnlineOutput(
-                _ARRAY(pos), _ARRAY(vel), _ARRAY(acc), 0.0, True, not follow, recovery
-            )
-        left = self._duration_s - out.time
-        return OnlineOutput(
-            _ARRAY(pos),
-            _ARRAY(vel),
-            _ARRAY(acc),
-            left if left > 0.0 else 0.0,
-            False,
-            not follow,
-            recovery,
-        )
+            o.duration_s = 0.0
+            o.finished = True
+        else:
+            left = self._duration_s - out.time
+            o.duration_s = left if left > 0.0 else 0.0
+            o.finished = False
+        o.resynced = not follow
+        o.recovery = recovery
+        return o
 
     def _as_target(self, x: FloatArray | float, name: str) -> list[float]:
         if type(x) is float or type(x) is int:
@@ -1000,9 +1025,9 @@ def plan_online_move(
         for _ in range(math.ceil(max_duration_s * om.rate_hz)):
             o = om.step(q, v, acc, q1)
             q, v, acc = o.q, o.qd, o.qdd
-            qs.append(q)
-            vs.append(v)
-            accs.append(acc)
+            qs.append(q.copy())  # (the output's arrays are overwritten by the next step)
+            vs.append(v.copy())
+            accs.append(acc.copy())
             if o.finished:
                 break
         else:
