@@ -133,7 +133,8 @@ class OnlineOutput:
         recovery: empty when ruckig planned from the state as given; otherwise what the step
             did instead (``"clamped"``: the state clamped into the limits; ``"previous_limits"``;
             ``"previous_plan"``: continued the last plan; ``"brake"``: braking to rest;
-            ``"held_plan"``: the state was not finite, the plan went on from the last set point).
+            ``"held_plan"``: the state was not finite, the plan went on from the last set point;
+            ``"held_plan, <another>"`` when that plan then had to recover too).
     """
 
     q: FloatArray
@@ -325,6 +326,12 @@ def _compiled(name: str, lines: list[str]) -> Callable[..., object]:
     return fn
 
 
+def _finite(ql: list[float], vl: list[float], al: list[float]) -> bool:
+    """All values finite (the sum first, fast; finite values whose sum overflows checked one
+    by one)."""
+    return math.isfinite(sum(ql) + sum(vl) + sum(al)) or all(map(math.isfinite, ql + vl + al))
+
+
 def _is_flat(x: object) -> bool:
     """Not an array of another dimension than 1 (whose ``tolist`` is not a list of numbers)."""
     return type(x) is not _ND or x.ndim == 1
@@ -457,6 +464,7 @@ class OnlineMotion:
         self._lim_lists: tuple[list[float], ...] = ()
         self._q_ref: list[float] = []
         self._target: tuple[list[float], list[float], list[float]] | None = None
+        self._rest_target: list[float] | None = None
         # The last set point (position, velocity, acceleration lists, each (n,)) and its plan's
         # duration.
         self._sp: tuple[list[float], list[float], list[float]] | None = None
@@ -762,18 +770,82 @@ class OnlineMotion:
         All arguments (n,) in joint units (m|rad, /s, /s²); targets default to rest. Pass back
         the returned state or the measured one at the next call: a measured state within the
         tracking tolerance of the last set point continues the current plan, one beyond it is
-        re-planned from (see the module doc). A finite state of the right size never raises;
-        when ruckig cannot plan from it the step recovers and says how (``recovery``).
+        re-planned from (see the module doc). A state of n numbers never makes it raise once
+        a step has been made: when ruckig cannot plan from it the step recovers, and a state
+        that is not finite (a sensor dropout) continues the plan from the last set point; each
+        says how in ``recovery``.
+
+        Returns:
+            The motion's one :class:`OnlineOutput`, overwritten in place by the next step (its
+            arrays are read-only views of one buffer): use it within the tick, or keep
+            ``.copy()``.
 
         Raises:
-            InputError: a state that is not n finite numbers; a target outside the joint limits
-                or a target velocity/acceleration beyond the derived limits.
+            InputError: a state that is not n numbers, or not finite at the first step (there
+                is no plan to continue); a target outside the joint limits, not finite, or a
+                target velocity/acceleration beyond the derived limits.
             InfeasibleError: the motors cannot move the load at all (see :meth:`limits_at`).
         """
+        # The common case first: a plan is being followed towards the same target at rest,
+        # no limits are waiting to be applied, and the state is within the tracking tolerance
+        # of the last set point with it inside the limits' region (the generated test says
+        # 1). Everything else (and anything that is not an array of n floats, which raises
+        # there) takes the general step, which converts and checks the arguments.
+        sp = self._sp
+        if sp is not None and self._pending is None and qd_target is _AT_REST:
+            try:
+                ql, vl, al = q.tolist(), qd.tolist(), qdd.tolist()
+                where = (
+                    self._track(ql, vl, al, sp, self._tol, self._q_ref)
+                    if qdd_target is _AT_REST and q_target.tolist() == self._rest_target
+                    else 0
+                )
+            except (AttributeError, TypeError, ValueError):
+                where = 0
+            if where == 1:
+                inp, out = self._inp, self._out
+                out.pass_to_input(inp)
+                try:
+                    res = self._ruckig.update(inp, out)
+                except _RUCKIG_FAILED:
+                    res = Result.Error
+                recovery = ""
+                if res != _WORKING and res != _FINISHED:
+                    res, recovery = self._recover(sp[0], vl, al)
+                # (as _emit, inline: a call costs ≈ 60 ns of the 1 kHz budget)
+                pos, vel, acc = out.new_position, out.new_velocity, out.new_acceleration
+                self._sp = (pos, vel, acc)
+                self._pack(self._fill, 0, *pos, *vel, *acc)
+                o = self._output
+                if out.new_calculation:
+                    self._duration_s = out.trajectory.duration
+                if res == _FINISHED:
+                    o.duration_s = 0.0
+                    o.finished = True
+                else:
+                    left = self._duration_s - out.time
+                    o.duration_s = left if left > 0.0 else 0.0
+                    o.finished = False
+                o.resynced = False
+                o.recovery = recovery
+                return o
+        return self._step(q, qd, qdd, q_target, qd_target, qdd_target)
+
+    def _step(
+        self,
+        q: FloatArray,
+        qd: FloatArray,
+        qdd: FloatArray,
+        q_target: FloatArray,
+        qd_target: FloatArray | float,
+        qdd_target: FloatArray | float,
+    ) -> OnlineOutput:
+        """:meth:`step` in general: any target, re-plans, limits derived or applied, the first
+        step, arguments to convert and check, states that are not finite."""
         n = self.dof
-        # The common case inline: arrays, taken as 1-D (a list of lists otherwise, which the
-        # target comparison and the tracking test reject, and the slow paths below convert
-        # with _as_floats, the checks included).
+        # Arrays taken as 1-D (a list of lists otherwise, which the target comparison and the
+        # tracking test reject, and the paths below convert with _as_floats, the checks
+        # included).
         ql = q.tolist() if type(q) is _ND else _as_floats(q, n, "q")
         vl = qd.tolist() if type(qd) is _ND else _as_floats(qd, n, "qd")
         al = qdd.tolist() if type(qdd) is _ND else _as_floats(qdd, n, "qdd")
@@ -794,6 +866,7 @@ class OnlineMotion:
         out = self._out
         sp = self._sp
         where = 0  # re-plan from the state given
+        recovery = ""
         if sp is not None:  # (then limits are in use)
             # Exact feedback, or within the tracking tolerance of the last set point: follow
             # the plan (and where its set point is against the limits' region). A state not
@@ -808,6 +881,14 @@ class OnlineMotion:
                     _as_floats(qdd, n, "qdd"),
                 )
                 where = self._track(ql, vl, al, sp, self._tol, self._q_ref)
+            if where == 0 and not _finite(ql, vl, al):
+                # A state that is not finite (a NaN or inf, e.g. a sensor dropout) says
+                # nothing to re-plan from: the plan goes on from its set point, and the
+                # step says so. (Its region test: the set point as exact feedback.)
+                self.recoveries += 1
+                recovery = "held_plan"
+                vl, al = sp[1], sp[2]
+                where = self._track(sp[0], vl, al, sp, self._tol, self._q_ref)
         follow = where != 0
         pending = self._pending
         if follow:
@@ -833,9 +914,7 @@ class OnlineMotion:
                 )
             if len(ql) != n or len(vl) != n or len(al) != n:
                 raise InputError(f"q, qd and qdd must have {n} values each")
-            if not math.isfinite(sum(ql) + sum(vl) + sum(al)) and not all(
-                map(math.isfinite, ql + vl + al)  # (finite values whose sum overflows)
-            ):
+            if not _finite(ql, vl, al):  # (the first step: no plan to continue)
                 raise InputError(f"the state must be finite, got q={ql}, qd={vl}, qdd={al}")
             self.resyncs += 1
             inp.current_position = ql
@@ -853,9 +932,9 @@ class OnlineMotion:
             res = self._ruckig.update(inp, out)
         except _RUCKIG_FAILED:
             res = Result.Error
-        recovery = ""
         if res != _WORKING and res != _FINISHED:  # an error (no enum .value: faster)
-            res, recovery = self._recover(ql, vl, al)
+            res, again = self._recover(ql, vl, al)
+            recovery = again if not recovery else f"{recovery}, {again}"
         pos, vel, acc = out.new_position, out.new_velocity, out.new_acceleration
         self._sp = (pos, vel, acc)
         self._pack(self._fill, 0, *pos, *vel, *acc)
@@ -974,6 +1053,8 @@ class OnlineMotion:
         self._inp.target_velocity = target[1]
         self._inp.target_acceleration = target[2]
         self._target = target
+        # the target position when the target is at rest (the step's common case), else None
+        self._rest_target = target[0] if target[1] == target[2] == self._zeros else None
 
 
 def plan_online_move(
