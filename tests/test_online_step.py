@@ -10,7 +10,7 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 
-from planner.trajectory.online import _follow_test, _region_test
+from planner.trajectory.online_codegen import _follow_test, _region_test
 
 Lists = tuple[list[float], list[float], list[float]]
 

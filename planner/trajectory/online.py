@@ -56,23 +56,20 @@ from __future__ import annotations
 
 import math
 import struct
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import cast
 
-import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 from ruckig import ControlInterface, InputParameter, OutputParameter, Result, Ruckig, RuckigError
 
-from planner.dynamics import RigidBody
-from planner.dynamics.actuator import ActuatorSet
-from planner.dynamics.closed_form import casadi_dynamics, resolve_payload_kg
-from planner.dynamics.closed_form_kernel import closed_form_packed
+from planner.dynamics.closed_form import resolve_payload_kg
 from planner.errors import InfeasibleError, InputError
 from planner.machines.schema import ArmModel
-from planner.trajectory import online_kernel as ok_
 from planner.trajectory.ocp import motor_voltage_V
+from planner.trajectory.online_codegen import _follow_test, _region_test
+from planner.trajectory.online_codegen import sx_to_python as sx_to_python  # (re-exported)
+from planner.trajectory.online_limits import MotionLimits, MotorLimits
 from planner.trajectory.result import JointTrajectory
 
 __all__ = [
@@ -91,27 +88,6 @@ _ND = np.ndarray  # a module-level name: the 1 kHz step looks it up each call
 # codes the binding's Result enum lacks (ruckig 0.19: -101 ErrorTrajectoryDuration, -104
 # ErrorZeroLimits; e.g. a finite state of 1e300), which it cannot convert.
 _RUCKIG_FAILED = (RuckigError, ValueError)
-
-
-@dataclass(frozen=True)
-class MotionLimits:
-    """Per-joint kinematic limits for ruckig, each shape (n,), joint units (m|rad).
-
-    Attributes:
-        v_max: largest velocity in the + sense (> 0), m/s|rad/s.
-        v_min: largest velocity in the − sense (< 0).
-        a_max: largest acceleration in + (> 0), m/s²|rad/s².
-        a_min: largest acceleration in − (< 0).
-        j_max: jerk limit (> 0), m/s³|rad/s³.
-        q_ref: configuration they were derived at, m|rad.
-    """
-
-    v_max: FloatArray
-    v_min: FloatArray
-    a_max: FloatArray
-    a_min: FloatArray
-    j_max: FloatArray
-    q_ref: FloatArray
 
 
 @dataclass(slots=True)
@@ -158,101 +134,6 @@ class OnlineOutput:
         )
 
 
-_SX_BINARY = {
-    ca.OP_ADD: "{0} + {1}",
-    ca.OP_SUB: "{0} - {1}",
-    ca.OP_MUL: "{0} * {1}",
-    ca.OP_DIV: "{0} / {1}",
-    ca.OP_POW: "{0} ** {1}",
-    ca.OP_CONSTPOW: "{0} ** {1}",
-    ca.OP_FMIN: "min({0}, {1})",
-    ca.OP_FMAX: "max({0}, {1})",
-    ca.OP_ATAN2: "_m.atan2({0}, {1})",
-    ca.OP_HYPOT: "_m.hypot({0}, {1})",
-    ca.OP_COPYSIGN: "_m.copysign({0}, {1})",
-    ca.OP_LT: "float({0} < {1})",
-    ca.OP_LE: "float({0} <= {1})",
-    ca.OP_EQ: "float({0} == {1})",
-    ca.OP_NE: "float({0} != {1})",
-    ca.OP_IF_ELSE_ZERO: "({1} if {0} else 0.0)",
-}
-_SX_UNARY = {
-    ca.OP_ASSIGN: "{0}",
-    ca.OP_NEG: "-{0}",
-    ca.OP_SQ: "{0} * {0}",
-    ca.OP_TWICE: "2.0 * {0}",
-    ca.OP_INV: "1.0 / {0}",
-    ca.OP_SQRT: "_m.sqrt({0})",
-    ca.OP_SIN: "_m.sin({0})",
-    ca.OP_COS: "_m.cos({0})",
-    ca.OP_TAN: "_m.tan({0})",
-    ca.OP_EXP: "_m.exp({0})",
-    ca.OP_LOG: "_m.log({0})",
-    ca.OP_TANH: "_m.tanh({0})",
-    ca.OP_FABS: "abs({0})",
-    ca.OP_SIGN: "(0.0 if {0} == 0.0 else _m.copysign(1.0, {0}))",
-}
-
-
-def _casadi_call(f: ca.Function) -> Callable[..., tuple[list[float], ...]]:
-    """``f`` called through casadi, with :func:`sx_to_python`'s interface (≈ 10 µs slower)."""
-
-    def call(*args: Sequence[float]) -> tuple[list[float], ...]:
-        out = f(*[list(a) for a in args])
-        outs = out if isinstance(out, tuple | list) else (out,)
-        return tuple(np.asarray(o, dtype=float).ravel(order="F").tolist() for o in outs)
-
-    return call
-
-
-def sx_to_python(f: ca.Function) -> Callable[..., tuple[list[float], ...]]:
-    """Straight-line Python (floats, ``math``) for a casadi SX Function of vector inputs.
-
-    The returned function takes one sequence of floats per input and returns one list per output
-    (its nonzeros, column-major). It computes what ``f`` computes, in the same order of
-    operations, without casadi's call overhead (≈ 10 µs): for the few hundred operations of a
-    3-joint arm's limits it runs in a few µs. Division by zero raises ``ZeroDivisionError``
-    where casadi would give ±inf.
-
-    Raises:
-        NotImplementedError: an operation outside the arithmetic set translated here.
-    """
-    n_in = [f.nnz_in(i) for i in range(f.n_in())]
-    outs = [["0.0"] * f.nnz_out(i) for i in range(f.n_out())]
-    lines = [f"def _fn({', '.join(f'x{i}' for i in range(len(n_in)))}):"]
-    for i, nn in enumerate(n_in):
-        if nn:
-            names = ", ".join(f"i{i}_{k}" for k in range(nn))
-            lines.append(f"    ({names},) = x{i}")
-    for k in range(f.n_instructions()):
-        op = f.instruction_id(k)
-        ins = f.instruction_input(k)
-        o = f.instruction_output(k)
-        if op == ca.OP_INPUT:
-            lines.append(f"    w{o[0]} = i{ins[0]}_{ins[1]}")
-        elif op == ca.OP_OUTPUT:
-            name = f"o{o[0]}_{o[1]}"
-            lines.append(f"    {name} = w{ins[0]}")
-            outs[o[0]][o[1]] = name
-        elif op == ca.OP_CONST:
-            c = float(f.instruction_constant(k))
-            lines.append(
-                f"    w{o[0]} = {c!r}" if math.isfinite(c) else f"    w{o[0]} = float('{c}')"
-            )
-        elif op in _SX_BINARY:
-            lines.append(f"    w{o[0]} = " + _SX_BINARY[op].format(f"w{ins[0]}", f"w{ins[1]}"))
-        elif op in _SX_UNARY:
-            lines.append(f"    w{o[0]} = " + _SX_UNARY[op].format(f"w{ins[0]}"))
-        else:
-            raise NotImplementedError(f"casadi operation {op} in {f.name()}")
-    lines.append("    return (" + "".join("[" + ", ".join(o) + "], " for o in outs) + ")")
-    namespace: dict[str, object] = {"_m": math}
-    exec(compile("\n".join(lines), f"<{f.name()}>", "exec"), namespace)
-    fn = namespace["_fn"]
-    assert callable(fn)  # our own generated code, not user input
-    return fn
-
-
 def _as_floats(x: FloatArray | Sequence[float], n: int, name: str) -> list[float]:
     """``x`` as a list of ``n`` floats (fast for 1-D float arrays), or InputError."""
     if type(x) is np.ndarray and x.ndim == 1 and x.dtype == np.float64:
@@ -265,65 +146,6 @@ def _as_floats(x: FloatArray | Sequence[float], n: int, name: str) -> list[float
     if len(out) != n:
         raise InputError(f"{name} must have {n} values, got {len(out)}")
     return out
-
-
-def _follow_test(n: int, joints: Sequence[tuple[int, float]], dt_s: float) -> Callable[..., int]:
-    """``track(ql, vl, al, sp, tol, ref)``, straight-line Python for an n-joint arm: what a
-    step does with the measured state lists (n,) given the last set point ``sp = (q, q̇, q̈)``
-    (lists (n,)), the tolerances ``tol`` (3n,: position, velocity, acceleration) and the
-    configuration ``ref`` (n,) the limits in use were derived at.
-
-    0: the state is not within ``|x − s| ≤ t`` of the set point on every value (a NaN fails),
-    re-plan from it; otherwise the plan is followed and 1: the set point is in the limits'
-    region, 2: it is not (some joint of ``joints`` (index, refresh distance) has ``|q − ref| >
-    distance``), 3: the next set point ``q + q̇·dt_s`` will not be. State lists of another
-    length raise ``ValueError`` (the unpacking). Why generated: the indexed loops cost
-    ≈ 0.4 µs more (measured), an eighth of the 1 kHz step's budget."""
-    names = [[f"{p}{i}" for i in range(n)] for p in ("q", "v", "a")]
-    tols = [f"t{k}" for k in range(3 * n)]
-    near = [
-        f"abs({names[r][i]} - {s}[{i}]) <= {tols[r * n + i]}"
-        for r, s in enumerate(("sq", "sv", "sa"))
-        for i in range(n)
-    ]
-    lines = [
-        "def _track(ql, vl, al, sp, tol, ref):",
-        "    sq, sv, sa = sp",
-        "    if not (ql == sq and vl == sv and al == sa):",
-        *(f"        {', '.join(names[r])}, = {x}" for r, x in enumerate(("ql", "vl", "al"))),
-        f"        {', '.join(tols)}, = tol",
-        f"        if not ({' and '.join(near)}):",
-        "            return 0",
-    ]
-    if joints:
-        now = [f"abs(sq[{i}] - ref[{i}]) > {d!r}" for i, d in joints]
-        nxt = [f"abs(sq[{i}] + sv[{i}] * {dt_s!r} - ref[{i}]) > {d!r}" for i, d in joints]
-        lines += [
-            f"    if {' or '.join(now)}:",
-            "        return 2",
-            f"    if {' or '.join(nxt)}:",
-            "        return 3",
-        ]
-    lines.append("    return 1")
-    return cast(Callable[..., int], _compiled("_track", lines))
-
-
-def _region_test(joints: Sequence[tuple[int, float]]) -> Callable[..., bool]:
-    """``leaves(q, ref)`` for lists (n,): some joint of ``joints`` (index, refresh distance)
-    has ``|q − ref| > distance`` (straight-line, the distances as literals)."""
-    now = [f"abs(q[{i}] - ref[{i}]) > {d!r}" for i, d in joints] or ["False"]
-    return cast(
-        Callable[..., bool],
-        _compiled("_leaves", ["def _leaves(q, ref):", f"    return {' or '.join(now)}"]),
-    )
-
-
-def _compiled(name: str, lines: list[str]) -> Callable[..., object]:
-    namespace: dict[str, object] = {}
-    exec(compile("\n".join(lines), f"<online {name}>", "exec"), namespace)
-    fn = namespace[name]
-    assert callable(fn)  # our own generated code, not user input
-    return fn
 
 
 def _finite(ql: list[float], vl: list[float], al: list[float]) -> bool:
@@ -394,50 +216,21 @@ class OnlineMotion:
         self.margin = float(margin)
         self.speed_fraction = float(speed_fraction)
         self.dof = n = arm.dof
-        self.act = ActuatorSet(arm)
         self.lower = np.array([j.lower.v for j in arm.joints])
         self.upper = np.array([j.upper.v for j in arm.joints])
         self._refresh = np.array(
             [refresh_m if j.type == "prismatic" else refresh_rad for j in arm.joints]
         )
-        dyn = casadi_dynamics(arm, self.payload_kg)
-        self.tau_joint = dyn.tau  # casadi Function (q, qd, qdd) → τ, for the inverse model
-        q = ca.SX.sym("q", n)
-        qd = ca.SX.sym("qd", n)
-        h = dyn.bias_expr(q, qd) - dyn.gravity_expr(q)
-        # h is quadratic in q̇: h_i = q̇ᵀ C_i q̇ with C_i = ½ ∂²h_i/∂q̇², independent of q̇.
-        C = ca.vertcat(*[ca.vec(0.5 * ca.hessian(h[i], qd)[0]).T for i in range(n)])
-        terms = [dyn.mass_matrix_expr(q), dyn.gravity_expr(q), C]
-        self._terms = ca.Function("online_terms", [q, qd], terms)
-        # Only joints the terms depend on can make the limits stale (e.g. not the auger's
-        # spindle, nor the trailer arm's shoulder).
-        allv = ca.vertcat(*[ca.vec(t) for t in terms])
-        depends = np.array([bool(ca.depends_on(allv, q[j])) for j in range(n)])
+        self._motor = MotorLimits(
+            arm, self.payload_kg, self.dt_s, self.margin, self.speed_fraction, resync_fraction
+        )
+        self.act = self._motor.act
+        self.tau_joint = self._motor.tau_joint  # casadi Function (q, qd, qdd) → τ
+        depends = self._motor.depends
+        # Only joints the limits depend on can make them stale.
         self._refresh = np.where(depends, self._refresh, np.inf)
         # (joint, distance) of the joints whose motion can make the limits stale.
         self._refresh_joints = [(j, float(d)) for j, d in enumerate(self._refresh) if depends[j]]
-        limits = self._limits_function(q, *terms)
-        try:
-            self._limits_fast = sx_to_python(limits)
-        except NotImplementedError:  # an operation the translator lacks: casadi's own call
-            self._limits_fast = _casadi_call(limits)
-        # The compiled limits (online_kernel) where the closed forms apply; the translation
-        # above otherwise.
-        packed, _why = closed_form_packed(
-            RigidBody(arm, payload_kg=self.payload_kg, with_armature=False)
-        )
-        self._rb_packed = packed
-        self._op = self._packed_parameters()
-        if packed is not None:
-            # Load (or compile) the kernel here, not inside the control loop's first step.
-            ok_.online_limits(
-                np.where(np.isfinite(self.lower), 0.5 * (self.lower + self.upper), 0.0),
-                packed,
-                self._op,
-                self.speed_fraction,
-                self.dt_s,
-                float(resync_fraction),
-            )
         # Tracking tolerances: position in encoder counts at the joint, the rest relative.
         count = 2.0 * math.pi / (self.act.counts_per_rev * self.act.n)
         self._tol_q: list[float] = (resync_counts * count).tolist()
@@ -484,83 +277,6 @@ class OnlineMotion:
         self.refreshes = 0
 
     # -- limits ----------------------------------------------------------------------------
-    def _limits_function(self, q: ca.SX, M: ca.SX, g: ca.SX, C: ca.SX) -> ca.Function:
-        """The limits of :meth:`limits_reference` as one SX Function q → (v+, v−, a+, a−, j, ok).
-
-        ``ok`` is the smallest of the quantities the reference checks for > 0 (voltage and
-        torque left after the load, in both passes, and the accelerations): when it is not
-        > 0 the reference is called to raise its error.
-        """
-        a = self.act
-        n = self.dof
-        ne = a.n * a.efficiency
-        k = a.Ra / a.Km
-        Vb = a.V_max_V * (1.0 - self.margin)
-        Tb = a.Km * a.I_peak_A * (1.0 - self.margin)
-        emf = a.Kb * a.n
-        v_noload = a.no_load_speed_rad_per_s / a.n
-        kv_pos = emf + k * a.viscous_pos * a.n
-        kv_neg = emf + k * a.viscous_neg * a.n
-        J = [a.J_motor_kg_m2[i] + M[i, i] / (a.n[i] * ne[i]) for i in range(n)]
-        gm = [g[i] / ne[i] for i in range(n)]
-        E: list[ca.SX | float] = [0.0] * n
-        checks: list[ca.SX] = []
-        vp: list[ca.SX] = []
-        vn: list[ca.SX] = []
-        ap: list[ca.SX] = []
-        an: list[ca.SX] = []
-        for _pass in range(2):
-            vp, vn, ap, an = [], [], [], []
-            for i in range(n):
-                W_pos = Vb[i] - k[i] * (gm[i] + a.coulomb_pos_Nm[i] + E[i])
-                W_neg = Vb[i] + k[i] * (gm[i] + a.coulomb_neg_Nm[i] - E[i])
-                T_pos = Tb[i] - (gm[i] + a.coulomb_pos_Nm[i] + E[i])
-                T_neg = Tb[i] + (gm[i] + a.coulomb_neg_Nm[i] - E[i])
-                checks += [W_pos, W_neg, T_pos, T_neg]
-                v_pos = ca.fmin(self.speed_fraction * W_pos / kv_pos[i], v_noload[i])
-                v_neg = ca.fmin(self.speed_fraction * W_neg / kv_neg[i], v_noload[i])
-                vp.append(v_pos)
-                vn.append(v_neg)
-                ap.append(
-                    ca.fmin(
-                        (W_pos - kv_pos[i] * v_pos) / (k[i] * J[i] * a.n[i]),
-                        (T_pos - a.viscous_pos[i] * a.n[i] * v_pos) / (J[i] * a.n[i]),
-                    )
-                )
-                an.append(
-                    ca.fmin(
-                        (W_neg - kv_neg[i] * v_neg) / (k[i] * J[i] * a.n[i]),
-                        (T_neg - a.viscous_neg[i] * a.n[i] * v_neg) / (J[i] * a.n[i]),
-                    )
-                )
-            if _pass == 0:
-                A = [ca.fmax(ap[j], an[j]) for j in range(n)]
-                Vel = [ca.fmax(vp[j], vn[j]) for j in range(n)]
-                E = []
-                for i in range(n):
-                    e: ca.SX | float = 0.0
-                    for j in range(n):
-                        if j != i:
-                            e = e + ca.fabs(M[i, j]) * A[j]
-                        for kk in range(n):
-                            e = e + ca.fabs(C[i, j + n * kk]) * Vel[j] * Vel[kk]
-                    E.append(e / ne[i])
-        checks += ap + an
-        ok = checks[0]
-        for c in checks[1:]:
-            ok = ca.fmin(ok, c)
-        tau_elec = np.where(a.Ra > 0.0, a.La / np.where(a.Ra > 0.0, a.Ra, 1.0), 0.0)
-        jerk = []
-        for i in range(n):
-            tau_mech = J[i] * a.Ra[i] / (a.Km[i] * a.Kb[i])
-            t_ramp = ca.fmax(ca.fmax(tau_mech, tau_elec[i]), 4.0 * self.dt_s)
-            jerk.append(ca.fmax(ap[i], an[i]) / t_ramp)
-        return ca.Function(
-            "online_limits",
-            [q],
-            [ca.vertcat(*x) for x in (vp, vn, ap, an, jerk)] + [ok],
-        )
-
     def limits_at(self, q: FloatArray) -> MotionLimits:
         """The motor-derived limits at configuration ``q`` ((n,), m|rad); see the module doc.
 
@@ -568,37 +284,7 @@ class OnlineMotion:
             InfeasibleError: a joint whose motor cannot move its load in some sense at all
                 (gravity and friction take the whole V_max or I_peak).
         """
-        ql = _as_floats(q, self.dof, "q")
-        lists = self._limit_lists(ql)
-        return MotionLimits(
-            v_max=np.array(lists[0]),
-            v_min=np.array(lists[1]),
-            a_max=np.array(lists[2]),
-            a_min=np.array(lists[3]),
-            j_max=np.array(lists[4]),
-            q_ref=np.array(ql),
-        )
-
-    def _packed_parameters(self) -> FloatArray:
-        """The per-joint parameters of :func:`planner.trajectory.online_kernel.online_limits`."""
-        a = self.act
-        op = np.zeros((ok_.OP_SIZE, self.dof))
-        op[ok_.OP_N], op[ok_.OP_NE] = a.n, a.n * a.efficiency
-        op[ok_.OP_K] = a.Ra / a.Km
-        op[ok_.OP_VB] = a.V_max_V * (1.0 - self.margin)
-        op[ok_.OP_TB] = a.Km * a.I_peak_A * (1.0 - self.margin)
-        op[ok_.OP_JM] = a.J_motor_kg_m2
-        op[ok_.OP_CP], op[ok_.OP_CN] = a.coulomb_pos_Nm, a.coulomb_neg_Nm
-        op[ok_.OP_BP], op[ok_.OP_BN] = a.viscous_pos, a.viscous_neg
-        op[ok_.OP_EMF] = a.Kb * a.n
-        op[ok_.OP_VNL] = a.no_load_speed_rad_per_s / a.n
-        op[ok_.OP_RA], op[ok_.OP_KM], op[ok_.OP_KB] = a.Ra, a.Km, a.Kb
-        op[ok_.OP_TAU_E] = np.where(a.Ra > 0.0, a.La / np.where(a.Ra > 0.0, a.Ra, 1.0), 0.0)
-        return op
-
-    def _limit_lists(self, ql: list[float]) -> tuple[list[float], ...]:
-        """(v_max, v_min, a_max, a_min, j_max) lists at ``ql``, fast; the reference raises."""
-        return self._limit_rows(ql)[0]
+        return self._motor.at(_as_floats(q, self.dof, "q"))
 
     def limits_reference(self, q: FloatArray) -> MotionLimits:
         """:meth:`limits_at` in numpy, step by step (the reference; slower, ≈ 200 µs).
@@ -606,73 +292,7 @@ class OnlineMotion:
         Raises:
             InfeasibleError: as :meth:`limits_at`, naming the joint and the sense.
         """
-        a = self.act
-        qv = np.asarray(q, dtype=float).reshape(-1)
-        M_raw, g_raw, C_raw = self._terms(qv, np.zeros(self.dof))
-        M = np.asarray(M_raw, dtype=float)
-        g = np.asarray(g_raw, dtype=float).reshape(-1)
-        C = np.abs(np.asarray(C_raw, dtype=float)).reshape(self.dof, self.dof, self.dof)
-        ne = a.n * a.efficiency
-        k = a.Ra / a.Km
-        Vb = a.V_max_V * (1.0 - self.margin)
-        Tb = a.Km * a.I_peak_A * (1.0 - self.margin)  # torque at the current limit, N·m
-        J = a.J_motor_kg_m2 + np.diag(M) / (a.n * ne)  # motor-side, kg·m²
-        gm = g / ne
-        Moff = np.abs(M) - np.diag(np.abs(np.diag(M)))
-        emf = a.Kb * a.n  # V per joint unit/s
-        v_noload = a.no_load_speed_rad_per_s / a.n
-        E = np.zeros(self.dof)
-        for _pass in range(2):
-            W_pos = Vb - k * (gm + a.coulomb_pos_Nm + E)
-            W_neg = Vb + k * (gm + a.coulomb_neg_Nm - E)
-            T_pos = Tb - (gm + a.coulomb_pos_Nm + E)
-            T_neg = Tb + (gm + a.coulomb_neg_Nm - E)
-            for name, W, T in (("+", W_pos, T_pos), ("−", W_neg, T_neg)):
-                bad = np.flatnonzero((W <= 0.0) | (T <= 0.0))
-                if bad.size:
-                    j = int(bad[0])
-                    raise InfeasibleError(
-                        "voltage" if W[j] <= 0.0 else "current",
-                        f"joint {j + 1} ({self.arm.joints[j].name})",
-                        f"the motor cannot move the joint in the {name} sense: gravity, friction "
-                        f"and coupling take all of V_max/I_peak at q = {qv.tolist()}",
-                        "reduce the payload or use a stronger motor",
-                    )
-            kv_pos = emf + k * a.viscous_pos * a.n
-            kv_neg = emf + k * a.viscous_neg * a.n
-            v_pos = np.minimum(self.speed_fraction * W_pos / kv_pos, v_noload)
-            v_neg = np.minimum(self.speed_fraction * W_neg / kv_neg, v_noload)
-            a_pos = np.minimum(
-                (W_pos - kv_pos * v_pos) / (k * J * a.n),
-                (T_pos - a.viscous_pos * a.n * v_pos) / (J * a.n),
-            )
-            a_neg = np.minimum(
-                (W_neg - kv_neg * v_neg) / (k * J * a.n),
-                (T_neg - a.viscous_neg * a.n * v_neg) / (J * a.n),
-            )
-            if _pass == 0:
-                A = np.maximum(a_pos, a_neg)
-                Vel = np.maximum(v_pos, v_neg)
-                E = (Moff @ A + np.einsum("ijk,j,k->i", C, Vel, Vel)) / ne
-        if np.any(a_pos <= 0.0) or np.any(a_neg <= 0.0):
-            j = int(np.flatnonzero((a_pos <= 0.0) | (a_neg <= 0.0))[0])
-            raise InfeasibleError(
-                "current",
-                f"joint {j + 1} ({self.arm.joints[j].name})",
-                "no acceleration is left at the derived speed limit",
-                "reduce the payload or use a stronger motor",
-            )
-        tau_mech = J * a.Ra / (a.Km * a.Kb)
-        tau_elec = np.where(a.Ra > 0.0, a.La / a.Ra, 0.0)
-        t_ramp = np.maximum(np.maximum(tau_mech, tau_elec), 4.0 * self.dt_s)
-        return MotionLimits(
-            v_max=v_pos,
-            v_min=-v_neg,
-            a_max=a_pos,
-            a_min=-a_neg,
-            j_max=np.maximum(a_pos, a_neg) / t_ramp,
-            q_ref=qv.copy(),
-        )
+        return self._motor.reference(q)
 
     @property
     def limits(self) -> MotionLimits | None:
@@ -689,41 +309,10 @@ class OnlineMotion:
             )
         return self._limits
 
-    def _reference_lists(self, ql: list[float]) -> tuple[list[float], ...]:
-        """The limit lists from :meth:`limits_reference` (where a fast form gives NaN)."""
-        ref = self.limits_reference(np.array(ql))
-        return tuple(x.tolist() for x in (ref.v_max, ref.v_min, ref.a_max, ref.a_min, ref.j_max))
-
-    def _limit_rows(
-        self, ql: list[float]
-    ) -> tuple[tuple[list[float], ...], tuple[list[float], list[float]] | None]:
-        """The limit lists at ``ql`` and, from the compiled kernel, the velocity and
-        acceleration tolerances (None: :meth:`_apply_lists` computes them)."""
-        if self._rb_packed is not None:
-            res, ok_c = ok_.online_limits(
-                np.array(ql),
-                self._rb_packed,
-                self._op,
-                self.speed_fraction,
-                self.dt_s,
-                self._resync_fraction,
-            )
-            if ok_c > 0.0:  # not NaN
-                rows = res.tolist()
-                return tuple(rows[:5]), (rows[5], rows[6])
-            return self._reference_lists(ql), None
-        try:
-            vp, vn, ap, an, jerk, ok = self._limits_fast(ql)
-        except ArithmeticError:
-            ok = [-1.0]
-        if not ok[0] > 0.0:  # also NaN
-            return self._reference_lists(ql), None
-        return (vp, [-v for v in vn], ap, [-x for x in an], jerk), None
-
     def _refresh_limits(self, ql: list[float]) -> None:
         self.refreshes += 1
         self._pending = None
-        lists, tols = self._limit_rows(ql)
+        lists, tols = self._motor.rows(ql)
         self._apply_lists(lists, ql, tols)
 
     def _apply_lists(
@@ -903,7 +492,7 @@ class OnlineMotion:
                     self._refresh_limits(ql)
                 else:
                     self.refreshes += 1
-                    lists, tols = self._limit_rows(ql)
+                    lists, tols = self._motor.rows(ql)
                     self._pending = (lists, ql, tols)
         else:
             if not (_is_flat(q) and _is_flat(qd) and _is_flat(qdd)):
