@@ -15,12 +15,13 @@ of interleaved rounds in this process:
   re-planning from each (what a loop that calls ruckig directly with its measurements does), and
   the continuing raw call (ruckig sampling its plan, the floor of any wrapper).
 
-With ``--against REV`` (a git revision), the measured-feedback loop also runs, interleaved in
-each round, on ``OnlineMotion`` as it was at REV (its ``online.py``, loaded from git beside the
-current one): same seeds, so the same states when the set points agree, which is printed (the
-largest difference between the two runs' states).
+The measured-feedback loop also runs, interleaved in each round, on ``OnlineMotion`` as it was
+at git revision ``--against`` (default :data:`BASELINE_REV`, the code before its output was
+reused; its ``online*.py`` loaded from git beside the current ones): same seeds, so the same
+states when the set points agree, which is printed (the largest difference between the two
+runs' states; 0 means the same numerics).
 
-Usage: ``python benchmarks/online.py [--rounds 5] [--moves 6] [--against REV]``.
+Usage: ``python benchmarks/online.py [--rounds 5] [--moves 6] [--against REV|none]``.
 """
 
 from __future__ import annotations
@@ -84,32 +85,62 @@ def _moves(arm: ArmModel, count: int, seed: int) -> list[tuple[np.ndarray, np.nd
     return [(rng.uniform(lo, hi), rng.uniform(lo, hi)) for _ in range(count)]
 
 
+# The code the issue's figures were first measured against in session 6: OnlineMotion before
+# its output was reused (three new arrays per step), the default of --against.
+BASELINE_REV = "dd9e0a0"
+
+
 def online_at(rev: str) -> type[OnlineMotion]:
-    """``OnlineMotion`` as it was at git revision ``rev``, imported beside the current one (its
-    ``online_kernel.py`` too when that differs)."""
+    """``OnlineMotion`` as it was at git revision ``rev``, imported beside the current one.
+
+    Every ``planner/trajectory/online*.py`` of ``rev`` that differs from the current file is
+    loaded under a private name (``_online_at_rev_<stem>``), the others' imports pointing
+    at those; the identical ones (e.g. the compiled kernel) are the current modules.
+
+    Raises:
+        RuntimeError: no git, or ``rev`` is not in this clone.
+    """
     root = Path(__file__).resolve().parent.parent
+    pkg = "planner/trajectory"
 
-    def show(path: str) -> str:
-        return subprocess.run(
-            ["git", "show", f"{rev}:{path}"], cwd=root, check=True, capture_output=True, text=True
-        ).stdout
+    def git(*args: str) -> str:
+        try:
+            done = subprocess.run(
+                ["git", *args], cwd=root, check=True, capture_output=True, text=True
+            )
+        except (OSError, subprocess.CalledProcessError) as exc:
+            raise RuntimeError(f"git {' '.join(args)} failed: {exc}") from exc
+        return done.stdout
 
-    src = show("planner/trajectory/online.py")
-    kernel = show("planner/trajectory/online_kernel.py")
+    names = [
+        Path(p).stem
+        for p in git("ls-tree", "--name-only", f"{rev}:{pkg}").split()
+        if p.startswith("online") and p.endswith(".py")
+    ]
+    sources = {stem: git("show", f"{rev}:{pkg}/{stem}.py") for stem in names}
+    changed = {
+        stem
+        for stem, src in sources.items()
+        if not (root / pkg / f"{stem}.py").is_file()
+        or (root / pkg / f"{stem}.py").read_text() != src
+    }
+    changed.add("online")  # (always: the class to compare)
     tmp = Path(tempfile.mkdtemp(prefix="online_at_"))
     atexit.register(shutil.rmtree, tmp, True)  # our own copies, removed at exit
-    if kernel != (root / "planner/trajectory/online_kernel.py").read_text():
-        (tmp / "_online_kernel_at_rev.py").write_text(kernel)
-        sys.path.insert(0, str(tmp))
-        src = src.replace(
-            "from planner.trajectory import online_kernel as ok_",
-            "import _online_kernel_at_rev as ok_",
-        )
-    (tmp / "_online_at_rev.py").write_text(src)
-    spec = importlib.util.spec_from_file_location("_online_at_rev", tmp / "_online_at_rev.py")
+    sys.path.insert(0, str(tmp))
+    for stem in changed:
+        src = sources[stem]
+        for other in changed:
+            src = src.replace(
+                f"from planner.trajectory import {other} as", f"import _online_at_rev_{other} as"
+            ).replace(f"planner.trajectory.{other} ", f"_online_at_rev_{other} ")
+        (tmp / f"_online_at_rev_{stem}.py").write_text(src)
+    spec = importlib.util.spec_from_file_location(
+        "_online_at_rev_online", tmp / "_online_at_rev_online.py"
+    )
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
-    sys.modules["_online_at_rev"] = module  # dataclasses look their module up
+    sys.modules["_online_at_rev_online"] = module  # dataclasses look their module up
     spec.loader.exec_module(module)
     cls: type[OnlineMotion] = module.OnlineMotion
     return cls
@@ -272,6 +303,22 @@ def bench_arm(
             f"  states of the measured loop, code at {before[0]} against the current code: "
             f"largest difference {gap:.3g}"
         )
+    med_now = statistics.median(m for m, _ in rows["measured feedback"])
+    p99_now = statistics.median(p for _, p in rows["measured feedback"])
+    verdict = "met" if med_now <= 3.0 and p99_now <= 20.0 else "NOT met"
+    headline = (
+        f"  OnlineMotion.step, measured feedback: median {med_now:.2f} µs, p99 {p99_now:.1f} µs "
+        f"(target ≤ 3 / ≤ 20 µs: {verdict})"
+    )
+    if before is not None:
+        key = f"measured feedback, code at {before[0]}"
+        med_b = statistics.median(m for m, _ in rows[key])
+        p99_b = statistics.median(p for _, p in rows[key])
+        headline += (
+            f"; code at {before[0]}: {med_b:.2f} µs, p99 {p99_b:.1f} µs "
+            f"({med_b / med_now:.2f}× the current median)"
+        )
+    print(headline)
     base = statistics.median(m for m, _ in rows["raw ruckig, re-planning from each state"])
     for k, vals in rows.items():
         med = statistics.median(m for m, _ in vals)
@@ -312,10 +359,19 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--moves", type=int, default=6)
     ap.add_argument(
-        "--against", metavar="REV", help="also time OnlineMotion as it was at this git revision"
+        "--against",
+        metavar="REV",
+        default=BASELINE_REV,
+        help=f"also time OnlineMotion as it was at this git revision (default {BASELINE_REV}; "
+        "'none' for no such baseline)",
     )
     args = ap.parse_args()
-    before = (args.against, online_at(args.against)) if args.against else None
+    before = None
+    if args.against != "none":
+        try:
+            before = (args.against, online_at(args.against))
+        except RuntimeError as exc:  # no git, or a shallow clone: raw ruckig stays the baseline
+            print(f"(no baseline code at {args.against}: {exc})")
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
     for name in ("trailer_arm", "auger_arm"):
         bench_arm(name, args.rounds, args.moves, before)
