@@ -146,3 +146,64 @@ def test_a_state_that_is_not_finite_at_the_first_step_is_an_input_error() -> Non
     q[1] = math.nan
     with pytest.raises(InputError, match="finite"):
         OnlineMotion(arm).step(q, z, z, 0.5 * (lo + hi))
+
+
+def test_arguments_of_any_form_give_a_step_or_an_input_error() -> None:
+    """States as lists, tuples, (n, 1) / (1, n) / float32 / int / object arrays, with None,
+    strings, NaN, wrong sizes, in any of the three places, on both paths (the fast one and the
+    general one, after a kick): each step returns an output or raises InputError, never
+    another exception, and a valid motion goes on afterwards."""
+    arm = load_arm("trailer_arm")
+    n = arm.dof
+    om = OnlineMotion(arm)
+    lo, hi = _box(arm)
+    goal = lo + 0.7 * (hi - lo)
+    z = np.zeros(n)
+    o = om.step(lo + 0.3 * (hi - lo), z, z, goal).copy()
+    rng = np.random.default_rng(31)
+
+    def forms(x: np.ndarray) -> list[object]:
+        obj = x.astype(object)
+        obj[int(rng.integers(n))] = None
+        txt = x.astype(object)
+        txt[int(rng.integers(n))] = "0.1"
+        return [
+            x,
+            x.tolist(),
+            tuple(x.tolist()),
+            x[:, None],
+            x[None, :],
+            x.astype(np.float32),
+            np.round(x).astype(int),
+            obj,
+            txt,
+            np.append(x, 0.0),
+            x[:-1],
+            np.array(0.0),
+            [[0.0] * n],
+            None,
+            "q",
+        ]
+
+    outcomes = {"output": 0, "InputError": 0}
+    for trial in range(600):
+        state = [o.q.copy(), o.qd.copy(), o.qdd.copy()]
+        if trial % 3 == 1:  # beyond the tracking tolerance: the re-plan path
+            state[0] = state[0] + 1e-3
+        k = int(rng.integers(3))
+        choice = forms(state[k])
+        state[k] = choice[int(rng.integers(len(choice)))]  # type: ignore[call-overload]
+        try:
+            got = om.step(state[0], state[1], state[2], goal)  # type: ignore[arg-type]
+        except InputError:
+            outcomes["InputError"] += 1
+            continue
+        outcomes["output"] += 1
+        assert np.all(np.isfinite(got.q)) and np.all(np.isfinite(got.qd))
+        o = got.copy()
+    assert outcomes["output"] > 100 and outcomes["InputError"] > 50
+    for _ in range(20_000):
+        o = om.step(o.q, o.qd, o.qdd, goal)
+        if o.finished:
+            break
+    assert o.finished

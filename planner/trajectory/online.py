@@ -382,15 +382,13 @@ class OnlineMotion:
         # there) takes the general step, which converts and checks the arguments.
         sp = self._sp
         if sp is not None and self._pending is None and qd_target is _AT_REST:
+            where = -1  # (not decided here)
             try:
                 ql, vl, al = q.tolist(), qd.tolist(), qdd.tolist()
-                where = (
-                    self._track(ql, vl, al, sp, self._tol, self._q_ref)
-                    if qdd_target is _AT_REST and q_target.tolist() == self._rest_target
-                    else 0
-                )
+                if qdd_target is _AT_REST and q_target.tolist() == self._rest_target:
+                    where = self._track(ql, vl, al, sp, self._tol, self._q_ref)
             except (AttributeError, TypeError, ValueError):
-                where = 0
+                pass
             if where == 1:
                 inp, out = self._inp, self._out
                 out.pass_to_input(inp)
@@ -401,7 +399,7 @@ class OnlineMotion:
                 recovery = ""
                 if res != _WORKING and res != _FINISHED:
                     res, recovery = self._recover(sp[0], vl, al)
-                # (as _emit, inline: a call costs ≈ 60 ns of the 1 kHz budget)
+                # (the end of _advance, inline: a call costs ≈ 60 ns of the 1 kHz budget)
                 pos, vel, acc = out.new_position, out.new_velocity, out.new_acceleration
                 self._sp = (pos, vel, acc)
                 self._pack(self._fill, 0, *pos, *vel, *acc)
@@ -418,6 +416,8 @@ class OnlineMotion:
                 o.resynced = False
                 o.recovery = recovery
                 return o
+            if where >= 0:  # decided (a re-plan or a refresh): not converted or tested again
+                return self._advance(q, qd, qdd, ql, vl, al, where)
         return self._step(q, qd, qdd, q_target, qd_target, qdd_target)
 
     def _step(
@@ -451,11 +451,8 @@ class OnlineMotion:
             target = (_as_floats(q_target, n, "q_target"), vt, at)
             if target != self._target:
                 self._set_target(target)
-        inp = self._inp
-        out = self._out
         sp = self._sp
         where = 0  # re-plan from the state given
-        recovery = ""
         if sp is not None:  # (then limits are in use)
             # Exact feedback, or within the tracking tolerance of the last set point: follow
             # the plan (and where its set point is against the limits' region). A state not
@@ -470,7 +467,48 @@ class OnlineMotion:
                     _as_floats(qdd, n, "qdd"),
                 )
                 where = self._track(ql, vl, al, sp, self._tol, self._q_ref)
-            if where == 0 and not _finite(ql, vl, al):
+        return self._advance(q, qd, qdd, ql, vl, al, where)
+
+    def _advance(
+        self,
+        q: FloatArray,
+        qd: FloatArray,
+        qdd: FloatArray,
+        ql: list[float],
+        vl: list[float],
+        al: list[float],
+        where: int,
+    ) -> OnlineOutput:
+        """The step once the target is set and the tracking test has said ``where`` (see
+        :func:`~planner.trajectory.online_codegen._follow_test`; 0 before the first set point)
+        for the state lists ``ql, vl, al`` of the arguments ``q, qd, qdd``."""
+        n = self.dof
+        inp = self._inp
+        out = self._out
+        sp = self._sp
+        recovery = ""
+        if where == 0:
+            # A re-plan from the state: n finite numbers (converted and checked here, rarely)
+            if not (_is_flat(q) and _is_flat(qd) and _is_flat(qdd)):
+                ql, vl, al = (
+                    _as_floats(q, n, "q"),
+                    _as_floats(qd, n, "qd"),
+                    _as_floats(qdd, n, "qdd"),
+                )
+            if len(ql) != n or len(vl) != n or len(al) != n:
+                raise InputError(f"q, qd and qdd must have {n} values each")
+            try:
+                finite = _finite(ql, vl, al)
+            except TypeError:  # not numbers (an object array, say): converted and checked
+                ql, vl, al = (
+                    _as_floats(q, n, "q"),
+                    _as_floats(qd, n, "qd"),
+                    _as_floats(qdd, n, "qdd"),
+                )
+                finite = _finite(ql, vl, al)
+            if not finite:
+                if sp is None:  # the first step: no plan to continue
+                    raise InputError(f"the state must be finite, got q={ql}, qd={vl}, qdd={al}")
                 # A state that is not finite (a NaN or inf, e.g. a sensor dropout) says
                 # nothing to re-plan from: the plan goes on from its set point, and the
                 # step says so. (Its region test: the set point as exact feedback.)
@@ -495,16 +533,6 @@ class OnlineMotion:
                     lists, tols = self._motor.rows(ql)
                     self._pending = (lists, ql, tols)
         else:
-            if not (_is_flat(q) and _is_flat(qd) and _is_flat(qdd)):
-                ql, vl, al = (
-                    _as_floats(q, n, "q"),
-                    _as_floats(qd, n, "qd"),
-                    _as_floats(qdd, n, "qdd"),
-                )
-            if len(ql) != n or len(vl) != n or len(al) != n:
-                raise InputError(f"q, qd and qdd must have {n} values each")
-            if not _finite(ql, vl, al):  # (the first step: no plan to continue)
-                raise InputError(f"the state must be finite, got q={ql}, qd={vl}, qdd={al}")
             self.resyncs += 1
             inp.current_position = ql
             inp.current_velocity = vl
