@@ -49,7 +49,18 @@ Beyond that the motion is re-planned from the measured state (``OnlineOutput.res
 state never makes :meth:`OnlineMotion.step` raise: if ruckig cannot plan from it (a state a hair
 outside the limits just re-derived, rounding on a limit), the step recovers — the state clamped
 into the limits, then the previous limits, then the previous plan, then braking to rest — and
-says so in ``OnlineOutput.recovery`` (and counts it in ``OnlineMotion.recoveries``).
+says so in ``OnlineOutput.recovery`` (and counts it in ``OnlineMotion.recoveries``). A state
+that is not finite (a sensor dropout) continues the plan from the last set point
+(``"held_plan"``); only at the first step, with no plan to continue, is it an ``InputError``.
+
+Output. :meth:`OnlineMotion.step` returns the motion's one :class:`OnlineOutput`, overwritten in
+place at every step, its arrays read-only views of one buffer (as ruckig's own
+``OutputParameter``): a controller reads the set point within the tick; ``.copy()`` keeps
+one. An ``OnlineMotion`` is one control loop's state: not for several threads at once.
+
+Modules: the limits are derived in :mod:`planner.trajectory.online_limits` (and its compiled
+kernel :mod:`planner.trajectory.online_kernel`); the straight-line Python generated for the
+limits and for the step's tests in :mod:`planner.trajectory.online_codegen`.
 """
 
 from __future__ import annotations
