@@ -9,6 +9,9 @@ of interleaved rounds in this process:
 
 - ``OnlineMotion.step`` with that measured feedback (target: median ≤ 3 µs, p99 ≤ 20 µs), with
   the share of steps that re-planned, recovered, or re-derived the limits;
+- the same in this thread's CPU time (``time.thread_time``, less the clock's own cost): the
+  tail without the time other processes held the core, which on a shared machine sets the
+  wall-clock p99;
 - the same with exact feedback (the returned set point passed back);
 - the same with ``resync_counts = resync_fraction = 0``: re-planning from every measured state;
 - the baseline: raw ruckig (``Ruckig.update``) on the very states the wrapper was given,
@@ -153,6 +156,7 @@ def run_loop(
     seed: int,
     max_steps: int = 20_000,
     motion: type[OnlineMotion] = OnlineMotion,
+    cpu: bool = False,
     **kw: float,
 ) -> Run:
     """Every move to its target (at most ``max_steps`` steps each); ``feedback`` is "measured"
@@ -161,7 +165,15 @@ def run_loop(
     count = 2.0 * np.pi / (ActuatorSet(arm).counts_per_rev * ActuatorSet(arm).n)
     rng = np.random.default_rng(seed)
     run = Run([], [], [], [], [])
-    clock = time.perf_counter
+    clock, offset_us = time.perf_counter, 0.0
+    if cpu:  # this thread's CPU time (not the time other processes held the core), less
+        # the clock's own cost (a pair of calls back to back, ≈ 0.3 µs: a system call)
+        clock = time.thread_time
+        pairs = []
+        for _ in range(2000):
+            t0 = clock()
+            pairs.append(clock() - t0)
+        offset_us = 1e6 * statistics.median(pairs)
     gc0 = sum(st["collections"] for st in gc.get_stats())
     for q0, goal in moves:
         lim = om.limits_at(q0)
@@ -185,7 +197,7 @@ def run_loop(
             refreshes = om.refreshes
             t0 = clock()
             o = om.step(q_m, qd_m, qdd_m, goal)
-            run.times_us.append(1e6 * (clock() - t0))
+            run.times_us.append(1e6 * (clock() - t0) - offset_us)
             if k == 0:
                 kind = "first of a move"
             elif o.resynced:
@@ -273,8 +285,12 @@ def bench_arm(
             runs[f"measured feedback, code at {before[0]}"] = run_loop(
                 arm, moves, "measured", r, motion=before[1]
             )
+            runs[f"measured, CPU time, code at {before[0]}"] = run_loop(
+                arm, moves, "measured", r, motion=before[1], cpu=True
+            )
         runs |= {
             "measured feedback": run_loop(arm, moves, "measured", r),
+            "measured feedback, thread CPU time": run_loop(arm, moves, "measured", r, cpu=True),
             "exact feedback": run_loop(arm, moves, "exact", r),
             "measured, re-plan every step": run_loop(
                 arm, moves, "measured", r, 2000, resync_counts=0.0, resync_fraction=0.0
@@ -317,6 +333,18 @@ def bench_arm(
         headline += (
             f"; code at {before[0]}: {med_b:.2f} µs, p99 {p99_b:.1f} µs "
             f"({med_b / med_now:.2f}× the current median)"
+        )
+    cpu = rows["measured feedback, thread CPU time"]
+    headline += (
+        f"\n  the same in this thread's CPU time (preemption by other processes left out): "
+        f"median {statistics.median(m for m, _ in cpu):.2f} µs, "
+        f"p99 {statistics.median(p for _, p in cpu):.1f} µs"
+    )
+    if before is not None:
+        cpu_b = rows[f"measured, CPU time, code at {before[0]}"]
+        headline += (
+            f"; code at {before[0]}: median {statistics.median(m for m, _ in cpu_b):.2f} µs, "
+            f"p99 {statistics.median(p for _, p in cpu_b):.1f} µs"
         )
     print(headline)
     base = statistics.median(m for m, _ in rows["raw ruckig, re-planning from each state"])
