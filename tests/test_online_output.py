@@ -9,6 +9,7 @@ import math
 
 import numpy as np
 import pytest
+from ruckig import RuckigError
 
 from planner.dynamics import ActuatorSet
 from planner.errors import InputError
@@ -207,3 +208,108 @@ def test_arguments_of_any_form_give_a_step_or_an_input_error() -> None:
         if o.finished:
             break
     assert o.finished
+
+
+class _AlwaysUpdate(OnlineMotion):
+    """The motion calling ``Ruckig.update`` at every step, as before follow steps sampled
+    ruckig's plan in Python (the reference of the test below; ruckig's last input then always
+    holds the last set point)."""
+
+    def step(self, *args: object, **kw: object) -> OnlineOutput:  # type: ignore[override]
+        self._in_sync = False
+        return super().step(*args, **kw)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("name", ARMS)
+def test_sampling_the_plan_in_python_equals_ruckig_update(name: str) -> None:
+    """Follow steps take ruckig's next sample in Python (its clock, ``at_time``, finished past
+    the duration) instead of calling update: every output equal to calling update at every
+    step, bit for bit, through measured noise, kicks, limit refreshes, new targets, targets
+    reached and held, hostile finite states (recoveries, braking included) and NaN states."""
+    arm = load_arm(name)
+    fast, ref = OnlineMotion(arm), _AlwaysUpdate(arm)
+    act = ActuatorSet(arm)
+    count = 2.0 * np.pi / (act.counts_per_rev * act.n)
+    rng = np.random.default_rng(41)
+    lo, hi = _box(arm)
+    z = np.zeros(arm.dof)
+    q, qd, qdd = 0.5 * (lo + hi), z, z
+    for _move in range(8):
+        goal = rng.uniform(lo, hi)
+        for k in range(2500):
+            a = _record(fast.step(q, qd, qdd, goal))
+            b = _record(ref.step(q, qd, qdd, goal))
+            assert a == b, (k, a, b)
+            lim = ref.limits
+            assert lim is not None
+            u = rng.random()
+            q, qd, qdd = np.array(a[0]), np.array(a[1]), np.array(a[2])
+            if u < 0.5:  # measured: encoder counts and noise
+                q = np.clip(
+                    np.round((q + rng.normal(0.0, count)) / count) * count,
+                    [j.lower.v for j in arm.joints],
+                    [j.upper.v for j in arm.joints],
+                )
+                qd = qd + rng.normal(0.0, 0.003, arm.dof) * (lim.v_max - lim.v_min)
+            elif u < 0.51:  # a kick beyond the tolerance
+                q = q + rng.normal(0.0, 30 * count, arm.dof)
+            elif u < 0.512:  # a hostile finite value
+                q[int(rng.integers(arm.dof))] = rng.choice([-1.0, 1.0]) * 10.0 ** rng.uniform(
+                    0, 300
+                )
+            elif u < 0.515:  # a dropout
+                qdd = qdd.copy()
+                qdd[int(rng.integers(arm.dof))] = math.nan
+            if a[4] and rng.random() < 0.05:
+                break  # (else: held at the target for a while)
+            if k == 1200 and rng.random() < 0.5:
+                goal = rng.uniform(lo, hi)  # a new target while moving
+    for attr in ("resyncs", "refreshes", "recoveries"):
+        assert getattr(fast, attr) == getattr(ref, attr)
+    assert fast.recoveries > 0 and fast.resyncs > 8
+
+
+class _FailingRuckig:
+    """Ruckig whose next ``fail`` updates raise (a stand-in for a numerical failure)."""
+
+    def __init__(self, inner: object, fail: int) -> None:
+        self.inner = inner
+        self.fail = fail
+
+    def update(self, inp: object, out: object) -> object:
+        if self.fail > 0:
+            self.fail -= 1
+            raise RuckigError("simulated failure")
+        return self.inner.update(inp, out)  # type: ignore[attr-defined]
+
+    def reset(self) -> None:
+        self.inner.reset()  # type: ignore[attr-defined]
+
+
+@pytest.mark.parametrize(
+    ("fail", "expected"),
+    [(1, "clamped"), (2, "previous_limits"), (3, "previous_plan"), (4, "brake")],
+)
+def test_after_each_recovery_sampling_equals_ruckig_update(fail: int, expected: str) -> None:
+    """Every recovery (braking too: its input is then restored, so the next step re-plans),
+    and the steps after it, equal between sampling the plan in Python and calling update."""
+    arm = load_arm("trailer_arm")
+    fast, ref = OnlineMotion(arm), _AlwaysUpdate(arm)
+    lo, hi = _box(arm)
+    q, goal = lo + 0.3 * (hi - lo), lo + 0.7 * (hi - lo)
+    z = np.zeros(arm.dof)
+    a = _record(fast.step(q, z, z, goal))
+    assert a == _record(ref.step(q, z, z, goal))
+    for _ in range(200):  # far enough for a refresh: previous limits exist
+        state = (np.array(a[0]), np.array(a[1]), np.array(a[2]))
+        a = _record(fast.step(*state, goal))
+        assert a == _record(ref.step(*state, goal))
+    fast._ruckig = _FailingRuckig(fast._ruckig, fail)  # type: ignore[assignment]
+    ref._ruckig = _FailingRuckig(ref._ruckig, fail)  # type: ignore[assignment]
+    state = (np.array(a[0]) + 0.01, np.array(a[1]), np.array(a[2]))
+    a = _record(fast.step(*state, goal))
+    assert a == _record(ref.step(*state, goal)) and a[6] == expected
+    for _ in range(300):
+        state = (np.array(a[0]), np.array(a[1]), np.array(a[2]))
+        a = _record(fast.step(*state, goal))
+        assert a == _record(ref.step(*state, goal)) and a[6] == ""

@@ -115,6 +115,9 @@ class _FailingRuckig:
             raise RuckigError("simulated failure")
         return self.inner.update(inp, out)  # type: ignore[attr-defined]
 
+    def reset(self) -> None:
+        self.inner.reset()  # type: ignore[attr-defined]
+
 
 @pytest.mark.parametrize(("fail", "expected"), [(1, "clamped"), (2, "previous_limits")])
 def test_a_step_ruckig_cannot_plan_recovers_and_reports_it(fail: int, expected: str) -> None:

@@ -273,6 +273,12 @@ class OnlineMotion:
         # duration.
         self._sp: tuple[list[float], list[float], list[float]] | None = None
         self._duration_s = 0.0
+        # ruckig's plan, its clock (``OutputParameter.time``), and whether ruckig's last input
+        # is the one it would see now with the set point passed back (then a follow step
+        # samples the plan in Python instead of calling update: the same values)
+        self._traj = self._out.trajectory
+        self._t = 0.0
+        self._in_sync = False
         # The output record step returns, reused: its arrays are read-only row views of one
         # (3, n) buffer, written through a flat memoryview in one ``pack_into`` (≈ 0.3 µs
         # against ≈ 0.9 µs for three new arrays, measured).
@@ -334,6 +340,8 @@ class OnlineMotion:
     ) -> None:
         inp = self._inp
         v_max, v_min, a_max, a_min, j_max = lists
+        if lists != self._lim_lists:  # (ruckig re-plans at its next update)
+            self._in_sync = False
         inp.max_velocity = v_max
         inp.min_velocity = v_min
         inp.max_acceleration = a_max
@@ -400,34 +408,29 @@ class OnlineMotion:
                     where = self._track(ql, vl, al, sp, self._tol, self._q_ref)
             except (AttributeError, TypeError, ValueError):
                 pass
-            if where == 1:
-                inp, out = self._inp, self._out
-                out.pass_to_input(inp)
-                try:
-                    res = self._ruckig.update(inp, out)
-                except _RUCKIG_FAILED:
-                    res = Result.Error
-                recovery = ""
-                if res != _WORKING and res != _FINISHED:
-                    res, recovery = self._recover(sp[0], vl, al)
-                # (the end of _advance, inline: a call costs ≈ 60 ns of the 1 kHz budget)
-                pos, vel, acc = out.new_position, out.new_velocity, out.new_acceleration
+            if where == 1 and self._in_sync:
+                # Follow: the next sample of ruckig's trajectory, taken here as ruckig's update
+                # would take it when its input is unchanged (its clock advanced by the period,
+                # ``at_time``, finished past the duration): the same values, without the
+                # update call, its input copies and the three output lists (≈ 0.3 µs).
+                t = self._t + self.dt_s
+                self._t = t
+                pos, vel, acc = self._traj.at_time(t)
                 self._sp = (pos, vel, acc)
                 self._pack(self._fill, 0, *pos, *vel, *acc)
                 o = self._output
-                if out.new_calculation:
-                    self._duration_s = out.trajectory.duration
-                if res == _FINISHED:
+                d = self._duration_s
+                if t > d:
                     o.duration_s = 0.0
                     o.finished = True
                 else:
-                    left = self._duration_s - out.time
+                    left = d - t
                     o.duration_s = left if left > 0.0 else 0.0
                     o.finished = False
                 o.resynced = False
-                o.recovery = recovery
+                o.recovery = ""
                 return o
-            if where >= 0:  # decided (a re-plan or a refresh): not converted or tested again
+            if where >= 0:  # decided: not converted or tested again
                 return self._advance(q, qd, qdd, ql, vl, al, where)
         return self._step(q, qd, qdd, q_target, qd_target, qdd_target)
 
@@ -531,7 +534,6 @@ class OnlineMotion:
         pending = self._pending
         if follow:
             assert sp is not None  # follow
-            out.pass_to_input(inp)
             ql = sp[0]
             if pending is None and where != 1:
                 # Will the next set point (≈ q + q̇·T) leave the region? Derive the limits
@@ -556,24 +558,40 @@ class OnlineMotion:
                 self._apply_lists(*pending)
             if not self._lim_lists or self._leaves(ql, self._q_ref):
                 self._refresh_limits(ql)
-        try:
-            res = self._ruckig.update(inp, out)
-        except _RUCKIG_FAILED:
-            res = Result.Error
-        if res != _WORKING and res != _FINISHED:  # an error (no enum .value: faster)
-            res, again = self._recover(ql, vl, al)
-            recovery = again if not recovery else f"{recovery}, {again}"
-        pos, vel, acc = out.new_position, out.new_velocity, out.new_acceleration
+        if follow and self._in_sync:  # nothing ruckig sees changed: sample its plan
+            t = self._t + self.dt_s
+            self._t = t
+            pos, vel, acc = self._traj.at_time(t)
+            res = _FINISHED if t > self._duration_s else _WORKING
+        else:
+            if follow:  # from the set point (ruckig's own pass_to_input, from our copy)
+                assert sp is not None  # follow
+                inp.current_position, inp.current_velocity, inp.current_acceleration = sp
+            else:  # re-planned from the state given, always (ruckig compares its last input)
+                self._ruckig.reset()
+            self._in_sync = False
+            try:
+                res = self._ruckig.update(inp, out)
+            except _RUCKIG_FAILED:
+                res = Result.Error
+            if res != _WORKING and res != _FINISHED:  # an error (no enum .value: faster)
+                res, again = self._recover(ql, vl, al)
+                recovery = again if not recovery else f"{recovery}, {again}"
+            pos, vel, acc = out.new_position, out.new_velocity, out.new_acceleration
+            self._t = out.time
+            if out.new_calculation:
+                self._traj = out.trajectory  # (a reference into out, the same object)
+                self._duration_s = self._traj.duration
+            # ruckig's last input is ours now, but for a brake (its input was then restored)
+            self._in_sync = not recovery.endswith("brake")
         self._sp = (pos, vel, acc)
         self._pack(self._fill, 0, *pos, *vel, *acc)
         o = self._output
-        if out.new_calculation:
-            self._duration_s = out.trajectory.duration
         if res == _FINISHED:
             o.duration_s = 0.0
             o.finished = True
         else:
-            left = self._duration_s - out.time
+            left = self._duration_s - self._t
             o.duration_s = left if left > 0.0 else 0.0
             o.finished = False
         o.resynced = not follow
@@ -681,6 +699,7 @@ class OnlineMotion:
         self._inp.target_velocity = target[1]
         self._inp.target_acceleration = target[2]
         self._target = target
+        self._in_sync = False  # (ruckig re-plans at its next update)
         # the target position when the target is at rest (the step's common case), else None
         self._rest_target = target[0] if target[1] == target[2] == self._zeros else None
 
