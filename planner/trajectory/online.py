@@ -44,7 +44,8 @@ gives the error message when a motor cannot move its load.
 Feedback. A controller passes back either the returned set point (exact feedback) or the measured
 state. A measured state within ``resync_counts`` encoder counts (position) and ``resync_fraction``
 of the limits (velocity, acceleration) of the last set point is tracking error, which the joint
-controllers remove: the motion continues along its current plan (ruckig then only samples it).
+controllers remove: the motion continues along its current plan (its next sample, taken from
+ruckig's trajectory as ruckig's update would take it, without the update call).
 Beyond that the motion is re-planned from the measured state (``OnlineOutput.resynced``). A valid
 state never makes :meth:`OnlineMotion.step` raise: if ruckig cannot plan from it (a state a hair
 outside the limits just re-derived, rounding on a limit), the step recovers — the state clamped
