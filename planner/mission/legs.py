@@ -21,7 +21,14 @@ from planner.errors import Violation
 from planner.mission.poses import StopSearch
 from planner.mission.prepare import Pose, Prepared
 from planner.mission.scheduler import TravelEstimator
-from planner.routing import LocalPose, SiteContext, plan_route, site_roadmap, speed_limits
+from planner.routing import (
+    LocalPose,
+    Roadmap,
+    SiteContext,
+    plan_route,
+    site_roadmap,
+    speed_limits,
+)
 from planner.routing.curves import dubins, reeds_shepp, sample_segments
 from planner.routing.ompl_planner import OmplCarPlanner
 from planner.routing.speed import speed_profile
@@ -32,6 +39,7 @@ __all__ = [
     "Router",
     "calibrate_estimator",
     "default_router",
+    "mission_roadmap",
     "routable_stops",
     "route_leg",
     "travel_matrix",
@@ -282,20 +290,29 @@ def routable_stops(prep: Prepared, ctx: SiteContext) -> list[StopSearch]:
     return out
 
 
-def default_router(prep: Prepared, ctx: SiteContext) -> Router:
-    """``planner.routing.plan_route`` over ``ctx`` with the mission's settings on the site's
-    roadmap (built here, once, so that forked workers inherit it), and the retry policy below."""
+def mission_roadmap(prep: Prepared, ctx: SiteContext) -> Roadmap:
+    """The site roadmap of ``ctx`` for the mission's vehicle and settings
+    (:func:`planner.routing.site_roadmap`, with the edges earlier plans kept on disk)."""
     m = prep.mission
-    budget = m.planning.route_time_budget_s  # None: no wall-clock cap
-    towing = m.mode == "trailer_ablation"
-    roadmap = site_roadmap(
+    return site_roadmap(
         ctx,
         prep.vehicle,
-        towing=towing,
+        towing=m.mode == "trailer_ablation",
         comms=m.comms.kind,
         payload_kg=m.machines.vehicle_payload_kg,
         margin_m=m.safety.obstacle_margin_m,
     )
+
+
+def default_router(prep: Prepared, ctx: SiteContext, roadmap: Roadmap | None = None) -> Router:
+    """``planner.routing.plan_route`` over ``ctx`` with the mission's settings on the site's
+    roadmap (``roadmap``, else :func:`mission_roadmap`: built before the workers fork, so
+    that they share it), and the retry policy below."""
+    m = prep.mission
+    budget = m.planning.route_time_budget_s  # None: no wall-clock cap
+    towing = m.mode == "trailer_ablation"
+    if roadmap is None:
+        roadmap = mission_roadmap(prep, ctx)
 
     def route(p: Prepared, a: Pose, b: Pose) -> Route:
         # First the roadmap shared by all legs (RRT* when its graph joins no path). A leg that

@@ -48,6 +48,7 @@ from planner.mission.legs import (
     Router,
     calibrate_estimator,
     default_router,
+    mission_roadmap,
     routable_stops,
     travel_matrix,
 )
@@ -73,6 +74,7 @@ from planner.mission.scheduler import Schedule, TravelEstimator, choose_stops, s
 from planner.mission.schema import Mission
 from planner.mission.timeline import Activity, Timeline
 from planner.routing import prepare_site
+from planner.routing.roadmap_cache import save_memo
 
 __all__ = [
     "MissionPlan",
@@ -441,10 +443,12 @@ def plan_mission(
     st = _Stages()
     t = st.start()
     prep = prepare_mission(mission)
+    roadmap = None
     if router is None:  # keep only the stops the router accepts as a start or a goal
         site_ctx = prepare_site(prep.site, prep.terrain)
         prep.stops = routable_stops(prep, site_ctx)
-        router = default_router(prep, site_ctx)
+        roadmap = mission_roadmap(prep, site_ctx)
+        router = default_router(prep, site_ctx, roadmap)
     st.stop("prepare", t)
     violations = _no_stop_violations(prep)
     keep = [i for i, s in enumerate(prep.stops) if s.candidates]
@@ -529,6 +533,8 @@ def plan_mission(
     finally:
         if pool is not None:  # (on an error: drop the jobs not started yet)
             pool.shutdown(cancel_futures=True)
+    if roadmap is not None:  # the edges the legs priced (the workers' too: shared memory)
+        save_memo(roadmap)
     t_assemble = time.perf_counter()
     cycles: dict[int, CycleResult] = {}
     for i, job in jobs.items():

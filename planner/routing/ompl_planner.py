@@ -30,7 +30,7 @@ import tempfile
 import time
 import zipfile
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Protocol
 
@@ -160,6 +160,9 @@ class ClearanceMap:
     cell_m: float
     clear_m: NDArray[np.float64]
     hazard_s_per_m: NDArray[np.float64]
+    content_key: str = field(default="", compare=False)
+    """The content address :meth:`cached` found or kept the field under ("" when the field was
+    built without the cache): it names everything the field was computed from."""
 
     @staticmethod
     def cached(
@@ -172,7 +175,8 @@ class ClearanceMap:
         root = clearance_cache_dir() if cache_dir is None else cache_dir
         if root is None:
             return ClearanceMap.build(site, max_cells)
-        path = root / "clearance" / f"{_clearance_key(site, max_cells)}.npz"
+        key = _clearance_key(site, max_cells)
+        path = root / "clearance" / f"{key}.npz"
         try:
             with np.load(path, allow_pickle=False) as f:
                 head = f["head"]
@@ -182,12 +186,16 @@ class ClearanceMap:
                     float(head[2]),
                     np.array(f["clear_m"], float),
                     np.array(f["hazard_s_per_m"], float),
+                    key,
                 )
             os.utime(path)  # recently used
             return cm
         except (OSError, KeyError, ValueError, IndexError, EOFError, zipfile.BadZipFile):
             pass  # not there yet, or unreadable: build it
-        cm = ClearanceMap.build(site, max_cells)
+        built = ClearanceMap.build(site, max_cells)
+        cm = ClearanceMap(
+            built.x0_m, built.y0_m, built.cell_m, built.clear_m, built.hazard_s_per_m, key
+        )
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
             # written beside, then renamed: a reader never sees half a file

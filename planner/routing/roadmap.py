@@ -35,13 +35,16 @@ from __future__ import annotations
 
 import itertools
 import math
+import mmap
+import struct
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
 
 from planner.routing import kernels as K
+from planner.routing import roadmap_cache as RC
 from planner.routing import roadmap_kernels as RK
 from planner.routing.ompl_planner import DIRECT_TOLERANCE, OmplCarPlanner, PlannerOutput, Pose
 
@@ -104,13 +107,20 @@ class Roadmap:
             (steering and direction; the search charges the joins from them).
         memo_cost_s, memo_valid: per edge slot ``(node·m + step)·3 + yaw change``: its exact
             cost (NaN until needed), s, and its validity (0 unknown, 1 valid, 2 not); filled
-            by the queries (an edge is priced and checked only when a search reaches it), so a
-            forked worker fills its own copy.
+            by the queries (an edge is priced and checked only when a search reaches it). In
+            memory shared with the processes forked after the build, so what one worker
+            prices the others find (each slot only ever goes from unknown to its one value,
+            the same in every process, so no lock is needed), and this process sees all of
+            it at the end (:mod:`planner.routing.roadmap_cache` keeps it on disk).
         counts: nodes expanded, lattice edges checked, lattice edges priced by the queries
             in this process so far.
         fingerprint, site_arrays: the planner settings and the site's grids the roadmap was
             built for (:meth:`matches`).
         build_s: wall time of the build, s.
+        memo_key: content address of the memo on disk
+            (:func:`~planner.routing.roadmap_cache.memo_key`; "": none kept).
+        memo_loaded: shape (1,), the memo slots known when it was last loaded or saved
+            (:mod:`~planner.routing.roadmap_cache`).
     """
 
     nodes: FloatArray
@@ -129,6 +139,8 @@ class Roadmap:
     fingerprint: tuple[object, ...]
     site_arrays: tuple[FloatArray, ...]
     build_s: float
+    memo_key: str = ""
+    memo_loaded: IntArray = field(default_factory=lambda: np.zeros(1, np.int64))
 
     @property
     def edges_checked(self) -> int:
@@ -180,6 +192,11 @@ class Roadmap:
         # rounding: the exact cost of a lattice edge is computed away from the origin
         lb = lb * (1.0 - 1e-9)
         slots = nodes.shape[0] * offs.shape[0] * 3
+        key = RC.memo_key(
+            planner, (nodes, grid, offs, allowed, lb, ends), struct.pack("<3d", x0, y0, step)
+        )
+        memo_cost = np.frombuffer(_shared(8 * slots), np.float64, count=slots)
+        memo_cost[:] = np.nan
         return Roadmap(
             nodes=nodes,
             cell=cell,
@@ -191,12 +208,13 @@ class Roadmap:
             allowed=allowed,
             lower_s=lb,
             ends=ends,
-            memo_cost_s=np.full(slots, np.nan),
-            memo_valid=np.zeros(slots, np.int8),
+            memo_cost_s=memo_cost,
+            memo_valid=np.frombuffer(_shared(slots), np.int8, count=slots),
             counts=np.zeros(3, np.int64),
             fingerprint=_fingerprint(planner),
             site_arrays=_site_arrays(planner),
             build_s=time.perf_counter() - t0,
+            memo_key=key,
         )
 
     def matches(self, planner: OmplCarPlanner) -> bool:
@@ -283,6 +301,12 @@ class Roadmap:
         if best is None:
             return None
         return _output(planner, best, best_cost, raw_cost, "roadmap", t0)
+
+
+def _shared(size: int) -> mmap.mmap:
+    """``size`` zeroed bytes of anonymous shared memory (``MAP_SHARED``: a process forked
+    later writes to the same pages, not to a copy)."""
+    return mmap.mmap(-1, max(size, 1))
 
 
 def _site_arrays(planner: OmplCarPlanner) -> tuple[FloatArray, ...]:

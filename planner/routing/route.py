@@ -39,6 +39,7 @@ from planner.routing.ompl_planner import (
     footprint_for,
 )
 from planner.routing.roadmap import Roadmap
+from planner.routing.roadmap_cache import load_memo
 from planner.routing.site import Site
 from planner.routing.speed import (
     SpeedLimits,
@@ -386,7 +387,10 @@ def site_roadmap(
     """The roadmap of ``ctx`` for legs planned with these settings (the keywords of
     :func:`plan_route`); pass it to every :func:`plan_route` of the site. Building it samples
     and checks the lattice (milliseconds); its edges are priced and checked as the legs' searches
-    reach them, once per process (:mod:`planner.routing.roadmap`).
+    reach them, once for this process and those it forks after (:mod:`planner.routing.roadmap`).
+    The edges earlier plans priced on the same site with the same settings are loaded from the
+    disk cache (:func:`~planner.routing.roadmap_cache.load_memo`; keep the new ones with
+    :func:`~planner.routing.roadmap_cache.save_memo`).
 
     Raises:
         InputError: the settings are bad (as :func:`plan_route`).
@@ -394,7 +398,9 @@ def site_roadmap(
     planner, _ = _leg_planner(
         ctx, vehicle, towing, comms, payload_kg, margin_m, tracking_allowance_m
     )
-    return Roadmap.build(planner)
+    roadmap = Roadmap.build(planner)
+    load_memo(roadmap)  # the edges earlier plans on this site priced, if kept
+    return roadmap
 
 
 def plan_route(
