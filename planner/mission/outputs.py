@@ -45,8 +45,8 @@ def write_outputs(
     """Write ``plan.json``, ``plan.geojson``, ``trajectories/`` and (``report``)
     ``report.html`` to ``out_dir``.
 
-    ``forked``: write ``trajectories/`` and the report in two forked processes while this one
-    writes the rest (the command line does; a server's threads should not fork). The files
+    ``forked``: write the arm moves' 1 kHz CSVs and the report in two forked processes while
+    this one writes the rest (the command line does; a server's threads should not fork). The files
     are the same; what such a process fails to write, this one writes.
 
     Through :func:`planner.outputs.publish_dir`: everything is written to a temporary folder
@@ -60,8 +60,10 @@ def write_outputs(
     """
 
     def write(tmp: Path) -> None:
+        # Split in three of about equal weight on the bundled mission (0.3–0.6 s CPU each):
+        # the report and the 1 kHz move CSVs in the forked processes, the rest here.
         parts: list[tuple[Callable[[MissionPlan, Path], object], Path]] = [
-            (write_trajectories, tmp / "trajectories")
+            (_write_move_csvs, tmp / "trajectories")
         ]
         if report:
             parts.append((_write_report, tmp / "report.html"))
@@ -73,6 +75,7 @@ def write_outputs(
                 started.append((fn, path, _start(fn, plan, path) if forked else None))
             write_json(plan.to_json(), tmp / "plan.json")
             write_plan_geojson(plan_geometry(plan), tmp / "plan.geojson")
+            _write_ros_and_legs(plan, tmp / "trajectories")
             for fn, path, proc in started:
                 if not _joined(proc):
                     fn(plan, path)
@@ -144,11 +147,21 @@ def write_trajectories(plan: MissionPlan, folder: Path) -> None:
     ``trajectory_msgs/JointTrajectory`` at 100 Hz, :data:`ROS_STRIDE`; :mod:`planner.export.ros`)
     for each distinct arm move and ``leg_<index>.csv`` for each leg,
     into ``folder`` (created)."""
+    _write_move_csvs(plan, folder)
+    _write_ros_and_legs(plan, folder)
+
+
+def _write_move_csvs(plan: MissionPlan, folder: Path) -> None:
     folder.mkdir(parents=True, exist_ok=True)
-    arm = plan.prepared.arm if plan.prepared is not None else None
     for key, mv in plan.moves.items():
         mv.result.write_csv(folder / f"move_{key}.csv")
-        if arm is not None:
+
+
+def _write_ros_and_legs(plan: MissionPlan, folder: Path) -> None:
+    folder.mkdir(parents=True, exist_ok=True)
+    arm = plan.prepared.arm if plan.prepared is not None else None
+    if arm is not None:
+        for key, mv in plan.moves.items():
             traj = ros_trajectory(mv.result, arm)
             write_joint_trajectory(traj, folder / f"move_{key}.ros.yaml", stride=ROS_STRIDE)
     for leg in plan.legs:
