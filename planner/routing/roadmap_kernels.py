@@ -312,6 +312,10 @@ def search(
     lens = np.empty(5)
     closed = np.zeros(ns, np.bool_)
     dist = np.full(ns, np.inf)
+    # the lowest g of an entry in the queue whose edge is known exactly and valid: such an
+    # entry closes its state when it comes out (unless another did first), so an entry of
+    # the same state with a higher g can never be the one that does, and is not pushed
+    sure = np.full(ns, np.inf)
     prev = -np.ones(ns, np.int64)
     # entries (f, g, state, parent state, slot): state ns is the goal; slot ≥ 0 a lattice
     # edge, −2 − k the k-th start (state ≥ 0) or goal (state ns) connection
@@ -463,8 +467,13 @@ def search(
                 if memo_ok[sl] == 2:
                     continue
                 c = memo_cost[sl]
-                edge = lb[h, q, dh] if math.isnan(c) else c
+                known = not math.isnan(c)
+                edge = c if known else lb[h, q, dh]
                 gw = g + join_cost(code, ends[h, q, dh, 0], cp) + edge
+                if gw > sure[sw]:
+                    continue
+                if known and memo_ok[sl] == 1 and gw < sure[sw]:
+                    sure[sw] = gw
                 hw = (
                     cost_to_go_m(w, nodes, hcache, gx, gy, gth, radius, towing, kinds, lens) * inv_v
                 )
