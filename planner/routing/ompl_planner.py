@@ -184,8 +184,8 @@ class ClearanceMap:
                     float(head[0]),
                     float(head[1]),
                     float(head[2]),
-                    np.array(f["clear_m"], float),
-                    np.array(f["hazard_s_per_m"], float),
+                    np.asarray(f["clear_m"], float),
+                    np.asarray(f["hazard_s_per_m"], float),
                     key,
                 )
             os.utime(path)  # recently used
