@@ -18,7 +18,9 @@
    warm caches (the numba kernels compiled by ``planner warmup``), median of ``--rounds``
    interleaved with ``python -c pass`` (the interpreter's own start) and, with
    ``--old-tree DIR`` (a checkout of the old code, warmed up once), the same command on the old
-   code: the ratio old / new is the speed-up of the command.
+   code: the ratio old / new is the speed-up of the command. "new, cold edges" is the new code
+   with its own cache folder whose roadmap edge memo (``planner.routing.roadmap_cache``) is
+   removed before each run: the first plan on a site (the distance field kept).
 
 With ``--old-tree DIR`` (without ``--cli-only``) parts 1, 2 and 4 are also run on the old code,
 each plan in a fresh interpreter (``--child``, the tree first on the path), interleaved new /
@@ -263,10 +265,12 @@ def _print_plan(label: str, wall: float, plan: Any) -> None:
     )
 
 
-def _timed(cmd: list[str], tree: Path, cwd: Path) -> tuple[float, float]:
+def _timed(cmd: list[str], tree: Path, cwd: Path, cache: Path | None = None) -> tuple[float, float]:
     """(wall s, CPU s of the command and its children) of one run of ``cmd`` with ``tree``
-    first on the path."""
+    first on the path (``cache``: as ``PLANNER_CACHE_DIR``)."""
     env = {**os.environ, "PYTHONPATH": str(tree)}
+    if cache is not None:
+        env["PLANNER_CACHE_DIR"] = str(cache)
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     res = subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, check=False)
@@ -284,17 +288,31 @@ def cli_times(rounds: int, old_tree: Path | None) -> None:
     new_tree = Path(__file__).resolve().parents[1]  # this checkout (repo_root() is its data)
     out = Path(tempfile.mkdtemp(prefix="bench_cli_"))
     trees = {"new": new_tree, **({"old": old_tree} if old_tree is not None else {})}
-    runs: dict[str, list[tuple[float, float]]] = {k: [] for k in ("python -c pass", *trees)}
+    # "new, cold edges": a cache folder of its own whose distance field is kept but whose
+    # roadmap edge memo is removed before each run (the first plan on a site, or after an edit
+    # of the routing code)
+    cold = "new, cold edges"
+    cold_cache = out / "cache"
+    runs: dict[str, list[tuple[float, float]]] = {
+        k: [] for k in ("python -c pass", "new", cold, *list(trees)[1:])
+    }
     loads = []
+
+    def plan(name: str, tree: Path, cache: Path | None = None) -> tuple[float, float]:
+        shutil.rmtree(out / "plan", ignore_errors=True)
+        cmd = [py, "-m", "planner.cli.main", "plan", "missions/auger_3x3.yaml"]
+        cmd += ["--out", str(out / "plan"), "--no-progress"]
+        return _timed(cmd, tree, tree, cache)
+
     try:
+        plan(cold, new_tree, cold_cache)  # its distance field, not timed
         for _ in range(rounds):
             loads.append(os.getloadavg()[0])
             runs["python -c pass"].append(_timed([py, "-c", "pass"], new_tree, new_tree))
             for name, tree in trees.items():
-                shutil.rmtree(out / name, ignore_errors=True)
-                cmd = [py, "-m", "planner.cli.main", "plan", "missions/auger_3x3.yaml"]
-                cmd += ["--out", str(out / name), "--no-progress"]
-                runs[name].append(_timed(cmd, tree, tree))
+                runs[name].append(plan(name, tree))
+            shutil.rmtree(cold_cache / "roadmap", ignore_errors=True)
+            runs[cold].append(plan(cold, new_tree, cold_cache))
     finally:
         shutil.rmtree(out, ignore_errors=True)
     med = {k: statistics.median(w for w, _ in v) for k, v in runs.items()}
@@ -305,7 +323,7 @@ def cli_times(rounds: int, old_tree: Path | None) -> None:
     for k, v in runs.items():
         walls = ", ".join(f"{w:.2f}" for w, _ in v)
         cpu = statistics.median(c for _, c in v)
-        print(f"  {k:15s} {med[k]:6.2f} s wall (runs: {walls}), {cpu:.2f} s CPU in all processes")
+        print(f"  {k:16s} {med[k]:6.2f} s wall (runs: {walls}), {cpu:.2f} s CPU in all processes")
     print(f"  target <= 3 s wall: {'met' if med['new'] <= 3.0 else 'not met'}")
     if "old" in med:
         print(f"  speed-up old / new: {med['old'] / med['new']:.2f}x")
