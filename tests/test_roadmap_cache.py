@@ -141,3 +141,21 @@ def test_what_a_forked_worker_prices_the_parent_sees(
     assert got is not None and fresh is not None
     assert got.waypoints == fresh.waypoints and got.cost == fresh.cost
     assert rm.counts[2] == 0  # nothing left to price here
+
+
+def test_a_mission_plans_the_same_with_a_cold_or_kept_memo(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from planner.mission import load_mission, plan_mission
+
+    monkeypatch.setenv("PLANNER_CACHE_DIR", str(tmp_path))
+    m = load_mission(repo_root() / "missions" / "auger_3x3.yaml", {"planning.verify": False})
+    cold = plan_mission(m, workers=2)  # the workers price edges into the shared memo
+    kept = list((tmp_path / "roadmap").glob("*.npz"))
+    assert len(kept) == 1  # what they priced, saved by this process
+    warm = plan_mission(m, workers=1)
+    assert warm.total_duration_s == cold.total_duration_s
+    for a, b in zip(cold.legs, warm.legs, strict=True):
+        assert (a.from_id, a.to_id, a.duration_s) == (b.from_id, b.to_id, b.duration_s)
+        np.testing.assert_array_equal(a.path_xy_m, b.path_xy_m)
+    assert any(leg.route is not None and leg.route.stopped_by == "roadmap" for leg in warm.legs)

@@ -17,12 +17,12 @@ from typing import TYPE_CHECKING
 import matplotlib
 
 matplotlib.use("Agg")
+import matplotlib.image as mpl_image
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
-from PIL import Image
 from shapely.geometry.base import BaseGeometry
 
 from planner.mission.cycle import TRACE_BLOCK_S, PlannedMove
@@ -52,21 +52,22 @@ _PAD_IN = 0.1
 """Resolution of the figures, dots per inch, and the margin kept around what they show, in."""
 
 
-def _png(fig: Figure, crop: bool = True) -> str:
-    """``fig`` as base64 PNG, drawn once; ``crop``: cut to what it shows (as savefig's
+def _png(fig: Figure) -> str:
+    """``fig`` as base64 PNG, drawn once and cut to what it shows (as savefig's
     ``bbox_inches="tight"``, which lays the figure out twice: 40 % of the report's time)."""
     fig.set_dpi(_DPI)
     canvas = FigureCanvasAgg(fig)
     canvas.draw()
     rgba = np.asarray(canvas.buffer_rgba())
-    if crop:
-        h, w = rgba.shape[:2]
-        bb = fig.get_tightbbox(canvas.get_renderer()).padded(_PAD_IN)
-        x0, x1 = max(0, int(bb.x0 * _DPI)), min(w, int(np.ceil(bb.x1 * _DPI)))
-        y0, y1 = max(0, int(h - bb.y1 * _DPI)), min(h, int(np.ceil(h - bb.y0 * _DPI)))
-        rgba = rgba[y0:y1, x0:x1]
+    h, w = rgba.shape[:2]
+    bb = fig.get_tightbbox(canvas.get_renderer()).padded(_PAD_IN)
+    x0, x1 = max(0, int(bb.x0 * _DPI)), min(w, int(np.ceil(bb.x1 * _DPI)))
+    y0, y1 = max(0, int(h - bb.y1 * _DPI)), min(h, int(np.ceil(h - bb.y0 * _DPI)))
+    rgba = rgba[y0:y1, x0:x1]
     buf = io.BytesIO()
-    Image.fromarray(np.ascontiguousarray(rgba), "RGBA").save(buf, format="png")
+    # matplotlib's own writer (PIL), which also names matplotlib in the file as savefig does
+    # (planner.mission.figures reads that)
+    mpl_image.imsave(buf, np.ascontiguousarray(rgba), format="png")
     plt.close(fig)
     return base64.b64encode(buf.getvalue()).decode("ascii")
 
