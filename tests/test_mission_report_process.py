@@ -54,22 +54,3 @@ def test_failed_report_process_falls_back(
     write_outputs(plan, tmp_path / "o", forked=True)
     assert (tmp_path / "o" / "report.html").read_text(encoding="utf-8") == render_report(plan)
     assert len(list((tmp_path / "o" / "trajectories").iterdir())) > 0
-
-
-def test_report_process_forked_before_planning(plan: MissionPlan, tmp_path: Path) -> None:
-    # what `planner plan` does: the report's process is forked first, imports matplotlib while
-    # this process plans, and is sent the plan to write
-    outputs.start_report_writer()
-    writer = outputs._WRITER[-1]
-    write_outputs(plan, tmp_path / "o", forked=True)
-    assert writer.proc.exitcode == 0 and not outputs._WRITER  # it wrote, and is used up
-    assert (tmp_path / "o" / "report.html").read_text(encoding="utf-8") == render_report(plan)
-
-
-def test_report_process_gone_before_the_plan_falls_back(plan: MissionPlan, tmp_path: Path) -> None:
-    outputs.start_report_writer()
-    writer = outputs._WRITER[-1]
-    writer.proc.kill()
-    writer.proc.join()
-    write_outputs(plan, tmp_path / "o", forked=True)
-    assert (tmp_path / "o" / "report.html").read_text(encoding="utf-8") == render_report(plan)

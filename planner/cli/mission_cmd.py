@@ -16,7 +16,7 @@ from planner.mission.messages import naming_mission_file
 from planner.mission.prepare import prepare_mission
 from planner.mission.reach import comms_unreachable
 from planner.outputs import check_output_dir
-from planner.procs import stop_workers_on_signals
+from planner.procs import import_when_forked, stop_workers_on_signals
 
 if TYPE_CHECKING:  # planning is imported where a command plans: `planner check` plans nothing
     from planner.mission.plan import MissionPlan
@@ -142,13 +142,13 @@ def register(app: typer.Typer) -> None:
 
         Exit 0 feasible, 1 not feasible (plan.json says where and why), 2 bad input.
         """
-        from planner.mission.outputs import start_report_writer, write_outputs
+        from planner.mission.outputs import write_outputs
         from planner.mission.plan import plan_mission
 
         overrides = {"planning.seed": seed} if seed is not None else None
         check_output_dir(out, "plan", force)  # refused before planning, not after
-        if not no_report:  # matplotlib, imported by the report's process while this one plans
-            start_report_writer()
+        if not no_report:  # matplotlib, imported while the workers plan
+            import_when_forked("planner.mission.report")
         show = not no_progress and not is_stdout(json_out)
         try:
             with naming_mission_file(mission_file), stop_workers_on_signals():

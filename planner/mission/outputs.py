@@ -13,7 +13,6 @@ import os
 import sys
 import threading
 from collections.abc import Callable
-from multiprocessing.connection import Connection
 from pathlib import Path
 
 import numpy as np
@@ -28,7 +27,7 @@ from planner.outputs import publish_dir
 from planner.procs import die_with_parent, join_background_imports
 from planner.routing.route import write_leg_csv
 
-__all__ = ["ROS_STRIDE", "start_report_writer", "write_outputs", "write_trajectories"]
+__all__ = ["ROS_STRIDE", "write_outputs", "write_trajectories"]
 
 ROS_STRIDE = 10
 """Every 10th sample of a move's 1 kHz trajectory (and its last) goes to its ROS YAML: 100 Hz
@@ -73,12 +72,7 @@ def write_outputs(
         ] = []
         try:
             for fn, path in parts:
-                proc = None
-                if forked:
-                    early = _take_writer() if fn is _write_report else None
-                    proc = early.write(plan, path) if early is not None else None
-                    proc = proc or _start(fn, plan, path)
-                started.append((fn, path, proc))
+                started.append((fn, path, _start(fn, plan, path) if forked else None))
             write_json(plan.to_json(), tmp / "plan.json")
             write_plan_geojson(plan_geometry(plan), tmp / "plan.geojson")
             _write_ros_and_legs(plan, tmp / "trajectories")
@@ -103,72 +97,6 @@ def _write_report(plan: MissionPlan, path: Path) -> None:
     write_report(plan, path)
 
 
-class _ReportWriter:
-    """A process forked before planning that imports the report's libraries (matplotlib,
-    ~0.6 s of CPU) while this one prepares the mission on one core, then writes the report of
-    the plan it is sent (:meth:`write`)."""
-
-    def __init__(self) -> None:
-        here, there = mp.get_context("fork").Pipe()
-        self.conn = here
-        self.proc = mp.get_context("fork").Process(
-            target=_report_writer, args=(there, os.getpid()), daemon=True
-        )
-        self.proc.start()
-        there.close()
-
-    def write(self, plan: MissionPlan, path: Path) -> mp.process.BaseProcess | None:
-        """Send ``plan`` (pickled, ~20 MB for the bundled mission) to be written to ``path``;
-        the process, or None when it is gone (this process then writes the report)."""
-        try:
-            self.conn.send((plan, path))
-        except Exception:  # gone, or a plan that does not pickle: written here instead
-            _stop(self.proc)
-            return None
-        finally:
-            self.conn.close()
-        return self.proc
-
-
-_WRITER: list[_ReportWriter] = []
-
-
-def start_report_writer() -> None:
-    """Fork the process that will write the next report of :func:`write_outputs` with
-    ``forked=True``, so that it imports matplotlib while this process plans (the command line
-    calls it before planning: the planning process then imports no plotting library). Once
-    per process; nothing where :func:`write_outputs` would not fork either."""
-    if _WRITER or not _can_fork():
-        return
-    join_background_imports()  # no fork while another thread imports
-    _WRITER.append(_ReportWriter())
-
-
-def _take_writer() -> _ReportWriter | None:
-    return _WRITER.pop() if _WRITER else None
-
-
-def _report_writer(conn: Connection, parent_pid: int) -> None:
-    """In the process of :class:`_ReportWriter`: import the report, wait for a plan, write."""
-    die_with_parent(parent_pid)
-    sys.stdout = sys.stderr = open(os.devnull, "w", encoding="utf-8")  # noqa: SIM115
-    import planner.mission.report  # noqa: F401  (the point of this process: imported early)
-
-    try:
-        plan, path = conn.recv()
-    except (EOFError, OSError):  # no report wanted after all
-        os._exit(1)
-    _write_report(plan, path)
-
-
-def _can_fork() -> bool:
-    return not (
-        "fork" not in mp.get_all_start_methods()
-        or mp.current_process().daemon
-        or threading.current_thread() is not threading.main_thread()
-    )
-
-
 def _child(
     fn: Callable[[MissionPlan, Path], object], plan: MissionPlan, path: Path, parent_pid: int
 ) -> None:
@@ -185,7 +113,11 @@ def _start(
 ) -> mp.process.BaseProcess | None:
     """A forked process running ``fn(plan, path)``, or None where one cannot be forked (no
     fork, a daemon process, not the main thread)."""
-    if not _can_fork():
+    if (
+        "fork" not in mp.get_all_start_methods()
+        or mp.current_process().daemon
+        or threading.current_thread() is not threading.main_thread()
+    ):
         return None
     join_background_imports()  # no fork while another thread imports
     proc = mp.get_context("fork").Process(
