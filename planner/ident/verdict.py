@@ -549,6 +549,34 @@ def _synthetic(
     )
 
 
+_SUSTAINED_SPEED = 0.1
+"""A stretch counts as sustained motion while the measured speed keeps one sign and stays above
+this fraction of the run's peak speed (assumed: well clear of the reversals and stops, where
+friction switches; a tenth keeps the cruise and most of each acceleration of a move)."""
+
+
+def _sustained_motion(speed: FloatArray, nper: int) -> list[int]:
+    """Starts of windows of ``nper`` samples (half-overlapping, as Welch's) in which ``speed``
+    (shape (n,), any unit) keeps one sign and stays above :data:`_SUSTAINED_SPEED` × its peak."""
+    peak = float(np.max(np.abs(speed))) if speed.size else 0.0
+    if peak <= 0.0 or speed.size < nper:
+        return []
+    sense = np.where(
+        speed > _SUSTAINED_SPEED * peak, 1, np.where(speed < -_SUSTAINED_SPEED * peak, -1, 0)
+    )
+    starts: list[int] = []
+    k = 0
+    step = max(1, nper // 16)
+    while k + nper <= speed.size:
+        s = int(sense[k])
+        if s != 0 and bool(np.all(sense[k : k + nper] == s)):
+            starts.append(k)
+            k += nper // 2
+        else:
+            k += step
+    return starts
+
+
 def _drive_noise_std(
     ls: LogSet,
     ev: _Evaluator,
@@ -570,7 +598,15 @@ def _drive_noise_std(
     put it. So the metric's error spectrum (Welch, pooled over the runs) is compared band by
     band with what the model alone gives under the encoder's quantisation and with what a known
     drive noise adds to that; the noise level is the lower quartile of the bands' ratios (an
-    effect only adds power, in some bands), 0 when the data show no excess."""
+    effect only adds power, in some bands), 0 when the data show no excess.
+
+    Only stretches of sustained motion in one sense are compared (:func:`_sustained_motion`):
+    there friction is a constant plus a viscous term and the loop answers both the noise and a
+    missing smooth force linearly, through the same transfer, so that the spectra separate them.
+    At reversals and stops friction switches sense or holds the joint, and a model that misses
+    an effect switches at other instants than the rig: its error there is broadband and was
+    taken for noise (a speed-dependent viscous friction read as a drive noise 50× the true one,
+    which raised the floor above a clear effect's gap)."""
     from scipy.signal import welch
 
     lim = ev.loop.output_limit if ev.loop is not None and ev.loop.output_limit > 0 else None
@@ -583,10 +619,17 @@ def _drive_noise_std(
     longest = max(pr.run.n for pr in preps)
     while nper > 64 and 2 * nper > longest:
         nper //= 2
+    usable = [pr for pr in preps if pr.run.n >= 2 * nper and pr.run.dt_s == dt]
+    # the stretches of sustained motion in one sense, where the loop is linear (module note
+    # below); the whole runs only when the logs hold none
+    stretches = {id(pr): _sustained_motion(_speed(pr.run, cutoff_hz), nper) for pr in usable}
+    whole = not any(stretches.values())
+    window = np.hanning(nper)
     acc: dict[str, FloatArray] = {}
     weight = 0
-    for pr in preps:
-        if pr.run.n < 2 * nper or pr.run.dt_s != dt:
+    for pr in usable:
+        starts = stretches[id(pr)]
+        if not whole and not starts:
             continue
         e_real = ev.predict(model, pr) - pr.target
         spectra = {"real": e_real}
@@ -595,12 +638,18 @@ def _drive_noise_std(
             sp = _prepare(ls, synth, cutoff_hz, resolution, 10**9)
             spectra[key] = ev.predict(model, sp) - sp.target
         for key, e in spectra.items():
-            f, p = welch(e, fs=1.0 / dt, nperseg=nper)
-            acc[key] = acc.get(key, 0.0) + pr.run.n * np.asarray(p, dtype=np.float64)
+            if whole:
+                _, p = welch(e, fs=1.0 / dt, nperseg=nper)
+                acc[key] = acc.get(key, 0.0) + pr.run.n * np.asarray(p, dtype=np.float64)
+                continue
+            for a in starts:
+                x = e[a : a + nper] - float(np.mean(e[a : a + nper]))
+                p = np.abs(np.fft.rfft(x * window)) ** 2
+                acc[key] = acc.get(key, 0.0) + np.asarray(p, dtype=np.float64)
         weight += pr.run.n
     if not weight:
         return 0.0, (0.0,) * resamples
-    freq = np.asarray(f, dtype=np.float64)
+    freq = np.fft.rfftfreq(nper, dt)
     unit = acc["unit"] - acc["quant"]
     band = (freq > 0) & (freq <= cutoff_hz) & (unit > 0.1 * float(np.max(unit)))
     if band.sum() < 4:
