@@ -327,7 +327,7 @@ def test_clear_hidden_effect_is_never_none(tmp_path: Path) -> None:
 def test_floor_bound_covers_one_more_replicate_at_its_level() -> None:
     # the bound is a prediction bound: a new draw from the replicates' distribution falls under
     # it with the stated probability, whatever the spread (log-normal draws, 8 replicates)
-    from planner.ident.verdict import FLOOR_LEVEL, _prediction_bound
+    from planner.ident.noise_floor import FLOOR_LEVEL, _prediction_bound
 
     rng = np.random.default_rng(5)
     for sd in (0.1, 0.4):
