@@ -14,7 +14,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from planner.ident.discrepancy import DiscrepancyResult, RegimeStat
+from planner.ident.discrepancy_result import DiscrepancyResult, RegimeStat
 from planner.ident.logs import JointDataset
 from planner.ident.plant import PlantParams
 from planner.ident.verdict import Verdict

@@ -36,6 +36,7 @@ from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from planner.errors import DatasetError
+from planner.ident.logs import JointDataset, read_dataset
 from planner.machines.units import UNITS, UnitError, to_si
 from planner.yamlio import YamlFileError, load_yaml
 
@@ -49,6 +50,7 @@ __all__ = [
     "LogSet",
     "RunSpec",
     "load_logset",
+    "logset_of_dataset",
     "schema_document",
     "write_schema",
 ]
@@ -732,9 +734,13 @@ def _quantum_from_data(runs: list[LogRun]) -> float:
 
 def _legacy(folder: Path) -> LogSet:
     """The older joint-log format read as a description (voltage input, motor encoder)."""
-    from planner.ident.logs import read_dataset
+    return logset_of_dataset(read_dataset(folder))
 
-    ds = read_dataset(folder)
+
+def logset_of_dataset(ds: JointDataset) -> LogSet:
+    """An old-format data set (:class:`planner.ident.logs.JointDataset`) as a description: an
+    armature-voltage input, the motor encoder, joint-side SI (the motor angle divided by the
+    transmission), every run's role ``auto``."""
     n = ds.motor_rad_per_joint_unit or 1.0
     m = ds.motor
     runs = tuple(
