@@ -242,9 +242,12 @@ def test_bad_input(tmp_path: Path) -> None:
                 strict=True,
                 reason=(
                     "one path: planner discrepancy and diagnose_dataset both answer unexplained "
-                    "here (test gap 1.8x the floor, bound 1.5x); the cause is not found yet "
-                    "(the input noise is white and read right, the fit has converged, the "
-                    "kernel's substeps are not it) - see reports/verdict4.md"
+                    "here (test gap 1.8x the floor, bound 1.5x). Measured cause: the logged "
+                    "voltage is a continuous signal sampled (a chirp, steps off the sample "
+                    "grid), the kernel holds each sample; a synthetic rig driven by the "
+                    "interpolated input scores 1.23e-4 rad against the real 1.30e-4 (held: "
+                    "7.4e-5). Not fixed: it needs an input-hold field and the kernel's "
+                    "intersample input (reports/verdict4.md)"
                 ),
             ),
         ),
