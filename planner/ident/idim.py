@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TypeAlias
 
 import numpy as np
 import osqp
@@ -40,14 +41,35 @@ from planner.errors import DatasetError
 from planner.ident.description import LogRun, LogSet
 
 __all__ = [
+    "IdimColumn",
     "IdimResult",
     "Signals",
+    "StribeckColumn",
     "derivatives",
     "idim",
     "natural_frequency_hz",
 ]
 
 FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class StribeckColumn:
+    """The Stribeck term's column sign(q̇)·exp(−|q̇/speed|^exponent) at a fixed characteristic
+    speed and shape: linear in the excess (its coefficient, ≥ 0), so a grid of speeds and shapes
+    fits the friction curve on measured states (the output-error fit then refines all three)."""
+
+    speed: float
+    exponent: float = 2.0
+
+    @property
+    def name(self) -> str:
+        return "stribeck"
+
+
+IdimColumn: TypeAlias = str | StribeckColumn
+"""An extra column of the observation matrix: ``"speed_viscous"`` (q̇·|q̇|), ``"offset"`` (1), or
+a :class:`StribeckColumn`."""
 
 
 @dataclass(frozen=True)
@@ -149,7 +171,7 @@ def _rows(
     structure: str,
     cutoff_hz: float,
     nd: int,
-    extra: tuple[str, ...],
+    extra: tuple[IdimColumn, ...],
     offset: float = 0.0,
 ) -> tuple[FloatArray, FloatArray]:
     dt = run.dt_s
@@ -167,7 +189,10 @@ def _rows(
             -(~pos).astype(np.float64),
         ]
     for name in extra:
-        if name == "speed_viscous":
+        if isinstance(name, StribeckColumn):
+            x = np.abs(v) / max(name.speed, 1e-300)
+            cols.append(np.sign(v) * np.exp(-(x**name.exponent)))
+        elif name == "speed_viscous":
             cols.append(v * np.abs(v))
         elif name == "offset":
             cols.append(np.ones_like(v))
@@ -234,7 +259,7 @@ def idim(
     ls: LogSet,
     runs: tuple[LogRun, ...],
     structure: str = "asymmetric",
-    extra: tuple[str, ...] = (),
+    extra: tuple[IdimColumn, ...] = (),
     *,
     f_dyn_hz: float | None = None,
     offset: float = 0.0,
@@ -277,8 +302,9 @@ def idim(
             names = ["mass", "viscous_pos", "viscous_neg", "coulomb_pos", "coulomb_neg"]
             lo = [1e-12, 0.0, 0.0, 0.0, 0.0]
         for e in extra:
-            names.append(e)
-            lo.append(0.0 if e == "speed_viscous" else -np.inf)
+            name = e if isinstance(e, str) else e.name
+            names.append(name)
+            lo.append(-np.inf if name == "offset" else 0.0)
         lower = np.array(lo)
         upper = np.full(k, np.inf)
         theta, scale = _solve_qp(phi, y, lower, upper)

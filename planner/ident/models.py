@@ -26,6 +26,7 @@ import yaml
 from numpy.typing import NDArray
 
 from planner.errors import DatasetError
+from planner.ident.idim import IdimColumn, IdimResult, StribeckColumn
 from planner.ident.plant import PlantParams
 
 __all__ = [
@@ -89,6 +90,11 @@ class Scales:
     mass_start: float | None = None
 
 
+IdimTerms = Callable[
+    ["Scales"], list[tuple[tuple[IdimColumn, ...], Callable[[IdimResult, "Scales"], FloatArray]]]
+]
+
+
 @dataclass(frozen=True)
 class Effect:
     """One candidate effect.
@@ -100,6 +106,11 @@ class Effect:
         starts: scales → starting points of z.
         meaning: one line on the physics.
         applies: scales → whether the effect can apply to this joint.
+        idim_terms: for an effect linear in (some of) its parameters, scales → a list of
+            (extra IDIM columns, map of the IDIM fit with them → z): the inverse model with the
+            effect's own columns fits the nominal part and the effect together on measured
+            states, a start close to the optimum where the nominal fit has bent its terms to
+            mimic the effect (a steep viscous slope for a quadratic one).
     """
 
     name: str
@@ -109,6 +120,7 @@ class Effect:
     starts: Callable[[Scales], list[FloatArray]]
     meaning: str
     applies: Callable[[Scales], bool] = lambda s: True
+    idim_terms: IdimTerms | None = None
 
     def n_params(self, s: Scales) -> int:
         """Parameters the effect adds."""
@@ -206,6 +218,43 @@ def _ripple_starts(s: Scales) -> list[FloatArray]:
     return out
 
 
+_STRIBECK_EXPONENT = (0.5, 2.5)
+"""Bounds of the Stribeck curve's shape exponent δ in exp(−|q̇/v_s|^δ): 2 is the Gaussian curve
+(Armstrong-Hélouvry), 0.5–1 the exponential ones fitted by Bo and Pavelescu (Olsson et al.
+1998, "Friction models and friction compensation", §3 give 0.5–2); a fixed δ = 2 fits an
+exponential dip only partly (the excess lingers at speeds where a Gaussian has gone)."""
+
+
+def _stribeck_starts(s: Scales) -> list[FloatArray]:
+    return [
+        np.array([x, math.log(v), d])
+        for x in (0.3, 0.8)
+        for v in (0.01, 0.04, 0.15, 0.5)
+        for d in (1.0, 2.0)
+    ]
+
+
+def _stribeck_idim_terms(
+    s: Scales,
+) -> list[tuple[tuple[IdimColumn, ...], Callable[[IdimResult, Scales], FloatArray]]]:
+    # characteristic speeds over the starts' range (a fraction of the median moving speed, ×2
+    # apart), both usual shapes: at a fixed speed and shape the excess is a linear term
+    out: list[tuple[tuple[IdimColumn, ...], Callable[[IdimResult, Scales], FloatArray]]] = []
+    for frac in (0.01, 0.02, 0.04, 0.08, 0.16, 0.32, 0.64):
+        for d in (1.0, 2.0):
+
+            def to_z(a: IdimResult, s: Scales, frac: float = frac, d: float = d) -> FloatArray:
+                return np.array([a.get("stribeck") / s.force, math.log(frac), d])
+
+            out.append(((StribeckColumn(frac * s.speed, d),), to_z))
+    return out
+
+
+def _speed_viscous_unit(s: Scales) -> float:
+    """Fv2 per unit of z: the viscous level (or Coulomb/speed) per median speed."""
+    return max(s.viscous, s.force / s.speed) / s.speed
+
+
 def _saturation_si(z: FloatArray, s: Scales) -> dict[str, float]:
     # the limit in units of the model's own mass: what a clipped move shows is the acceleration
     # the drive can give (limit/M), so the mass and the limit move together in z (a narrow
@@ -244,19 +293,30 @@ EFFECTS: dict[str, Effect] = {
     ),
     "stribeck": Effect(
         "stribeck",
-        lambda s: (0.0, math.log(0.003)),
-        lambda s: (4.0, math.log(1.5)),
-        lambda z, s: {"excess": float(z[0]) * s.force, "speed": s.speed * math.exp(float(z[1]))},
-        lambda s: [np.array([x, math.log(v)]) for x in (0.3, 0.8) for v in (0.01, 0.04, 0.15, 0.5)],
+        lambda s: (0.0, math.log(0.003), _STRIBECK_EXPONENT[0]),
+        lambda s: (4.0, math.log(1.5), _STRIBECK_EXPONENT[1]),
+        lambda z, s: {
+            "excess": float(z[0]) * s.force,
+            "speed": s.speed * math.exp(float(z[1])),
+            "exponent": float(z[2]),
+        },
+        _stribeck_starts,
         "friction falls from a break-away level to the Coulomb level as speed rises",
+        idim_terms=_stribeck_idim_terms,
     ),
     "speed_viscous": Effect(
         "speed_viscous",
         lambda s: (0.0,),
         lambda s: (30.0,),
-        lambda z, s: {"coefficient": float(z[0]) * max(s.viscous, s.force / s.speed) / s.speed},
+        lambda z, s: {"coefficient": float(z[0]) * _speed_viscous_unit(s)},
         lambda s: [np.array([0.2]), np.array([1.0])],
         "viscous friction that grows with speed (Fv2·q̇·|q̇|: lubricant, seals)",
+        idim_terms=lambda s: [
+            (
+                ("speed_viscous",),
+                lambda a, s: np.array([a.get("speed_viscous") / _speed_viscous_unit(s)]),
+            )
+        ],
     ),
     "saturation": Effect(
         "saturation",

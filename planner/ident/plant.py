@@ -13,7 +13,8 @@ crosses zero inside a substep stops the joint there.
 
 Effects (each with its own parameters in :class:`PlantParams`):
 
-- ``stribeck``: friction Fc,s + excess·exp(−(q̇/v_s)²); the break-away is Fc,s + excess;
+- ``stribeck``: friction Fc,s + excess·exp(−|q̇/v_s|^δ) (``exponent`` δ, default 2: the
+  Gaussian curve; 1 is the exponential one of Bo and Pavelescu); the break-away is Fc,s + excess;
 - ``speed_viscous``: an extra viscous force Fv2·q̇·|q̇| (friction growing faster than linear);
 - ``input_offset`` / ``input_gain``: the drive's offset and gain error on the logged input;
 - ``saturation``: the drive clips its force at ±F_sat;
@@ -95,6 +96,7 @@ class PlantParams:
         if "stribeck" in e:
             p[8] = e["stribeck"]["excess"]
             p[9] = max(e["stribeck"]["speed"], 1e-12)
+            p[27] = e["stribeck"].get("exponent", 2.0)
         if "speed_viscous" in e:
             p[10] = e["speed_viscous"]["coefficient"]
         if "input_gain" in e:
@@ -193,8 +195,8 @@ class LoopParams:
 def _friction(v: float, p: FloatArray, sgn: float) -> float:  # pragma: no cover - compiled
     f = p[1] + p[3] * v if sgn > 0.0 else -p[2] + p[4] * v
     if p[8] != 0.0:
-        x = v / p[9]
-        f += sgn * p[8] * math.exp(-x * x)
+        x = abs(v) / p[9]
+        f += sgn * p[8] * math.exp(-(x * x if p[27] == 2.0 else x ** p[27]))
     if p[10] != 0.0:
         f += p[10] * v * abs(v)
     return f

@@ -35,7 +35,8 @@
    prediction bound (:class:`NoiseFloor`: the floor is a distribution of bootstrap replicates;
    the bound at least :data:`FLOOR_MARGIN` × its median);
    the effect when the selected candidate has a negative score, removes at least a quarter of the
-   gap on the fit and selection runs, and the test gap falls too; otherwise ``unexplained``,
+   gap on the fit and selection runs, and removes as much of the test gap (and more than the
+   noise moves a gap: :func:`_named_test_ratio`); otherwise ``unexplained``,
    with the regimes where the residual lives and what was tried.
 """
 
@@ -1258,6 +1259,20 @@ def identify_logset(ls: LogSet, *, refine: bool = True, max_nfev: int = 30) -> I
     )
 
 
+def _named_test_ratio(nf: NoiseFloor) -> float:
+    """The largest test-gap ratio (after/before) with which an effect is named (effects4).
+
+    The effect must hold out of sample what it must show on the fit and select runs (remove a
+    quarter of the gap, :data:`_MIN_GAIN`): an effect that removes a quarter in-sample and a few
+    per cent on the test runs fitted the fit runs' noise, not a missing term. And the fall must
+    exceed what the noise alone moves a ratio of two gaps: each gap's log spread is the floor
+    replicates' ``log_sd``, so the ratio's is √2 of it, taken at the floor's one-sided level."""
+    from scipy.stats import norm
+
+    z = float(norm.ppf(nf.level))
+    return min(_MIN_GAIN, math.exp(-z * math.sqrt(2.0) * nf.log_sd))
+
+
 def _metric(ls: LogSet) -> tuple[str, str]:
     if ls.closed_loop:
         return (
@@ -1372,6 +1387,18 @@ def diagnose_logset(
                 z_b = sp_e.z_of(m_sat)
                 ratio = m_sat.mass / sc.mass
                 z = sp_e.clip(np.concatenate([z_b, [lim / (sc.force_peak * ratio)]]))
+                r = ev.residual(sp_e.params(z), p_fit)
+                scored.append((float(r @ r), z))
+        if eff.idim_terms is not None:
+            # an effect linear in (some of) its parameters: the inverse model with its columns
+            # fits the nominal part and the effect together on measured states (effects4)
+            moving = tuple(r for r in fit if _moving(r, ls.position_quantum))
+            for cols, to_z in eff.idim_terms(sc):
+                a_e = idim(
+                    ls, moving, "asymmetric", cols, f_dyn_hz=sym.f_dyn_hz, offset=sym.get("offset")
+                )
+                m_e = _start_model(ls, a_e, bound, sym.get("offset"))
+                z = sp_e.clip(np.concatenate([sp_e.z_of(m_e), to_z(a_e, sc)]))
                 r = ev.residual(sp_e.params(z), p_fit)
                 scored.append((float(r @ r), z))
         on_nominal = []
@@ -1505,7 +1532,7 @@ def diagnose_logset(
         chosen is not None
         and chosen.score < 0.0
         and math.exp(chosen.score - _PENALTY * chosen.n_params) <= _MIN_GAIN
-        and chosen.test_gap < gap0
+        and chosen.test_gap <= _named_test_ratio(nf) * gap0
     ):
         verdict, corrected, gap1 = chosen.name, chosen.params, chosen.test_gap
     regimes = _regimes(ls, ev, nominal, p_test, cutoff)
@@ -1524,6 +1551,13 @@ def diagnose_logset(
         )
         if chosen is not None and chosen.score < 0.0 and chosen.test_gap >= gap0:
             notes.append(f"{chosen.name} helped the selection runs but not the test runs")
+        elif chosen is not None and chosen.score < 0.0:
+            notes.append(
+                f"{chosen.name} removed {100 * (1 - chosen.test_gap / max(gap0, 1e-300)):.0f} % "
+                f"of the test gap; a named effect must remove at least "
+                f"{100 * (1 - _named_test_ratio(nf)):.0f} % (the share it must remove on the "
+                "fit and select runs, and more than the noise moves a gap)"
+            )
     gap1_runs = ev.gaps(corrected, p_test)
     per_run = {
         pr.run.name: {"gap_before": g0, "gap_after": g1}
