@@ -111,6 +111,9 @@ class Effect:
             effect's own columns fits the nominal part and the effect together on measured
             states, a start close to the optimum where the nominal fit has bent its terms to
             mimic the effect (a steep viscous slope for a quadratic one).
+        scale_index: the index in z of the effect's scale (a log: a resonance, a gap) when its
+            cost has several valleys along it: the fitter then refits a start at another scale
+            beside the best one.
     """
 
     name: str
@@ -121,6 +124,7 @@ class Effect:
     meaning: str
     applies: Callable[[Scales], bool] = lambda s: True
     idim_terms: IdimTerms | None = None
+    scale_index: int | None = None
 
     def n_params(self, s: Scales) -> int:
         """Parameters the effect adds."""
@@ -334,6 +338,7 @@ EFFECTS: dict[str, Effect] = {
         _backlash_starts,
         "a dead zone between motor and load: the motor crosses it alone at each reversal "
         "(two inertias, the friction shared between them, seen from the encoder's side)",
+        scale_index=0,
     ),
     "compliance": Effect(
         "compliance",
@@ -342,6 +347,7 @@ EFFECTS: dict[str, Effect] = {
         _compliance_si,
         _compliance_starts,
         "a flexible transmission: motor and load joined by a spring-damper (screw, belt, gear)",
+        scale_index=0,
     ),
     "position_ripple": Effect(
         "position_ripple",

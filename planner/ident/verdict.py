@@ -98,6 +98,9 @@ stops and stick-slip transitions), which no model simulated at the evaluator's s
 _PENALTY = 0.05
 _MIN_GAIN = 0.75
 _RESIDUAL_POINTS = 6000
+_SCALE_APART = math.log(1.35)
+"""Two starts of an effect are at another scale when their scale parameter (a log) differs by
+more than this (assumed: below the ×1.6 spacing of the starts' grids, above rounding)."""
 _NOMINAL = ("mass", "coulomb_pos", "coulomb_neg", "viscous_pos", "viscous_neg", "stiction")
 
 
@@ -1417,6 +1420,13 @@ def diagnose_logset(
         # an effect of several parameters (two bodies, a period) has a rough cost: the two best
         # starts are refitted and the better fit kept
         tries = scored[: 2 if eff.n_params(sc) >= 3 else 1]
+        if eff.scale_index is not None and len(tries) == 2:
+            # the second try at another scale of the effect (another resonance, another gap):
+            # the two best starts are mostly neighbours in the same valley (effects4)
+            k0 = len(z_nom) + eff.scale_index
+            other = [t for t in scored if abs(t[1][k0] - tries[0][1][k0]) > _SCALE_APART]
+            if other:
+                tries = [tries[0], other[0]]
         # the fit kept is the one the select runs prefer: in-sample, the fit with more room
         # to bend (a dead zone and a refitted nominal part) always looks better
         z_fit = min(
