@@ -44,18 +44,19 @@ def _steady_speed(exponent: float | None) -> float:
     if exponent is not None:
         st["exponent"] = exponent
     p = PlantParams(1.0, 1.0, 1.0, 1.0, 1.0, effects={"stribeck": st})
-    run = simulate_plant(p, 1e-3, force_cmd=np.full(20000, 3.5), v0=1.0)
+    run = simulate_plant(p, 1e-3, force_cmd=np.full(20000, 2.3), v0=1.5)
     return float(run.speed[-1])
 
 
 def test_stribeck_exponent_sets_the_curve_and_defaults_to_the_gaussian() -> None:
-    # steady state: 3.5 = 1 + v + 2·exp(−(v/0.5)^δ); at v ≈ 1.2–2.5 an exponential dip (δ = 1)
-    # still holds more friction than a Gaussian one (δ = 2), so the joint runs slower
+    # steady state: 2.3 = 1 + v + 2·exp(−(v/0.5)^δ) (above the dip's falling branch); at v ≈ 1
+    # an exponential dip (δ = 1) still holds more friction than a Gaussian one (δ = 2), so the
+    # joint runs slower
     v_gauss, v_default, v_exp = _steady_speed(2.0), _steady_speed(None), _steady_speed(1.0)
     assert v_default == v_gauss
     for v, d in ((v_gauss, 2.0), (v_exp, 1.0)):
-        assert 3.5 == pytest.approx(1.0 + v + 2.0 * math.exp(-((v / 0.5) ** d)), abs=1e-3)
-    assert v_exp < v_gauss - 0.05
+        assert 1.0 + v + 2.0 * math.exp(-((v / 0.5) ** d)) == pytest.approx(2.3, abs=1e-3)
+    assert v_exp < v_gauss - 0.1
 
 
 def test_idim_stribeck_column_recovers_the_dip_on_heldout_logs(tmp_path: Path) -> None:
