@@ -1561,7 +1561,11 @@ def diagnose_logset(
         )
         if chosen is not None and chosen.score < 0.0 and chosen.test_gap >= gap0:
             notes.append(f"{chosen.name} helped the selection runs but not the test runs")
-        elif chosen is not None and chosen.score < 0.0:
+        elif (
+            chosen is not None
+            and chosen.score < 0.0
+            and math.exp(chosen.score - _PENALTY * chosen.n_params) <= _MIN_GAIN
+        ):
             notes.append(
                 f"{chosen.name} removed {100 * (1 - chosen.test_gap / max(gap0, 1e-300)):.0f} % "
                 f"of the test gap; a named effect must remove at least "
