@@ -25,11 +25,14 @@ from planner.ident.verdict import NoiseFloor, _named_test_ratio, diagnose_logset
 SEED = 12
 STRIBECK_VOLTAGE = 3  # forearm, voltage drive, open loop
 SPEED_VISCOUS_CL = 7  # EMPS-like screw, force drive, closed loop
+SPEED_VISCOUS_SEED = 7
+"""A development seed on which main dd9e0a0 named this case `stribeck` (ratio 0.61; also on seeds
+101 and 202), so the test fails there (seed 12's twin was named right before)."""
 
 
-def _case(index: int, out: Path) -> tuple[Path, dict[str, object]]:
-    (case,) = draw_cases(SEED, [index])
-    write_case(case, out, SEED)
+def _case(index: int, out: Path, seed: int = SEED) -> tuple[Path, dict[str, object]]:
+    (case,) = draw_cases(seed, [index])
+    write_case(case, out, seed)
     truth = json.loads((out / "truth" / f"{case.name}.json").read_text(encoding="utf-8"))
     return out / "sets" / case.name / "description.yaml", truth
 
@@ -82,7 +85,7 @@ def test_quadratic_viscous_friction_is_not_named_stribeck(tmp_path: Path) -> Non
     the Coulomb and viscous terms mimics a slope change over the excited speeds, so only a
     speed-viscous fit that reaches its optimum tells them apart (it used to be `stribeck` on
     three dev seeds out of four)."""
-    desc, truth = _case(SPEED_VISCOUS_CL, tmp_path)
+    desc, truth = _case(SPEED_VISCOUS_CL, tmp_path, SPEED_VISCOUS_SEED)
     v = diagnose_logset(load_logset(desc), candidates=("stribeck", "speed_viscous"))
     assert v.verdict == "speed_viscous"
     assert v.gap_after <= 0.5 * v.gap_before
