@@ -35,7 +35,8 @@
    prediction bound (:class:`NoiseFloor`: the floor is a distribution of bootstrap replicates;
    the bound at least :data:`FLOOR_MARGIN` × its median);
    the effect when the selected candidate has a negative score, removes at least a quarter of the
-   gap on the fit and selection runs, and the test gap falls too; otherwise ``unexplained``,
+   gap on the fit and selection runs, and removes as much of the test gap (and more than the
+   noise moves a gap: :func:`_named_test_ratio`); otherwise ``unexplained``,
    with the regimes where the residual lives and what was tried.
 """
 
@@ -90,6 +91,9 @@ FloatArray = NDArray[np.float64]
 _PENALTY = 0.05
 _MIN_GAIN = 0.75
 _RESIDUAL_POINTS = 6000
+_SCALE_APART = math.log(1.35)
+"""Two starts of an effect are at another scale when their scale parameter (a log) differs by
+more than this (assumed: below the ×1.6 spacing of the starts' grids, above rounding)."""
 
 
 # --------------------------------------------------------------------------- split
@@ -650,6 +654,20 @@ def identify_logset(ls: LogSet, *, refine: bool = True, max_nfev: int = 30) -> I
     )
 
 
+def _named_test_ratio(nf: NoiseFloor) -> float:
+    """The largest test-gap ratio (after/before) with which an effect is named (effects4).
+
+    The effect must hold out of sample what it must show on the fit and select runs (remove a
+    quarter of the gap, :data:`_MIN_GAIN`): an effect that removes a quarter in-sample and a few
+    per cent on the test runs fitted the fit runs' noise, not a missing term. And the fall must
+    exceed what the noise alone moves a ratio of two gaps: each gap's log spread is the floor
+    replicates' ``log_sd``, so the ratio's is √2 of it, taken at the floor's one-sided level."""
+    from scipy.stats import norm
+
+    z = float(norm.ppf(nf.level))
+    return min(_MIN_GAIN, math.exp(-z * math.sqrt(2.0) * nf.log_sd))
+
+
 def _metric(ls: LogSet) -> tuple[str, str]:
     if ls.closed_loop:
         return (
@@ -766,6 +784,18 @@ def diagnose_logset(
                 z = sp_e.clip(np.concatenate([z_b, [lim / (sc.force_peak * ratio)]]))
                 r = ev.residual(sp_e.params(z), p_fit)
                 scored.append((float(r @ r), z))
+        if eff.idim_terms is not None:
+            # an effect linear in (some of) its parameters: the inverse model with its columns
+            # fits the nominal part and the effect together on measured states (effects4)
+            moving = tuple(r for r in fit if _moving(r, ls.position_quantum))
+            for cols, to_z in eff.idim_terms(sc):
+                a_e = idim(
+                    ls, moving, "asymmetric", cols, f_dyn_hz=sym.f_dyn_hz, offset=sym.get("offset")
+                )
+                m_e = _start_model(ls, a_e, bound, sym.get("offset"))
+                z = sp_e.clip(np.concatenate([sp_e.z_of(m_e), to_z(a_e, sc)]))
+                r = ev.residual(sp_e.params(z), p_fit)
+                scored.append((float(r @ r), z))
         on_nominal = []
         for z_e in eff.starts(sc):
             z = sp_e.clip(np.concatenate([z_nom, z_e]))
@@ -782,6 +812,13 @@ def diagnose_logset(
         # an effect of several parameters (two bodies, a period) has a rough cost: the two best
         # starts are refitted and the better fit kept
         tries = scored[: 2 if eff.n_params(sc) >= 3 else 1]
+        if eff.scale_index is not None and len(tries) == 2:
+            # the second try at another scale of the effect (another resonance, another gap):
+            # the two best starts are mostly neighbours in the same valley (effects4)
+            k0 = len(z_nom) + eff.scale_index
+            other = [t for t in scored if abs(t[1][k0] - tries[0][1][k0]) > _SCALE_APART]
+            if other:
+                tries = [tries[0], other[0]]
         # the fit kept is the one the select runs prefer: in-sample, the fit with more room
         # to bend (a dead zone and a refitted nominal part) always looks better
         z_fit = min(
@@ -897,7 +934,7 @@ def diagnose_logset(
         chosen is not None
         and chosen.score < 0.0
         and math.exp(chosen.score - _PENALTY * chosen.n_params) <= _MIN_GAIN
-        and chosen.test_gap < gap0
+        and chosen.test_gap <= _named_test_ratio(nf) * gap0
     ):
         verdict, corrected, gap1 = chosen.name, chosen.params, chosen.test_gap
     regimes = _regimes(ls, ev, nominal, p_test, cutoff)
@@ -916,6 +953,17 @@ def diagnose_logset(
         )
         if chosen is not None and chosen.score < 0.0 and chosen.test_gap >= gap0:
             notes.append(f"{chosen.name} helped the selection runs but not the test runs")
+        elif (
+            chosen is not None
+            and chosen.score < 0.0
+            and math.exp(chosen.score - _PENALTY * chosen.n_params) <= _MIN_GAIN
+        ):
+            notes.append(
+                f"{chosen.name} removed {100 * (1 - chosen.test_gap / max(gap0, 1e-300)):.0f} % "
+                f"of the test gap; a named effect must remove at least "
+                f"{100 * (1 - _named_test_ratio(nf)):.0f} % (the share it must remove on the "
+                "fit and select runs, and more than the noise moves a gap)"
+            )
     gap1_runs = ev.gaps(corrected, p_test)
     per_run = {
         pr.run.name: {"gap_before": g0, "gap_after": g1}
