@@ -6,7 +6,8 @@
    the same plan in one process (``workers=1``) as the baseline, with the check that both
    plans are identical.
 2. Parallel planning on a 27-sample mission of distinct random points spread over the site:
-   2 workers against 1 (target ≥ 1.6×), median of interleaved rounds, plans compared.
+   2 workers against 1 (target ≥ 1.6×), median of interleaved rounds, plans compared; with the
+   site's roadmap edges kept on disk by earlier plans, and cold (the first plan on a site).
 3. Growth: 3, 9, 27 and 81 samples of distinct random points across the site's open ground
    (each ≥ 8 m from the others, within the radio range of the base, depths and soils drawn
    from the bundled mission's), planned with the same settings; printed with the ratio of each
@@ -139,6 +140,44 @@ def _run(mission: Mission, workers: int | None = None) -> tuple[float, float, An
     t0, c0 = time.perf_counter(), time.process_time()
     plan = plan_mission(mission, workers=workers)
     return time.perf_counter() - t0, time.process_time() - c0, plan
+
+
+def _parallel(m27: Mission, rounds: int) -> None:
+    """Part 2, twice: with the roadmap's edges kept on disk by earlier plans of the site (what
+    a user's second plan sees), and cold (its own cache folder, the distance field kept, the
+    edge memo removed before each run: the first plan on a site, where the workers share the
+    pricing of the edges)."""
+    cold_cache = Path(tempfile.mkdtemp(prefix="bench-parallel-"))
+    before = os.environ.get("PLANNER_CACHE_DIR")
+    try:
+        for label in ("edge memo kept", "edge memo cold"):
+            if label == "edge memo cold":
+                os.environ["PLANNER_CACHE_DIR"] = str(cold_cache)
+                _run(m27, workers=1)  # its distance field, not timed
+            w1, w2 = [], []
+            same = True
+            for _ in range(rounds):  # interleaved rounds
+                if label == "edge memo cold":
+                    shutil.rmtree(cold_cache / "roadmap", ignore_errors=True)
+                t1, _, p1 = _run(m27, workers=1)
+                if label == "edge memo cold":
+                    shutil.rmtree(cold_cache / "roadmap", ignore_errors=True)
+                t2, _, p2 = _run(m27, workers=2)
+                w1.append(t1)
+                w2.append(t2)
+                same = same and _same(p1, p2) and p1.total_duration_s == p2.total_duration_s
+            s1, s2 = statistics.median(w1), statistics.median(w2)
+            print(
+                f"27 distinct random points, {label}: 1 worker {s1:.2f} s, 2 workers {s2:.2f} s "
+                f"(medians of {rounds} interleaved rounds) -> speed-up {s1 / s2:.2f}x (target "
+                f">= 1.6x); identical plans: {same}"
+            )
+    finally:
+        if before is None:
+            os.environ.pop("PLANNER_CACHE_DIR", None)
+        else:
+            os.environ["PLANNER_CACHE_DIR"] = before
+        shutil.rmtree(cold_cache, ignore_errors=True)
 
 
 def _stage_table(plan: Any) -> None:
@@ -373,20 +412,7 @@ def main() -> None:
             f"{wall1 / wall:.2f}x; identical plan: {_same(plan, plan1)}"
         )
         m27 = spread_points(mission, 27, seed=27)
-        w1, w2 = [], []
-        same = True
-        for _ in range(rounds):  # interleaved rounds
-            t1, _, p1 = _run(m27, workers=1)
-            t2, _, p2 = _run(m27, workers=2)
-            w1.append(t1)
-            w2.append(t2)
-            same = same and _same(p1, p2) and p1.total_duration_s == p2.total_duration_s
-        s1, s2 = statistics.median(w1), statistics.median(w2)
-        print(
-            f"27 distinct random points: 1 worker {s1:.2f} s, 2 workers {s2:.2f} s (medians of "
-            f"{rounds} interleaved rounds) -> speed-up {s1 / s2:.2f}x (target >= 1.6x); "
-            f"identical plans: {same}"
-        )
+        _parallel(m27, rounds)
     growth = mission
     if quick:
         growth = load_mission(path, {"planning.verify": False})
