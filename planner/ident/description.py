@@ -44,6 +44,7 @@ __all__ = [
     "SCHEMA_PATH",
     "ControllerSpec",
     "DatasetDescription",
+    "InputHold",
     "InputSpec",
     "JointSpec",
     "LogRun",
@@ -60,6 +61,8 @@ FloatArray = NDArray[np.float64]
 SCHEMA_PATH = Path(__file__).with_name("dataset.schema.json")
 _MIN_SAMPLES = 20
 ROLES = ("time", "input", "position", "reference", "pulses", "current", "torque")
+InputHold = Literal["zoh", "linear"]
+"""How the open-loop plant input is reconstructed between samples (:class:`InputSpec`)."""
 
 
 class _Strict(BaseModel):
@@ -124,9 +127,15 @@ class InputSpec(_Strict):
       torque; ``drive_side`` says whether that is at the motor (through the transmission) or
       on the joint. Default: the joint for a force, the motor for a torque on a geared joint.
     - ``saturation``: the drive's limit in logged units (commands beyond it are clipped).
+    - ``hold``: how the plant input is reconstructed between samples in open loop. ``zoh``
+      (default): held over each sample period — a command from a DAC or a digital drive, which
+      holds each value until the next. ``linear``: interpolated linearly between samples — a
+      sampled measurement of a continuous signal (a supply's voltage, a measured current).
+      A closed loop's input is the controller's held output either way.
     """
 
     kind: Literal["voltage", "current", "torque", "force"]
+    hold: InputHold = "zoh"
     drive_gain: float | None = Field(default=None, gt=0)
     drive_gain_unit: str | None = None
     drive_side: Literal["motor", "joint"] | None = None
@@ -326,6 +335,8 @@ class LogSet:
         nominal_model: the description's nominal joint model (joint-side SI names), or None.
         runs: the runs.
         legacy: read from the older dataset.yaml format.
+        input_hold: the open-loop input between samples, ``zoh`` (held) or ``linear``
+            (interpolated): :class:`InputSpec` ``hold``.
     """
 
     path: Path
@@ -344,6 +355,12 @@ class LogSet:
     runs: tuple[LogRun, ...]
     motor: MotorSpec | None = None
     legacy: bool = False
+    input_hold: InputHold = "zoh"
+
+    @property
+    def linear_input(self) -> bool:
+        """Whether the open-loop input is interpolated between samples (``input_hold``)."""
+        return self.input_hold == "linear"
 
     @property
     def closed_loop(self) -> bool:
@@ -715,6 +732,7 @@ def _from_description(desc: DatasetDescription, path: Path) -> LogSet:
         nominal_model=desc.nominal_model,
         runs=tuple(runs),
         motor=desc.input.motor,
+        input_hold=desc.input.hold,
     )
 
 
@@ -740,7 +758,8 @@ def _legacy(folder: Path) -> LogSet:
 def logset_of_dataset(ds: JointDataset) -> LogSet:
     """An old-format data set (:class:`planner.ident.logs.JointDataset`) as a description: an
     armature-voltage input, the motor encoder, joint-side SI (the motor angle divided by the
-    transmission), every run's role ``auto``."""
+    transmission), every run's role ``auto``; the input's reconstruction between samples is the
+    data set's ``input_hold`` (default ``linear``: :class:`planner.ident.logs.JointDataset`)."""
     n = ds.motor_rad_per_joint_unit or 1.0
     m = ds.motor
     runs = tuple(
@@ -781,4 +800,5 @@ def logset_of_dataset(ds: JointDataset) -> LogSet:
             J_rotor_kg_m2=m.J_rotor_kg_m2,
         ),
         legacy=True,
+        input_hold=ds.input_hold,
     )

@@ -2,10 +2,12 @@
 
 :class:`_Evaluator` simulates a model on prepared runs (:func:`_prepare`) and measures the gap
 metric: open loop, the position error of the simulation restarted from the measured state every
-:data:`HORIZON_S`; closed loop, the error of the drive force the simulated loop commands from the
-reference, low-passed at the IDIM band. :class:`_Space` maps a model (the nominal part and at most
-one effect) to the scaled, bounded vector that :func:`_fit` (``scipy.optimize.least_squares``)
-refines. Used by :mod:`planner.ident.verdict` and :mod:`planner.ident.noise_floor`.
+:data:`HORIZON_S` (the input reconstructed between samples as the description's ``input.hold``
+says: held or interpolated); closed loop, the error of the drive force the simulated loop
+commands from the reference, low-passed at the IDIM band. :class:`_Space` maps a model (the
+nominal part and at most one effect) to the scaled, bounded vector that :func:`_fit`
+(``scipy.optimize.least_squares``) refines. Used by :mod:`planner.ident.verdict` and
+:mod:`planner.ident.noise_floor`.
 """
 
 from __future__ import annotations
@@ -194,7 +196,14 @@ class _Evaluator:
             )
             return sim.force_cmd
         return simulate_windows(
-            p, run.dt_s, run.force, pr.starts, pr.q0s, pr.v0s, sensor_on_motor=self.sensor_on_motor
+            p,
+            run.dt_s,
+            run.force,
+            pr.starts,
+            pr.q0s,
+            pr.v0s,
+            sensor_on_motor=self.sensor_on_motor,
+            linear_input=self.ls.linear_input,
         )
 
     def errors(self, p: PlantParams, preps: tuple[_Prepared, ...]) -> list[FloatArray]:

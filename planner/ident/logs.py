@@ -4,8 +4,14 @@ Format (see ``shared/datasets/joint_logs/README.md``)::
 
     dataset.yaml   joint, motor {Km_Nm_per_A, Kb_V_s_per_rad, Ra_ohm, J_rotor_kg_m2?},
                    transmission {kind, ratio | lead_m_per_rev}?, encoder_counts_per_motor_rev,
-                   sample_period_s?, runs: [file.csv, ...]
+                   sample_period_s?, input_hold?: linear | zoh, runs: [file.csv, ...]
     <run>.csv      time_s, voltage_V, motor_angle_rad   (one row per sample, uniform period)
+
+``input_hold`` says how the voltage is reconstructed between samples. The format's voltage is a
+measurement of what a DC supply applied (the data sets' README: "the armature voltage applied by
+a DC supply (with a little measurement noise)"), a sampled continuous signal, so the default is
+``linear`` (interpolated between samples); ``zoh`` (held over each sample) is for a voltage
+that a digital drive held, as the project's own simulator does (:mod:`planner.ident.example`).
 
 Everything that makes a data set unusable raises :class:`planner.errors.DatasetError` naming the
 file and what is wrong (exit code 2 in the CLI).
@@ -16,6 +22,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -23,11 +30,12 @@ from numpy.typing import NDArray
 from planner.errors import DatasetError
 from planner.yamlio import YamlFileError, load_yaml
 
-__all__ = ["COLUMNS", "JointDataset", "MotorConstants", "Run", "read_dataset", "write_run"]
+__all__ = ["COLUMNS", "HOLDS", "JointDataset", "MotorConstants", "Run", "read_dataset", "write_run"]
 
 FloatArray = NDArray[np.float64]
 
 COLUMNS = ("time_s", "voltage_V", "motor_angle_rad")
+HOLDS = ("linear", "zoh")
 _MIN_SAMPLES = 20
 
 
@@ -84,6 +92,8 @@ class JointDataset:
         encoder_counts_per_rev: encoder counts per motor revolution.
         sample_period_s: sample period, s.
         runs: the runs in the order ``dataset.yaml`` lists them.
+        input_hold: the voltage between samples: ``linear`` (interpolated: a measured supply
+            voltage, the default) or ``zoh`` (held: a drive's command).
     """
 
     path: Path
@@ -95,6 +105,7 @@ class JointDataset:
     encoder_counts_per_rev: float
     sample_period_s: float
     runs: tuple[Run, ...]
+    input_hold: Literal["linear", "zoh"] = "linear"
 
     @property
     def angle_quantum_rad(self) -> float:
@@ -250,7 +261,8 @@ def read_dataset(folder: str | Path) -> JointDataset:
     Raises:
         DatasetError: a missing file, a malformed ``dataset.yaml`` (missing motor constants,
             no runs), a CSV with unknown/missing columns, non-monotonic or non-uniform time, a
-            run with no motion, or runs whose period disagrees with ``sample_period_s``.
+            run with no motion, runs whose period disagrees with ``sample_period_s``, or an
+            unknown ``input_hold``.
     """
     path = Path(folder)
     data = _read_manifest(path)
@@ -270,6 +282,13 @@ def read_dataset(folder: str | Path) -> JointDataset:
         raise DatasetError(file, "'runs' must be a list of CSV file names")
     if len(set(runs_list)) != len(runs_list):
         raise DatasetError(file, "'runs' lists a file twice")
+    hold = data.get("input_hold", "linear")
+    if hold not in HOLDS:
+        raise DatasetError(
+            file,
+            f"input_hold {hold!r} is unknown",
+            "use linear (a measured voltage, interpolated between samples) or zoh (a held command)",
+        )
     quantum = 2.0 * math.pi / counts
     runs = tuple(_read_run(path / name, quantum) for name in runs_list)
     period = data.get("sample_period_s")
@@ -293,4 +312,5 @@ def read_dataset(folder: str | Path) -> JointDataset:
         encoder_counts_per_rev=counts,
         sample_period_s=dt,
         runs=runs,
+        input_hold="zoh" if hold == "zoh" else "linear",
     )

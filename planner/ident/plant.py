@@ -33,6 +33,13 @@ Closed loop (:class:`LoopParams`): at each sample the controller reads the (quan
 estimates the speed as the description says, computes u (logged input units) with the
 reference and the measured external excitation, clips it at its limit and the drive applies
 ``gain·u`` until the next sample. Semi-implicit Euler with substeps.
+
+The open-loop input between samples (``linear_input``): held over each sample period (False,
+zero-order hold: a command from a DAC or a digital drive), or interpolated linearly between
+sample k and k + 1 (True: a sampled measurement of a continuous signal, such as a supply's
+voltage; each substep takes the interpolant's mean over it, the last sample is held). The
+drive's saturation, gain error and offset act on the interpolated input. A closed loop's input
+is the controller's own held output whatever this says.
 """
 
 from __future__ import annotations
@@ -243,7 +250,11 @@ def _kernel(
     x0: FloatArray,
     out: FloatArray,
     xf: FloatArray,
+    linear: bool,
+    cmd_after: float,
 ) -> None:  # pragma: no cover - compiled
+    """``linear`` (open loop only): the input interpolated between samples, toward
+    ``cmd_after`` after the last sample (NaN: the last sample held)."""
     m_tot = p[0]
     off = p[6]
     b_emf = p[7]
@@ -271,6 +282,7 @@ def _kernel(
     qs_prev = x0[4]
     qf_prev = x0[4]
     n = cmd.shape[0]
+    lin = linear and not closed
     for k in range(n):
         q_sens = ql if sense_load else qm
         v_sens = vl if sense_load else vm
@@ -312,7 +324,22 @@ def _kernel(
         out[k, 3] = f_app
         if tau > 0.0 and fa != fa:  # NaN: start at the steady drive force
             fa = f_app - b_emf * vm
-        for _ in range(n_sub):
+        c0 = f_cmd
+        dc = 0.0
+        if lin:
+            c1 = cmd[k + 1] if k + 1 < n else cmd_after
+            if c1 == c1:
+                dc = (c1 - c0) / n_sub
+        for j in range(n_sub):
+            if lin:
+                # the interpolant's mean over substep j, through the drive as above
+                f_app = c0 + dc * (j + 0.5)
+                if f_sat > 0.0:
+                    if f_app > f_sat:
+                        f_app = f_sat
+                    elif f_app < -f_sat:
+                        f_app = -f_sat
+                f_app = (1.0 + g_err) * f_app + u_off
             if tau > 0.0:
                 # the drive's lag (armature L/R, current-loop bandwidth): the force follows
                 # its target f_app − b_emf·v exponentially; back-EMF acts through it
@@ -373,6 +400,7 @@ def _kernel_windows(
     q0s: FloatArray,
     v0s: FloatArray,
     out: FloatArray,
+    linear: bool,
 ) -> None:  # pragma: no cover - compiled
     n = cmd.shape[0]
     x = np.zeros(7)
@@ -402,7 +430,10 @@ def _kernel_windows(
                 x[1] = v0s[w]
                 x[2] = q0s[w] + dq
                 x[3] = v0s[w] + dv
-        _kernel(cmd[a:b], cmd[a:b], cmd[a:b], False, lp, dt, n_sub, p, x, out[a:b], xf)
+        after = cmd[b] if b < n else math.nan
+        _kernel(
+            cmd[a:b], cmd[a:b], cmd[a:b], False, lp, dt, n_sub, p, x, out[a:b], xf, linear, after
+        )
 
 
 def simulate_windows(
@@ -415,10 +446,12 @@ def simulate_windows(
     *,
     sensor_on_motor: bool = True,
     substeps: int | None = None,
+    linear_input: bool = False,
 ) -> FloatArray:
     """Open-loop prediction restarted at each index of ``starts`` (shape (m,), from 0) from the
     measured position ``q0s`` and speed ``v0s`` (shape (m,)); a two-body model keeps its
-    deflection across restarts. Returns the sensed position, shape (n,)."""
+    deflection across restarts. ``linear_input``: the input interpolated between samples (the
+    module docstring), across the restarts too. Returns the sensed position, shape (n,)."""
     n = force_cmd.size
     out = np.empty((n, 4))
     n_sub = params.substeps(dt_s) if substeps is None else substeps
@@ -431,6 +464,7 @@ def simulate_windows(
         np.ascontiguousarray(q0s, dtype=np.float64),
         np.ascontiguousarray(v0s, dtype=np.float64),
         out,
+        linear_input,
     )
     return out[:, 0].copy()
 
@@ -464,10 +498,13 @@ def simulate_plant(
     v0: float = 0.0,
     sensor_on_motor: bool = True,
     substeps: int | None = None,
+    linear_input: bool = False,
 ) -> PlantRun:
     """Simulate one run: open loop from ``force_cmd`` (shape (n,), joint side) or closed loop
     from ``reference`` (shape (n,), joint side) with ``excitation`` (added to the controller
-    output, logged input units) through ``loop``. Starts at q0 with speed v0 (both bodies)."""
+    output, logged input units) through ``loop``. Starts at q0 with speed v0 (both bodies).
+    ``linear_input`` (open loop only): ``force_cmd`` interpolated between samples instead of
+    held (the module docstring); a closed loop's output is held."""
     closed = loop is not None and reference is not None
     if closed and reference is not None:
         n = reference.size
@@ -489,5 +526,19 @@ def simulate_plant(
     out = np.empty((n, 4))
     n_sub = params.substeps(dt_s) if substeps is None else substeps
     xf = np.empty(5)
-    _kernel(cmd, ref, ext, closed, lp, dt_s, n_sub, params.pack(sensor_on_motor), x0, out, xf)
+    _kernel(
+        cmd,
+        ref,
+        ext,
+        closed,
+        lp,
+        dt_s,
+        n_sub,
+        params.pack(sensor_on_motor),
+        x0,
+        out,
+        xf,
+        linear_input,
+        math.nan,
+    )
     return PlantRun(out[:, 0].copy(), out[:, 1].copy(), out[:, 2].copy(), out[:, 3].copy())
