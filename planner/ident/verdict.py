@@ -676,9 +676,11 @@ def _metric(ls: LogSet) -> tuple[str, str]:
             f"low-passed at the IDIM band, {ls.force_unit}; each test run weighted equally",
             ls.force_unit,
         )
+    between = "interpolated linearly" if ls.linear_input else "held"
     return (
         f"RMS position error, {ls.position_unit} at the joint, of the simulation restarted from "
-        f"the measured position and speed every {HORIZON_S} s; each test run weighted equally",
+        f"the measured position and speed every {HORIZON_S} s, the input {between} between "
+        f"samples (input.hold {ls.input_hold}); each test run weighted equally",
         ls.position_unit,
     )
 
