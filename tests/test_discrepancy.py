@@ -242,12 +242,12 @@ def test_bad_input(tmp_path: Path) -> None:
                 strict=True,
                 reason=(
                     "one path: planner discrepancy and diagnose_dataset both answer unexplained "
-                    "here (test gap 1.8x the floor, bound 1.5x). Measured cause: the logged "
-                    "voltage is a continuous signal sampled (a chirp, steps off the sample "
-                    "grid), the kernel holds each sample; a synthetic rig driven by the "
-                    "interpolated input scores 1.23e-4 rad against the real 1.30e-4 (held: "
-                    "7.4e-5). Not fixed: it needs an input-hold field and the kernel's "
-                    "intersample input (reports/verdict4.md)"
+                    "here (test gap 1.77x the floor, bound 1.5x). The set mixes a continuous "
+                    "chirp (8.4e-5 rad interpolated, 1.6e-4 held) with step programs switched "
+                    "on the sample grid and held (ten of 13 runs, two of the three test runs: "
+                    "worse interpolated) and steps off the grid; input_hold: linear scores "
+                    "2.11x, zoh 1.77x. One reconstruction per data set cannot fit both "
+                    "(reports/hold5.md, reports/verdict4.md)"
                 ),
             ),
         ),

@@ -253,15 +253,14 @@ def test_bad_hold_names_the_file_and_field(continuous_sets: dict[str, Path]) -> 
     assert "Traceback" not in result.output
 
 
-def test_old_format_defaults_to_linear_and_says_so(tmp_path: Path) -> None:
+def test_old_format_hold_key(tmp_path: Path) -> None:
     made = make_example_dataset(tmp_path / "ex", seed=3, step_run_s=0.5, long_run_s=1.0)
-    # the project's own simulator holds each voltage sample, and its sets say so
-    assert load_logset(made.path).input_hold == "zoh"
+    assert load_logset(made.path).input_hold == "zoh"  # the default (the format's held steps)
     manifest = made.path / "dataset.yaml"
     doc = yaml.safe_load(manifest.read_text())
-    del doc["input_hold"]
+    doc["input_hold"] = "linear"
     manifest.write_text(yaml.safe_dump(doc, sort_keys=False), "utf-8")
-    assert load_logset(made.path).input_hold == "linear"  # a measured supply voltage
+    assert load_logset(made.path).input_hold == "linear"
     doc["input_hold"] = "foh"
     manifest.write_text(yaml.safe_dump(doc, sort_keys=False), "utf-8")
     result = CliRunner().invoke(app, ["identify", str(made.path)])

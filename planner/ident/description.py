@@ -759,7 +759,7 @@ def logset_of_dataset(ds: JointDataset) -> LogSet:
     """An old-format data set (:class:`planner.ident.logs.JointDataset`) as a description: an
     armature-voltage input, the motor encoder, joint-side SI (the motor angle divided by the
     transmission), every run's role ``auto``; the input's reconstruction between samples is the
-    data set's ``input_hold`` (default ``linear``: :class:`planner.ident.logs.JointDataset`)."""
+    data set's ``input_hold`` (default ``zoh``: :class:`planner.ident.logs.JointDataset`)."""
     n = ds.motor_rad_per_joint_unit or 1.0
     m = ds.motor
     runs = tuple(

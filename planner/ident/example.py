@@ -219,7 +219,6 @@ def make_example_dataset(
         },
         "encoder_counts_per_motor_rev": int(params.encoder_counts_per_rev),
         "sample_period_s": dt_s,
-        "input_hold": "zoh",  # planner.sim.joint holds each voltage sample
         "runs": list(progs),
     }
     (out / "dataset.yaml").write_text(yaml.safe_dump(manifest, sort_keys=False), encoding="utf-8")
@@ -597,7 +596,6 @@ def write_case(case: RandomCase, out_dir: str | Path) -> ExampleDataset:
         "transmission": transmission,
         "encoder_counts_per_motor_rev": int(p.encoder_counts_per_rev),
         "sample_period_s": dt,
-        "input_hold": "zoh",  # planner.sim.joint holds each voltage sample
         "runs": written,
     }
     (out / "dataset.yaml").write_text(yaml.safe_dump(manifest, sort_keys=False), encoding="utf-8")

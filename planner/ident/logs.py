@@ -4,14 +4,16 @@ Format (see ``shared/datasets/joint_logs/README.md``)::
 
     dataset.yaml   joint, motor {Km_Nm_per_A, Kb_V_s_per_rad, Ra_ohm, J_rotor_kg_m2?},
                    transmission {kind, ratio | lead_m_per_rev}?, encoder_counts_per_motor_rev,
-                   sample_period_s?, input_hold?: linear | zoh, runs: [file.csv, ...]
+                   sample_period_s?, input_hold?: zoh | linear, runs: [file.csv, ...]
     <run>.csv      time_s, voltage_V, motor_angle_rad   (one row per sample, uniform period)
 
-``input_hold`` says how the voltage is reconstructed between samples. The format's voltage is a
-measurement of what a DC supply applied (the data sets' README: "the armature voltage applied by
-a DC supply (with a little measurement noise)"), a sampled continuous signal, so the default is
-``linear`` (interpolated between samples); ``zoh`` (held over each sample) is for a voltage
-that a digital drive held, as the project's own simulator does (:mod:`planner.ident.example`).
+``input_hold`` says how the voltage is reconstructed between samples: ``zoh`` (the default: held
+over each sample) or ``linear`` (interpolated: a sampled continuous signal). The format's README
+calls the column a measurement of a DC supply's output, but its step programs switch on the
+sample grid and are held, and they are most of its runs: on the shared ``forearm_example`` set
+``linear`` scores its test runs 2.11× the noise floor against 1.77× held (its chirp alone
+fits better interpolated: reports/hold5.md), so the default stays ``zoh`` and a data set whose
+voltage is a smooth measured signal says ``input_hold: linear``.
 
 Everything that makes a data set unusable raises :class:`planner.errors.DatasetError` naming the
 file and what is wrong (exit code 2 in the CLI).
@@ -35,7 +37,7 @@ __all__ = ["COLUMNS", "HOLDS", "JointDataset", "MotorConstants", "Run", "read_da
 FloatArray = NDArray[np.float64]
 
 COLUMNS = ("time_s", "voltage_V", "motor_angle_rad")
-HOLDS = ("linear", "zoh")
+HOLDS = ("zoh", "linear")
 _MIN_SAMPLES = 20
 
 
@@ -92,8 +94,8 @@ class JointDataset:
         encoder_counts_per_rev: encoder counts per motor revolution.
         sample_period_s: sample period, s.
         runs: the runs in the order ``dataset.yaml`` lists them.
-        input_hold: the voltage between samples: ``linear`` (interpolated: a measured supply
-            voltage, the default) or ``zoh`` (held: a drive's command).
+        input_hold: the voltage between samples: ``zoh`` (held, the default) or ``linear``
+            (interpolated: a sampled continuous signal).
     """
 
     path: Path
@@ -105,7 +107,7 @@ class JointDataset:
     encoder_counts_per_rev: float
     sample_period_s: float
     runs: tuple[Run, ...]
-    input_hold: Literal["linear", "zoh"] = "linear"
+    input_hold: Literal["zoh", "linear"] = "zoh"
 
     @property
     def angle_quantum_rad(self) -> float:
@@ -282,12 +284,12 @@ def read_dataset(folder: str | Path) -> JointDataset:
         raise DatasetError(file, "'runs' must be a list of CSV file names")
     if len(set(runs_list)) != len(runs_list):
         raise DatasetError(file, "'runs' lists a file twice")
-    hold = data.get("input_hold", "linear")
+    hold = data.get("input_hold", "zoh")
     if hold not in HOLDS:
         raise DatasetError(
             file,
             f"input_hold {hold!r} is unknown",
-            "use linear (a measured voltage, interpolated between samples) or zoh (a held command)",
+            "use zoh (a held voltage, the default) or linear (a sampled continuous signal)",
         )
     quantum = 2.0 * math.pi / counts
     runs = tuple(_read_run(path / name, quantum) for name in runs_list)
@@ -312,5 +314,5 @@ def read_dataset(folder: str | Path) -> JointDataset:
         encoder_counts_per_rev=counts,
         sample_period_s=dt,
         runs=runs,
-        input_hold="zoh" if hold == "zoh" else "linear",
+        input_hold="linear" if hold == "linear" else "zoh",
     )
