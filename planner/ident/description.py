@@ -196,6 +196,8 @@ class RunSpec(_Strict):
     file's column or MAT variable name. ``units`` maps a role to its unit (default SI); a
     position in ``counts`` needs ``counts_per_unit`` (counts per m or per rad at the side given).
     ``role`` assigns the run to the fit, selection or test set (``auto``: by content).
+    ``hold`` overrides ``input.hold`` for this run (a log that mixes programs clocked on the
+    sample grid, held, with a continuous signal sampled, interpolated).
     """
 
     file: str = Field(min_length=1)
@@ -205,6 +207,7 @@ class RunSpec(_Strict):
     counts_per_unit: float | None = Field(default=None, gt=0)
     role: Literal["auto", "fit", "select", "test"] = "auto"
     name: str | None = None
+    hold: InputHold | None = None
 
     @model_validator(mode="after")
     def _roles(self) -> RunSpec:
@@ -268,6 +271,8 @@ class LogRun:
         torque_meas: measured force/torque on the joint side, or None.
         role: ``auto``, ``fit``, ``select`` or ``test``.
         extra: the columns that were not mapped (kept, not used).
+        hold: this run's input between samples (``zoh``, ``linear``), or None: the set's
+            (:attr:`LogSet.input_hold`).
     """
 
     name: str
@@ -282,6 +287,7 @@ class LogRun:
     torque_meas: FloatArray | None
     role: str
     extra: dict[str, FloatArray] = field(default_factory=dict)
+    hold: InputHold | None = None
 
     @property
     def dt_s(self) -> float:
@@ -312,6 +318,7 @@ class LogRun:
             torque_meas=cut(self.torque_meas),
             role=role,
             extra={k: v[a:b] for k, v in self.extra.items()},
+            hold=self.hold,
         )
 
 
@@ -361,6 +368,10 @@ class LogSet:
     def linear_input(self) -> bool:
         """Whether the open-loop input is interpolated between samples (``input_hold``)."""
         return self.input_hold == "linear"
+
+    def linear_for(self, run: LogRun) -> bool:
+        """Whether ``run``'s open-loop input is interpolated (its own ``hold``, else the set's)."""
+        return (run.hold or self.input_hold) == "linear"
 
     @property
     def closed_loop(self) -> bool:
@@ -707,6 +718,7 @@ def _from_description(desc: DatasetDescription, path: Path) -> LogSet:
                 torque_meas=tq,
                 role=spec.role,
                 extra=extra,
+                hold=spec.hold,
             )
         )
     if len(sides) > 1:

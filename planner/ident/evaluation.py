@@ -203,7 +203,7 @@ class _Evaluator:
             pr.q0s,
             pr.v0s,
             sensor_on_motor=self.sensor_on_motor,
-            linear_input=self.ls.linear_input,
+            linear_input=self.ls.linear_for(run),
         )
 
     def errors(self, p: PlantParams, preps: tuple[_Prepared, ...]) -> list[FloatArray]:

@@ -139,7 +139,7 @@ def _synthetic(
         v0=float(pr.v0s[0]),
         sensor_on_motor=ev.sensor_on_motor,
         substeps=rig_substeps * model.substeps(run.dt_s),
-        linear_input=ls.linear_input,  # the input between samples as the evaluator has it
+        linear_input=ls.linear_for(run),  # the input between samples as the evaluator has it
     )
     off = rng.uniform(0.0, q)
     noisy_u = run.input_raw + rng.normal(0.0, sigma_u, run.n) if sigma_u > 0 else run.input_raw

@@ -676,7 +676,12 @@ def _metric(ls: LogSet) -> tuple[str, str]:
             f"low-passed at the IDIM band, {ls.force_unit}; each test run weighted equally",
             ls.force_unit,
         )
-    between = "interpolated linearly" if ls.linear_input else "held"
+    holds = {r.hold or ls.input_hold for r in ls.runs}
+    between = (
+        "held or interpolated as each run's hold says"
+        if len(holds) > 1
+        else ("interpolated linearly" if holds == {"linear"} else "held")
+    )
     return (
         f"RMS position error, {ls.position_unit} at the joint, of the simulation restarted from "
         f"the measured position and speed every {HORIZON_S} s, the input {between} between "
