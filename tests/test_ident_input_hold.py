@@ -266,3 +266,15 @@ def test_old_format_hold_key(tmp_path: Path) -> None:
     result = CliRunner().invoke(app, ["identify", str(made.path)])
     assert result.exit_code == 2
     assert "dataset.yaml" in result.output and "input_hold" in result.output
+
+
+def test_a_run_may_override_the_sets_hold(continuous_sets: dict[str, Path]) -> None:
+    doc = yaml.safe_load(continuous_sets["linear"].read_text())
+    doc["input"]["hold"] = "zoh"
+    doc["runs"][0]["hold"] = "linear"
+    path = continuous_sets["linear"].with_name("mixed.yaml")
+    path.write_text(yaml.safe_dump(doc), "utf-8")
+    ls = load_logset(path)
+    assert ls.input_hold == "zoh"
+    assert [ls.linear_for(r) for r in ls.runs] == [True] + [False] * (len(ls.runs) - 1)
+    assert ls.runs[0].segment(0, 100, "part", "fit").hold == "linear"
