@@ -278,3 +278,24 @@ def test_a_run_may_override_the_sets_hold(continuous_sets: dict[str, Path]) -> N
     assert ls.input_hold == "zoh"
     assert [ls.linear_for(r) for r in ls.runs] == [True] + [False] * (len(ls.runs) - 1)
     assert ls.runs[0].segment(0, 100, "part", "fit").hold == "linear"
+
+
+def test_shared_forearm_described_run_by_run_gives_none() -> None:
+    # the shared complete-model set mixes step programs switched on the sample grid (held)
+    # with a chirp, a triangle and steps between samples (interpolated); described so
+    # (missions/joint_logs/forearm_example_holds.yaml) the complete model is at its floor.
+    # Its old-format folder, one hold for all runs, stays unexplained (tests/test_discrepancy.py)
+    shared = Path(__file__).resolve().parents[2] / "shared" / "datasets" / "joint_logs"
+    if not (shared / "forearm_example" / "dataset.yaml").is_file():
+        pytest.skip("shared/datasets/joint_logs is not beside the checkout")
+    desc = Path(__file__).resolve().parents[1] / "missions" / "joint_logs"
+    doc = _discrepancy_at(desc / "forearm_example_holds.yaml")
+    assert doc["verdict"] == "none", (doc["gap_before"], doc["noise_floor_bound"])
+    assert "each run's hold" in doc["gap_metric"]
+
+
+def _discrepancy_at(path: Path) -> dict[str, Any]:
+    result = CliRunner().invoke(app, ["discrepancy", str(path), "--json", "-"])
+    assert result.exit_code == 0, result.output
+    out: dict[str, Any] = json.loads(result.stdout[result.stdout.index("{") :])
+    return out

@@ -678,7 +678,7 @@ def _metric(ls: LogSet) -> tuple[str, str]:
         )
     holds = {r.hold or ls.input_hold for r in ls.runs}
     between = (
-        "held or interpolated as each run's hold says"
+        "held or interpolated (each run's hold)"
         if len(holds) > 1
         else ("interpolated linearly" if holds == {"linear"} else "held")
     )
