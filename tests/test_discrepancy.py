@@ -246,8 +246,9 @@ def test_bad_input(tmp_path: Path) -> None:
                     "chirp (8.4e-5 rad interpolated, 1.6e-4 held) with step programs switched "
                     "on the sample grid and held (ten of 13 runs, two of the three test runs: "
                     "worse interpolated) and steps off the grid; input_hold: linear scores "
-                    "2.11x, zoh 1.77x. One reconstruction per data set cannot fit both "
-                    "(reports/hold5.md, reports/verdict4.md)"
+                    "2.11x, zoh 1.77x. One reconstruction per data set cannot fit both; "
+                    "described run by run (missions/joint_logs/forearm_example_holds.yaml, "
+                    "tests/test_ident_input_hold.py) it is none (reports/hold5.md)"
                 ),
             ),
         ),
