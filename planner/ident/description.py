@@ -44,6 +44,7 @@ __all__ = [
     "SCHEMA_PATH",
     "ControllerSpec",
     "DatasetDescription",
+    "InputHold",
     "InputSpec",
     "JointSpec",
     "LogRun",
@@ -60,6 +61,8 @@ FloatArray = NDArray[np.float64]
 SCHEMA_PATH = Path(__file__).with_name("dataset.schema.json")
 _MIN_SAMPLES = 20
 ROLES = ("time", "input", "position", "reference", "pulses", "current", "torque")
+InputHold = Literal["zoh", "linear"]
+"""How the open-loop plant input is reconstructed between samples (:class:`InputSpec`)."""
 
 
 class _Strict(BaseModel):
@@ -124,9 +127,15 @@ class InputSpec(_Strict):
       torque; ``drive_side`` says whether that is at the motor (through the transmission) or
       on the joint. Default: the joint for a force, the motor for a torque on a geared joint.
     - ``saturation``: the drive's limit in logged units (commands beyond it are clipped).
+    - ``hold``: how the plant input is reconstructed between samples in open loop. ``zoh``
+      (default): held over each sample period — a command from a DAC or a digital drive, which
+      holds each value until the next. ``linear``: interpolated linearly between samples — a
+      sampled measurement of a continuous signal (a supply's voltage, a measured current).
+      A closed loop's input is the controller's held output either way.
     """
 
     kind: Literal["voltage", "current", "torque", "force"]
+    hold: InputHold = "zoh"
     drive_gain: float | None = Field(default=None, gt=0)
     drive_gain_unit: str | None = None
     drive_side: Literal["motor", "joint"] | None = None
@@ -187,6 +196,8 @@ class RunSpec(_Strict):
     file's column or MAT variable name. ``units`` maps a role to its unit (default SI); a
     position in ``counts`` needs ``counts_per_unit`` (counts per m or per rad at the side given).
     ``role`` assigns the run to the fit, selection or test set (``auto``: by content).
+    ``hold`` overrides ``input.hold`` for this run (a log that mixes programs clocked on the
+    sample grid, held, with a continuous signal sampled, interpolated).
     """
 
     file: str = Field(min_length=1)
@@ -196,6 +207,7 @@ class RunSpec(_Strict):
     counts_per_unit: float | None = Field(default=None, gt=0)
     role: Literal["auto", "fit", "select", "test"] = "auto"
     name: str | None = None
+    hold: InputHold | None = None
 
     @model_validator(mode="after")
     def _roles(self) -> RunSpec:
@@ -259,6 +271,8 @@ class LogRun:
         torque_meas: measured force/torque on the joint side, or None.
         role: ``auto``, ``fit``, ``select`` or ``test``.
         extra: the columns that were not mapped (kept, not used).
+        hold: this run's input between samples (``zoh``, ``linear``), or None: the set's
+            (:attr:`LogSet.input_hold`).
     """
 
     name: str
@@ -273,6 +287,7 @@ class LogRun:
     torque_meas: FloatArray | None
     role: str
     extra: dict[str, FloatArray] = field(default_factory=dict)
+    hold: InputHold | None = None
 
     @property
     def dt_s(self) -> float:
@@ -303,6 +318,7 @@ class LogRun:
             torque_meas=cut(self.torque_meas),
             role=role,
             extra={k: v[a:b] for k, v in self.extra.items()},
+            hold=self.hold,
         )
 
 
@@ -326,6 +342,8 @@ class LogSet:
         nominal_model: the description's nominal joint model (joint-side SI names), or None.
         runs: the runs.
         legacy: read from the older dataset.yaml format.
+        input_hold: the open-loop input between samples, ``zoh`` (held) or ``linear``
+            (interpolated): :class:`InputSpec` ``hold``.
     """
 
     path: Path
@@ -344,6 +362,16 @@ class LogSet:
     runs: tuple[LogRun, ...]
     motor: MotorSpec | None = None
     legacy: bool = False
+    input_hold: InputHold = "zoh"
+
+    @property
+    def linear_input(self) -> bool:
+        """Whether the open-loop input is interpolated between samples (``input_hold``)."""
+        return self.input_hold == "linear"
+
+    def linear_for(self, run: LogRun) -> bool:
+        """Whether ``run``'s open-loop input is interpolated (its own ``hold``, else the set's)."""
+        return (run.hold or self.input_hold) == "linear"
 
     @property
     def closed_loop(self) -> bool:
@@ -690,6 +718,7 @@ def _from_description(desc: DatasetDescription, path: Path) -> LogSet:
                 torque_meas=tq,
                 role=spec.role,
                 extra=extra,
+                hold=spec.hold,
             )
         )
     if len(sides) > 1:
@@ -715,6 +744,7 @@ def _from_description(desc: DatasetDescription, path: Path) -> LogSet:
         nominal_model=desc.nominal_model,
         runs=tuple(runs),
         motor=desc.input.motor,
+        input_hold=desc.input.hold,
     )
 
 
@@ -740,7 +770,8 @@ def _legacy(folder: Path) -> LogSet:
 def logset_of_dataset(ds: JointDataset) -> LogSet:
     """An old-format data set (:class:`planner.ident.logs.JointDataset`) as a description: an
     armature-voltage input, the motor encoder, joint-side SI (the motor angle divided by the
-    transmission), every run's role ``auto``."""
+    transmission), every run's role ``auto``; the input's reconstruction between samples is the
+    data set's ``input_hold`` (default ``zoh``: :class:`planner.ident.logs.JointDataset`)."""
     n = ds.motor_rad_per_joint_unit or 1.0
     m = ds.motor
     runs = tuple(
@@ -781,4 +812,5 @@ def logset_of_dataset(ds: JointDataset) -> LogSet:
             J_rotor_kg_m2=m.J_rotor_kg_m2,
         ),
         legacy=True,
+        input_hold=ds.input_hold,
     )
