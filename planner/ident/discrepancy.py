@@ -25,7 +25,6 @@ from planner.errors import InputError
 from planner.ident.bridge import as_discrepancy_result, joint_params_of
 from planner.ident.description import logset_of_dataset
 from planner.ident.discrepancy_result import CandidateResult, DiscrepancyResult, RegimeStat
-from planner.ident.effects import CANDIDATES
 from planner.ident.logs import JointDataset, Run
 from planner.ident.verdict import diagnose_logset
 from planner.sim.joint import JointParams, run_kernel_windows
@@ -60,7 +59,7 @@ EFFECT_OF_CANDIDATE = {
     "gravity": "gravity",
     "joint_compliance": "compliance",
 }
-"""Each old-format effect name (:data:`planner.ident.effects.CANDIDATES`, the arm model's
+"""Each old-format effect name (:data:`planner.ident.effects.EFFECT_NAMES`, the arm model's
 ``effects`` keys) → the workflow's candidate (:data:`planner.ident.models.EFFECTS`) that fits it
 (a drive lag on a voltage drive is the armature's L/Ra pole)."""
 _CANDIDATE_OF_EFFECT = {v: k for k, v in EFFECT_OF_CANDIDATE.items()}
@@ -203,7 +202,7 @@ def diagnose_dataset(
         DatasetError: the runs cannot be split, or none of the fit runs moves.
         InputError: an unknown candidate name.
     """
-    names = tuple(CANDIDATES) if candidates is None else candidates
+    names = tuple(EFFECT_OF_CANDIDATE) if candidates is None else candidates
     for name in names:
         if name not in EFFECT_OF_CANDIDATE:
             raise InputError(f"unknown candidate {name!r}", f"known: {sorted(EFFECT_OF_CANDIDATE)}")
