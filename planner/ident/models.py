@@ -16,6 +16,7 @@ transmission; for revolute joints also a load periodic in the joint angle (a til
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -35,6 +36,7 @@ __all__ = [
     "Scales",
     "model_document",
     "read_model_file",
+    "ringing_screen",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -69,6 +71,12 @@ class Scales:
             that clips below its command shows it as a ceiling there.
         mass_start: the mass the scales were made with (``mass`` is the model's own while it is
             fitted), or None.
+        back_emf_damping: the drive's back-EMF damping at the joint (n²·Km·Kb/Ra, 0 for a force
+            drive): it acts on the motor body, so it shapes the two-body resonance.
+        ringing: (frequency Hz, damping ratio) of the oscillations seen in the measured position
+            after the input's steps (:func:`ringing_screen`), strongest first: the observed
+            pole pair of a compliant joint, from which the compliance starts solve for the
+            spring and damper.
     """
 
     force: float
@@ -88,6 +96,8 @@ class Scales:
     ripple: tuple[tuple[float, float, float], ...] = ()
     applied_peak: float | None = None
     mass_start: float | None = None
+    back_emf_damping: float = 0.0
+    ringing: tuple[tuple[float, float], ...] = ()
 
 
 IdimTerms = Callable[
@@ -166,18 +176,158 @@ def _compliance_si(z: FloatArray, s: Scales) -> dict[str, float]:
 
 
 def _compliance_starts(s: Scales) -> list[FloatArray]:
+    ringing = _compliance_ringing_starts(s)
     top = 0.3 * s.sample_hz
     # resonances from 1.5 Hz up, about ×1.6 apart, and at multiples of the loop's (or the
     # mechanics') own frequency: the cost is narrow around the true one
     freqs = [f for f in (s.f_dyn_hz * k for k in (1.5, 3.0, 6.0)) if f < top]
     freqs += [f for f in (1.5 * 1.6**k for k in range(12)) if f < top]
-    return [
+    return ringing + [
         np.array([math.log(f), math.log(zeta), fr, share])
         for f in sorted(set(freqs))
         for zeta in (0.04, 0.2)
         for fr in _frac_starts(s)
         for share in (0.0, 0.9)
     ]
+
+
+def _spring_of_pole(
+    f_hz: float, zeta: float, jm: float, jl: float, bm: float, bl: float
+) -> tuple[float, float] | None:
+    """The spring k and damper c joining two bodies (inertias jm, jl; viscous damping to the
+    ground bm on the motor, with the back-EMF, and bl on the load) whose oscillating pole pair
+    is s = ω(−ζ ± i√(1−ζ²)), ω = 2π·f_hz; None when no k > 0 gives it.
+
+    The two-body characteristic polynomial, without its free-motion root s = 0, is
+    jm·jl·s³ + (jm·bl + jl·bm + c·(jm+jl))·s² + (k·(jm+jl) + bm·bl + c·(bm+bl))·s + k·(bm+bl),
+    linear in (c, k): one complex root gives two real equations. A motor held by a strong
+    back-EMF makes the observed pole the load swinging on the spring, far from the undamped
+    two-body resonance √(k/j_r) that the compliance's parameters name.
+    """
+    w = 2.0 * math.pi * f_hz
+    z = min(max(zeta, 0.0), 0.99)
+    sp = complex(-z * w, w * math.sqrt(1.0 - z * z))
+    j = jm + jl
+    b = bm + bl
+    a_c = j * sp * sp + b * sp
+    a_k = j * sp + b
+    rhs = -(jm * jl * sp**3 + (jm * bl + jl * bm) * sp * sp + bm * bl * sp)
+    mat = np.array([[a_c.real, a_k.real], [a_c.imag, a_k.imag]])
+    if abs(np.linalg.det(mat)) < 1e-300:
+        return None
+    c, k = np.linalg.solve(mat, np.array([rhs.real, rhs.imag]))
+    if not (math.isfinite(k) and k > 0.0):
+        return None
+    return float(k), float(max(c, 0.0))
+
+
+def _compliance_ringing_starts(s: Scales) -> list[FloatArray]:
+    """Compliance starts solved from the observed ringing (:data:`Scales.ringing`): for each
+    motor share and friction share, the spring and damper whose two-body pole is the one seen."""
+    out = []
+    lo = math.log(0.003)
+    fv = max(s.viscous - s.back_emf_damping, 0.0)
+    for f_obs, zeta_obs in s.ringing:
+        for fr in _frac_starts(s):
+            frac = _fraction(fr, s)
+            jm, jl = frac * s.mass, (1.0 - frac) * s.mass
+            jr = jm * jl / s.mass
+            # the Coulomb shares do not move the linear pole (only the viscous ones, little):
+            # the backlash's grid of shares
+            for share in (0.1, 0.5, 0.9):
+                found = _spring_of_pole(
+                    f_obs, zeta_obs, jm, jl, s.back_emf_damping + (1.0 - share) * fv, share * fv
+                )
+                if found is None:
+                    continue
+                k, c = found
+                w = math.sqrt(k / jr)
+                zeta = max(c / (2.0 * jr * w), math.exp(lo))
+                out.append(np.array([math.log(w / (2.0 * math.pi)), math.log(zeta), fr, share]))
+    return out
+
+
+def ringing_screen(
+    runs: list[tuple[FloatArray, FloatArray]],
+    dt_s: float,
+    rigid_time_constant_s: float,
+) -> tuple[tuple[float, float], ...]:
+    """Oscillations in the measured position after the input's steps (open loop).
+
+    After a step of the drive input a rigid joint's position is smooth: a ramp and the first-
+    order settling of its speed (``rigid_time_constant_s`` = M/damping) and the slow trends a
+    quadratic holds. A compliant one rings besides: a damped sine. Each window from a step to
+    the next (at most 1 s) is fitted by least squares with the smooth part alone and with a
+    damped sine e^{−ζωt}·(a·sin ω_d t + b·cos ω_d t) added, on a grid of frequencies (1.6 per
+    period of the window to a quarter of the sample rate) and damping ratios; the pairs that
+    remove the most squared error, summed over the windows, are returned, strongest first (at
+    most two, ×1.35 apart in frequency).
+
+    Args:
+        runs: (position, drive force) per run, shape (n,) each, joint-side SI, sampled at dt_s.
+        dt_s: sample period, s.
+        rigid_time_constant_s: the rigid model's speed time constant, s (≤ 0: not used).
+
+    Returns:
+        (frequency Hz, damping ratio) pairs; empty when no run has a step.
+    """
+    fs = 1.0 / dt_s
+    windows: list[tuple[FloatArray, FloatArray]] = []
+    longest = 0.0
+    for q, u in runs:
+        if q.size < 20:
+            continue
+        du = np.abs(np.diff(u))
+        span = float(np.ptp(u))
+        if span <= 0.0:
+            continue
+        # a step: one sample's change of a fifth of the run's range (a sweep or ramp moves
+        # far less per sample; input noise far less again)
+        steps = np.flatnonzero(du > 0.2 * span) + 1
+        edges = np.append(steps, q.size)
+        for a0, b0 in itertools.pairwise(edges):
+            a, b = int(a0), min(int(b0), int(a0) + round(1.0 * fs))
+            if b - a < round(0.1 * fs):
+                continue
+            t = np.arange(b - a) * dt_s
+            windows.append((t, q[a:b] - q[a]))
+            longest = max(longest, float(t[-1]))
+    if not windows:
+        return ()
+    f_lo = max(1.6 / longest, 0.5)
+    f_hi = 0.25 * fs
+    if f_hi <= f_lo:
+        return ()
+    freqs = np.exp(np.linspace(math.log(f_lo), math.log(f_hi), 48))
+    zetas = (0.03, 0.06, 0.12, 0.25, 0.4, 0.6, 0.8)
+    gain = np.zeros((freqs.size, len(zetas)))
+    for t, y in windows:
+        smooth = [np.ones_like(t), t, t * t]
+        if rigid_time_constant_s > 0.0:
+            smooth.append(np.exp(-t / rigid_time_constant_s))
+        base = np.column_stack(smooth)
+        r0 = y - base @ np.linalg.lstsq(base, y, rcond=None)[0]
+        sse0 = float(r0 @ r0)
+        for i, f in enumerate(freqs):
+            w = 2.0 * math.pi * f
+            for j, zeta in enumerate(zetas):
+                env = np.exp(-zeta * w * t)
+                wd = w * math.sqrt(1.0 - zeta * zeta)
+                x = np.column_stack([base, env * np.sin(wd * t), env * np.cos(wd * t)])
+                r = y - x @ np.linalg.lstsq(x, y, rcond=None)[0]
+                gain[i, j] += sse0 - float(r @ r)
+    out: list[tuple[float, float]] = []
+    order = np.argsort(gain, axis=None)[::-1]
+    for flat in order:
+        i, j = np.unravel_index(int(flat), gain.shape)
+        if gain[i, j] <= 0.0:
+            break
+        f = float(freqs[i])
+        if all(abs(math.log(f / g)) > math.log(1.35) for g, _ in out):
+            out.append((f, float(zetas[j])))
+        if len(out) == 2:
+            break
+    return tuple(out)
 
 
 def _backlash_si(z: FloatArray, s: Scales) -> dict[str, float]:

@@ -62,7 +62,13 @@ from planner.ident.evaluation import (
     _Space,
 )
 from planner.ident.idim import IdimResult, derivatives, idim
-from planner.ident.models import EFFECTS, Scales, model_document, params_from_mapping
+from planner.ident.models import (
+    EFFECTS,
+    Scales,
+    model_document,
+    params_from_mapping,
+    ringing_screen,
+)
 from planner.ident.noise_floor import (
     FLOOR_LEVEL,
     FLOOR_MARGIN,
@@ -732,7 +738,17 @@ def diagnose_logset(
         motor_rev=2.0 * math.pi / ls.motor_rad_per_joint_unit,
         ripple=_ripple_screen(ls, fit, asym),
         applied_peak=_applied_peak(ls, fit, nom_idim),
+        back_emf_damping=ls.back_emf_damping,
     )
+    if not ls.closed_loop:
+        # the oscillation after the input's steps: the compliance's starts solve for the spring
+        # and damper that ring so (comp5)
+        sc = dataclasses.replace(
+            sc,
+            ringing=ringing_screen(
+                [(r.position, r.force) for r in fit], fit[0].dt_s, sc.mass / max(sc.viscous, 1e-12)
+            ),
+        )
     space = _Space(start, sc, bound)
     z_start = space.z_of(start)
     z_ref = _fit(ev, space, z_start, p_fit, 2 * max_nfev)
@@ -797,7 +813,9 @@ def diagnose_logset(
                 r = ev.residual(sp_e.params(z), p_fit)
                 scored.append((float(r @ r), z))
         on_nominal = []
-        for z_e in eff.starts(sc):
+        # the effect's starts see the mass of the nominal they join, as the fit does (comp5:
+        # the compliance's starts from the ringing split it into two bodies)
+        for z_e in eff.starts(dataclasses.replace(sc, mass=nominal.mass)):
             z = sp_e.clip(np.concatenate([z_nom, z_e]))
             r = ev.residual(sp_e.params(z), p_fit)
             on_nominal.append((float(r @ r), z))
