@@ -124,6 +124,9 @@ class Effect:
         scale_index: the index in z of the effect's scale (a log: a resonance, a gap) when its
             cost has several valleys along it: the fitter then refits a start at another scale
             beside the best one.
+        measured_starts: scales → starts measured from the data (the compliance's, solved from
+            the ringing after the input's steps); the best of them is always refitted beside the
+            best starts of the grid.
     """
 
     name: str
@@ -135,6 +138,7 @@ class Effect:
     applies: Callable[[Scales], bool] = lambda s: True
     idim_terms: IdimTerms | None = None
     scale_index: int | None = None
+    measured_starts: Callable[[Scales], list[FloatArray]] | None = None
 
     def n_params(self, s: Scales) -> int:
         """Parameters the effect adds."""
@@ -176,13 +180,12 @@ def _compliance_si(z: FloatArray, s: Scales) -> dict[str, float]:
 
 
 def _compliance_starts(s: Scales) -> list[FloatArray]:
-    ringing = _compliance_ringing_starts(s)
     top = 0.3 * s.sample_hz
     # resonances from 1.5 Hz up, about ×1.6 apart, and at multiples of the loop's (or the
     # mechanics') own frequency: the cost is narrow around the true one
     freqs = [f for f in (s.f_dyn_hz * k for k in (1.5, 3.0, 6.0)) if f < top]
     freqs += [f for f in (1.5 * 1.6**k for k in range(12)) if f < top]
-    return ringing + [
+    return [
         np.array([math.log(f), math.log(zeta), fr, share])
         for f in sorted(set(freqs))
         for zeta in (0.04, 0.2)
@@ -498,6 +501,7 @@ EFFECTS: dict[str, Effect] = {
         _compliance_starts,
         "a flexible transmission: motor and load joined by a spring-damper (screw, belt, gear)",
         scale_index=0,
+        measured_starts=_compliance_ringing_starts,
     ),
     "position_ripple": Effect(
         "position_ripple",

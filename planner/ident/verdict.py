@@ -815,10 +815,18 @@ def diagnose_logset(
         on_nominal = []
         # the effect's starts see the mass of the nominal they join, as the fit does (comp5:
         # the compliance's starts from the ringing split it into two bodies)
-        for z_e in eff.starts(dataclasses.replace(sc, mass=nominal.mass)):
+        here = dataclasses.replace(sc, mass=nominal.mass)
+        for z_e in eff.starts(here):
             z = sp_e.clip(np.concatenate([z_nom, z_e]))
             r = ev.residual(sp_e.params(z), p_fit)
             on_nominal.append((float(r @ r), z))
+        measured: list[tuple[float, FloatArray]] = []
+        for z_e in eff.measured_starts(here) if eff.measured_starts is not None else []:
+            z = sp_e.clip(np.concatenate([z_nom, z_e]))
+            r = ev.residual(sp_e.params(z), p_fit)
+            measured.append((float(r @ r), z))
+        measured.sort(key=lambda t: t[0])
+        on_nominal += measured
         on_nominal.sort(key=lambda t: t[0])
         scored += on_nominal
         # the best few effect starts again on the IDIM nominal (each start costs a simulation)
@@ -837,6 +845,10 @@ def diagnose_logset(
             other = [t for t in scored if abs(t[1][k0] - tries[0][1][k0]) > _SCALE_APART]
             if other:
                 tries = [tries[0], other[0]]
+        if measured and all(t is not measured[0] for t in tries):
+            # the best start measured from the data (the ringing's pole) is refitted too: a
+            # lightly damped resonance's cost is narrow, a start a little off ranks low (comp5)
+            tries = [*tries, measured[0]]
         # the fit kept is the one the select runs prefer: in-sample, the fit with more room
         # to bend (a dead zone and a refitted nominal part) always looks better
         z_fit = min(
