@@ -292,8 +292,8 @@ def ringing_screen(
             a, b = int(a0), min(int(b0), int(a0) + round(1.0 * fs))
             if b - a < round(0.1 * fs):
                 continue
-            t = np.arange(b - a) * dt_s
-            windows.append((t, q[a:b] - q[a]))
+            t = np.arange(b - a, dtype=np.float64) * dt_s
+            windows.append((t, np.asarray(q[a:b] - q[a], dtype=np.float64)))
             longest = max(longest, float(t[-1]))
     if not windows:
         return ()
@@ -322,12 +322,12 @@ def ringing_screen(
     out: list[tuple[float, float]] = []
     order = np.argsort(gain, axis=None)[::-1]
     for flat in order:
-        i, j = np.unravel_index(int(flat), gain.shape)
-        if gain[i, j] <= 0.0:
+        ii, jj = np.unravel_index(int(flat), gain.shape)
+        if gain[ii, jj] <= 0.0:
             break
-        f = float(freqs[i])
+        f = float(freqs[ii])
         if all(abs(math.log(f / g)) > math.log(1.35) for g, _ in out):
-            out.append((f, float(zetas[j])))
+            out.append((f, float(zetas[int(jj)])))
         if len(out) == 2:
             break
     return tuple(out)
