@@ -62,7 +62,13 @@ from planner.ident.evaluation import (
     _Space,
 )
 from planner.ident.idim import IdimResult, derivatives, idim
-from planner.ident.models import EFFECTS, Scales, model_document, params_from_mapping
+from planner.ident.models import (
+    EFFECTS,
+    Scales,
+    model_document,
+    params_from_mapping,
+    ringing_screen,
+)
 from planner.ident.noise_floor import (
     FLOOR_LEVEL,
     FLOOR_MARGIN,
@@ -739,7 +745,17 @@ def diagnose_logset(
         motor_rev=2.0 * math.pi / ls.motor_rad_per_joint_unit,
         ripple=_ripple_screen(ls, fit, asym),
         applied_peak=_applied_peak(ls, fit, nom_idim),
+        back_emf_damping=ls.back_emf_damping,
     )
+    if not ls.closed_loop:
+        # the oscillation after the input's steps: the compliance's starts solve for the spring
+        # and damper that ring so (comp5)
+        sc = dataclasses.replace(
+            sc,
+            ringing=ringing_screen(
+                [(r.position, r.force) for r in fit], fit[0].dt_s, sc.mass / max(sc.viscous, 1e-12)
+            ),
+        )
     space = _Space(start, sc, bound)
     z_start = space.z_of(start)
     z_ref = _fit(ev, space, z_start, p_fit, 2 * max_nfev)
@@ -804,10 +820,20 @@ def diagnose_logset(
                 r = ev.residual(sp_e.params(z), p_fit)
                 scored.append((float(r @ r), z))
         on_nominal = []
-        for z_e in eff.starts(sc):
+        # the effect's starts see the mass of the nominal they join, as the fit does (comp5:
+        # the compliance's starts from the ringing split it into two bodies)
+        here = dataclasses.replace(sc, mass=nominal.mass)
+        for z_e in eff.starts(here):
             z = sp_e.clip(np.concatenate([z_nom, z_e]))
             r = ev.residual(sp_e.params(z), p_fit)
             on_nominal.append((float(r @ r), z))
+        measured: list[tuple[float, FloatArray]] = []
+        for z_e in eff.measured_starts(here) if eff.measured_starts is not None else []:
+            z = sp_e.clip(np.concatenate([z_nom, z_e]))
+            r = ev.residual(sp_e.params(z), p_fit)
+            measured.append((float(r @ r), z))
+        measured.sort(key=lambda t: t[0])
+        on_nominal += measured
         on_nominal.sort(key=lambda t: t[0])
         scored += on_nominal
         # the best few effect starts again on the IDIM nominal (each start costs a simulation)
@@ -826,6 +852,10 @@ def diagnose_logset(
             other = [t for t in scored if abs(t[1][k0] - tries[0][1][k0]) > _SCALE_APART]
             if other:
                 tries = [tries[0], other[0]]
+        if measured and all(t is not measured[0] for t in tries):
+            # the best start measured from the data (the ringing's pole) is refitted too: a
+            # lightly damped resonance's cost is narrow, a start a little off ranks low (comp5)
+            tries = [*tries, measured[0]]
         # the fit kept is the one the select runs prefer: in-sample, the fit with more room
         # to bend (a dead zone and a refitted nominal part) always looks better
         z_fit = min(
