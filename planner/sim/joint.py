@@ -50,7 +50,6 @@ __all__ = [
     "EFFECT_PARAMETERS",
     "JointParams",
     "JointResponse",
-    "linear_torque_response",
     "quantise",
     "run_kernel",
     "run_kernel_windows",
@@ -445,67 +444,6 @@ def run_kernel_windows(
         packed,
         np.ascontiguousarray(starts, dtype=np.int64),
         np.ascontiguousarray(x0s, dtype=np.float64),
-        out,
-    )
-    return out
-
-
-@njit(cache=True, nogil=True)
-def _linear_kernel(
-    torque: FloatArray,
-    moving: NDArray[np.bool_],
-    damping: FloatArray,
-    inertia: float,
-    dt: float,
-    starts: NDArray[np.int64],
-    out: FloatArray,
-) -> None:  # pragma: no cover - compiled
-    n, m = torque.shape
-    th = np.zeros(m)
-    w = np.zeros(m)
-    nxt = 0
-    for k in range(n):
-        if nxt < starts.shape[0] and k == starts[nxt]:
-            th[:] = 0.0
-            w[:] = 0.0
-            nxt += 1
-        out[k, :] = th
-        if moving[k]:
-            b = damping[k]
-            a = math.exp(-b * dt / inertia)
-            g = (1.0 - a) / b
-            for c in range(m):
-                w[c] = a * w[c] + g * torque[k, c]
-                th[c] += dt * w[c]
-        else:
-            w[:] = 0.0
-
-
-def linear_torque_response(
-    torque_Nm: FloatArray,
-    moving: NDArray[np.bool_],
-    damping_Nm_s_per_rad: FloatArray,
-    inertia_kg_m2: float,
-    dt_s: float,
-    starts: NDArray[np.int64],
-) -> FloatArray:
-    """Motor-angle response of the nominal joint, linearised while it moves, to extra torques.
-
-    Each column of ``torque_Nm`` (shape (n, m), N·m at the motor, held over each sample) drives
-    I·δω̇ + b·δω = τ while ``moving`` (shape (n,)) is true, with b = ``damping_Nm_s_per_rad``
-    (shape (n,): viscous of the sense of motion + Kb·Km/Ra); the joint holds δω = 0 when it is
-    not moving (stuck, so an extra torque below the stiction margin moves nothing). States reset
-    to 0 at each index of ``starts`` (the prediction windows). Returns δθ at the samples,
-    shape (n, m), rad — the first-order sensitivity of the simulated angle to each torque.
-    """
-    out = np.empty(torque_Nm.shape)
-    _linear_kernel(
-        np.ascontiguousarray(torque_Nm, dtype=np.float64),
-        np.ascontiguousarray(moving, dtype=np.bool_),
-        np.ascontiguousarray(np.maximum(damping_Nm_s_per_rad, 1e-12), dtype=np.float64),
-        float(inertia_kg_m2),
-        float(dt_s),
-        np.ascontiguousarray(starts, dtype=np.int64),
         out,
     )
     return out
