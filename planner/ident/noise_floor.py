@@ -248,6 +248,7 @@ def _drive_noise_std(
     cutoff_hz: float,
     resolution: float,
     resamples: int = 0,
+    v_start: dict[int, float] | None = None,
 ) -> tuple[float, tuple[float, ...]]:
     """The white noise a closed loop's drive adds to the logged output (logged input units),
     and ``resamples`` estimates of it from the bands resampled with replacement (a bootstrap of
@@ -296,7 +297,8 @@ def _drive_noise_std(
         e_real = ev.predict(model, pr) - pr.target
         spectra = {"real": e_real}
         for key, sd in (("quant", 0.0), ("unit", sigma0)):
-            synth = _synthetic(ls, ev, model, pr, rng, 0.0, sd, _RIG_SUBSTEPS)
+            v0 = v_start.get(id(pr)) if v_start is not None else None
+            synth = _synthetic(ls, ev, model, pr, rng, 0.0, sd, _RIG_SUBSTEPS, v0)
             sp = _prepare(ls, synth, cutoff_hz, resolution, 10**9)
             spectra[key] = ev.predict(model, sp) - sp.target
         for key, e in spectra.items():
@@ -407,6 +409,10 @@ def noise_floor(
     sigma_u = float(np.median([_white_noise_std(pr.run.input_raw) for pr in preps]))
     sigma_d = 0.0
     sigma_reps: tuple[float, ...] = (0.0,) * replicates
+    # the rigs start at the speeds the evaluator reads as the real logs' starts
+    v_start = _start_speeds(
+        ls, ev, model, preps + (refit[0] if refit is not None else ()), cutoff_hz
+    )
     if ev.loop is not None:
         sigma_u = 0.0  # the logged input is the controller's own output: computed, not measured
         # estimated on the fit and select runs: a property of the rig, measured apart from the
@@ -416,16 +422,11 @@ def noise_floor(
         # model misses (only ever more power): the least of them bounds the noise best
         sigma_d, sigma_reps = min(
             (
-                _drive_noise_std(ls, ev, m, pool, rng, cutoff_hz, resolution, replicates)
+                _drive_noise_std(ls, ev, m, pool, rng, cutoff_hz, resolution, replicates, v_start)
                 for m in (model, *noise_models)
             ),
             key=lambda t: t[0],
         )
-
-    # the rigs start at the speeds the evaluator reads as the real logs' starts
-    v_start = _start_speeds(
-        ls, ev, model, preps + (refit[0] if refit is not None else ()), cutoff_hz
-    )
 
     def synth_test(sd: float = sigma_d) -> tuple[_Prepared, ...]:
         return tuple(
