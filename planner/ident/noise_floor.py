@@ -5,9 +5,17 @@ quantisation at a random sub-count offset, the logged input's white noise (from 
 sample-to-sample differences), in closed loop the drive's unlogged noise
 (:func:`_drive_noise_std`) — and the spread between repeated runs when the logs hold repeats. It
 is a distribution (:class:`NoiseFloor`): :data:`FLOOR_REPLICATES` parametric-bootstrap
-replicates (new noise on the fit runs, the nominal refitted from itself, new noise on the test
-runs, simulated finer than the evaluator: a continuous rig), and the verdict's bound is their
-:data:`FLOOR_LEVEL` prediction bound, at least :data:`FLOOR_MARGIN` × their median.
+replicates (new noise on the fit runs, the nominal fitted again by the caller's procedure, new
+noise on the test runs), and the verdict's bound is their :data:`FLOOR_LEVEL` prediction bound,
+at least :data:`FLOOR_MARGIN` × their median.
+
+The synthetic runs stand for a real rig, not for our evaluator (:func:`_synthetic`): simulated
+finer than the evaluator (:data:`_RIG_SUBSTEPS`, a continuous rig); a run recorded mid-motion
+starts at the speed the evaluator reads as the real log's start, not at that estimate
+(:func:`_start_speeds`), and with the logged first controller output (the real controller's
+speed estimate had samples from before the recording). Both were measured against an
+independent rig (tests/heldout/sim.py) with the true parameters: before them a clean set's gap
+sat 1.36× the floor's median (tests/test_ident_noise_floor_rig.py).
 """
 
 from __future__ import annotations

@@ -882,11 +882,13 @@ def diagnose_logset(
     # and select runs together (all the data not kept for the test), from their fits.
     p_all = p_fit + p_sel
 
-    def refit_all(sp_r: _Space, z_r: FloatArray) -> PlantParams:
+    def refit_all(
+        sp_r: _Space, z_r: FloatArray, runs: tuple[_Prepared, ...] = p_all
+    ) -> PlantParams:
         # kept only if it fits the fit and select runs better than the fit-runs' model
         before = sp_r.params(z_r)
-        after = sp_r.params(_fit(ev, sp_r, z_r, p_all, max_nfev))
-        return after if ev.gap(after, p_all) <= ev.gap(before, p_all) else before
+        after = sp_r.params(_fit(ev, sp_r, z_r, runs, max_nfev))
+        return after if ev.gap(after, runs) <= ev.gap(before, runs) else before
 
     nominal = refit_all(space, z_nom)
     if results:
@@ -901,19 +903,29 @@ def diagnose_logset(
     gap0_runs = ev.gaps(nominal, p_test)
     gap0 = float(math.sqrt(np.mean(np.square(gap0_runs))))
 
+    n_fit = len(p_fit)
+
     def refit_nominal(runs: tuple[LogRun, ...]) -> PlantParams:
-        # the output-error refinement again on synthetic runs, started from the model that made
-        # them: the replicate holds the estimate's spread under the noise, not the failures of
-        # a start (those the real fit shows as a gap above the floor, and the nested-model
-        # check and the candidates answer them)
-        s_sym = idim(ls, tuple(r for r in runs if _moving(r, ls.position_quantum)), "symmetric")
-        s_bound, _ = _stuck_bound(ls, runs, s_sym.get("offset"))
-        s_space = _Space(nominal, sc, s_bound)
-        s_preps = tuple(
-            _prepare(ls, r, cutoff, resolution, _RESIDUAL_POINTS // max(len(runs), 1)) for r in runs
+        # the nominal procedure again on synthetic runs made by the nominal (floor5): the IDIM
+        # start on the fit runs, its output-error refinement, the choice between the two on the
+        # select runs, the refit on both; so the replicates hold what this procedure misses of
+        # a complete model (an IDIM start kept short of the optimum too), as the real nominal
+        # does. ``runs`` are the fit runs, then the select runs (``p_all``'s order)
+        s_fit, s_sel = runs[:n_fit], runs[n_fit:]
+        moving = tuple(r for r in s_fit if _moving(r, ls.position_quantum))
+        if not moving:
+            raise DatasetError(str(ls.path), "no synthetic fit run moves", "")
+        s_sym = idim(ls, moving, "symmetric")
+        s_bound, _ = _stuck_bound(ls, s_fit, s_sym.get("offset"))
+        s_start = _start_model(
+            ls, _nominal_idim(ls, s_fit, s_sym), s_bound, s_sym.get("offset")
         )
-        z0 = s_space.clip(s_space.z_of(nominal))
-        return s_space.params(_fit(ev, s_space, z0, s_preps, 2 * max_nfev))
+        s_pf, s_ps = prep(s_fit), prep(s_sel)
+        s_space = _Space(s_start, sc, s_bound)
+        z_s = s_space.z_of(s_start)
+        z_r = _fit(ev, s_space, z_s, s_pf, 2 * max_nfev)
+        z_k = z_r if ev.gap(s_space.params(z_r), s_ps) <= ev.gap(s_start, s_ps) else z_s
+        return refit_all(s_space, z_k, s_pf + s_ps)
 
     nf = noise_floor(
         ls,
