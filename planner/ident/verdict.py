@@ -917,9 +917,7 @@ def diagnose_logset(
             raise DatasetError(str(ls.path), "no synthetic fit run moves", "")
         s_sym = idim(ls, moving, "symmetric")
         s_bound, _ = _stuck_bound(ls, s_fit, s_sym.get("offset"))
-        s_start = _start_model(
-            ls, _nominal_idim(ls, s_fit, s_sym), s_bound, s_sym.get("offset")
-        )
+        s_start = _start_model(ls, _nominal_idim(ls, s_fit, s_sym), s_bound, s_sym.get("offset"))
         s_pf, s_ps = prep(s_fit), prep(s_sel)
         s_space = _Space(s_start, sc, s_bound)
         z_s = s_space.z_of(s_start)
