@@ -603,6 +603,41 @@ def _nominal_idim(ls: LogSet, fit: tuple[LogRun, ...], sym: IdimResult) -> IdimR
     return idim(ls, moving, "asymmetric", f_dyn_hz=sym.f_dyn_hz, offset=sym.get("offset"))
 
 
+def _refine_nominal(
+    ev: _Evaluator,
+    space: _Space,
+    start: PlantParams,
+    sym: IdimResult,
+    preps: tuple[_Prepared, ...],
+    max_nfev: int,
+) -> FloatArray:
+    """The output-error refinement of the nominal model from its IDIM start (floor5).
+
+    In closed loop the cost is rough (the loop answers each stick and slip of the joint, through
+    a quantised reading), and a start can end in a poor local minimum: on a clean held-out EMPS
+    set the asymmetric IDIM start ended at a fit-run gap of 4.2 N, the symmetric IDIM's levels
+    (the nested structure, both senses alike) at 1.8 N, near what a fit from the true
+    parameters reaches. So in closed loop both start the fit, and the lower cost on the fit
+    runs is kept (one structure, one cost: no selection between models)."""
+    z0 = space.z_of(start)
+    z_ref = _fit(ev, space, z0, preps, max_nfev)
+    if ev.loop is None:
+        return z_ref
+    fc = max(sym.get("coulomb"), 0.0)
+    fv = max(sym.get("viscous"), 0.0)
+    alike = start.replace(
+        coulomb_pos=fc,
+        coulomb_neg=fc,
+        viscous_pos=fv,
+        viscous_neg=fv,
+        stiction=max(fc, start.stiction),
+    )
+    z_alike = _fit(ev, space, space.clip(space.z_of(alike)), preps, max_nfev)
+    if ev.gap(space.params(z_alike), preps) < ev.gap(space.params(z_ref), preps):
+        return z_alike
+    return z_ref
+
+
 def identify_logset(ls: LogSet, *, refine: bool = True, max_nfev: int = 30) -> Identification:
     """``planner identify`` on a description: IDIM on every moving run (symmetric and
     asymmetric structures), then the output-error refinement when ``refine``."""
@@ -735,7 +770,7 @@ def diagnose_logset(
     )
     space = _Space(start, sc, bound)
     z_start = space.z_of(start)
-    z_ref = _fit(ev, space, z_start, p_fit, 2 * max_nfev)
+    z_ref = _refine_nominal(ev, space, start, sym, p_fit, 2 * max_nfev)
     refined = space.params(z_ref)
     if ev.gap(refined, p_sel) <= ev.gap(start, p_sel):
         nominal, z_nom = refined, z_ref
@@ -882,13 +917,11 @@ def diagnose_logset(
     # and select runs together (all the data not kept for the test), from their fits.
     p_all = p_fit + p_sel
 
-    def refit_all(
-        sp_r: _Space, z_r: FloatArray, runs: tuple[_Prepared, ...] = p_all
-    ) -> PlantParams:
+    def refit_all(sp_r: _Space, z_r: FloatArray) -> PlantParams:
         # kept only if it fits the fit and select runs better than the fit-runs' model
         before = sp_r.params(z_r)
-        after = sp_r.params(_fit(ev, sp_r, z_r, runs, max_nfev))
-        return after if ev.gap(after, runs) <= ev.gap(before, runs) else before
+        after = sp_r.params(_fit(ev, sp_r, z_r, p_all, max_nfev))
+        return after if ev.gap(after, p_all) <= ev.gap(before, p_all) else before
 
     nominal = refit_all(space, z_nom)
     if results:
@@ -903,27 +936,23 @@ def diagnose_logset(
     gap0_runs = ev.gaps(nominal, p_test)
     gap0 = float(math.sqrt(np.mean(np.square(gap0_runs))))
 
-    n_fit = len(p_fit)
-
     def refit_nominal(runs: tuple[LogRun, ...]) -> PlantParams:
-        # the nominal procedure again on synthetic runs made by the nominal (floor5): the IDIM
-        # start on the fit runs, its output-error refinement, the choice between the two on the
-        # select runs, the refit on both; so the replicates hold what this procedure misses of
-        # a complete model (an IDIM start kept short of the optimum too), as the real nominal
-        # does. ``runs`` are the fit runs, then the select runs (``p_all``'s order)
-        s_fit, s_sel = runs[:n_fit], runs[n_fit:]
-        moving = tuple(r for r in s_fit if _moving(r, ls.position_quantum))
-        if not moving:
-            raise DatasetError(str(ls.path), "no synthetic fit run moves", "")
-        s_sym = idim(ls, moving, "symmetric")
-        s_bound, _ = _stuck_bound(ls, s_fit, s_sym.get("offset"))
-        s_start = _start_model(ls, _nominal_idim(ls, s_fit, s_sym), s_bound, s_sym.get("offset"))
-        s_pf, s_ps = prep(s_fit), prep(s_sel)
-        s_space = _Space(s_start, sc, s_bound)
-        z_s = s_space.z_of(s_start)
-        z_r = _fit(ev, s_space, z_s, s_pf, 2 * max_nfev)
-        z_k = z_r if ev.gap(s_space.params(z_r), s_ps) <= ev.gap(s_start, s_ps) else z_s
-        return refit_all(s_space, z_k, s_pf + s_ps)
+        # the output-error refinement again on synthetic runs, started from the model that made
+        # them: the replicate holds the estimate's spread under the noise, not the failures of
+        # a start (those the real fit shows as a gap above the floor, and the nested-model
+        # check and the candidates answer them). Refitting by the whole procedure instead (the
+        # IDIM starts, the choice on select, the refit on both) was measured (floor5): on a
+        # clean closed-loop set its replicates' log sd was 0.57-0.78 (a bound 4x the floor's
+        # median), a floor that would hide clear effects, so the procedure's starts are made
+        # better instead (:func:`_refine_nominal`)
+        s_sym = idim(ls, tuple(r for r in runs if _moving(r, ls.position_quantum)), "symmetric")
+        s_bound, _ = _stuck_bound(ls, runs, s_sym.get("offset"))
+        s_space = _Space(nominal, sc, s_bound)
+        s_preps = tuple(
+            _prepare(ls, r, cutoff, resolution, _RESIDUAL_POINTS // max(len(runs), 1)) for r in runs
+        )
+        z0 = s_space.clip(s_space.z_of(nominal))
+        return s_space.params(_fit(ev, s_space, z0, s_preps, 2 * max_nfev))
 
     nf = noise_floor(
         ls,
