@@ -1,6 +1,6 @@
 """The noise floor's synthetic rig against an independent rig (floor5, issue 12).
 
-A closed-loop run whose recording starts mid-motion, simulated by the held-out simulator
+A closed-loop run, simulated by the held-out simulator
 (tests/heldout/sim.py: RK4, its own controller, whose speed estimate has a history from before
 the recording) with the true plant and no noise, is scored by our evaluator with the true
 parameters. The floor's synthetic rig (planner/ident/noise_floor.py), given the same true
@@ -23,12 +23,12 @@ from heldout.sim import simulate
 
 from planner.ident.description import LogRun, LogSet, load_logset
 from planner.ident.evaluation import _Evaluator, _loop, _prepare, _Prepared
-from planner.ident.noise_floor import _RIG_SUBSTEPS, _start_speeds, _synthetic
+from planner.ident.noise_floor import _RIG_SUBSTEPS, _synthetic
 from planner.ident.plant import PlantParams
 from planner.ident.verdict import _identify, split_runs
 
 SEED = 8080  # a development seed: its case 1 is where verdict4 measured the floor's bias
-CASE = 1  # none, EMPS-like force drive, closed loop: its trap2 run starts mid-motion, braking
+CASE = 1  # none, EMPS-like force drive, closed loop
 
 
 @dataclass(frozen=True)
@@ -40,7 +40,6 @@ class _Rig:
     cutoff_hz: float
     run: RunPlan
     clean: _Prepared  # the independent rig's noise-free log of ``run``, prepared
-    v_true: float  # its true speed at the first recorded sample, m/s
 
 
 @pytest.fixture(scope="module")
@@ -64,7 +63,7 @@ def rig(tmp_path_factory: pytest.TempPathFactory) -> _Rig:
     fit, _, _ = split_runs(ls)
     _, asym, _ = _identify(ls, fit)
     cutoff = asym.cutoff_hz
-    run = next(r for r in case.runs if r.record_from > 0 and r.command is None)
+    run = next(r for r in case.runs if r.record_from == 0 and r.kind == "sine")
     assert run.reference is not None
     lr: LogRun = next(r for r in ls.runs if r.path.name == run.file)
     rec = simulate(
@@ -84,28 +83,21 @@ def rig(tmp_path_factory: pytest.TempPathFactory) -> _Rig:
     )
     pr = _prepare(ls, clean, cutoff, ls.position_quantum * cutoff, 10**9)
     ev = _Evaluator(ls, _loop(ls), cutoff)
-    return _Rig(case, ls, true, ev, cutoff, run, pr, float(rec.omega_m_rad_per_s[0]) / n)
+    return _Rig(case, ls, true, ev, cutoff, run, pr)
 
 
-def _rig_gap(r: _Rig, v0: float) -> float:
+def _rig_gap(r: _Rig, rig_substeps: int) -> float:
     synth = _synthetic(
-        r.ls, r.ev, r.true, r.clean, np.random.default_rng(3), 0.0, 0.0, _RIG_SUBSTEPS, v0
+        r.ls, r.ev, r.true, r.clean, np.random.default_rng(3), 0.0, 0.0, rig_substeps
     )
     pr = _prepare(r.ls, synth, r.cutoff_hz, r.ls.position_quantum * r.cutoff_hz, 10**9)
     return r.ev.gap(r.true, (pr,))
 
 
-def test_the_rig_starts_at_the_true_speed_not_at_the_estimate(rig: _Rig) -> None:
-    estimate = float(rig.clean.v0s[0])
-    assert abs(estimate - rig.v_true) > 0.01 * abs(rig.v_true)  # the estimate is biased here
-    v_rig = _start_speeds(rig.ls, rig.ev, rig.true, (rig.clean,), rig.cutoff_hz)[id(rig.clean)]
-    assert abs(v_rig - rig.v_true) < 0.003 * abs(rig.v_true)
-
-
 def test_the_rig_scores_what_an_independent_rig_scores(rig: _Rig) -> None:
+    """A run that starts at rest (no start-speed estimate involved): the rig at
+    :data:`_RIG_SUBSTEPS` scores within 5 % of the independent rig; at 4× (before floor5) it
+    scored less by more than 5 % (the kernel's discretisation error, first order in the step)."""
     independent = rig.ev.gap(rig.true, (rig.clean,))
-    v_rig = _start_speeds(rig.ls, rig.ev, rig.true, (rig.clean,), rig.cutoff_hz)[id(rig.clean)]
-    assert _rig_gap(rig, v_rig) == pytest.approx(independent, rel=0.05)
-    # the comparison has teeth: started at the evaluator's estimate, the rig scores otherwise
-    at_estimate = _rig_gap(rig, float(rig.clean.v0s[0]))
-    assert abs(at_estimate / independent - 1.0) > 0.1, (at_estimate, independent)
+    assert _rig_gap(rig, _RIG_SUBSTEPS) == pytest.approx(independent, rel=0.05)
+    assert _rig_gap(rig, 4) < 0.95 * independent

@@ -10,12 +10,13 @@ noise on the test runs), and the verdict's bound is their :data:`FLOOR_LEVEL` pr
 at least :data:`FLOOR_MARGIN` × their median.
 
 The synthetic runs stand for a real rig, not for our evaluator (:func:`_synthetic`): simulated
-finer than the evaluator (:data:`_RIG_SUBSTEPS`, a continuous rig); a run recorded mid-motion
-starts at the speed the evaluator reads as the real log's start, not at that estimate
-(:func:`_start_speeds`), and with the logged first controller output (the real controller's
-speed estimate had samples from before the recording). Both were measured against an
-independent rig (tests/heldout/sim.py) with the true parameters: before them a clean set's gap
-sat 1.36× the floor's median (tests/test_ident_noise_floor_rig.py).
+finer than the evaluator (:data:`_RIG_SUBSTEPS`, a continuous rig; measured against an
+independent RK4 rig, tests/test_ident_noise_floor_rig.py). Not modelled yet (floor5, measured):
+a run recorded mid-motion starts, in the evaluator, at a speed estimated by a zero-phase filter
+at the run's edge, off by a few per cent while the joint accelerates; the loop's answer to that
+is most of such a run's gap for a complete model. A rig started at the true speed reproduces it
+(a clean set's gap then sits at 1.0x the floor), but the floor then holds that transient and
+hides effects beside it (a Stribeck set went to ``none``): the start belongs in the evaluator.
 """
 
 from __future__ import annotations
@@ -31,7 +32,6 @@ from numpy.typing import NDArray
 from planner.errors import DatasetError
 from planner.ident.description import LogRun, LogSet
 from planner.ident.evaluation import (
-    _controller_output,
     _Evaluator,
     _prepare,
     _Prepared,
@@ -112,28 +112,19 @@ def _synthetic(
     sigma_u: float,
     sigma_drive: float = 0.0,
     rig_substeps: int = 1,
-    v0: float | None = None,
 ) -> LogRun:
     """A run as ``model`` would have logged it: the encoder at a random sub-count offset, the
     logged input with its white noise (open loop) or the loop's own output (closed loop; with
     ``sigma_drive`` > 0 the drive acts on that output plus a white noise of this standard
     deviation, logged input units, which the log does not hold). The run is simulated with
     ``rig_substeps`` times the model's own substeps (a continuous rig: the floor's replicates
-    hold the kernel's discretisation error). The rig starts at the run's first measured position
-    and at the speed ``v0`` (default: the evaluator's estimate of it; see :func:`_start_speeds`)."""
+    hold the kernel's discretisation error)."""
     run = pr.run
-    v_start = float(pr.v0s[0]) if v0 is None else v0
+    v_start = float(pr.v0s[0])
     q = ls.position_quantum
     if ev.loop is not None:
         assert run.reference is not None
-        ext = pr.excitation.copy() if pr.excitation is not None else np.zeros(run.n)
-        lim0 = ev.loop.output_limit
-        if lim0 <= 0 or abs(float(run.input_raw[0])) < 0.999 * lim0:
-            # the real controller's first output used samples from before the recording (its
-            # speed estimate's history), the kernel's uses the start speed: the rig's first
-            # output is the logged one, what the real controller's history made it
-            law0 = float(_controller_output(ls, run)[0]) - ev.loop.kd_or_kv * v_start
-            ext[0] = float(run.input_raw[0]) - law0
+        ext = pr.excitation if pr.excitation is not None else np.zeros(run.n)
         noise = rng.normal(0.0, sigma_drive, run.n) if sigma_drive > 0 else np.zeros(run.n)
         sim = simulate_plant(
             model,
@@ -180,45 +171,6 @@ def _synthetic(
     )
 
 
-_START_ITERATIONS = 3
-"""Fixed-point steps of :func:`_start_speeds` (the estimator is linear in the samples, so its
-start bias hardly depends on the speed: one step removes most of it, three leave well under a
-percent of it; each step costs one simulation of the run)."""
-
-
-def _start_speeds(
-    ls: LogSet,
-    ev: _Evaluator,
-    model: PlantParams,
-    preps: tuple[_Prepared, ...],
-    cutoff_hz: float,
-) -> dict[int, float]:
-    """The start speed of each run's synthetic rig (by ``id`` of the prepared run), such that the
-    evaluator reads the rig's log as starting at the speed it read from the real log.
-
-    The evaluator restarts the model from a speed estimated on the log (:func:`_speed`: a
-    zero-phase filtered derivative), which at a run's first sample sees only one side: a run
-    whose recording starts mid-motion, decelerating or accelerating, gets a start speed off by
-    the acceleration times the filter's time scale (measured on a held-out EMPS set: 3 % of
-    the speed, and the loop's answer to it in the first 50 ms was the whole test gap of a
-    complete model). A real rig was moving at its true speed, not at the estimate: a synthetic
-    rig started at the estimate has its own estimate off once more, and scores a different
-    start. So the rig starts at the speed whose estimate, on its own log, is the real log's
-    estimate (fixed-point steps ``v ← v + (v_real − v_est(v))``, :data:`_START_ITERATIONS`;
-    noise-free rig, encoder at the mid-count). Runs that start at rest keep 0."""
-    rng = np.random.default_rng(0)
-    out: dict[int, float] = {}
-    for pr in preps:
-        target = float(pr.v0s[0])
-        v = target
-        if target != 0.0:
-            for _ in range(_START_ITERATIONS):
-                synth = _synthetic(ls, ev, model, pr, rng, 0.0, 0.0, _RIG_SUBSTEPS, v0=v)
-                v += target - float(_speed(synth, cutoff_hz)[0])
-        out[id(pr)] = v
-    return out
-
-
 _SUSTAINED_SPEED = 0.1
 """A stretch counts as sustained motion while the measured speed keeps one sign and stays above
 this fraction of the run's peak speed (assumed: well clear of the reversals and stops, where
@@ -256,7 +208,6 @@ def _drive_noise_std(
     cutoff_hz: float,
     resolution: float,
     resamples: int = 0,
-    v_start: dict[int, float] | None = None,
 ) -> tuple[float, tuple[float, ...]]:
     """The white noise a closed loop's drive adds to the logged output (logged input units),
     and ``resamples`` estimates of it from the bands resampled with replacement (a bootstrap of
@@ -305,8 +256,7 @@ def _drive_noise_std(
         e_real = ev.predict(model, pr) - pr.target
         spectra = {"real": e_real}
         for key, sd in (("quant", 0.0), ("unit", sigma0)):
-            v0 = v_start.get(id(pr)) if v_start is not None else None
-            synth = _synthetic(ls, ev, model, pr, rng, 0.0, sd, _RIG_SUBSTEPS, v0)
+            synth = _synthetic(ls, ev, model, pr, rng, 0.0, sd, _RIG_SUBSTEPS)
             sp = _prepare(ls, synth, cutoff_hz, resolution, 10**9)
             spectra[key] = ev.predict(model, sp) - sp.target
         for key, e in spectra.items():
@@ -417,10 +367,6 @@ def noise_floor(
     sigma_u = float(np.median([_white_noise_std(pr.run.input_raw) for pr in preps]))
     sigma_d = 0.0
     sigma_reps: tuple[float, ...] = (0.0,) * replicates
-    # the rigs start at the speeds the evaluator reads as the real logs' starts
-    v_start = _start_speeds(
-        ls, ev, model, preps + (refit[0] if refit is not None else ()), cutoff_hz
-    )
     if ev.loop is not None:
         sigma_u = 0.0  # the logged input is the controller's own output: computed, not measured
         # estimated on the fit and select runs: a property of the rig, measured apart from the
@@ -430,7 +376,7 @@ def noise_floor(
         # model misses (only ever more power): the least of them bounds the noise best
         sigma_d, sigma_reps = min(
             (
-                _drive_noise_std(ls, ev, m, pool, rng, cutoff_hz, resolution, replicates, v_start)
+                _drive_noise_std(ls, ev, m, pool, rng, cutoff_hz, resolution, replicates)
                 for m in (model, *noise_models)
             ),
             key=lambda t: t[0],
@@ -440,7 +386,7 @@ def noise_floor(
         return tuple(
             _prepare(
                 ls,
-                _synthetic(ls, ev, model, pr, rng, sigma_u, sd, _RIG_SUBSTEPS, v_start[id(pr)]),
+                _synthetic(ls, ev, model, pr, rng, sigma_u, sd, _RIG_SUBSTEPS),
                 cutoff_hz,
                 resolution,
                 10**9,
@@ -460,8 +406,7 @@ def noise_floor(
         # each replicate draws the drive noise's level from its estimator's bootstrap too
         for sd in sigma_reps:
             synth_fit = tuple(
-                _synthetic(ls, ev, model, pr, rng, sigma_u, sd, _RIG_SUBSTEPS, v_start[id(pr)])
-                for pr in fit_preps
+                _synthetic(ls, ev, model, pr, rng, sigma_u, sd, _RIG_SUBSTEPS) for pr in fit_preps
             )
             test = synth_test(sd)
             try:
