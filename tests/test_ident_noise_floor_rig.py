@@ -1,13 +1,11 @@
 """The noise floor's synthetic rig against an independent rig (floor5, issue 12).
 
-A closed-loop run, simulated by the held-out simulator
-(tests/heldout/sim.py: RK4, its own controller, whose speed estimate has a history from before
-the recording) with the true plant and no noise, is scored by our evaluator with the true
-parameters. The floor's synthetic rig (planner/ident/noise_floor.py), given the same true
-parameters and the log, must score within a few percent of that: its log must look like an
-independent rig's, start transient included. Before floor5 the rig started at the evaluator's
-biased start-speed estimate and scored a quarter less (the case below: 0.90 N against 1.24 N),
-which the 1.5× margin hid.
+A closed-loop run that starts at rest, simulated by the held-out simulator (tests/heldout/sim.py:
+RK4 at 0.1 ms, its own sampled controller) with the true plant and no noise, is scored by our
+evaluator with the true parameters. The floor's synthetic rig (planner/ident/noise_floor.py),
+given the same true parameters and the log, must score within 5 % of that: it stands for a
+continuous rig. At the 4× substeps it had before floor5 it scored less (the evaluator's own
+discretisation error against a finer rig, first order in the step, hidden by the 1.5× margin).
 """
 
 from __future__ import annotations
