@@ -31,12 +31,7 @@ from numpy.typing import NDArray
 
 from planner.errors import DatasetError
 from planner.ident.description import LogRun, LogSet
-from planner.ident.evaluation import (
-    _Evaluator,
-    _prepare,
-    _Prepared,
-    _speed,
-)
+from planner.ident.evaluation import _Evaluator, _prepare, _Prepared, _speed
 from planner.ident.plant import PlantParams, simulate_plant
 
 __all__ = ["FLOOR_LEVEL", "FLOOR_MARGIN", "FLOOR_REPLICATES", "NoiseFloor", "noise_floor"]
@@ -120,7 +115,6 @@ def _synthetic(
     ``rig_substeps`` times the model's own substeps (a continuous rig: the floor's replicates
     hold the kernel's discretisation error)."""
     run = pr.run
-    v_start = float(pr.v0s[0])
     q = ls.position_quantum
     if ev.loop is not None:
         assert run.reference is not None
@@ -133,7 +127,7 @@ def _synthetic(
             excitation=ext + noise,
             loop=dataclasses.replace(ev.loop, quantum=q),
             q0=float(pr.q0s[0]) + rng.uniform(0, q),
-            v0=v_start,
+            v0=float(pr.v0s[0]),
             sensor_on_motor=ev.sensor_on_motor,
             substeps=rig_substeps * model.substeps(run.dt_s),
         )
@@ -157,7 +151,7 @@ def _synthetic(
         run.dt_s,
         force_cmd=run.force,
         q0=float(pr.q0s[0]),
-        v0=v_start,
+        v0=float(pr.v0s[0]),
         sensor_on_motor=ev.sensor_on_motor,
         substeps=rig_substeps * model.substeps(run.dt_s),
     )
