@@ -5,9 +5,18 @@ quantisation at a random sub-count offset, the logged input's white noise (from 
 sample-to-sample differences), in closed loop the drive's unlogged noise
 (:func:`_drive_noise_std`) — and the spread between repeated runs when the logs hold repeats. It
 is a distribution (:class:`NoiseFloor`): :data:`FLOOR_REPLICATES` parametric-bootstrap
-replicates (new noise on the fit runs, the nominal refitted from itself, new noise on the test
-runs, simulated finer than the evaluator: a continuous rig), and the verdict's bound is their
-:data:`FLOOR_LEVEL` prediction bound, at least :data:`FLOOR_MARGIN` × their median.
+replicates (new noise on the fit runs, the nominal fitted again by the caller's procedure, new
+noise on the test runs), and the verdict's bound is their :data:`FLOOR_LEVEL` prediction bound,
+at least :data:`FLOOR_MARGIN` × their median.
+
+The synthetic runs stand for a real rig, not for our evaluator (:func:`_synthetic`): simulated
+finer than the evaluator (:data:`_RIG_SUBSTEPS`, a continuous rig; measured against an
+independent RK4 rig, tests/test_ident_noise_floor_rig.py). Not modelled yet (floor5, measured):
+a run recorded mid-motion starts, in the evaluator, at a speed estimated by a zero-phase filter
+at the run's edge, off by a few per cent while the joint accelerates; the loop's answer to that
+is most of such a run's gap for a complete model. A rig started at the true speed reproduces it
+(a clean set's gap then sits at 1.0x the floor), but the floor then holds that transient and
+hides effects beside it (a Stribeck set went to ``none``): the start belongs in the evaluator.
 """
 
 from __future__ import annotations
@@ -45,10 +54,16 @@ FLOOR_REPLICATES = 8
 """Parametric-bootstrap replicates of the floor, each a noise draw and a refit (a refit costs one
 nominal output-error fit; eight keep a data set within its time budget and, with the Student t
 quantile, bound the floor's spread honestly)."""
-_RIG_SUBSTEPS = 4
+_RIG_SUBSTEPS = 16
 """A synthetic run stands for a continuous-time rig: it is simulated with this many times the
 substeps the evaluator uses, so that the floor holds the kernel's own discretisation error (at
-stops and stick-slip transitions), which no model simulated at the evaluator's step can beat."""
+stops and stick-slip transitions, and in the loop's answer to each encoder count), which no
+model simulated at the evaluator's step can beat. Measured against an independent RK4 rig
+(tests/heldout/sim.py, 0.1 ms steps) on a clean EMPS-like closed-loop set, true parameters, the
+same drive-noise draw: the force gap after the start transient was 0.181 N (noise-free) there;
+our rig at 2, 4, 8, 16 × gave 0.132, 0.157, 0.176, 0.181 N (the semi-implicit Euler error is
+first order in the step), so 16 × is where it has converged to a percent or two; 4 × left the
+floor 15 % low."""
 
 
 # --------------------------------------------------------------------------- noise floor
@@ -236,7 +251,7 @@ def _drive_noise_std(
         e_real = ev.predict(model, pr) - pr.target
         spectra = {"real": e_real}
         for key, sd in (("quant", 0.0), ("unit", sigma0)):
-            synth = _synthetic(ls, ev, model, pr, rng, 0.0, sd)
+            synth = _synthetic(ls, ev, model, pr, rng, 0.0, sd, _RIG_SUBSTEPS)
             sp = _prepare(ls, synth, cutoff_hz, resolution, 10**9)
             spectra[key] = ev.predict(model, sp) - sp.target
         for key, e in spectra.items():

@@ -609,6 +609,41 @@ def _nominal_idim(ls: LogSet, fit: tuple[LogRun, ...], sym: IdimResult) -> IdimR
     return idim(ls, moving, "asymmetric", f_dyn_hz=sym.f_dyn_hz, offset=sym.get("offset"))
 
 
+def _refine_nominal(
+    ev: _Evaluator,
+    space: _Space,
+    start: PlantParams,
+    sym: IdimResult,
+    preps: tuple[_Prepared, ...],
+    max_nfev: int,
+) -> FloatArray:
+    """The output-error refinement of the nominal model from its IDIM start (floor5).
+
+    In closed loop the cost is rough (the loop answers each stick and slip of the joint, through
+    a quantised reading), and a start can end in a poor local minimum: on a clean held-out EMPS
+    set the asymmetric IDIM start ended at a fit-run gap of 4.2 N, the symmetric IDIM's levels
+    (the nested structure, both senses alike) at 1.8 N, near what a fit from the true
+    parameters reaches. So in closed loop both start the fit, and the lower cost on the fit
+    runs is kept (one structure, one cost: no selection between models)."""
+    z0 = space.z_of(start)
+    z_ref = _fit(ev, space, z0, preps, max_nfev)
+    if ev.loop is None:
+        return z_ref
+    fc = max(sym.get("coulomb"), 0.0)
+    fv = max(sym.get("viscous"), 0.0)
+    alike = start.replace(
+        coulomb_pos=fc,
+        coulomb_neg=fc,
+        viscous_pos=fv,
+        viscous_neg=fv,
+        stiction=max(fc, start.stiction),
+    )
+    z_alike = _fit(ev, space, space.clip(space.z_of(alike)), preps, max_nfev)
+    if ev.gap(space.params(z_alike), preps) < ev.gap(space.params(z_ref), preps):
+        return z_alike
+    return z_ref
+
+
 def identify_logset(ls: LogSet, *, refine: bool = True, max_nfev: int = 30) -> Identification:
     """``planner identify`` on a description: IDIM on every moving run (symmetric and
     asymmetric structures), then the output-error refinement when ``refine``."""
@@ -758,7 +793,7 @@ def diagnose_logset(
         )
     space = _Space(start, sc, bound)
     z_start = space.z_of(start)
-    z_ref = _fit(ev, space, z_start, p_fit, 2 * max_nfev)
+    z_ref = _refine_nominal(ev, space, start, sym, p_fit, 2 * max_nfev)
     refined = space.params(z_ref)
     if ev.gap(refined, p_sel) <= ev.gap(start, p_sel):
         nominal, z_nom = refined, z_ref
@@ -942,7 +977,11 @@ def diagnose_logset(
         # the output-error refinement again on synthetic runs, started from the model that made
         # them: the replicate holds the estimate's spread under the noise, not the failures of
         # a start (those the real fit shows as a gap above the floor, and the nested-model
-        # check and the candidates answer them)
+        # check and the candidates answer them). Refitting by the whole procedure instead (the
+        # IDIM starts, the choice on select, the refit on both) was measured (floor5): on a
+        # clean closed-loop set its replicates' log sd was 0.57-0.78 (a bound 4x the floor's
+        # median), a floor that would hide clear effects, so the procedure's starts are made
+        # better instead (:func:`_refine_nominal`)
         s_sym = idim(ls, tuple(r for r in runs if _moving(r, ls.position_quantum)), "symmetric")
         s_bound, _ = _stuck_bound(ls, runs, s_sym.get("offset"))
         s_space = _Space(nominal, sc, s_bound)
