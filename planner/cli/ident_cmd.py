@@ -22,6 +22,7 @@ from planner.ident.discrepancy import (
     load_check,
     simulate_run,
 )
+from planner.ident.discrepancy_result import NOMINAL_NAMES
 from planner.ident.logs import JointDataset, read_dataset
 from planner.ident.models import read_model_file
 from planner.ident.verdict import Identification, Verdict, diagnose_logset, identify_logset
@@ -322,18 +323,7 @@ def register(app: typer.Typer) -> None:
                 doc["parameters_joint_side"] = doc["parameters"]
                 doc["nominal_parameters_joint_side"] = doc["nominal_parameters"]
                 doc["parameters"] = res.parameters
-                doc["nominal_parameters"] = {
-                    k: getattr(res.nominal, k)
-                    for k in (
-                        "inertia_kg_m2",
-                        "coulomb_pos_Nm",
-                        "coulomb_neg_Nm",
-                        "viscous_pos_Nm_s_per_rad",
-                        "viscous_neg_Nm_s_per_rad",
-                        "stiction_Nm",
-                        "gravity_torque_Nm",
-                    )
-                }
+                doc["nominal_parameters"] = {k: getattr(res.nominal, k) for k in NOMINAL_NAMES}
                 if skipped:
                     warnings.append(
                         f"not representable in the arm model, not written: {', '.join(skipped)}"

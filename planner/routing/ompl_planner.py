@@ -197,21 +197,12 @@ class ClearanceMap:
             built.x0_m, built.y0_m, built.cell_m, built.clear_m, built.hazard_s_per_m, key
         )
         try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            # written beside, then renamed: a reader never sees half a file
-            fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=".npz")
-            try:
-                with os.fdopen(fd, "wb") as fh:
-                    np.savez(
-                        fh,
-                        head=np.array([cm.x0_m, cm.y0_m, cm.cell_m]),
-                        clear_m=cm.clear_m,
-                        hazard_s_per_m=cm.hazard_s_per_m,
-                    )
-                os.replace(tmp, path)
-            finally:
-                if os.path.exists(tmp):
-                    os.unlink(tmp)
+            write_npz_atomic(
+                path,
+                head=np.array([cm.x0_m, cm.y0_m, cm.cell_m]),
+                clear_m=cm.clear_m,
+                hazard_s_per_m=cm.hazard_s_per_m,
+            )
             _evict(path.parent, CLEARANCE_CACHE_KEEP)
         except OSError:
             pass  # a read-only or full cache: planning goes on without it
@@ -263,6 +254,24 @@ CLEARANCE_CACHE_KEEP = 16
 """Distance fields kept in the cache; writing one more removes the least recently used
 (assumed: a user plans on a handful of sites; a field is ~16 bytes a cell, 32 MB for the
 bundled 400 m × 300 m site at 0.25 m)."""
+
+
+def write_npz_atomic(path: Path, **arrays: NDArray[np.generic]) -> None:
+    """Write ``arrays`` to the ``.npz`` file ``path`` (its folder made if missing), written
+    beside and renamed, so a reader never sees half a file.
+
+    Raises:
+        OSError: the folder cannot be made or written.
+    """
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=".npz")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            np.savez(fh, **arrays)  # type: ignore[arg-type]
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
 
 
 def clearance_cache_dir() -> Path | None:

@@ -20,14 +20,13 @@ from __future__ import annotations
 
 import hashlib
 import os
-import tempfile
 import zipfile
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from planner.routing.ompl_planner import _evict, clearance_cache_dir
+from planner.routing.ompl_planner import _evict, clearance_cache_dir, write_npz_atomic
 
 if TYPE_CHECKING:
     from planner.routing.ompl_planner import OmplCarPlanner
@@ -141,20 +140,12 @@ def save_memo(roadmap: Roadmap, cache_dir: Path | None = None) -> bool:
     if known.size <= int(roadmap.memo_loaded[0]):
         return False
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=".npz")
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                np.savez(
-                    fh,
-                    slot=known.astype(np.int64),
-                    cost_s=roadmap.memo_cost_s[known],
-                    valid=roadmap.memo_valid[known],
-                )
-            os.replace(tmp, path)
-        finally:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
+        write_npz_atomic(
+            path,
+            slot=known.astype(np.int64),
+            cost_s=roadmap.memo_cost_s[known],
+            valid=roadmap.memo_valid[known],
+        )
         _evict(path.parent, ROADMAP_CACHE_KEEP)
     except OSError:
         return False  # a read-only or full cache: planning goes on without it
