@@ -18,7 +18,7 @@ import time
 from collections.abc import Callable
 from concurrent.futures import Executor, Future
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -36,7 +36,9 @@ __all__ = [
     "TRACE_BLOCK_S",
     "CycleResult",
     "HoldSpec",
+    "KeptEntry",
     "MoveCache",
+    "MoveKeeper",
     "MoveRequest",
     "MoveStore",
     "PendingMoves",
@@ -221,6 +223,23 @@ class _Entry:
 MoveStore = dict[str, _Entry]
 """A move cache's content (keep one across plans to reuse moves: ``plan_mission(move_store=)``)."""
 
+KeptEntry = _Entry
+"""What a :class:`MoveKeeper` keeps of a move: its result or error, as the cache stores it."""
+
+
+class MoveKeeper(Protocol):
+    """Moves kept between processes (:class:`~planner.mission.kept_moves.KeptMoves`): a move
+    the cache does not hold is looked for there before it is planned, and a planned one is
+    given to it."""
+
+    def load(self, key: str) -> KeptEntry | None:
+        """The kept move ``key``, or None."""
+        ...
+
+    def save(self, key: str, entry: KeptEntry) -> bool:
+        """Keep the move ``key``; returns whether it was kept."""
+        ...
+
 
 @dataclass(frozen=True)
 class _MoveJob:
@@ -324,6 +343,9 @@ class MoveCache:
             computes it once per soil (:func:`~planner.mission.jobs.cycle_job`).
         store: the cache's content; pass the same dict to several caches (plans) to reuse
             moves across them (keys include the arm model and the settings).
+        keeper: moves kept on disk (None: none): a move not in ``store`` is loaded from it
+            rather than planned, and every move planned is given to it. A loaded move counts
+            as planned by this cache (a miss, with no planning time).
     """
 
     arm: ArmModel
@@ -336,6 +358,7 @@ class MoveCache:
     cpu_time_s: float = 0.0
     store: MoveStore = field(default_factory=dict)
     drilling: dict[tuple[float, ...], DrillSteady] = field(default_factory=dict)
+    keeper: MoveKeeper | None = None
     _fingerprint: str = ""
     _free: list[str] = field(default_factory=list)
     _lower: FloatArray = field(default_factory=lambda: np.zeros(0))
@@ -409,7 +432,7 @@ class MoveCache:
         for r in requests:
             q_from, q_to = np.asarray(r.q_from, float), np.asarray(r.q_to, float)
             key, offset = self.key(q_from, q_to, None, r.payload_kg, r.load, r.hold)
-            if key in self.store or key in jobs:
+            if key in self.store or key in jobs or self._kept(key):
                 continue
             a, b, _, _ = self._canonical(q_from, q_to, None)
             load = None
@@ -425,7 +448,18 @@ class MoveCache:
         """Keys of the distinct moves of ``requests`` that the cache does not hold yet."""
         return {job.key for job in self._jobs(requests)}
 
+    def _kept(self, key: str) -> bool:
+        """Load the move ``key`` from the keeper into the cache; whether it was there."""
+        entry = None if self.keeper is None else self.keeper.load(key)
+        if entry is None:
+            return False
+        self.store[key] = entry
+        self._fresh.add(key)
+        return True
+
     def _put(self, key: str, entry: _Entry) -> None:
+        if self.keeper is not None:
+            self.keeper.save(key, entry)
         self.store[key] = entry
         self._fresh.add(key)
         self.plan_time_s += entry.plan_time_s
@@ -516,7 +550,7 @@ class MoveCache:
         q_from = np.asarray(q_from, float)
         q_to = np.asarray(q_to, float)
         key, offset = self.key(q_from, q_to, via, payload_kg, load, hold)
-        if key not in self.store:
+        if key not in self.store and not self._kept(key):
             a, b, v, _ = self._canonical(q_from, q_to, via)
             lo = None if load is None else replace(
                 load, surface_q=load.surface_q - offset[load.vertical]

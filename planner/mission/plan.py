@@ -53,6 +53,7 @@ from planner.mission.legs import (
     travel_matrix,
 )
 from planner.mission.merit import figures_of_merit_of
+from planner.mission.moves import MoveKeeper
 from planner.mission.pool import mission_pool
 from planner.mission.poses import StopPose, load_mount
 from planner.mission.prepare import Prepared, prepare_mission
@@ -415,6 +416,7 @@ def plan_mission(
     progress: ProgressCallback | None = None,
     workers: int | None = None,
     move_store: MoveStore | None = None,
+    keeper: MoveKeeper | None = None,
 ) -> MissionPlan:
     """Plan a mission end to end (see the module docstring).
 
@@ -435,6 +437,9 @@ def plan_mission(
         move_store: a mapping to keep the planned arm moves in; pass the same one to several
             plans (a batch, a re-plan) to reuse identical moves (keys name the arm model,
             the settings, start, goal, payload and load).
+        keeper: arm moves kept on disk (:class:`~planner.mission.kept_moves.KeptMoves`; None:
+            none): a move kept there is loaded instead of planned, and every move planned is
+            kept there. The plan is the same with or without.
 
     Raises:
         InputError: bad input found while preparing (see :func:`prepare_mission`).
@@ -475,9 +480,12 @@ def plan_mission(
         mission.planning.verify,
         mission.planning.headroom,
         store={} if move_store is None else move_store,
+        keeper=keeper,
     )
     service_s = _trip_service_s(mission)
-    pool = mission_pool(workers, cache, len(mission.points) + len(sched.trips), prep, router)
+    # with kept moves, the workers import the trajectory planner only if a move is not kept
+    legs_n = len(mission.points) + len(sched.trips)
+    pool = mission_pool(workers, cache, legs_n, prep, router, preload=keeper is None)
     early: list[PendingMoves] = []
 
     def queue_moves() -> None:

@@ -48,7 +48,11 @@ def default_workers() -> int:
 
 
 def move_pool(
-    workers: int | None, cache: MoveCache, requests: list[MoveRequest], legs: int = 0
+    workers: int | None,
+    cache: MoveCache,
+    requests: list[MoveRequest],
+    legs: int = 0,
+    preload: bool = True,
 ) -> ProcessPoolExecutor | None:
     """A pool of forked worker processes for the arm moves and the legs, or None to plan
     everything here.
@@ -59,6 +63,9 @@ def move_pool(
         cache: the plan's move cache (moves it holds already need no worker).
         requests: the moves the plan needs (known so far).
         legs: the legs the workers will route (:func:`route_job`; see :func:`mission_pool`).
+        preload: import the trajectory planner here before forking, for the workers to
+            inherit (else a worker imports it on its first arm move: when the moves are
+            likely kept on disk, :mod:`~planner.mission.kept_moves`, and none may be planned).
 
     Worth it when there are at least four jobs of some weight (verified moves: each simulation
     takes 0.05–3 s, unverified ones milliseconds; legs: 0.1–1 s each) and where ``fork``
@@ -71,7 +78,7 @@ def move_pool(
         return None
     if "fork" not in mp.get_all_start_methods() or mp.current_process().daemon:
         return None
-    for name in _PRELOAD:
+    for name in _PRELOAD if preload else ():
         importlib.import_module(name)
     # the workers end with this process, however it ends (killed, SIGTERM, Ctrl-C)
     return track_pool(
@@ -96,8 +103,9 @@ def mission_pool(
     legs: int,
     prep: Prepared,
     router: Router,
+    preload: bool = True,
 ) -> ProcessPoolExecutor | None:
-    """:func:`move_pool` whose workers also route legs of ``prep`` with ``router``
+    """:func:`move_pool` (``preload`` as there) whose workers also route legs of ``prep`` with ``router``
     (:func:`route_job`), or None to do everything here.
 
     The workers are forked at once, while ``prep`` and ``router`` are set for them to inherit;
@@ -108,7 +116,7 @@ def mission_pool(
         _FORKED = (prep, router)
         try:
             join_background_imports()  # no fork while another thread imports
-            pool = move_pool(workers, cache, [], legs)
+            pool = move_pool(workers, cache, [], legs, preload)
             if pool is not None:  # a fork pool starts all its processes on its first job
                 try:
                     pool.submit(int).result()
