@@ -98,18 +98,19 @@ def demo_mission(
     ``out_dir``, the report's figures as PNG to ``figures`` (default ``out_dir/figures``) and
     print a short summary (feasible, total time, trips, samples, the report)."""
     from planner.mission.figures import write_figures
-    from planner.mission.kept_moves import KeptMoves
+    from planner.mission.kept_moves import KeptCsvs, KeptMoves
     from planner.mission.outputs import write_outputs
     from planner.mission.plan import plan_mission
 
     mission = load_mission(example_mission(DEMO_MISSION))
     check_output_dir(Path(out_dir), "plan", force)  # refused before planning, not after
-    kept = KeptMoves.default()
+    kept, csvs = KeptMoves.default(), KeptCsvs.default()
     with stop_workers_on_signals():
         plan = plan_mission(mission, workers=workers, keeper=kept)
-        write_outputs(plan, Path(out_dir), force=force)
-    if kept is not None:
-        kept.evict()
+        write_outputs(plan, Path(out_dir), force=force, kept_csvs=csvs)
+    for cache in (kept, csvs):
+        if cache is not None:
+            cache.evict()
     pngs = write_figures(plan, figures if figures is not None else Path(out_dir) / "figures")
     emit_json({**summary_json(plan, Path(out_dir)), "figures": [str(p) for p in pngs]}, json_out)
     say(_summary(plan, Path(out_dir)), json_out)
@@ -146,7 +147,7 @@ def register(app: typer.Typer) -> None:
 
         Exit 0 feasible, 1 not feasible (plan.json says where and why), 2 bad input.
         """
-        from planner.mission.kept_moves import KeptMoves
+        from planner.mission.kept_moves import KeptCsvs, KeptMoves
         from planner.mission.outputs import write_outputs
         from planner.mission.plan import plan_mission
 
@@ -162,12 +163,17 @@ def register(app: typer.Typer) -> None:
                 with StageProgress(mission.name, enabled=show) as bar:
                     plan = plan_mission(mission, progress=bar, workers=workers, keeper=kept)
                     bar("writing outputs")
-                    write_outputs(plan, out, report=not no_report, force=force, forked=True)
+                    csvs = KeptCsvs.default()
+                    write_outputs(
+                        plan, out, report=not no_report, force=force, forked=True, kept_csvs=csvs
+                    )
         except KeyboardInterrupt:  # Ctrl-C: the workers are stopped, nothing half written
             typer.echo(f"interrupted: nothing half written in {out}", err=True)
             raise typer.Exit(130) from None
         if kept is not None:
             kept.evict()
+        if csvs is not None:
+            csvs.evict()
         emit_json(summary_json(plan, out), json_out)
         say(_summary(plan, out), json_out)
         if not plan.feasible:

@@ -23,15 +23,25 @@ import functools
 import hashlib
 import os
 import pickle
+import shutil
 import tempfile
 from dataclasses import replace
 from importlib import metadata
 from pathlib import Path
 
+import numpy as np
+
 from planner.mission.moves import KeptEntry
 from planner.routing.ompl_planner import clearance_cache_dir
 
-__all__ = ["KEPT_MOVES_KEEP", "KEPT_MOVES_VERSION", "KeptMoves", "code_fingerprint"]
+__all__ = [
+    "KEPT_CSV_KEEP",
+    "KEPT_MOVES_KEEP",
+    "KEPT_MOVES_VERSION",
+    "KeptCsvs",
+    "KeptMoves",
+    "code_fingerprint",
+]
 
 KEPT_MOVES_VERSION = "kept-moves-1"
 """Part of every file name: raise it when a kept move's format changes."""
@@ -126,14 +136,93 @@ class KeptMoves:
     def evict(self, keep: int = KEPT_MOVES_KEEP) -> None:
         """Remove all but the ``keep`` most recently used moves (only files this cache wrote:
         named by a 64-digit content address)."""
-        with contextlib.suppress(OSError):
-            files = [
-                p
-                for p in self.folder.glob("*.pkl")
-                if len(p.stem) == 64 and not p.name.startswith(".")
-            ]
-            if len(files) <= keep:
-                return
-            files.sort(key=lambda p: p.stat().st_mtime, reverse=True)
-            for p in files[keep:]:
-                p.unlink(missing_ok=True)
+        _evict(self.folder, ".pkl", keep)
+
+
+KEPT_CSV_KEEP = 512
+"""Move CSVs kept (assumed: as many as the moves, :data:`KEPT_MOVES_KEEP`; ~0.4 MB each)."""
+
+
+class KeptCsvs:
+    """The 1 kHz CSV text of arm moves (:meth:`~planner.trajectory.result.MoveResult.write_csv`)
+    kept in ``folder`` by content address: the hash of the arrays the CSV is formatted from
+    (time, q, qd, qdd, voltage) and of the module that formats them. Formatting the bundled
+    mission's 27 CSVs (11 MB) takes ~0.5 s, copying kept ones ~20 ms; the files are the same.
+
+    Args:
+        folder: where the CSVs are kept (made when the first one is written).
+    """
+
+    def __init__(self, folder: Path) -> None:
+        self.folder = Path(folder)
+
+    @classmethod
+    def default(cls) -> KeptCsvs | None:
+        """The kept CSVs of the user's cache folder (None when the cache is off)."""
+        root = clearance_cache_dir()
+        return None if root is None else cls(root / "csv")
+
+    def path(self, arrays: tuple[np.ndarray, ...]) -> Path:
+        """The file of the CSV of ``arrays`` (its name: 64 hex digits)."""
+        h = hashlib.sha256(KEPT_MOVES_VERSION.encode() + b"\0" + _csv_source_cached())
+        for a in arrays:
+            arr = np.ascontiguousarray(a, dtype=np.float64)
+            h.update(f"{arr.shape}".encode())
+            h.update(arr.data)
+        return self.folder / f"{h.hexdigest()}.csv"
+
+    def copy_to(self, src: Path, dest: Path) -> bool:
+        """Copy the kept CSV ``src`` (:meth:`path`) to ``dest``; whether there was one."""
+        try:
+            shutil.copyfile(src, dest)
+            os.utime(src)  # recently used
+        except OSError:
+            with contextlib.suppress(OSError):
+                dest.unlink(missing_ok=True)
+            return False
+        return True
+
+    def keep(self, path: Path, written: Path) -> bool:
+        """Keep the CSV ``written`` as ``path`` (:meth:`path` of its arrays); whether it was
+        kept."""
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=".csv")
+            os.close(fd)
+            try:
+                shutil.copyfile(written, tmp)
+                os.replace(tmp, path)
+            finally:
+                with contextlib.suppress(FileNotFoundError):
+                    os.unlink(tmp)
+        except OSError:
+            return False
+        return True
+
+    def evict(self, keep: int = KEPT_CSV_KEEP) -> None:
+        """Remove all but the ``keep`` most recently used CSVs (only files this cache wrote)."""
+        _evict(self.folder, ".csv", keep)
+
+
+@functools.cache
+def _csv_source_cached() -> bytes:
+    """The source of the module that formats a move's CSV (part of every CSV's address)."""
+    from planner.trajectory import result
+
+    return Path(result.__file__).read_bytes()
+
+
+def _evict(folder: Path, suffix: str, keep: int) -> None:
+    """Remove all but the ``keep`` most recently used ``*suffix`` files of ``folder`` named by a
+    64-digit content address."""
+    with contextlib.suppress(OSError):
+        files = [
+            p
+            for p in folder.glob(f"*{suffix}")
+            if len(p.stem) == 64 and not p.name.startswith(".")
+        ]
+        if len(files) <= keep:
+            return
+        files.sort(key=lambda p: p.stat().st_mtime, reverse=True)
+        for p in files[keep:]:
+            p.unlink(missing_ok=True)

@@ -13,6 +13,7 @@ import os
 import sys
 import threading
 from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +22,9 @@ from planner.export.ros import ros_trajectory, write_joint_trajectory
 from planner.gis import write_plan_geojson
 from planner.jsonio import write_json
 from planner.mission.geo import plan_geometry
+from planner.mission.kept_moves import KeptCsvs
 from planner.mission.legs import LegPlan
+from planner.mission.moves import PlannedMove
 from planner.mission.plan import MissionPlan
 from planner.outputs import publish_dir
 from planner.procs import die_with_parent, join_background_imports
@@ -41,6 +44,7 @@ def write_outputs(
     report: bool = True,
     force: bool = False,
     forked: bool = False,
+    kept_csvs: KeptCsvs | None = None,
 ) -> Path:
     """Write ``plan.json``, ``plan.geojson``, ``trajectories/`` and (``report``)
     ``report.html`` to ``out_dir``.
@@ -48,6 +52,9 @@ def write_outputs(
     ``forked``: write the arm moves' 1 kHz CSVs and the report in two forked processes while
     this one writes the rest (the command line does; a server's threads should not fork). The files
     are the same; what such a process fails to write, this one writes.
+
+    ``kept_csvs``: the move CSVs kept by earlier plans (copied instead of formatted again;
+    the ones formatted are kept there). When every one is kept, they are copied here.
 
     Through :func:`planner.outputs.publish_dir`: everything is written to a temporary folder
     beside ``out_dir`` first, then published; only files an earlier plan output wrote (its
@@ -62,9 +69,12 @@ def write_outputs(
     def write(tmp: Path) -> None:
         # Split in three of about equal weight on the bundled mission (0.3–0.6 s CPU each):
         # the report and the 1 kHz move CSVs in the forked processes, the rest here.
-        parts: list[tuple[Callable[[MissionPlan, Path], object], Path]] = [
-            (_write_move_csvs, tmp / "trajectories")
-        ]
+        kept = _kept_csv_paths(plan, kept_csvs)
+        csvs = partial(_write_move_csvs, kept_csvs=kept_csvs, kept=kept)
+        parts: list[tuple[Callable[[MissionPlan, Path], object], Path]] = []
+        all_kept = kept_csvs is not None and all(p.is_file() for p in kept.values())
+        if not all_kept:
+            parts.append((csvs, tmp / "trajectories"))
         if report:
             parts.append((_write_report, tmp / "report.html"))
         started: list[
@@ -76,6 +86,8 @@ def write_outputs(
             write_json(plan.to_json(), tmp / "plan.json")
             write_plan_geojson(plan_geometry(plan), tmp / "plan.geojson")
             _write_ros_and_legs(plan, tmp / "trajectories")
+            if all_kept:
+                csvs(plan, tmp / "trajectories")
             for fn, path, proc in started:
                 if not _joined(proc):
                     fn(plan, path)
@@ -151,10 +163,33 @@ def write_trajectories(plan: MissionPlan, folder: Path) -> None:
     _write_ros_and_legs(plan, folder)
 
 
-def _write_move_csvs(plan: MissionPlan, folder: Path) -> None:
+def _kept_csv_paths(plan: MissionPlan, kept_csvs: KeptCsvs | None) -> dict[str, Path]:
+    """Where ``kept_csvs`` keeps each move's CSV, by move key (empty without)."""
+    if kept_csvs is None:
+        return {}
+    return {key: kept_csvs.path(_csv_arrays(mv)) for key, mv in plan.moves.items()}
+
+
+def _csv_arrays(mv: PlannedMove) -> tuple[np.ndarray, ...]:
+    """The arrays a move's CSV is formatted from (:meth:`MoveResult.write_csv`)."""
+    tr = mv.result.trajectory
+    return (tr.time_s, tr.q, tr.qd, tr.qdd, tr.voltage_V)
+
+
+def _write_move_csvs(
+    plan: MissionPlan,
+    folder: Path,
+    kept_csvs: KeptCsvs | None = None,
+    kept: dict[str, Path] | None = None,
+) -> None:
     folder.mkdir(parents=True, exist_ok=True)
     for key, mv in plan.moves.items():
-        mv.result.write_csv(folder / f"move_{key}.csv")
+        path = folder / f"move_{key}.csv"
+        if kept_csvs is not None and kept and kept_csvs.copy_to(kept[key], path):
+            continue
+        mv.result.write_csv(path)
+        if kept_csvs is not None and kept:
+            kept_csvs.keep(kept[key], path)
 
 
 def _write_ros_and_legs(plan: MissionPlan, folder: Path) -> None:
