@@ -20,8 +20,9 @@
    interleaved with ``python -c pass`` (the interpreter's own start) and, with
    ``--old-tree DIR`` (a checkout of the old code, warmed up once), the same command on the old
    code: the ratio old / new is the speed-up of the command. "new, cold edges" is the new code
-   with its own cache folder whose roadmap edge memo (``planner.routing.roadmap_cache``) is
-   removed before each run: the first plan on a site (the distance field kept).
+   with its own cache folder whose roadmap edge memo (``planner.routing.roadmap_cache``), kept
+   arm moves and kept move CSVs (``planner.mission.kept_moves``) are removed before each run:
+   the first plan of a mission on a site (the distance field kept).
 
 With ``--old-tree DIR`` (without ``--cli-only``) parts 1, 2 and 4 are also run on the old code,
 each plan in a fresh interpreter (``--child``, the tree first on the path), interleaved new /
@@ -328,8 +329,8 @@ def cli_times(rounds: int, old_tree: Path | None) -> None:
     out = Path(tempfile.mkdtemp(prefix="bench_cli_"))
     trees = {"new": new_tree, **({"old": old_tree} if old_tree is not None else {})}
     # "new, cold edges": a cache folder of its own whose distance field is kept but whose
-    # roadmap edge memo is removed before each run (the first plan on a site, or after an edit
-    # of the routing code)
+    # roadmap edge memo, kept arm moves and kept move CSVs are removed before each run (the
+    # first plan of a mission on a site, or after an edit of the planner's code)
     cold = "new, cold edges"
     cold_cache = out / "cache"
     runs: dict[str, list[tuple[float, float]]] = {
@@ -350,7 +351,8 @@ def cli_times(rounds: int, old_tree: Path | None) -> None:
             runs["python -c pass"].append(_timed([py, "-c", "pass"], new_tree, new_tree))
             for name, tree in trees.items():
                 runs[name].append(plan(name, tree))
-            shutil.rmtree(cold_cache / "roadmap", ignore_errors=True)
+            for kept in ("roadmap", "moves", "csv"):
+                shutil.rmtree(cold_cache / kept, ignore_errors=True)
             runs[cold].append(plan(cold, new_tree, cold_cache))
     finally:
         shutil.rmtree(out, ignore_errors=True)
