@@ -81,7 +81,7 @@ def test_a_broken_or_foreign_file_is_planned_again(
     plan_mission(mission, workers=1, keeper=kept)
     files = sorted((tmp_path / "moves").glob("*.pkl"))
     files[0].write_bytes(files[0].read_bytes()[:100])  # truncated
-    key, entry = pickle.loads(files[1].read_bytes())
+    _key, entry = pickle.loads(files[1].read_bytes())
     files[1].write_bytes(pickle.dumps(("0" * 16, entry)))  # another key's move under this name
     files[2].write_bytes(b"not a pickle")
     again = KeptMoves(tmp_path / "moves")

@@ -104,7 +104,7 @@ class KeptMoves:
             os.utime(path)  # recently used
         except FileNotFoundError:
             return None
-        except Exception:  # noqa: BLE001 (a broken, truncated or foreign file: not kept)
+        except Exception:  # a broken, truncated or foreign file: not kept
             return None
         if not (isinstance(kept, tuple) and len(kept) == 2 and kept[0] == key):
             return None
@@ -217,9 +217,7 @@ def _evict(folder: Path, suffix: str, keep: int) -> None:
     64-digit content address."""
     with contextlib.suppress(OSError):
         files = [
-            p
-            for p in folder.glob(f"*{suffix}")
-            if len(p.stem) == 64 and not p.name.startswith(".")
+            p for p in folder.glob(f"*{suffix}") if len(p.stem) == 64 and not p.name.startswith(".")
         ]
         if len(files) <= keep:
             return

@@ -105,8 +105,8 @@ def mission_pool(
     router: Router,
     preload: bool = True,
 ) -> ProcessPoolExecutor | None:
-    """:func:`move_pool` (``preload`` as there) whose workers also route legs of ``prep`` with ``router``
-    (:func:`route_job`), or None to do everything here.
+    """:func:`move_pool` (``preload`` as there) whose workers also route legs of ``prep``
+    with ``router`` (:func:`route_job`), or None to do everything here.
 
     The workers are forked at once, while ``prep`` and ``router`` are set for them to inherit;
     one plan at a time per process forks (threads planning at once wait here briefly).
