@@ -14,13 +14,16 @@ scipy.interpolate's whole tree) and the default engine does not need it.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.interpolate import CubicSpline
 
 from planner.errors import InputError
 from planner.machines.schema import ArmModel
+
+if TYPE_CHECKING:  # imported where a path has via points: scipy.interpolate costs ~0.4 s
+    from scipy.interpolate import CubicSpline
 
 __all__ = [
     "JointPath",
@@ -100,6 +103,8 @@ class JointPath:
         self._knots = np.concatenate([[0.0], np.cumsum(steps)])
         self._spline: CubicSpline | None = None
         if wp.shape[0] > 2:
+            from scipy.interpolate import CubicSpline
+
             # Natural end conditions (q'' = 0): q' stays non-zero at the ends, so the speed
             # limits x ≤ (v/|q'|)² stay finite everywhere on the path.
             self._spline = CubicSpline(self._knots, wp, axis=0, bc_type="natural")
