@@ -15,6 +15,7 @@ from planner.mission.merit import figures_of_merit_of
 from planner.mission.messages import naming_mission_file
 from planner.mission.prepare import prepare_mission
 from planner.mission.reach import comms_unreachable
+from planner.mission.report_writer import ReportWriter
 from planner.outputs import check_output_dir
 from planner.procs import import_when_forked, stop_workers_on_signals
 
@@ -147,33 +148,44 @@ def register(app: typer.Typer) -> None:
 
         Exit 0 feasible, 1 not feasible (plan.json says where and why), 2 bad input.
         """
-        from planner.mission.kept_moves import KeptCsvs, KeptMoves
-        from planner.mission.outputs import write_outputs
-        from planner.mission.plan import plan_mission
-
         overrides = {"planning.seed": seed} if seed is not None else None
         check_output_dir(out, "plan", force)  # refused before planning, not after
-        if not no_report:  # matplotlib, imported while the workers plan
-            import_when_forked("planner.mission.report")
         show = not no_progress and not is_stdout(json_out)
-        kept = KeptMoves.default()  # the arm moves of earlier plans, and this plan's for later
+        writer: ReportWriter | None = None
         try:
             with naming_mission_file(mission_file), stop_workers_on_signals():
+                if not no_report:  # forked first: it imports matplotlib on the idle core
+                    writer = ReportWriter.start()
+                    if writer is None:  # else imported in this process while the workers plan
+                        import_when_forked("planner.mission.report")
+                from planner.mission.kept_moves import KeptCsvs, KeptMoves
+                from planner.mission.outputs import write_outputs
+                from planner.mission.plan import plan_mission
+
+                kept = KeptMoves.default()  # the arm moves of earlier plans, and this plan's
+                csvs = KeptCsvs.default()
                 mission = load_mission(mission_file, overrides)
                 with StageProgress(mission.name, enabled=show) as bar:
                     plan = plan_mission(mission, progress=bar, workers=workers, keeper=kept)
                     bar("writing outputs")
-                    csvs = KeptCsvs.default()
                     write_outputs(
-                        plan, out, report=not no_report, force=force, forked=True, kept_csvs=csvs
+                        plan,
+                        out,
+                        report=not no_report,
+                        force=force,
+                        forked=True,
+                        kept_csvs=csvs,
+                        report_writer=writer,
                     )
         except KeyboardInterrupt:  # Ctrl-C: the workers are stopped, nothing half written
             typer.echo(f"interrupted: nothing half written in {out}", err=True)
             raise typer.Exit(130) from None
-        if kept is not None:
-            kept.evict()
-        if csvs is not None:
-            csvs.evict()
+        finally:
+            if writer is not None:  # (it has ended, unless planning stopped first)
+                writer.stop()
+        for cache in (kept, csvs):
+            if cache is not None:
+                cache.evict()
         emit_json(summary_json(plan, out), json_out)
         say(_summary(plan, out), json_out)
         if not plan.feasible:

@@ -26,6 +26,7 @@ from planner.mission.kept_moves import KeptCsvs
 from planner.mission.legs import LegPlan
 from planner.mission.moves import PlannedMove
 from planner.mission.plan import MissionPlan
+from planner.mission.report_writer import ReportWriter
 from planner.outputs import publish_dir
 from planner.procs import die_with_parent, join_background_imports
 from planner.routing.route import write_leg_csv
@@ -45,6 +46,7 @@ def write_outputs(
     force: bool = False,
     forked: bool = False,
     kept_csvs: KeptCsvs | None = None,
+    report_writer: ReportWriter | None = None,
 ) -> Path:
     """Write ``plan.json``, ``plan.geojson``, ``trajectories/`` and (``report``)
     ``report.html`` to ``out_dir``.
@@ -55,6 +57,9 @@ def write_outputs(
 
     ``kept_csvs``: the move CSVs kept by earlier plans (copied instead of formatted again;
     the ones formatted are kept there). When every one is kept, they are copied here.
+
+    ``report_writer``: a process forked earlier that writes the report
+    (:mod:`~planner.mission.report_writer`), used instead of forking one here.
 
     Through :func:`planner.outputs.publish_dir`: everything is written to a temporary folder
     beside ``out_dir`` first, then published; only files an earlier plan output wrote (its
@@ -82,7 +87,12 @@ def write_outputs(
         ] = []
         try:
             for fn, path in parts:
-                started.append((fn, path, _start(fn, plan, path) if forked else None))
+                proc = None
+                if fn is _write_report and report_writer is not None:
+                    proc = report_writer.send(plan, path)
+                if proc is None and forked:
+                    proc = _start(fn, plan, path)
+                started.append((fn, path, proc))
             write_json(plan.to_json(), tmp / "plan.json")
             write_plan_geojson(plan_geometry(plan), tmp / "plan.geojson")
             _write_ros_and_legs(plan, tmp / "trajectories")
