@@ -9,8 +9,11 @@ followed by tables of the trips, the samples, the violations and every distinct 
 from __future__ import annotations
 
 import base64
+import contextlib
 import html
 import io
+import os
+import pickle
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -28,6 +31,7 @@ from shapely.geometry.base import BaseGeometry
 from planner.mission.cycle import TRACE_BLOCK_S, PlannedMove
 from planner.mission.results import StopRecord
 from planner.mission.timeline import KINDS
+from planner.procs import set_parent_death_signal
 
 if TYPE_CHECKING:
     from planner.mission.plan import MissionPlan
@@ -280,15 +284,56 @@ def _fmt(x: object) -> str:
 
 def render_report(plan: MissionPlan) -> str:
     """The report as one HTML string (images inlined)."""
+    return _html(plan, _map_figure(plan), _gantt_figure(plan), _electrical_figure(plan))
+
+
+def _render_forked(plan: MissionPlan) -> str:
+    """:func:`render_report`, with the map and the Gantt chart drawn in a forked process while
+    this one draws the electrical figure (each about half of the drawing); what the forked
+    process fails to draw, this one draws. Only in a process whose other threads hold no lock
+    the drawing needs (the report's writer, :mod:`~planner.mission.report_writer`)."""
+    r, w = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: draw, send, end (never returns into the caller's code)
+        code = 1
+        try:
+            os.close(r)
+            set_parent_death_signal()
+            data = pickle.dumps((_map_figure(plan), _gantt_figure(plan)))
+            with os.fdopen(w, "wb") as fh:
+                fh.write(data)
+            code = 0
+        finally:
+            os._exit(code)
+    os.close(w)
+    try:
+        elec = _electrical_figure(plan)
+    finally:
+        with os.fdopen(r, "rb") as fh:
+            data = fh.read()
+        _, status = os.waitpid(pid, 0)
+    drawn = None
+    if status == 0 and data:
+        with contextlib.suppress(Exception):  # a broken message: drawn here instead
+            drawn = pickle.loads(data)
+    if not (
+        isinstance(drawn, tuple) and len(drawn) == 2 and all(isinstance(x, str) for x in drawn)
+    ):
+        drawn = (_map_figure(plan), _gantt_figure(plan))
+    return _html(plan, drawn[0], drawn[1], elec)
+
+
+def _html(plan: MissionPlan, map_png: str, gantt_png: str, elec: tuple[str, str] | None) -> str:
+    """The report's page from its figures (base64 PNG; ``elec``: the electrical figure and
+    its note, or None)."""
     m = plan.mission
     verdict = (
         "feasible and verified"
         if plan.verified
         else ("feasible, not fully verified" if plan.feasible else "NOT feasible")
     )
-    imgs = [("Map", _map_figure(plan)), ("Timeline", _gantt_figure(plan))]
+    imgs = [("Map", map_png), ("Timeline", gantt_png)]
     notes = {"Map": "", "Timeline": ""}
-    elec = _electrical_figure(plan)
     if elec is not None:
         imgs.append(("Joint voltages and currents", elec[0]))
         notes["Joint voltages and currents"] = elec[1]
@@ -425,7 +470,9 @@ def render_report(plan: MissionPlan) -> str:
     )
 
 
-def write_report(plan: MissionPlan, path: Path) -> Path:
-    """Write :func:`render_report` to ``path``."""
-    path.write_text(render_report(plan), encoding="utf-8")
+def write_report(plan: MissionPlan, path: Path, forked: bool = False) -> Path:
+    """Write :func:`render_report` to ``path``; ``forked``: half the figures drawn in a forked
+    process (the same page; only from a single-threaded process, where ``fork`` exists)."""
+    text = _render_forked(plan) if forked and hasattr(os, "fork") else render_report(plan)
+    path.write_text(text, encoding="utf-8")
     return path

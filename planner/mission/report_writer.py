@@ -53,7 +53,9 @@ def _serve(conn: Connection, ours: Connection, parent_pid: int) -> None:
     plan, path = pickle.loads(data)
     from planner.mission.report import write_report
 
-    write_report(plan, path)
+    # forked again for half the figures: this process's one other thread, the parent
+    # watchdog of die_with_parent, waits in select and holds no lock the drawing needs
+    write_report(plan, path, forked=True)
 
 
 class ReportWriter:
