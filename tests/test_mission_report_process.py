@@ -4,6 +4,7 @@ did not write, this process writes."""
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Any
 
@@ -54,3 +55,49 @@ def test_failed_report_process_falls_back(
     write_outputs(plan, tmp_path / "o", forked=True)
     assert (tmp_path / "o" / "report.html").read_text(encoding="utf-8") == render_report(plan)
     assert len(list((tmp_path / "o" / "trajectories").iterdir())) > 0
+
+
+def test_report_drawn_in_two_processes_is_the_same_page(plan: MissionPlan, tmp_path: Path) -> None:
+    from planner.mission.report import write_report
+
+    write_report(plan, tmp_path / "split.html", forked=True)
+    assert (tmp_path / "split.html").read_text(encoding="utf-8") == render_report(plan)
+
+
+def test_report_drawn_here_when_the_forked_half_fails(
+    plan: MissionPlan, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import planner.mission.report as report
+
+    real = report._map_figure
+    parent = os.getpid()
+
+    def fails_in_the_child(p: MissionPlan) -> str:
+        if os.getpid() != parent:
+            raise RuntimeError("the forked half failed")
+        return real(p)
+
+    monkeypatch.setattr(report, "_map_figure", fails_in_the_child)
+    report.write_report(plan, tmp_path / "split.html", forked=True)
+    monkeypatch.undo()
+    assert (tmp_path / "split.html").read_text(encoding="utf-8") == render_report(plan)
+
+
+def test_the_early_report_writer_writes_the_same_report(plan: MissionPlan, tmp_path: Path) -> None:
+    from planner.mission.report_writer import ReportWriter
+
+    writer = ReportWriter.start()
+    assert writer is not None
+    write_outputs(plan, tmp_path / "o", forked=True, report_writer=writer)
+    writer.stop()
+    assert writer.proc.exitcode == 0  # it wrote the report (else this process would have)
+    assert (tmp_path / "o" / "report.html").read_text(encoding="utf-8") == render_report(plan)
+
+
+def test_an_unused_report_writer_ends_when_stopped() -> None:
+    from planner.mission.report_writer import ReportWriter
+
+    writer = ReportWriter.start()
+    assert writer is not None and writer.proc.is_alive()
+    writer.stop()
+    assert not writer.proc.is_alive()
