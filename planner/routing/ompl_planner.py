@@ -289,11 +289,11 @@ def _clearance_key(site: Site, max_cells: int) -> str:
     """Content address of the field of ``site``: the geometry it is rasterised from (WKB), the
     hazard costs, the cell budget, the code's version and the versions of the libraries that
     compute it (rasterio, scipy, numpy), and the source of this module."""
-    import rasterio
-    import scipy
+    from importlib import metadata  # (not importing rasterio itself: 0.08 s)
 
     h = hashlib.sha256()
-    for part in (CLEARANCE_CACHE_VERSION, rasterio.__version__, scipy.__version__, np.__version__):
+    versions = (metadata.version("rasterio"), metadata.version("scipy"), np.__version__)
+    for part in (CLEARANCE_CACHE_VERSION, *versions):
         h.update(part.encode() + b"\0")
     # the code that computes the field, as it is (this module's source: hashing the bytes
     # costs 0.1 ms, inspect.getsource of the class 80 ms): an edit of it is never served a

@@ -8,8 +8,11 @@ the elevation gradient there.
 
 from __future__ import annotations
 
+import hashlib
 import logging
 import math
+import os
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -167,6 +170,10 @@ def load_terrain(
     the vertical unit to metres; nodata cells (and the band's mask) are left out of the
     interpolation.
 
+    The result is kept in the cache folder (``$PLANNER_CACHE_DIR``, folder ``terrain/``) by
+    content address (:func:`_terrain_key`: the DEM's bytes and its side files, the site, the
+    grid, the unit, this module's source): the next plan on the same site loads it.
+
     Args:
         path: GeoTIFF, or ESRI ASCII grid (``.asc``) with a ``.prj`` beside it.
         site: the site the DEM must cover (its whole boundary).
@@ -181,12 +188,6 @@ def load_terrain(
             unit, or the raster (or its valid, non-nodata part) does not cover the site boundary
             — the message gives the uncovered share and its lon/lat extent.
     """
-    import rasterio  # heavy import: only when a DEM is used
-    from rasterio.crs import CRS as RioCRS
-    from rasterio.errors import RasterioError
-    from rasterio.transform import Affine
-    from rasterio.warp import Resampling, reproject
-
     p = Path(path)
     if not p.is_file():
         raise TerrainError(str(p), "no such file")
@@ -202,6 +203,16 @@ def load_terrain(
                 f"use one of {', '.join(VERTICAL_UNITS)}",
             )
     x0, y0, nx, ny = _grid_over(site, cell_m)
+    key = _terrain_key(p, site, cell_m, declared, (x0, y0, nx, ny))
+    kept = _load_kept(key)  # read and reprojected by an earlier plan: ~0.15 s
+    if kept is not None:
+        return kept
+    import rasterio  # heavy import: only when a DEM is read
+    from rasterio.crs import CRS as RioCRS
+    from rasterio.errors import RasterioError
+    from rasterio.transform import Affine
+    from rasterio.warp import Resampling, reproject
+
     try:
         with rasterio.open(p) as ds:
             if ds.crs is None:
@@ -226,13 +237,13 @@ def load_terrain(
             f"declare the vertical unit ({', '.join(VERTICAL_UNITS)}): terrain.vertical_unit "
             "or --terrain-vertical-unit",
         )
+    warning = ""
     if declared is not None and file_unit is not None and declared != file_unit:
-        _log.warning(
-            "%s: the raster says its heights are in %s; using the declared %s",
-            p.name,
-            file_unit_raw,
-            declared,
+        warning = (
+            f"{p.name}: the raster says its heights are in {file_unit_raw}; "
+            f"using the declared {declared}"
         )
+        _log.warning("%s", warning)
     unit = declared or file_unit or "m"
     to_m = VERTICAL_UNITS[unit]
     src = np.where(np.ma.getmaskarray(band), np.nan, band.filled(0).astype(np.float64))
@@ -275,4 +286,88 @@ def load_terrain(
     grads = np.gradient(z, cell_m)
     dzdy, dzdx = np.asarray(grads[0], float), np.asarray(grads[1], float)
     note = f"{p.name} (heights in {unit}" + ("" if declared or file_unit else ", assumed") + ")"
-    return Terrain(x0, y0, cell_m, z, dzdx, dzdy, note, unit)
+    terrain = Terrain(x0, y0, cell_m, z, dzdx, dzdy, note, unit)
+    _keep(key, terrain, warning)
+    return terrain
+
+
+TERRAIN_CACHE_VERSION = "terrain-1"
+"""Part of every key of a kept terrain: raise it when a DEM would be read differently from the
+same files in a way the hashed source does not show."""
+
+TERRAIN_CACHE_KEEP = 16
+"""Terrains kept; writing one more removes the least recently used (assumed: as many as the
+distance fields; ~24 bytes a cell, ~2 MB for the bundled site)."""
+
+
+def _terrain_key(
+    path: Path, site: Site, cell_m: float, declared: str | None, grid: tuple[float, ...]
+) -> str:
+    """Content address of the terrain read from ``path`` for ``site``: the bytes of the DEM and
+    of every file beside it with its stem (``.prj``, ``.aux.xml``: GDAL reads them), the
+    site's boundary and frame, the grid, the declared unit, this module's source and the
+    versions of the libraries that read and reproject it."""
+    from importlib import metadata
+
+    h = hashlib.sha256(TERRAIN_CACHE_VERSION.encode() + b"\0")
+    for lib in ("rasterio", "pyproj", "numpy", "shapely"):
+        try:
+            h.update(f"{lib}={metadata.version(lib)}\0".encode())
+        except metadata.PackageNotFoundError:
+            h.update(f"{lib}=-\0".encode())
+    h.update(Path(__file__).read_bytes() + b"\0")
+    stem = path.name.split(".")[0]
+    for f in sorted(path.parent.glob(f"{stem}.*")):
+        if f.is_file():
+            h.update(f.name.encode() + b"\0" + f.read_bytes() + b"\0")
+    h.update(site.boundary.wkb + site.frame.crs.to_wkt().encode() + b"\0")
+    h.update(repr((float(cell_m), declared, *grid)).encode())
+    return h.hexdigest()
+
+
+def _kept_path(key: str) -> Path | None:
+    from planner.routing.ompl_planner import clearance_cache_dir
+
+    root = clearance_cache_dir()
+    return None if root is None else root / "terrain" / f"{key}.npz"
+
+
+def _load_kept(key: str) -> Terrain | None:
+    """The terrain kept under ``key`` (its warning logged again), or None."""
+    path = _kept_path(key)
+    if path is None:
+        return None
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            z, dzdx, dzdy = (np.asarray(f[k], np.float64) for k in ("z_m", "dzdx", "dzdy"))
+            x0, y0, cell = (float(v) for v in np.asarray(f["grid"], np.float64))
+            source, unit, warning = (str(v) for v in np.asarray(f["text"]))
+        os.utime(path)  # recently used
+    except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile):
+        return None
+    if not (z.ndim == 2 and z.shape == dzdx.shape == dzdy.shape):
+        return None
+    if warning:
+        _log.warning("%s", warning)
+    return Terrain(x0, y0, cell, z, dzdx, dzdy, source, unit)
+
+
+def _keep(key: str, terrain: Terrain, warning: str) -> None:
+    """Keep ``terrain`` under ``key`` (a read-only or full cache: not kept)."""
+    path = _kept_path(key)
+    if path is None:
+        return
+    from planner.routing.ompl_planner import _evict, write_npz_atomic
+
+    try:
+        write_npz_atomic(
+            path,
+            z_m=terrain.z_m,
+            dzdx=terrain.dzdx,
+            dzdy=terrain.dzdy,
+            grid=np.array([terrain.x0_m, terrain.y0_m, terrain.cell_m]),
+            text=np.array([terrain.source, terrain.vertical_unit, warning]),
+        )
+        _evict(path.parent, TERRAIN_CACHE_KEEP)
+    except OSError:
+        return
