@@ -101,3 +101,17 @@ def test_an_unused_report_writer_ends_when_stopped() -> None:
     assert writer is not None and writer.proc.is_alive()
     writer.stop()
     assert not writer.proc.is_alive()
+
+
+def test_the_report_of_the_writers_view_is_the_same_page(tmp_path: Path) -> None:
+    """The view sent to the writer leaves out the simulated moves' 1 kHz samples; the report
+    never reads them (the bundled mission, fully verified and routed)."""
+    import pickle
+
+    from planner.mission.report_writer import report_view
+
+    full = plan_mission(load_mission(MISSION), workers=1)
+    view = report_view(full)
+    assert any(mv.simulation is not None for mv in full.moves.values())
+    assert len(pickle.dumps(view)) < 0.5 * len(pickle.dumps(full))
+    assert render_report(view) == render_report(full)

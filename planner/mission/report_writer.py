@@ -19,6 +19,7 @@ import os
 import pickle
 import sys
 import threading
+from dataclasses import replace
 from multiprocessing.connection import Connection
 from multiprocessing.process import BaseProcess
 from pathlib import Path
@@ -29,7 +30,7 @@ from planner.procs import die_with_parent
 if TYPE_CHECKING:
     from planner.mission.plan import MissionPlan
 
-__all__ = ["ReportWriter"]
+__all__ = ["ReportWriter", "report_view"]
 
 _PRELOAD = ("planner.mission.report", "planner.mission.plan")
 """What the writer imports while it waits: the report (matplotlib) and the plan's classes,
@@ -56,6 +57,28 @@ def _serve(conn: Connection, ours: Connection, parent_pid: int) -> None:
     # forked again for half the figures: this process's one other thread, the parent
     # watchdog of die_with_parent, waits in select and holds no lock the drawing needs
     write_report(plan, path, forked=True)
+
+
+def report_view(plan: MissionPlan) -> MissionPlan:
+    """``plan`` without what the report does not read: the 1 kHz samples of the arm moves
+    that were simulated (the report plots their simulated traces; ~3/4 of the plan's bytes
+    on the bundled mission, sent to the writer through a pipe)."""
+    moves = {}
+    for key, mv in plan.moves.items():
+        if mv.simulation is not None:
+            tr = mv.result.trajectory
+            lean = replace(
+                tr,
+                time_s=tr.time_s[:0],
+                q=tr.q[:0],
+                qd=tr.qd[:0],
+                qdd=tr.qdd[:0],
+                voltage_V=tr.voltage_V[:0],
+                current_A=tr.current_A[:0],
+            )
+            mv = replace(mv, result=replace(mv.result, trajectory=lean))
+        moves[key] = mv
+    return replace(plan, moves=moves)
 
 
 class ReportWriter:
@@ -87,7 +110,8 @@ class ReportWriter:
         """Have the writer write the report of ``plan`` to ``path``; returns its process (its
         exit status 0: written), or None when it could not be told (it has ended)."""
         try:
-            self._conn.send_bytes(pickle.dumps((plan, path), protocol=pickle.HIGHEST_PROTOCOL))
+            data = pickle.dumps((report_view(plan), path), protocol=pickle.HIGHEST_PROTOCOL)
+            self._conn.send_bytes(data)
         except (OSError, pickle.PicklingError):
             return None
         finally:
