@@ -65,12 +65,12 @@ def test_demo_command_plans_the_bundled_mission_into_out_demo(
 
     seen: list[Any] = []
 
-    def quick(mission: Any, workers: int | None = None) -> Any:
+    def quick(mission: Any, workers: int | None = None, keeper: Any = None) -> Any:
         seen.append(mission)
         fast = mission.model_copy(
             update={"planning": mission.planning.model_copy(update={"verify": False})}
         )
-        return plan_mission(fast, router=straight_router, workers=workers)
+        return plan_mission(fast, router=straight_router, workers=workers, keeper=keeper)
 
     monkeypatch.setattr(plan_module, "plan_mission", quick)
     monkeypatch.chdir(tmp_path)

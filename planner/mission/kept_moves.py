@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from planner.mission.moves import KeptEntry
-from planner.routing.ompl_planner import clearance_cache_dir
+from planner.routing.disk_cache import clearance_cache_dir
 
 __all__ = [
     "KEPT_CSV_KEEP",

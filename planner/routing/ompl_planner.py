@@ -26,7 +26,6 @@ import hashlib
 import itertools
 import math
 import os
-import tempfile
 import time
 import zipfile
 from collections.abc import Callable
@@ -40,6 +39,8 @@ from numpy.typing import NDArray
 from planner.machines.schema import VehicleModel
 from planner.routing import kernels as K
 from planner.routing.curves import CurvePath, Segment
+from planner.routing.disk_cache import clearance_cache_dir, write_npz_atomic
+from planner.routing.disk_cache import evict as _evict
 from planner.routing.site import Site
 from planner.routing.speed import G, SpeedLimits
 from planner.routing.terrain import Terrain
@@ -256,35 +257,6 @@ CLEARANCE_CACHE_KEEP = 16
 bundled 400 m × 300 m site at 0.25 m)."""
 
 
-def write_npz_atomic(path: Path, **arrays: NDArray[np.generic]) -> None:
-    """Write ``arrays`` to the ``.npz`` file ``path`` (its folder made if missing), written
-    beside and renamed, so a reader never sees half a file.
-
-    Raises:
-        OSError: the folder cannot be made or written.
-    """
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=".npz")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, **arrays)  # type: ignore[arg-type]
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-
-
-def clearance_cache_dir() -> Path | None:
-    """Where :meth:`ClearanceMap.cached` keeps distance fields: ``$PLANNER_CACHE_DIR`` (empty or
-    ``off``: no cache), else ``$XDG_CACHE_HOME/planner``, else ``~/.cache/planner``; the fields
-    go in its ``clearance/`` folder, one ``.npz`` per site and setting (~16 bytes a cell)."""
-    env = os.environ.get("PLANNER_CACHE_DIR")
-    if env is not None:
-        return None if env.strip().lower() in ("", "off") else Path(env)
-    xdg = os.environ.get("XDG_CACHE_HOME")
-    return (Path(xdg) if xdg else Path.home() / ".cache") / "planner"
-
-
 def _clearance_key(site: Site, max_cells: int) -> str:
     """Content address of the field of ``site``: the geometry it is rasterised from (WKB), the
     hazard costs, the cell budget, the code's version and the versions of the libraries that
@@ -306,15 +278,6 @@ def _clearance_key(site: Site, max_cells: int) -> str:
     for z in site.hazards:
         h.update(b"H" + repr(float(z.cost_per_m)).encode() + z.polygon.wkb)
     return h.hexdigest()
-
-
-def _evict(folder: Path, keep: int) -> None:
-    """Remove all but the ``keep`` most recently used ``.npz`` files of ``folder`` (only files
-    this cache wrote: named by a 64-digit content address)."""
-    files = [p for p in folder.glob("*.npz") if len(p.stem) == 64 and not p.name.startswith(".")]
-    files.sort(key=lambda p: p.stat().st_mtime, reverse=True)
-    for p in files[keep:]:
-        p.unlink(missing_ok=True)
 
 
 class _SE2State(Protocol):

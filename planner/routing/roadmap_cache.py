@@ -26,7 +26,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from planner.routing.ompl_planner import _evict, clearance_cache_dir, write_npz_atomic
+from planner.routing.disk_cache import clearance_cache_dir, write_npz_atomic
+from planner.routing.disk_cache import evict as _evict
 
 if TYPE_CHECKING:
     from planner.routing.ompl_planner import OmplCarPlanner

@@ -22,6 +22,7 @@ from pyproj import CRS
 from shapely import contains_xy
 
 from planner.errors import InputError
+from planner.routing.disk_cache import clearance_cache_dir, evict, write_npz_atomic
 from planner.routing.site import Site
 
 __all__ = [
@@ -326,8 +327,6 @@ def _terrain_key(
 
 
 def _kept_path(key: str) -> Path | None:
-    from planner.routing.ompl_planner import clearance_cache_dir
-
     root = clearance_cache_dir()
     return None if root is None else root / "terrain" / f"{key}.npz"
 
@@ -357,8 +356,6 @@ def _keep(key: str, terrain: Terrain, warning: str) -> None:
     path = _kept_path(key)
     if path is None:
         return
-    from planner.routing.ompl_planner import _evict, write_npz_atomic
-
     try:
         write_npz_atomic(
             path,
@@ -368,6 +365,6 @@ def _keep(key: str, terrain: Terrain, warning: str) -> None:
             grid=np.array([terrain.x0_m, terrain.y0_m, terrain.cell_m]),
             text=np.array([terrain.source, terrain.vertical_unit, warning]),
         )
-        _evict(path.parent, TERRAIN_CACHE_KEEP)
+        evict(path.parent, TERRAIN_CACHE_KEEP)
     except OSError:
         return
