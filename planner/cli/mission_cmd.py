@@ -15,6 +15,7 @@ from planner.mission.merit import figures_of_merit_of
 from planner.mission.messages import naming_mission_file
 from planner.mission.prepare import prepare_mission
 from planner.mission.reach import comms_unreachable
+from planner.mission.report_writer import ReportWriter
 from planner.outputs import check_output_dir
 from planner.procs import import_when_forked, stop_workers_on_signals
 
@@ -98,14 +99,19 @@ def demo_mission(
     ``out_dir``, the report's figures as PNG to ``figures`` (default ``out_dir/figures``) and
     print a short summary (feasible, total time, trips, samples, the report)."""
     from planner.mission.figures import write_figures
+    from planner.mission.kept_moves import KeptCsvs, KeptMoves
     from planner.mission.outputs import write_outputs
     from planner.mission.plan import plan_mission
 
     mission = load_mission(example_mission(DEMO_MISSION))
     check_output_dir(Path(out_dir), "plan", force)  # refused before planning, not after
+    kept, csvs = KeptMoves.default(), KeptCsvs.default()
     with stop_workers_on_signals():
-        plan = plan_mission(mission, workers=workers)
-        write_outputs(plan, Path(out_dir), force=force)
+        plan = plan_mission(mission, workers=workers, keeper=kept)
+        write_outputs(plan, Path(out_dir), force=force, kept_csvs=csvs)
+    for cache in (kept, csvs):
+        if cache is not None:
+            cache.evict()
     pngs = write_figures(plan, figures if figures is not None else Path(out_dir) / "figures")
     emit_json({**summary_json(plan, Path(out_dir)), "figures": [str(p) for p in pngs]}, json_out)
     say(_summary(plan, Path(out_dir)), json_out)
@@ -142,24 +148,44 @@ def register(app: typer.Typer) -> None:
 
         Exit 0 feasible, 1 not feasible (plan.json says where and why), 2 bad input.
         """
-        from planner.mission.outputs import write_outputs
-        from planner.mission.plan import plan_mission
-
         overrides = {"planning.seed": seed} if seed is not None else None
         check_output_dir(out, "plan", force)  # refused before planning, not after
-        if not no_report:  # matplotlib, imported while the workers plan
-            import_when_forked("planner.mission.report")
         show = not no_progress and not is_stdout(json_out)
+        writer: ReportWriter | None = None
         try:
             with naming_mission_file(mission_file), stop_workers_on_signals():
+                if not no_report:  # forked first: it imports matplotlib on the idle core
+                    writer = ReportWriter.start()
+                    if writer is None:  # else imported in this process while the workers plan
+                        import_when_forked("planner.mission.report")
+                from planner.mission.kept_moves import KeptCsvs, KeptMoves
+                from planner.mission.outputs import write_outputs
+                from planner.mission.plan import plan_mission
+
+                kept = KeptMoves.default()  # the arm moves of earlier plans, and this plan's
+                csvs = KeptCsvs.default()
                 mission = load_mission(mission_file, overrides)
                 with StageProgress(mission.name, enabled=show) as bar:
-                    plan = plan_mission(mission, progress=bar, workers=workers)
+                    plan = plan_mission(mission, progress=bar, workers=workers, keeper=kept)
                     bar("writing outputs")
-                    write_outputs(plan, out, report=not no_report, force=force, forked=True)
+                    write_outputs(
+                        plan,
+                        out,
+                        report=not no_report,
+                        force=force,
+                        forked=True,
+                        kept_csvs=csvs,
+                        report_writer=writer,
+                    )
         except KeyboardInterrupt:  # Ctrl-C: the workers are stopped, nothing half written
             typer.echo(f"interrupted: nothing half written in {out}", err=True)
             raise typer.Exit(130) from None
+        finally:
+            if writer is not None:  # (it has ended, unless planning stopped first)
+                writer.stop()
+        for cache in (kept, csvs):
+            if cache is not None:
+                cache.evict()
         emit_json(summary_json(plan, out), json_out)
         say(_summary(plan, out), json_out)
         if not plan.feasible:
