@@ -33,6 +33,7 @@ from planner.ident.plant import PlantParams
 __all__ = [
     "EFFECTS",
     "Effect",
+    "MeasuredStart",
     "Scales",
     "model_document",
     "read_model_file",
@@ -77,6 +78,10 @@ class Scales:
             after the input's steps (:func:`ringing_screen`), strongest first: the observed
             pole pair of a compliant joint, from which the compliance starts solve for the
             spring and damper.
+        resonance: (frequency Hz, damping ratio, motor share, total mass) of two-body fits to
+            the measured frequency response from the drive force to the position
+            (:func:`planner.ident.resonance.resonance_screen`), best first: in closed loop,
+            where the ringing after a step is the loop's pole, the compliance starts there.
     """
 
     force: float
@@ -98,6 +103,23 @@ class Scales:
     mass_start: float | None = None
     back_emf_damping: float = 0.0
     ringing: tuple[tuple[float, float], ...] = ()
+    resonance: tuple[tuple[float, float, float, float], ...] = ()
+
+
+@dataclass(frozen=True)
+class MeasuredStart:
+    """A start of an effect measured from the data.
+
+    Attributes:
+        z: the effect's normalised parameters.
+        mass: the total mass the measurement shows, or None (the nominal's): a rigid fit of a
+            two-body joint gets the mass wrong (on a held-out EMPS-like closed loop 102 kg
+            against 90), and the compliance's cost is narrow in the spring, which that mass
+            scales.
+    """
+
+    z: FloatArray
+    mass: float | None = None
 
 
 IdimTerms = Callable[
@@ -125,8 +147,8 @@ class Effect:
             cost has several valleys along it: the fitter then refits a start at another scale
             beside the best one.
         measured_starts: scales → starts measured from the data (the compliance's, solved from
-            the ringing after the input's steps); the best of them is always refitted beside the
-            best starts of the grid.
+            the ringing after the input's steps or fitted to the frequency response); the best
+            of them is always refitted beside the best starts of the grid.
     """
 
     name: str
@@ -138,7 +160,7 @@ class Effect:
     applies: Callable[[Scales], bool] = lambda s: True
     idim_terms: IdimTerms | None = None
     scale_index: int | None = None
-    measured_starts: Callable[[Scales], list[FloatArray]] | None = None
+    measured_starts: Callable[[Scales], list[MeasuredStart]] | None = None
 
     def n_params(self, s: Scales) -> int:
         """Parameters the effect adds."""
@@ -247,6 +269,29 @@ def _compliance_ringing_starts(s: Scales) -> list[FloatArray]:
                 w = math.sqrt(k / jr)
                 zeta = max(c / (2.0 * jr * w), math.exp(lo))
                 out.append(np.array([math.log(w / (2.0 * math.pi)), math.log(zeta), fr, share]))
+    return out
+
+
+def _compliance_measured_starts(s: Scales) -> list[MeasuredStart]:
+    """The compliance's starts from the ringing (open loop) and from the frequency response."""
+    ring = [MeasuredStart(z) for z in _compliance_ringing_starts(s)]
+    return ring + _compliance_resonance_starts(s)
+
+
+def _compliance_resonance_starts(s: Scales) -> list[MeasuredStart]:
+    """Compliance starts at the two-body fits to the measured frequency response
+    (:data:`Scales.resonance`): their frequency, damping ratio and motor share are the
+    compliance's own parameters; the friction's split is not seen there (the backlash's grid
+    of shares)."""
+    lo, hi = _fraction_bounds(s)
+    out = []
+    for f_hz, zeta, frac, mass in s.resonance:
+        # a factor on the known motor-side inertia, or the share itself
+        fr = frac * mass / s.motor_mass if s.motor_mass is not None else frac
+        fr = min(max(fr, lo), hi)
+        for share in (0.1, 0.5, 0.9):
+            z = np.array([math.log(f_hz), math.log(max(zeta, 0.003)), fr, share])
+            out.append(MeasuredStart(z, mass))
     return out
 
 
@@ -501,7 +546,7 @@ EFFECTS: dict[str, Effect] = {
         _compliance_starts,
         "a flexible transmission: motor and load joined by a spring-damper (screw, belt, gear)",
         scale_index=0,
-        measured_starts=_compliance_ringing_starts,
+        measured_starts=_compliance_measured_starts,
     ),
     "position_ripple": Effect(
         "position_ripple",

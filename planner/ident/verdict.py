@@ -77,6 +77,7 @@ from planner.ident.noise_floor import (
     noise_floor,
 )
 from planner.ident.plant import PlantParams
+from planner.ident.resonance import resonance_screen
 
 __all__ = [
     "FLOOR_LEVEL",
@@ -782,7 +783,26 @@ def diagnose_logset(
         applied_peak=_applied_peak(ls, fit, nom_idim),
         back_emf_damping=ls.back_emf_damping,
     )
-    if not ls.closed_loop:
+    if ls.closed_loop:
+        # in closed loop a step's ringing is the loop's pole: the two-body resonance is read
+        # from the frequency response of the plant, drive force to position (comp6)
+        fv = 0.5 * (asym.get("viscous_pos") + asym.get("viscous_neg"))
+        sc = dataclasses.replace(
+            sc,
+            resonance=tuple(
+                (x.frequency_hz, x.damping_ratio, x.motor_fraction, x.mass)
+                for x in resonance_screen(
+                    [(r.position, r.force) for r in fit],
+                    fit[0].dt_s,
+                    start.mass,
+                    max(fv, 0.0),
+                    sym.f_dyn_hz,
+                    damping_motor=ls.back_emf_damping,
+                    sensor_on_motor=ls.position_side == "motor",
+                )
+            ),
+        )
+    else:
         # the oscillation after the input's steps: the compliance's starts solve for the spring
         # and damper that ring so (comp5)
         sc = dataclasses.replace(
@@ -863,10 +883,16 @@ def diagnose_logset(
             r = ev.residual(sp_e.params(z), p_fit)
             on_nominal.append((float(r @ r), z))
         measured: list[tuple[float, FloatArray]] = []
-        for z_e in eff.measured_starts(here) if eff.measured_starts is not None else []:
-            z = sp_e.clip(np.concatenate([z_nom, z_e]))
-            r = ev.residual(sp_e.params(z), p_fit)
-            measured.append((float(r @ r), z))
+        for m_s in eff.measured_starts(here) if eff.measured_starts is not None else []:
+            # a start that measured the mass too joins both nominal fits with that mass (comp6)
+            bases = [z_nom]
+            if m_s.mass is not None:
+                k_m = sp_e.z_of(nominal.replace(mass=m_s.mass))[0]
+                bases = [np.concatenate([[k_m], z_b[1:]]) for z_b in z_bases]
+            for z_b in bases:
+                z = sp_e.clip(np.concatenate([z_b, m_s.z]))
+                r = ev.residual(sp_e.params(z), p_fit)
+                measured.append((float(r @ r), z))
         measured.sort(key=lambda t: t[0])
         on_nominal += measured
         on_nominal.sort(key=lambda t: t[0])
