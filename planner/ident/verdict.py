@@ -101,6 +101,9 @@ _RESIDUAL_POINTS = 6000
 _SCALE_APART = math.log(1.35)
 """Two starts of an effect are at another scale when their scale parameter (a log) differs by
 more than this (assumed: below the ×1.6 spacing of the starts' grids, above rounding)."""
+_NESTED_TRIES = 3
+"""Leading candidates whose nominal part is refitted as a nominal (assumed: one more than the
+two that missed 7/03's better nominal; each costs a nominal fit)."""
 
 
 # --------------------------------------------------------------------------- split
@@ -951,7 +954,10 @@ def diagnose_logset(
     # it. Better on the select runs too: in-sample alone, a refit always finds something.
     better = False
     g_fit0, g_sel0 = ev.gap(nominal, p_fit), ev.gap(nominal, p_sel)
-    for c in [c for c in results if c.score < 0.0][:2]:
+    # The three leading candidates (comp6; was two): which candidate ranks second is fragile
+    # (a better-fitted compliance took drive_lag's place on 7/03 and the better nominal was
+    # missed); each kept nominal fits both run sets better, so more tries cannot make it worse.
+    for c in [c for c in results if c.score < 0.0][:_NESTED_TRIES]:
         z0 = space.clip(space.z_of(c.params.replace(effects={})))
         z1 = _fit(ev, space, z0, p_fit, 2 * max_nfev)
         p1 = space.params(z1)
