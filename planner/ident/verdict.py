@@ -77,6 +77,7 @@ from planner.ident.noise_floor import (
     noise_floor,
 )
 from planner.ident.plant import PlantParams
+from planner.ident.resonance import resonance_screen
 
 __all__ = [
     "FLOOR_LEVEL",
@@ -100,6 +101,9 @@ _RESIDUAL_POINTS = 6000
 _SCALE_APART = math.log(1.35)
 """Two starts of an effect are at another scale when their scale parameter (a log) differs by
 more than this (assumed: below the ×1.6 spacing of the starts' grids, above rounding)."""
+_NESTED_TRIES = 3
+"""Leading candidates whose nominal part is refitted as a nominal (assumed: one more than the
+two that missed 7/03's better nominal; each costs a nominal fit)."""
 
 
 # --------------------------------------------------------------------------- split
@@ -782,7 +786,26 @@ def diagnose_logset(
         applied_peak=_applied_peak(ls, fit, nom_idim),
         back_emf_damping=ls.back_emf_damping,
     )
-    if not ls.closed_loop:
+    if ls.closed_loop:
+        # in closed loop a step's ringing is the loop's pole: the two-body resonance is read
+        # from the frequency response of the plant, drive force to position (comp6)
+        fv = 0.5 * (asym.get("viscous_pos") + asym.get("viscous_neg"))
+        sc = dataclasses.replace(
+            sc,
+            resonance=tuple(
+                (x.frequency_hz, x.damping_ratio, x.motor_fraction, x.mass)
+                for x in resonance_screen(
+                    [(r.position, r.force) for r in fit],
+                    fit[0].dt_s,
+                    start.mass,
+                    max(fv, 0.0),
+                    sym.f_dyn_hz,
+                    damping_motor=ls.back_emf_damping,
+                    sensor_on_motor=ls.position_side == "motor",
+                )
+            ),
+        )
+    else:
         # the oscillation after the input's steps: the compliance's starts solve for the spring
         # and damper that ring so (comp5)
         sc = dataclasses.replace(
@@ -863,10 +886,16 @@ def diagnose_logset(
             r = ev.residual(sp_e.params(z), p_fit)
             on_nominal.append((float(r @ r), z))
         measured: list[tuple[float, FloatArray]] = []
-        for z_e in eff.measured_starts(here) if eff.measured_starts is not None else []:
-            z = sp_e.clip(np.concatenate([z_nom, z_e]))
-            r = ev.residual(sp_e.params(z), p_fit)
-            measured.append((float(r @ r), z))
+        for m_s in eff.measured_starts(here) if eff.measured_starts is not None else []:
+            # a start that measured the mass too joins both nominal fits with that mass (comp6)
+            bases = [z_nom]
+            if m_s.mass is not None:
+                k_m = sp_e.z_of(nominal.replace(mass=m_s.mass))[0]
+                bases = [np.concatenate([[k_m], z_b[1:]]) for z_b in z_bases]
+            for z_b in bases:
+                z = sp_e.clip(np.concatenate([z_b, m_s.z]))
+                r = ev.residual(sp_e.params(z), p_fit)
+                measured.append((float(r @ r), z))
         measured.sort(key=lambda t: t[0])
         on_nominal += measured
         on_nominal.sort(key=lambda t: t[0])
@@ -925,7 +954,10 @@ def diagnose_logset(
     # it. Better on the select runs too: in-sample alone, a refit always finds something.
     better = False
     g_fit0, g_sel0 = ev.gap(nominal, p_fit), ev.gap(nominal, p_sel)
-    for c in [c for c in results if c.score < 0.0][:2]:
+    # The three leading candidates (comp6; was two): which candidate ranks second is fragile
+    # (a better-fitted compliance took drive_lag's place on 7/03 and the better nominal was
+    # missed); each kept nominal fits both run sets better, so more tries cannot make it worse.
+    for c in [c for c in results if c.score < 0.0][:_NESTED_TRIES]:
         z0 = space.clip(space.z_of(c.params.replace(effects={})))
         z1 = _fit(ev, space, z0, p_fit, 2 * max_nfev)
         p1 = space.params(z1)
