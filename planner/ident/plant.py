@@ -51,14 +51,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-__all__ = [
-    "LoopParams",
-    "PlantParams",
-    "PlantRun",
-    "simulate_loop_windows",
-    "simulate_plant",
-    "simulate_windows",
-]
+__all__ = ["LoopParams", "PlantParams", "PlantRun", "simulate_plant", "simulate_windows"]
 
 FloatArray = NDArray[np.float64]
 _NP = 32
@@ -441,93 +434,6 @@ def _kernel_windows(
         _kernel(
             cmd[a:b], cmd[a:b], cmd[a:b], False, lp, dt, n_sub, p, x, out[a:b], xf, linear, after
         )
-
-
-@njit(cache=True, nogil=True)
-def _kernel_loop_windows(
-    ref: FloatArray,
-    ext: FloatArray,
-    lp: FloatArray,
-    dt: float,
-    n_sub: int,
-    p: FloatArray,
-    starts: NDArray[np.int64],
-    q0s: FloatArray,
-    v0s: FloatArray,
-    out: FloatArray,
-) -> None:  # pragma: no cover - compiled
-    n = ref.shape[0]
-    x = np.zeros(7)
-    xf = np.zeros(5)
-    sense_load = p[25] > 0.5
-    for w in range(starts.shape[0]):
-        a = starts[w]
-        b = starts[w + 1] if w + 1 < starts.shape[0] else n
-        x[6] = xf[4] if w > 0 else math.nan
-        if w == 0:
-            x[0] = q0s[0]
-            x[1] = v0s[0]
-            x[2] = q0s[0]
-            x[3] = v0s[0]
-        else:
-            # the measured body restarts from the data; the other keeps its deflection
-            dq = xf[2] - xf[0]
-            dv = xf[3] - xf[1]
-            if sense_load:
-                x[2] = q0s[w]
-                x[3] = v0s[w]
-                x[0] = q0s[w] - dq
-                x[1] = v0s[w] - dv
-            else:
-                x[0] = q0s[w]
-                x[1] = v0s[w]
-                x[2] = q0s[w] + dq
-                x[3] = v0s[w] + dv
-        # the controller starts each window as a run of its own (simulate_plant)
-        x[4] = q0s[w]
-        x[5] = v0s[w]
-        _kernel(
-            ref[a:b], ref[a:b], ext[a:b], True, lp, dt, n_sub, p, x, out[a:b], xf, False, math.nan
-        )
-
-
-def simulate_loop_windows(
-    params: PlantParams,
-    dt_s: float,
-    reference: FloatArray,
-    excitation: FloatArray,
-    loop: LoopParams,
-    starts: NDArray[np.int64],
-    q0s: FloatArray,
-    v0s: FloatArray,
-    *,
-    sensor_on_motor: bool = True,
-    substeps: int | None = None,
-) -> PlantRun:
-    """Closed-loop prediction restarted at each index of ``starts`` (shape (m,), from 0): each
-    window is :func:`simulate_plant` from the measured position ``q0s[w]`` and speed ``v0s[w]``
-    (shape (m,)) with ``reference`` and ``excitation`` (shape (n,); window w reads its own
-    slice, the controller starts afresh in each), except that a two-body model keeps its
-    deflection and a lagging drive its force across the restarts, as in
-    :func:`simulate_windows`: the data hold neither, and a spring restarted relaxed rings
-    (comp6: on a held-out EMPS-like loop, 0.1 s windows raised the true two-body model's force
-    error from 0.75 N to 7.9 N on its test run). Returns the run, every array shape (n,)."""
-    n = reference.size
-    out = np.empty((n, 4))
-    n_sub = params.substeps(dt_s) if substeps is None else substeps
-    _kernel_loop_windows(
-        np.ascontiguousarray(reference, dtype=np.float64),
-        np.ascontiguousarray(excitation, dtype=np.float64),
-        loop.pack(),
-        dt_s,
-        n_sub,
-        params.pack(sensor_on_motor),
-        np.ascontiguousarray(starts, dtype=np.int64),
-        np.ascontiguousarray(q0s, dtype=np.float64),
-        np.ascontiguousarray(v0s, dtype=np.float64),
-        out,
-    )
-    return PlantRun(out[:, 0].copy(), out[:, 1].copy(), out[:, 2].copy(), out[:, 3].copy())
 
 
 def simulate_windows(
