@@ -116,41 +116,38 @@ def _away_from_jumps(force: FloatArray, starts: NDArray[np.int64], guard: int) -
     return np.unique(out)
 
 
-CLOSED_HORIZON_S = 0.1
-"""Closed loop: the simulated loop restarts from the measured state every this long (assumed: a
-few time constants of a position loop of 5-20 Hz bandwidth, so that a window holds the loop's
-whole answer to the plant, and shorter than the rest between a reference's steps, so that a
-stop a few counts off is not carried to the next step; not varied against any case)."""
+def _rest_restarts(position: FloatArray, quantum: float, settle: int) -> NDArray[np.int64]:
+    """Where a closed-loop run's simulation restarts (metric5): sample 0, and each sample at
+    which the measured joint has just been at rest for ``settle`` samples (its reading
+    unchanged over them), shape (m,), increasing.
+
+    At rest the measured state is exact (the position a count, the speed 0), so a restart
+    there adds no error of its own, unlike one in motion from a filtered speed (measured on a
+    run our kernel made: a restart every 0.1 s from the filtered speed left 0.6 % of the output
+    on a run of saturated steps, at rest none)."""
+    n = position.size
+    moved = np.concatenate([[True], np.abs(np.diff(position)) > 0.5 * quantum])
+    # samples since the reading last changed
+    held = np.arange(n) - np.maximum.accumulate(np.where(moved, np.arange(n), 0))
+    rest = np.flatnonzero(held == settle)
+    return np.concatenate([[0], rest[rest > 0]]).astype(np.int64)
 
 
-def _loop_restart(loop: LoopParams, pr: _Prepared, a: int, b: int, v0: float) -> FloatArray:
-    """The excitation over samples a..b-1 (a > 0) with which the simulated loop, restarted at
-    sample ``a`` from the measured position at speed ``v0``, computes the output the real
-    controller computed there from its own history (metric5).
+def _loop_restart(loop: LoopParams, pr: _Prepared, a: int, b: int) -> FloatArray:
+    """The excitation over samples a..b-1 (a > 0, the joint at rest at ``a`` and the two
+    samples before) with which the simulated loop, restarted at sample ``a`` from the measured
+    position at rest, computes the output the real controller computed there (metric5).
 
-    The kernel's controller starts a run without a past: its integral at 0, its speed estimate
-    at the start speed for the first sample and, with a two-sample average, the first difference
-    halved. The real controller had integrated the measured error since the run began and read
-    the previous samples: the differences (known from the data, independent of the model) are
-    added to the measured excitation, so that a restart changes no output by itself."""
+    The kernel's controller starts without a past: its integral at 0 (its speed estimate starts
+    at the start speed, 0, which at rest is the real one's too). The real controller had
+    integrated the measured error since the run began: that integral's term (known from the
+    data, independent of the model) is added to the measured excitation, so that a restart
+    changes no output by itself."""
     run = pr.run
     assert pr.excitation is not None and run.reference is not None and a > 0
-    dt = run.dt_s
-    q = run.position
-    ext = pr.excitation[a:b].copy()
-    integ = float(np.sum(run.reference[:a] - q[:a])) * dt
-    ext += (loop.kd_or_kv * loop.ki if loop.cascade else loop.ki) * integ
-    if loop.two_sample_average:
-        # the real estimate differences the two-sample averages (the run's first sample alone)
-        prev = 0.5 * (q[a - 1] + q[a - 2]) if a > 1 else q[0]
-        dq_real = (0.5 * (q[a] + q[a - 1]) - prev) / dt
-    else:
-        dq_real = (q[a] - q[a - 1]) / dt
-    ext[0] += loop.kd_or_kv * (v0 - dq_real)
-    if loop.two_sample_average and b - a > 1:
-        # the kernel's second estimate is ((q₁ + q₀)/2 − q₀)/dt, the real one (q₁ − q₋₁)/(2·dt)
-        ext[1] -= loop.kd_or_kv * 0.5 * (q[a] - q[a - 1]) / dt
-    return ext
+    integ = float(np.sum(run.reference[:a] - run.position[:a])) * run.dt_s
+    gain = loop.kd_or_kv * loop.ki if loop.cascade else loop.ki
+    return np.asarray(pr.excitation[a:b] + gain * integ, dtype=np.float64)
 
 
 def _prepare(
@@ -211,8 +208,7 @@ class _Evaluator:
 
     def error(self, p: PlantParams, pr: _Prepared) -> FloatArray:
         """The metric's error signal on one run (simulated − measured target); closed loop,
-        the loop restarted from the measured state every :data:`CLOSED_HORIZON_S`
-        (:meth:`_restarts`)."""
+        the loop restarted where the measured joint comes to rest (:meth:`_restarts`)."""
         if self.loop is not None:
             pred = np.concatenate([self.predict(p, w) for w in self._restarts(pr)])
         else:
@@ -252,60 +248,50 @@ class _Evaluator:
         )
 
     def _restarts(self, pr: _Prepared) -> tuple[_Prepared, ...]:
-        """A closed-loop run cut into windows of :data:`CLOSED_HORIZON_S`, each restarted from
-        the measured position and speed with the controller's history (:func:`_loop_restart`);
-        the first is the run's own start (metric5).
+        """A closed-loop run cut where the measured joint comes to rest (:func:`_rest_restarts`),
+        each piece restarted from the measured position at rest with the controller's integral
+        (:func:`_loop_restart`); the first is the run's own start (metric5).
 
         Run whole from the reference, the simulated loop carries every difference in where the
-        joint stopped to the end of the run: under stiction the stop of a saturated step, a few
-        counts either way, is chaotic, and the controller's output answers a count with its full
-        position gain for as long as the joint stays stuck, so a model with the true parameters
-        scored 3× a wrong one on such a run (effects4, 101/04). Restarted, the loop's force
-        still answers the plant within each window (mass, friction, a stick or slip), but a stop
-        a count off is not carried on. A restart next to a jump of the logged output is moved
-        before it (:func:`_away_from_jumps`), where the filtered speed is not smeared."""
+        joint stopped to the end of the run: under stiction the stop of a step, a count or two
+        either way, is chaotic, and the controller answers a count with its full position gain
+        for as long as the joint stays stuck. Restarted where the joint is seen at rest, the
+        loop's force still answers the plant in each move (mass, friction, a stick or slip, and
+        whether the joint holds), but a stop a count off is not carried to the next move. The
+        joint counts as at rest after the reading has held for one period of the analysis band
+        (the time scale on which the band resolves a stop), so that a reversal does not."""
         hit = self._windows.get(id(pr))
         if hit is not None and hit[0] is pr:
             return hit[1]
         loop = self.loop
-        assert loop is not None
+        assert loop is not None and pr.excitation is not None
         run = pr.run
-        n = run.n
-        step = max(2, round(CLOSED_HORIZON_S / run.dt_s))
         cut = self._cutoff_hz
-        starts = np.arange(0, n, step, dtype=np.int64)
-        if starts.size > 1 and n - starts[-1] < step // 4:
-            starts = starts[:-1]
-        if cut > 0.0:
-            starts = _away_from_jumps(run.force, starts, max(2, round(1.0 / (cut * run.dt_s))))
-        ends = [*starts[1:].tolist(), n]
-        v = _speed(run, cut) if cut > 0.0 and starts.size > 1 else np.zeros(n)
-        resolution = self.ls.position_quantum * cut
+        settle = max(2, round(1.0 / (cut * run.dt_s))) if cut > 0.0 else 2
+        starts = _rest_restarts(run.position, self.ls.position_quantum, settle).tolist()
         out = []
-        for a, b in zip(starts.tolist(), ends, strict=True):
+        for a, b in zip(starts, [*starts[1:], run.n], strict=True):
             seg = run.segment(a, b, run.name, run.role)
             if a == 0:
-                assert pr.excitation is not None
                 out.append(
                     dataclasses.replace(
                         pr, run=seg, excitation=pr.excitation[:b], target=pr.target[:b]
                     )
                 )
                 continue
-            v0 = float(v[a]) if abs(float(v[a])) >= resolution else 0.0
             out.append(
                 dataclasses.replace(
                     pr,
                     run=seg,
                     starts=np.zeros(1, dtype=np.int64),
                     q0s=run.position[a : a + 1].copy(),
-                    v0s=np.array([v0]),
-                    excitation=_loop_restart(loop, pr, a, b, v0),
+                    v0s=np.zeros(1),
+                    excitation=_loop_restart(loop, pr, a, b),
                     target=pr.target[a:b],
                 )
             )
         if len(self._windows) > 256:
-            self._windows.clear()  # synthetic runs of the floor come and go
+            self._windows.clear()  # the floor's synthetic runs come and go
         self._windows[id(pr)] = (pr, tuple(out))
         return tuple(out)
 
