@@ -32,8 +32,7 @@ Effects (each with its own parameters in :class:`PlantParams`):
 Closed loop (:class:`LoopParams`): at each sample the controller reads the (quantised) encoder,
 estimates the speed as the description says, computes u (logged input units) with the
 reference and the measured external excitation, clips it at its limit and the drive applies
-``gain·u`` until the next sample. Semi-implicit Euler with substeps (one body: its position
-advanced by the mean of each substep's two speeds).
+``gain·u`` until the next sample. Semi-implicit Euler with substeps.
 
 The open-loop input between samples (``linear_input``): held over each sample period (False,
 zero-order hold: a command from a DAC or a digital drive), or interpolated linearly between
@@ -382,14 +381,8 @@ def _kernel(
                 qm += h * vm
                 ql += h * vl
             else:
-                # the position by the mean of the substep's two speeds (exact under a constant
-                # force; the semi-implicit q += h·v_new ran v·h/2 ahead after each speed-up,
-                # which in a saturated closed-loop step put the true plant's output switch
-                # tens of N off, metric5); the two-body branch keeps the symplectic update
-                # its stiff coupling needs
-                v_new = _body_step(vm, m_tot, f_use - load, 1.0, be, p, h)
-                qm += 0.5 * h * (vm + v_new)
-                vm = v_new
+                vm = _body_step(vm, m_tot, f_use - load, 1.0, be, p, h)
+                qm += h * vm
     xf[0] = qm
     xf[1] = vm
     xf[2] = ql if two else qm
