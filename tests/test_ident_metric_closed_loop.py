@@ -1,23 +1,28 @@
-"""The closed-loop gap metric restarted from the measured state (issue 12, metric5).
+"""The closed-loop force metric under stiction, against the independent simulator (issue 12,
+metric5).
 
-Under stiction a closed loop run whole from the reference carries every difference in where
-the joint stopped to the end of the run, and a saturated step's stop is chaotic: the true
-parameters scored 7.3 N on held-out 101/04's step run, against 2.3 N for a fit without the
-effect. :meth:`planner.ident.evaluation._Evaluator.error` now restarts the loop where the
-measured joint comes to rest, the controller's integral carried by the excitation.
+On held-out 101/04 (Stribeck friction, current drive, closed loop) the true parameters scored
+7.3 N on the reference-step run, against 2.3 N for a fit without the effect, and that run
+decides the pooled gap: a model without the Stribeck dip scored only 1.5x the true one. The
+cause is measured, and it is not where the joint stops: our kernel's semi-implicit position
+update runs v·h/2 ahead after each speed-up, and in a saturated step the controller's output
+falls from +limit to −limit within a few samples, so a lead of a few counts puts the output's
+switch tens of N off (the true model's step run: 7.3 N at the evaluator's 4 substeps, 2.2 N at
+16, 1.5 N with the position advanced by the mean of each substep's two speeds). Restarting the
+loop in the metric (every 0.1 s, or where the joint comes to rest) was measured too and left
+out: see the xfail reason and the report (/work/wt/reports/metric5.md).
 
 The held-out set comes from the independent simulator in ``tests/heldout`` (not
-:mod:`planner.ident.plant`), on development seed 101, where the whole-run metric let the true
-parameters score only 1.5x better than a model without the Stribeck dip.
+:mod:`planner.ident.plant`), on development seed 101.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 from heldout.cases import CASE_TABLE, draw_cases
 from heldout.generate import write_case
 
@@ -25,7 +30,7 @@ from planner.ident.description import LogSet, load_logset
 from planner.ident.evaluation import _Evaluator, _loop, _prepare
 from planner.ident.idim import idim
 from planner.ident.noise_floor import noise_floor
-from planner.ident.plant import PlantParams, simulate_plant
+from planner.ident.plant import PlantParams
 
 STRIBECK_CL = 4  # upper arm, current drive, closed loop, Stribeck friction
 SEED = 101
@@ -67,6 +72,17 @@ def test_case_index_is_stribeck_in_closed_loop() -> None:
     assert CASE_TABLE[STRIBECK_CL][:2] == ("stribeck", "upper_arm")
 
 
+@pytest.mark.xfail(
+    strict=True,
+    reason=(
+        "the kernel's semi-implicit position update runs v·h/2 ahead after each speed-up: in "
+        "the saturated steps the true plant's output switch lands tens of N off (its step run "
+        "7.3 N, the floor's rig at 16x substeps 2.7 N pooled); measured passing with the rigid "
+        "body's position advanced by the mean of the substep's speeds (metric5 d954a27, "
+        "reverted: plant.py is comp6's, and the fits then need rework): true 0.83 N, floor "
+        "0.94 N, wrong friction 2.61 N"
+    ),
+)
 def test_true_parameters_score_at_the_floor_and_wrong_friction_does_not(
     tmp_path: Path,
 ) -> None:
@@ -82,36 +98,8 @@ def test_true_parameters_score_at_the_floor_and_wrong_friction_does_not(
     # the same joint without the Stribeck dip: Coulomb friction breaking away at its level
     wrong = true.replace(effects={}, stiction=true.coulomb_pos)
     gap_wrong = ev.gap(wrong, preps)
-    # measured: 1.13 N against a floor of 1.12 N, the wrong friction 2.79 N (2.5x); whole runs
-    # gave 2.86 N against 4.20 N (1.5x), the floor itself at 2.71 N from the chaotic stops
+    # measured at 5d454a3: true 2.86 N, floor 2.71 N, the wrong friction 4.20 N (1.5x): the
+    # step run decides the pooled gap for every model (see the xfail reason)
     assert gap_true <= 1.25 * nf.floor
     assert gap_wrong >= 2.0 * gap_true
     assert gap_wrong > nf.bound
-
-
-def test_a_restart_changes_no_output_of_a_loop_that_the_model_explains(tmp_path: Path) -> None:
-    """Logs our own kernel made with a PID loop (an integral, a two-sample speed estimate)
-    and an exact encoder: restarted at each rest, the same model must give the logged output
-    back, or the controller's history was carried wrong."""
-    ls, true = _stribeck_set(tmp_path)
-    assert ls.controller is not None
-    ls = dataclasses.replace(ls, controller=ls.controller.model_copy(update={"ki": 2.0}))
-    loop = _loop(ls)
-    assert loop is not None and loop.ki > 0 and loop.two_sample_average and loop.cascade
-    run = next(r for r in ls.runs if r.reference is not None and np.ptp(r.reference) > 0)
-    assert run.reference is not None
-    sim = simulate_plant(
-        true, run.dt_s, reference=run.reference, loop=loop, q0=float(run.position[0])
-    )
-    u = sim.force_cmd / ls.input_gain
-    made = dataclasses.replace(run, position=sim.position, input_raw=u, force=sim.force_cmd)
-    ls = dataclasses.replace(ls, runs=(made,))
-    cutoff = idim(ls, ls.runs, "asymmetric").cutoff_hz
-    ev = _Evaluator(ls, loop, cutoff)
-    pr = _prepare(ls, made, cutoff, ls.position_quantum * cutoff, 1000)
-    assert len(ev._restarts(pr)) >= 4  # a step run: at rest between its steps
-    scale = float(np.sqrt(np.mean(sim.force_cmd**2)))
-    assert ev.gap(true, (pr,)) <= 1e-6 * scale
-    # the bookkeeping matters: without the integral carried over, the same model is far off
-    ki_lost = dataclasses.replace(loop, ki=0.0)
-    assert ev.gap(true, (pr,)) < 0.1 * _Evaluator(ls, ki_lost, cutoff).gap(true, (pr,))

@@ -116,40 +116,6 @@ def _away_from_jumps(force: FloatArray, starts: NDArray[np.int64], guard: int) -
     return np.unique(out)
 
 
-def _rest_restarts(position: FloatArray, quantum: float, settle: int) -> NDArray[np.int64]:
-    """Where a closed-loop run's simulation restarts (metric5): sample 0, and each sample at
-    which the measured joint has just been at rest for ``settle`` samples (its reading
-    unchanged over them), shape (m,), increasing.
-
-    At rest the measured state is exact (the position a count, the speed 0), so a restart
-    there adds no error of its own, unlike one in motion from a filtered speed (measured on a
-    run our kernel made: a restart every 0.1 s from the filtered speed left 0.6 % of the output
-    on a run of saturated steps, at rest none)."""
-    n = position.size
-    moved = np.concatenate([[True], np.abs(np.diff(position)) > 0.5 * quantum])
-    # samples since the reading last changed
-    held = np.arange(n) - np.maximum.accumulate(np.where(moved, np.arange(n), 0))
-    rest = np.flatnonzero(held == settle)
-    return np.concatenate([[0], rest[rest > 0]]).astype(np.int64)
-
-
-def _loop_restart(loop: LoopParams, pr: _Prepared, a: int, b: int) -> FloatArray:
-    """The excitation over samples a..b-1 (a > 0, the joint at rest at ``a`` and the two
-    samples before) with which the simulated loop, restarted at sample ``a`` from the measured
-    position at rest, computes the output the real controller computed there (metric5).
-
-    The kernel's controller starts without a past: its integral at 0 (its speed estimate starts
-    at the start speed, 0, which at rest is the real one's too). The real controller had
-    integrated the measured error since the run began: that integral's term (known from the
-    data, independent of the model) is added to the measured excitation, so that a restart
-    changes no output by itself."""
-    run = pr.run
-    assert pr.excitation is not None and run.reference is not None and a > 0
-    integ = float(np.sum(run.reference[:a] - run.position[:a])) * run.dt_s
-    gain = loop.kd_or_kv * loop.ki if loop.cascade else loop.ki
-    return np.asarray(pr.excitation[a:b] + gain * integ, dtype=np.float64)
-
-
 def _prepare(
     ls: LogSet, run: LogRun, cutoff_hz: float, resolution: float, points: int
 ) -> _Prepared:
@@ -194,8 +160,6 @@ class _Evaluator:
         self.loop = loop
         self.sensor_on_motor = ls.position_side == "motor"
         self.calls = 0
-        self._cutoff_hz = cutoff_hz
-        self._windows: dict[int, tuple[_Prepared, tuple[_Prepared, ...]]] = {}
         # closed loop: the force error is low-passed (zero phase) at the IDIM band: above it the
         # controller output is the encoder's quantisation seen through the speed estimate
         self._ba: tuple[FloatArray, FloatArray] | None = None
@@ -207,13 +171,8 @@ class _Evaluator:
             self._ba = (np.asarray(b, dtype=np.float64), np.asarray(a, dtype=np.float64))
 
     def error(self, p: PlantParams, pr: _Prepared) -> FloatArray:
-        """The metric's error signal on one run (simulated − measured target); closed loop,
-        the loop restarted where the measured joint comes to rest (:meth:`_restarts`)."""
-        if self.loop is not None:
-            pred = np.concatenate([self.predict(p, w) for w in self._restarts(pr)])
-        else:
-            pred = self.predict(p, pr)
-        e = pred - pr.target
+        """The metric's error signal on one run (simulated − measured target)."""
+        e = self.predict(p, pr) - pr.target
         if self._ba is not None and e.size > 30:
             from scipy.signal import filtfilt
 
@@ -246,54 +205,6 @@ class _Evaluator:
             sensor_on_motor=self.sensor_on_motor,
             linear_input=self.ls.linear_for(run),
         )
-
-    def _restarts(self, pr: _Prepared) -> tuple[_Prepared, ...]:
-        """A closed-loop run cut where the measured joint comes to rest (:func:`_rest_restarts`),
-        each piece restarted from the measured position at rest with the controller's integral
-        (:func:`_loop_restart`); the first is the run's own start (metric5).
-
-        Run whole from the reference, the simulated loop carries every difference in where the
-        joint stopped to the end of the run: under stiction the stop of a step, a count or two
-        either way, is chaotic, and the controller answers a count with its full position gain
-        for as long as the joint stays stuck. Restarted where the joint is seen at rest, the
-        loop's force still answers the plant in each move (mass, friction, a stick or slip, and
-        whether the joint holds), but a stop a count off is not carried to the next move. The
-        joint counts as at rest after the reading has held for one period of the analysis band
-        (the time scale on which the band resolves a stop), so that a reversal does not."""
-        hit = self._windows.get(id(pr))
-        if hit is not None and hit[0] is pr:
-            return hit[1]
-        loop = self.loop
-        assert loop is not None and pr.excitation is not None
-        run = pr.run
-        cut = self._cutoff_hz
-        settle = max(2, round(1.0 / (cut * run.dt_s))) if cut > 0.0 else 2
-        starts = _rest_restarts(run.position, self.ls.position_quantum, settle).tolist()
-        out = []
-        for a, b in zip(starts, [*starts[1:], run.n], strict=True):
-            seg = run.segment(a, b, run.name, run.role)
-            if a == 0:
-                out.append(
-                    dataclasses.replace(
-                        pr, run=seg, excitation=pr.excitation[:b], target=pr.target[:b]
-                    )
-                )
-                continue
-            out.append(
-                dataclasses.replace(
-                    pr,
-                    run=seg,
-                    starts=np.zeros(1, dtype=np.int64),
-                    q0s=run.position[a : a + 1].copy(),
-                    v0s=np.zeros(1),
-                    excitation=_loop_restart(loop, pr, a, b),
-                    target=pr.target[a:b],
-                )
-            )
-        if len(self._windows) > 256:
-            self._windows.clear()  # the floor's synthetic runs come and go
-        self._windows[id(pr)] = (pr, tuple(out))
-        return tuple(out)
 
     def errors(self, p: PlantParams, preps: tuple[_Prepared, ...]) -> list[FloatArray]:
         return [self.error(p, pr) for pr in preps]
