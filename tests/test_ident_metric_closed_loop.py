@@ -79,8 +79,8 @@ def test_case_index_is_stribeck_in_closed_loop() -> None:
         "the saturated steps the true plant's output switch lands tens of N off (its step run "
         "7.3 N, the floor's rig at 16x substeps 2.7 N pooled); measured passing with the rigid "
         "body's position advanced by the mean of the substep's speeds (metric5 d954a27, "
-        "reverted: plant.py is comp6's, and the fits then need rework): true 0.83 N, floor "
-        "0.94 N, wrong friction 2.61 N"
+        "reverted: plant.py is comp6's, and the fits then need rework): true 0.85 N, floor "
+        "0.93 N, wrong friction 2.62 N"
     ),
 )
 def test_true_parameters_score_at_the_floor_and_wrong_friction_does_not(
