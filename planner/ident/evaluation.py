@@ -88,11 +88,43 @@ def _loop(ls: LogSet) -> LoopParams | None:
 
 
 def _speed(run: LogRun, cutoff_hz: float) -> FloatArray:
+    """The measured speed, shape (n,), position units/s: the zero-phase filtered derivative
+    (:func:`planner.ident.idim.derivatives`). Inside a run only: at its first samples the
+    filter's padding bends the trajectory (:func:`_start_speed`)."""
     return (
         derivatives(run.position, run.dt_s, cutoff_hz).dq
         if run.n > 30
         else np.gradient(run.position, run.dt_s)
     )
+
+
+_START_DEGREE = 3
+"""Degree of the one-sided least-squares polynomial that :func:`_start_speed` fits (assumed:
+one above a constant acceleration, so that a joint braking or speeding up at the start, with
+the jerk of a smooth profile, is followed; measured against the independent simulator's true
+speed on the mid-motion runs of dev seeds 8080 and 3141, cases 01/02/04: degree 3 within
+0.5 %, degree 2 up to 6.5 %, degree 1 up to 43 %, the zero-phase filter up to 14 %)."""
+
+
+def _start_speed(run: LogRun, cutoff_hz: float) -> float:
+    """The speed at the run's first sample, position units/s: the slope at t = 0 of a
+    least-squares cubic (:data:`_START_DEGREE`) through the first samples, over one period of
+    the analysis band's cutoff (the time scale on which the band holds the motion smooth, the
+    filter's own).
+
+    A run recorded mid-motion has no samples before its first: a zero-phase filter pads the
+    edge by odd reflection, which takes the acceleration there for zero, so while the joint
+    brakes or speeds up its speed reads several per cent off (floor5: 3.4 % low on 8080/01's
+    test run), and a closed loop restarted from it answers with a force transient larger than
+    the complete model's whole remaining gap. A one-sided polynomial fit has no padding."""
+    m = round(1.0 / (cutoff_hz * run.dt_s)) if cutoff_hz > 0.0 else 0
+    # at least twice the coefficients, so that the fit averages the encoder's counts (assumed)
+    m = min(max(m, 2 * (_START_DEGREE + 1)), run.n)
+    if m <= _START_DEGREE + 1:
+        return float(_speed(run, cutoff_hz)[0])
+    t = np.arange(m, dtype=np.float64) * run.dt_s
+    coef = np.polynomial.polynomial.polyfit(t, run.position[:m], _START_DEGREE)
+    return float(coef[1])
 
 
 def _away_from_jumps(force: FloatArray, starts: NDArray[np.int64], guard: int) -> NDArray[np.int64]:
@@ -129,12 +161,24 @@ def _prepare(
         if limit is not None:
             # where the logged output sits at its limit the clip, not an excitation, explains it
             ext[np.abs(run.input_raw) >= 0.999 * limit] = 0.0
-        v = _speed(run, cutoff_hz)
+        v0 = _start_speed(run, cutoff_hz)
+        if abs(v0) < resolution:
+            v0 = 0.0
+        lp = _loop(ls)
+        assert lp is not None
+        # the first output: the kernel's controller reads the speed estimate there as the start
+        # speed (it has no earlier sample), the real one read its own history; the excitation
+        # there is what makes the two agree (was 0: the first output ignored)
+        ext[0] = (
+            0.0
+            if limit is not None and abs(run.input_raw[0]) >= 0.999 * limit
+            else float(run.input_raw[0] - u_law[0] + lp.kd_or_kv * v0)
+        )
         return _Prepared(
             run,
             np.zeros(1, dtype=np.int64),
             run.position[:1].copy(),
-            v[:1].copy(),
+            np.array([v0]),
             ext,
             run.force.copy(),
             stride,
@@ -146,6 +190,8 @@ def _prepare(
     starts = _away_from_jumps(run.force, starts, max(2, round(1.0 / (cutoff_hz * run.dt_s))))
     v = _speed(run, cutoff_hz)
     v0 = v[starts].copy()
+    if starts.size and starts[0] == 0:
+        v0[0] = _start_speed(run, cutoff_hz)  # the run's edge: no filter padding there
     v0[np.abs(v0) < resolution] = 0.0
     return _Prepared(
         run, starts, run.position[starts].copy(), v0, None, run.position.copy(), stride
