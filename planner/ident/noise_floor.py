@@ -11,12 +11,14 @@ at least :data:`FLOOR_MARGIN` × their median.
 
 The synthetic runs stand for a real rig, not for our evaluator (:func:`_synthetic`): simulated
 finer than the evaluator (:data:`_RIG_SUBSTEPS`, a continuous rig; measured against an
-independent RK4 rig, tests/test_ident_noise_floor_rig.py). Not modelled yet (floor5, measured):
-a run recorded mid-motion starts, in the evaluator, at a speed estimated by a zero-phase filter
-at the run's edge, off by a few per cent while the joint accelerates; the loop's answer to that
-is most of such a run's gap for a complete model. A rig started at the true speed reproduces it
-(a clean set's gap then sits at 1.0x the floor), but the floor then holds that transient and
-hides effects beside it (a Stribeck set went to ``none``): the start belongs in the evaluator.
+independent RK4 rig, tests/test_ident_noise_floor_rig.py). A synthetic run starts where the
+evaluator starts the real one (its first position, its start speed, the first output's
+excitation: :func:`planner.ident.evaluation._prepare`), and is prepared again by the same
+function, so that the floor holds the start estimate's own error, like for like. That start
+speed was a zero-phase filter's at the run's edge, off by 3–14 % on runs recorded mid-motion;
+the loop's answer to it was most of a complete model's gap there, which the floor did not hold
+(floor5). It is now a one-sided polynomial fit, within 0.5 % (start5,
+tests/test_ident_start.py).
 """
 
 from __future__ import annotations
