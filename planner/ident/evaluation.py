@@ -161,9 +161,9 @@ def _prepare(
         if limit is not None:
             # where the logged output sits at its limit the clip, not an excitation, explains it
             ext[np.abs(run.input_raw) >= 0.999 * limit] = 0.0
-        v0 = _start_speed(run, cutoff_hz)
-        if abs(v0) < resolution:
-            v0 = 0.0
+        v_start = _start_speed(run, cutoff_hz)
+        if abs(v_start) < resolution:
+            v_start = 0.0
         lp = _loop(ls)
         assert lp is not None
         # the first output: the kernel's controller reads the speed estimate there as the start
@@ -172,13 +172,13 @@ def _prepare(
         ext[0] = (
             0.0
             if limit is not None and abs(run.input_raw[0]) >= 0.999 * limit
-            else float(run.input_raw[0] - u_law[0] + lp.kd_or_kv * v0)
+            else float(run.input_raw[0] - u_law[0] + lp.kd_or_kv * v_start)
         )
         return _Prepared(
             run,
             np.zeros(1, dtype=np.int64),
             run.position[:1].copy(),
-            np.array([v0]),
+            np.array([v_start]),
             ext,
             run.force.copy(),
             stride,
