@@ -58,20 +58,17 @@ def _arm_joint(joint: str) -> JointParams:
 # benchmark (benchmarks/discrepancy_robustness.py --known-hard), not here.
 SEED = 31
 # diagnose_dataset runs the description workflow (planner.ident.verdict), the one ``planner
-# discrepancy`` runs and the held-out sweeps judge. Two of these cases, answered right by the
-# older separate path that this replaced, are known misses of it (strict: they fail the suite
-# when they pass, so that the mark is removed): measured at the commit that made one path.
+# discrepancy`` runs and the held-out sweeps judge. One of these cases (two before start5),
+# answered right by the older separate path that this replaced, is a known miss of it (strict:
+# it fails the suite when it passes, so that the mark is removed): measured at the commit that
+# made one path.
 CASES = [
     ("stribeck", "forearm"),
     ("backlash", "upper_arm"),
     ("armature_inductance", "shoulder"),
-    pytest.param(
-        "gravity",
-        "forearm",
-        marks=pytest.mark.xfail(
-            strict=True, reason="gravity named, but the test gap falls to 0.52 of it, not 0.5"
-        ),
-    ),
+    # named and halved since start5 (a run's start speed from a one-sided fit, not the filter's
+    # edge); a strict XFAIL before it: the test gap fell to 0.52 of it
+    ("gravity", "forearm"),
     pytest.param(
         "joint_compliance",
         "upper_arm",
