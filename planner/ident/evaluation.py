@@ -103,7 +103,7 @@ _START_DEGREE = 3
 one above a constant acceleration, so that a joint braking or speeding up at the start, with
 the jerk of a smooth profile, is followed; measured against the independent simulator's true
 speed on the mid-motion runs of dev seeds 8080 and 3141, cases 01/02/04: degree 3 within
-0.5 %, degree 2 up to 6.5 %, degree 1 up to 43 %, the zero-phase filter up to 14 %)."""
+0.5 %, degree 2 up to 6.5 %, degree 1 up to 46 %, the zero-phase filter up to 14 %)."""
 
 
 def _start_speed(run: LogRun, cutoff_hz: float) -> float:
