@@ -53,14 +53,13 @@ had replicates): the replicates redraw the noise the floor models, not the bias 
 local minimum than the replicates' refits, which start from the model that made them), which
 in closed loop, where eight replicates of long runs barely differ, would otherwise decide
 alone. Measured (start5, after the evaluator's start was fixed, which had been the largest such
-bias): on the 19 clean or ``none``-accepted held-out sets of dev seeds 5150, 6174, 8080, 3141,
-101, 12 and 202 run, a complete model's gap was 0.50–1.31 × the floor's median, while the
-replicates' own 95 % prediction bound was as low as 1.03–1.19 × in closed loop (log sd
-0.01–0.07); the bound alone would call 4 of the 19 ``unexplained`` (5150/02 at 1.18 × against
-1.10 ×, 5150/08 at 1.27 × against 1.16 ×, 6174/06 at 1.06 × against 1.03 ×, 202/06 at 1.31 ×
-against 1.19 ×), while no effect set lay between the two bounds (the least named was at
-4.4 ×). So a margin is still needed; 1.5 is not fitted to those sets, and none of them needs
-more."""
+bias): on 27 clean or ``none``-accepted held-out sets of the dev seeds, a complete model's gap
+was 0.50–1.36 × the floor's median on 26 of them (8080/08, an input offset, at 1.98 ×: its
+nominal fit misses), while the replicates' own 95 % prediction bound was as low as 1.03–1.19 ×
+in closed loop (log sd 0.01–0.07); the bound alone would have called 5 of those 26 something
+other than ``none`` (5150/02, 5150/08, 6174/06, 202/06, 3141/08), while no effect set lay
+between the two bounds (the least named was at 4.4 ×). So a margin is still needed; 1.5 is not
+fitted to those sets."""
 FLOOR_REPLICATES = 8
 """Parametric-bootstrap replicates of the floor, each a noise draw and a refit (a refit costs one
 nominal output-error fit; eight keep a data set within its time budget and, with the Student t
