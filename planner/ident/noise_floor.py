@@ -11,12 +11,14 @@ at least :data:`FLOOR_MARGIN` × their median.
 
 The synthetic runs stand for a real rig, not for our evaluator (:func:`_synthetic`): simulated
 finer than the evaluator (:data:`_RIG_SUBSTEPS`, a continuous rig; measured against an
-independent RK4 rig, tests/test_ident_noise_floor_rig.py). Not modelled yet (floor5, measured):
-a run recorded mid-motion starts, in the evaluator, at a speed estimated by a zero-phase filter
-at the run's edge, off by a few per cent while the joint accelerates; the loop's answer to that
-is most of such a run's gap for a complete model. A rig started at the true speed reproduces it
-(a clean set's gap then sits at 1.0x the floor), but the floor then holds that transient and
-hides effects beside it (a Stribeck set went to ``none``): the start belongs in the evaluator.
+independent RK4 rig, tests/test_ident_noise_floor_rig.py). A synthetic run starts where the
+evaluator starts the real one (its first position, its start speed, the first output's
+excitation: :func:`planner.ident.evaluation._prepare`), and is prepared again by the same
+function, so that the floor holds the start estimate's own error, like for like. That start
+speed was a zero-phase filter's at the run's edge, off by 3–14 % on runs recorded mid-motion;
+the loop's answer to it was most of a complete model's gap there, which the floor did not hold
+(floor5). It is now a one-sided polynomial fit, within 0.5 % (start5,
+tests/test_ident_start.py).
 """
 
 from __future__ import annotations
@@ -47,9 +49,17 @@ would hide a missing effect, so the level is not raised further)."""
 FLOOR_MARGIN = 1.5
 """The bound is at least this multiple of the floor's median (assumed, the rule before the floor
 had replicates): the replicates redraw the noise the floor models, not the bias of that model
-(a drive noise read from the lower quartile of a spectrum, noise sources a log does not show),
-which in closed loop, where eight replicates of long runs barely differ, would otherwise decide
-alone."""
+(a drive noise read from the lower quartile of a spectrum, a real nominal fit ending in another
+local minimum than the replicates' refits, which start from the model that made them), which
+in closed loop, where eight replicates of long runs barely differ, would otherwise decide
+alone. Measured (start5, after the evaluator's start was fixed, which had been the largest such
+bias): on 27 clean or ``none``-accepted held-out sets of the dev seeds, a complete model's gap
+was 0.50–1.36 × the floor's median on 26 of them (8080/08, an input offset, at 1.98 ×: its
+nominal fit misses), while the replicates' own 95 % prediction bound was as low as 1.03–1.19 ×
+in closed loop (log sd 0.01–0.07); the bound alone would have called 5 of those 26 something
+other than ``none`` (5150/02, 5150/08, 6174/06, 202/06, 3141/08), while no effect set lay
+between the two bounds (the least named was at 4.4 ×). So a margin is still needed; 1.5 is not
+fitted to those sets."""
 FLOOR_REPLICATES = 8
 """Parametric-bootstrap replicates of the floor, each a noise draw and a refit (a refit costs one
 nominal output-error fit; eight keep a data set within its time budget and, with the Student t
