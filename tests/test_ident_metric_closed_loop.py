@@ -1,5 +1,5 @@
 """The closed-loop force metric under stiction, against the independent simulator (issue 12,
-metric5).
+session 7).
 
 On held-out 101/04 (Stribeck friction, current drive, closed loop) the true parameters scored
 7.3 N on the reference-step run, against 2.3 N for a fit without the effect, and that run
@@ -10,7 +10,7 @@ falls from +limit to −limit within a few samples, so a lead of a few counts pu
 switch tens of N off (the true model's step run: 7.3 N at the evaluator's 4 substeps, 2.2 N at
 16, 1.5 N with the position advanced by the mean of each substep's two speeds). Restarting the
 loop in the metric (every 0.1 s, or where the joint comes to rest) was measured too and left
-out: see the xfail reason and the report (/work/wt/reports/metric5.md).
+out: both made 101/04 worse (ratio 0.511 and 0.537 against 0.437), see the xfail reason.
 
 The held-out set comes from the independent simulator in ``tests/heldout`` (not
 :mod:`planner.ident.plant`), on development seed 101.
@@ -78,9 +78,9 @@ def test_case_index_is_stribeck_in_closed_loop() -> None:
         "the kernel's semi-implicit position update runs v·h/2 ahead after each speed-up: in "
         "the saturated steps the true plant's output switch lands tens of N off (its step run "
         "7.3 N, the floor's rig at 16x substeps 2.7 N pooled); measured passing with the rigid "
-        "body's position advanced by the mean of the substep's speeds (metric5 d954a27, "
-        "reverted: plant.py is comp6's, and the fits then need rework): true 0.85 N, floor "
-        "0.93 N, wrong friction 2.62 N"
+        "body's position advanced by the mean of the substep's speeds (commit d954a27, "
+        "reverted: the floor's rig test and the fits on 101/04 then need rework): true "
+        "0.85 N, floor 0.93 N, wrong friction 2.62 N"
     ),
 )
 def test_true_parameters_score_at_the_floor_and_wrong_friction_does_not(
