@@ -6,11 +6,13 @@ STAMP := $(VENV)/.installed
 
 .PHONY: demo test lint typecheck unit bench setup clean
 
+# compileall: the bytecode is written once, so no run compiles it again (even with PYTHONDONTWRITEBYTECODE set)
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e ".[dev]"
 	$(BIN)/planner warmup
+	$(BIN)/python -m compileall -q planner
 	touch $(STAMP)
 
 setup: $(STAMP)

@@ -4,7 +4,7 @@ These are the keys of the arm model's ``effects`` (:data:`planner.sim.joint.EFFE
 ``none`` first. The fitting itself is the workflow's (:mod:`planner.ident.verdict`, candidates
 :data:`planner.ident.models.EFFECTS`); :data:`planner.ident.discrepancy.EFFECT_OF_CANDIDATE` maps
 each old name to the candidate that fits it. The old fitter's ``Candidate``, ``Hints`` and
-``CANDIDATES`` went with the old path (comp5): nothing used them.
+``CANDIDATES`` went with the old path: nothing used them.
 """
 
 from __future__ import annotations

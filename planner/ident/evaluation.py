@@ -114,7 +114,7 @@ def _start_speed(run: LogRun, cutoff_hz: float) -> float:
 
     A run recorded mid-motion has no samples before its first: a zero-phase filter pads the
     edge by odd reflection, which takes the acceleration there for zero, so while the joint
-    brakes or speeds up its speed reads several per cent off (floor5: 3.4 % low on 8080/01's
+    brakes or speeds up its speed reads several per cent off (3.4 % low on 8080/01's
     test run), and a closed loop restarted from it answers with a force transient larger than
     the complete model's whole remaining gap. A one-sided polynomial fit has no padding."""
     m = round(1.0 / (cutoff_hz * run.dt_s)) if cutoff_hz > 0.0 else 0

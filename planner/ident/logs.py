@@ -12,7 +12,7 @@ over each sample) or ``linear`` (interpolated: a sampled continuous signal). The
 calls the column a measurement of a DC supply's output, but its step programs switch on the
 sample grid and are held, and they are most of its runs: on the shared ``forearm_example`` set
 ``linear`` scores its test runs 2.11× the noise floor against 1.77× held (its chirp alone
-fits better interpolated: reports/hold5.md), so the default stays ``zoh`` and a data set whose
+fits better interpolated), so the default stays ``zoh`` and a data set whose
 voltage is a smooth measured signal says ``input_hold: linear``.
 
 Everything that makes a data set unusable raises :class:`planner.errors.DatasetError` naming the

@@ -16,9 +16,8 @@ evaluator starts the real one (its first position, its start speed, the first ou
 excitation: :func:`planner.ident.evaluation._prepare`), and is prepared again by the same
 function, so that the floor holds the start estimate's own error, like for like. That start
 speed was a zero-phase filter's at the run's edge, off by 3–14 % on runs recorded mid-motion;
-the loop's answer to it was most of a complete model's gap there, which the floor did not hold
-(floor5). It is now a one-sided polynomial fit, within 0.5 % (start5,
-tests/test_ident_start.py).
+the loop's answer to it was most of a complete model's gap there, which the floor did not hold.
+It is now a one-sided polynomial fit, within 0.5 % (tests/test_ident_start.py).
 """
 
 from __future__ import annotations
@@ -52,7 +51,7 @@ had replicates): the replicates redraw the noise the floor models, not the bias 
 (a drive noise read from the lower quartile of a spectrum, a real nominal fit ending in another
 local minimum than the replicates' refits, which start from the model that made them), which
 in closed loop, where eight replicates of long runs barely differ, would otherwise decide
-alone. Measured (start5, after the evaluator's start was fixed, which had been the largest such
+alone. Measured (after the evaluator's start was fixed, which had been the largest such
 bias): on 27 clean or ``none``-accepted held-out sets of the dev seeds, a complete model's gap
 was 0.50–1.36 × the floor's median on 26 of them (8080/08, an input offset, at 1.98 ×: its
 nominal fit misses), while the replicates' own 95 % prediction bound was as low as 1.03–1.19 ×

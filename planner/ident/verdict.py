@@ -621,7 +621,7 @@ def _refine_nominal(
     preps: tuple[_Prepared, ...],
     max_nfev: int,
 ) -> FloatArray:
-    """The output-error refinement of the nominal model from its IDIM start (floor5).
+    """The output-error refinement of the nominal model from its IDIM start.
 
     In closed loop the cost is rough (the loop answers each stick and slip of the joint, through
     a quantised reading), and a start can end in a poor local minimum: on a clean held-out EMPS
@@ -700,7 +700,7 @@ def identify_logset(ls: LogSet, *, refine: bool = True, max_nfev: int = 30) -> I
 
 
 def _named_test_ratio(nf: NoiseFloor) -> float:
-    """The largest test-gap ratio (after/before) with which an effect is named (effects4).
+    """The largest test-gap ratio (after/before) with which an effect is named.
 
     The effect must hold out of sample what it must show on the fit and select runs (remove a
     quarter of the gap, :data:`_MIN_GAIN`): an effect that removes a quarter in-sample and a few
@@ -788,7 +788,7 @@ def diagnose_logset(
     )
     if ls.closed_loop:
         # in closed loop a step's ringing is the loop's pole: the two-body resonance is read
-        # from the frequency response of the plant, drive force to position (comp6)
+        # from the frequency response of the plant, drive force to position
         fv = 0.5 * (asym.get("viscous_pos") + asym.get("viscous_neg"))
         sc = dataclasses.replace(
             sc,
@@ -807,7 +807,7 @@ def diagnose_logset(
         )
     else:
         # the oscillation after the input's steps: the compliance's starts solve for the spring
-        # and damper that ring so (comp5)
+        # and damper that ring so
         sc = dataclasses.replace(
             sc,
             ringing=ringing_screen(
@@ -867,7 +867,7 @@ def diagnose_logset(
                 scored.append((float(r @ r), z))
         if eff.idim_terms is not None:
             # an effect linear in (some of) its parameters: the inverse model with its columns
-            # fits the nominal part and the effect together on measured states (effects4)
+            # fits the nominal part and the effect together on measured states
             moving = tuple(r for r in fit if _moving(r, ls.position_quantum))
             for cols, to_z in eff.idim_terms(sc):
                 a_e = idim(
@@ -878,8 +878,8 @@ def diagnose_logset(
                 r = ev.residual(sp_e.params(z), p_fit)
                 scored.append((float(r @ r), z))
         on_nominal = []
-        # the effect's starts see the mass of the nominal they join, as the fit does (comp5:
-        # the compliance's starts from the ringing split it into two bodies)
+        # the effect's starts see the mass of the nominal they join, as the fit does
+        # (the compliance's starts from the ringing split it into two bodies)
         here = dataclasses.replace(sc, mass=nominal.mass)
         for z_e in eff.starts(here):
             z = sp_e.clip(np.concatenate([z_nom, z_e]))
@@ -887,7 +887,7 @@ def diagnose_logset(
             on_nominal.append((float(r @ r), z))
         measured: list[tuple[float, FloatArray]] = []
         for m_s in eff.measured_starts(here) if eff.measured_starts is not None else []:
-            # a start that measured the mass too joins both nominal fits with that mass (comp6)
+            # a start that measured the mass too joins both nominal fits with that mass
             bases = [z_nom]
             if m_s.mass is not None:
                 k_m = sp_e.z_of(nominal.replace(mass=m_s.mass))[0]
@@ -911,14 +911,14 @@ def diagnose_logset(
         tries = scored[: 2 if eff.n_params(sc) >= 3 else 1]
         if eff.scale_index is not None and len(tries) == 2:
             # the second try at another scale of the effect (another resonance, another gap):
-            # the two best starts are mostly neighbours in the same valley (effects4)
+            # the two best starts are mostly neighbours in the same valley
             k0 = len(z_nom) + eff.scale_index
             other = [t for t in scored if abs(t[1][k0] - tries[0][1][k0]) > _SCALE_APART]
             if other:
                 tries = [tries[0], other[0]]
         if measured and all(t is not measured[0] for t in tries):
             # the best start measured from the data (the ringing's pole) is refitted too: a
-            # lightly damped resonance's cost is narrow, a start a little off ranks low (comp5)
+            # lightly damped resonance's cost is narrow, a start a little off ranks low
             tries = [*tries, measured[0]]
         # the fit kept is the one the select runs prefer: in-sample, the fit with more room
         # to bend (a dead zone and a refitted nominal part) always looks better
@@ -954,7 +954,7 @@ def diagnose_logset(
     # it. Better on the select runs too: in-sample alone, a refit always finds something.
     better = False
     g_fit0, g_sel0 = ev.gap(nominal, p_fit), ev.gap(nominal, p_sel)
-    # The three leading candidates (comp6; was two): which candidate ranks second is fragile
+    # The three leading candidates (was two): which candidate ranks second is fragile
     # (a better-fitted compliance took drive_lag's place on 7/03 and the better nominal was
     # missed); each kept nominal fits both run sets better, so more tries cannot make it worse.
     for c in [c for c in results if c.score < 0.0][:_NESTED_TRIES]:
@@ -1010,7 +1010,7 @@ def diagnose_logset(
         # them: the replicate holds the estimate's spread under the noise, not the failures of
         # a start (those the real fit shows as a gap above the floor, and the nested-model
         # check and the candidates answer them). Refitting by the whole procedure instead (the
-        # IDIM starts, the choice on select, the refit on both) was measured (floor5): on a
+        # IDIM starts, the choice on select, the refit on both) was measured: on a
         # clean closed-loop set its replicates' log sd was 0.57-0.78 (a bound 4x the floor's
         # median), a floor that would hide clear effects, so the procedure's starts are made
         # better instead (:func:`_refine_nominal`)
