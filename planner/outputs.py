@@ -152,8 +152,10 @@ def clean_stale_temps(target: Path) -> list[Path]:
     """Remove the temporary folders that killed runs left beside ``target``
     (``.NAME.tmp-*``, ``.NAME.old-*``); return them.
 
-    A folder is removed only when it is the tool's: it holds a lock file no live run holds, or
-    (written before the lock existed) only the files of an output and is older than 10 min.
+    A folder is removed only when it is the tool's: it holds a lock file no live run holds; or
+    it is empty and the process named in it (``...tmp-<pid>-<ns>``) is gone (a run killed
+    between making the folder and its lock); or (written before the lock existed) it holds only
+    the files of an output and is older than 10 min.
     """
     target = _normal(Path(target))
     parent = target.parent
@@ -190,10 +192,32 @@ def _stale(tmp: Path) -> bool:
         return True
     try:
         age = time.time() - tmp.stat().st_mtime
+        empty = not any(tmp.iterdir())
     except OSError:
         return False
+    if empty and _maker_gone(tmp):
+        return True
     known = {"plan.json", "trajectories", "report.html", MARKER}
     return age > _STALE_UNLOCKED_S and all(p.name in known for p in tmp.iterdir())
+
+
+def _maker_gone(tmp: Path) -> bool:
+    """The process whose pid the folder's name holds (``<pid>-<ns>`` at its end, as
+    :func:`_make_temp` names it) no longer exists. A name of another form, or a pid that lives
+    (perhaps reused), is not gone: the folder is kept."""
+    parts = tmp.name.rsplit("-", 2)
+    if len(parts) != 3 or not (parts[1].isdigit() and parts[2].isdigit()):
+        return False
+    pid = int(parts[1])
+    if pid <= 0:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    except OSError:
+        return False  # it exists (another user's)
+    return False
 
 
 def _normal(target: Path) -> Path:

@@ -175,6 +175,26 @@ def test_stale_temp_folders_removed_live_ones_kept(tmp_path: Path) -> None:
     assert clean_stale_temps(out) == [live]
 
 
+def test_empty_temp_folder_of_a_run_killed_before_its_lock(tmp_path: Path) -> None:
+    # a run killed between making its folder and its lock leaves it empty, its pid in the name
+    gone = subprocess.Popen([sys.executable, "-c", "pass"])
+    gone.wait()
+    dead = tmp_path / f".o.tmp-{gone.pid}-1"
+    dead.mkdir()
+    # the same, but its process lives (a run about to make its lock): kept
+    live = tmp_path / f".o.tmp-{os.getpid()}-2"
+    live.mkdir()
+    # empty, but not named by the tool (no pid): kept
+    other = tmp_path / ".o.tmp-mine-3"
+    other.mkdir()
+    # named for a dead pid but not empty, without a lock: not known as the tool's, kept
+    full = tmp_path / f".o.tmp-{gone.pid}-4"
+    full.mkdir()
+    (full / "notes.txt").write_text("keep")
+    assert clean_stale_temps(tmp_path / "o") == [dead]
+    assert live.is_dir() and other.is_dir() and (full / "notes.txt").read_text() == "keep"
+
+
 def test_old_lockless_temp_folder_of_a_plan_is_removed(tmp_path: Path) -> None:
     old = tmp_path / ".o.tmp-1734000000000000000"  # as versions before the lock wrote them
     (old / "trajectories").mkdir(parents=True)
