@@ -238,6 +238,19 @@ def _body_step(
 
 
 @njit(cache=True, nogil=True)
+def _drive(f_cmd: float, f_sat: float, g_err: float, u_off: float) -> float:  # pragma: no cover
+    """The force the drive applies for the commanded ``f_cmd``: clipped at ``±f_sat`` (0: no
+    limit), then its gain error and offset."""
+    f = f_cmd
+    if f_sat > 0.0:
+        if f > f_sat:
+            f = f_sat
+        elif f < -f_sat:
+            f = -f_sat
+    return (1.0 + g_err) * f + u_off
+
+
+@njit(cache=True, nogil=True)
 def _kernel(
     cmd: FloatArray,
     ref: FloatArray,
@@ -314,13 +327,7 @@ def _kernel(
         else:
             f_cmd = cmd[k]
         out[k, 2] = f_cmd
-        f_app = f_cmd
-        if f_sat > 0.0:
-            if f_app > f_sat:
-                f_app = f_sat
-            elif f_app < -f_sat:
-                f_app = -f_sat
-        f_app = (1.0 + g_err) * f_app + u_off
+        f_app = _drive(f_cmd, f_sat, g_err, u_off)
         out[k, 3] = f_app
         if tau > 0.0 and fa != fa:  # NaN: start at the steady drive force
             fa = f_app - b_emf * vm
@@ -333,13 +340,7 @@ def _kernel(
         for j in range(n_sub):
             if lin:
                 # the interpolant's mean over substep j, through the drive as above
-                f_app = c0 + dc * (j + 0.5)
-                if f_sat > 0.0:
-                    if f_app > f_sat:
-                        f_app = f_sat
-                    elif f_app < -f_sat:
-                        f_app = -f_sat
-                f_app = (1.0 + g_err) * f_app + u_off
+                f_app = _drive(c0 + dc * (j + 0.5), f_sat, g_err, u_off)
             if tau > 0.0:
                 # the drive's lag (armature L/R, current-loop bandwidth): the force follows
                 # its target f_app − b_emf·v exponentially; back-EMF acts through it
